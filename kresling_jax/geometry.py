@@ -1,0 +1,438 @@
+"""Geometry of Kresling modules and chains (MODEL.md, "Geometry of one module", "Chains").
+
+Everything is nondimensional: the stress-free module height is ``h0 = 1``, the vertical truss
+stiffness ``k_a = 1`` and, by default, the panel mass ``m = 1``. **Angles are in radians** in the
+whole Python API (only the CLI and TOML scene files speak degrees, and say so).
+
+Conventions (each one is a parameter; the default is stated):
+
+- Node ``i`` (``i = 0 .. n-1``) of every panel sits, in that panel's body frame, at
+  ``R0 (cos 2πi/n, sin 2πi/n, 0)``. A panel's pose is its centre ``p`` and rotation ``R``.
+  (MODEL.md writes the upper panel's nodes with the twist ``δ0`` built in and ``R = I`` at rest;
+  here the twist lives in the pose instead, so that one body frame serves both modules a panel
+  belongs to. MODEL.md's twist ``γ`` of one module is our ``twist - δ0``.)
+- **Chirality** ``χ = +1`` (default): the upper panel of a module is twisted by ``+δ0`` at rest and
+  the diagonal truss joins lower node ``i`` to upper node ``i + 1``. ``χ = -1`` is the mirror image
+  (twist ``-δ0``, diagonal to node ``i - 1``). A chain may alternate chiralities.
+- **Damping rule** ``"critical"`` (default): ``ζ = damping_scale · a0 / √n``, the value that makes a
+  module held by its ``n`` vertical trusses critically damped in linearised axial motion
+  (MODEL.md, "Defaults"; derived in ``tests/test_geometry.py``). ``"absolute"``:
+  ``ζ = damping_scale``.
+- **Mass** ``m = (ρ/ρ0) π R0²``; the default ``ρ/ρ0 = 1/(π R0²)`` gives ``m = 1`` (the paper's).
+  Inertia of a thin disk: ``I_B = m R0²/4 · diag(1, 1, 2)``.
+- **Panel contact** is off by default (``contact_stiffness = 0``). When on, a module whose panels
+  come closer than ``thickness`` is pushed apart by ``½ k_c Σ max(t0 - d, 0)²`` over its nodes'
+  distances ``d`` to the other panel's plane (see `kresling_jax.energy.contact_energy`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._types import Array, Float, Int, RealLike
+
+DAMPING_RULES = ("critical", "absolute")
+TRUSS_FAMILIES = ("vertical", "diagonal")
+
+
+# --------------------------------------------------------------------------------------------
+# Validation (runs on concrete Python/NumPy values only, before anything is compiled)
+# --------------------------------------------------------------------------------------------
+
+
+def _is_concrete(x) -> bool:
+    return not isinstance(x, jax.core.Tracer)
+
+
+def _check_real(name: str, value, *, low=None, high=None, low_open=False, allow_array=True):
+    """Raise a ValueError naming ``name`` if a concrete value is non-finite or out of range."""
+    if not _is_concrete(value):
+        return
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a real number, got {value!r}") from None
+    if not allow_array and arr.ndim != 0:
+        raise ValueError(f"{name} must be a scalar, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if low is not None:
+        bad = arr <= low if low_open else arr < low
+        if np.any(bad):
+            rng = f"> {low}" if low_open else f">= {low}"
+            raise ValueError(f"{name} must be {rng}, got {value!r}")
+    if high is not None and np.any(arr > high):
+        raise ValueError(f"{name} must be <= {high}, got {value!r}")
+
+
+def _check_n(n) -> int:
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)):
+        raise TypeError(f"n (number of polygon sides) must be an integer >= 3, got {n!r}")
+    if n < 3:
+        raise ValueError(f"n (number of polygon sides) must be an integer >= 3, got {n}")
+    return int(n)
+
+
+def _check_chirality(c) -> int:
+    if c not in (1, -1) or isinstance(c, bool):
+        raise ValueError(f"chirality must be +1 or -1, got {c!r}")
+    return int(c)
+
+
+def _as_float(x, dtype=None) -> Array:
+    x = jnp.asarray(x)
+    if not jnp.issubdtype(x.dtype, jnp.floating):
+        x = x.astype(dtype if dtype is not None else jnp.result_type(float))
+    return x
+
+
+# --------------------------------------------------------------------------------------------
+# One module
+# --------------------------------------------------------------------------------------------
+
+
+class KreslingModule(eqx.Module):
+    """One Kresling module: two rigid regular ``n``-gon panels joined by ``2n`` trusses.
+
+    Build it with `kresling_jax.module` (which validates its input).
+
+    **Fields:**
+
+    - `n`: number of polygon sides (static ``int >= 3``).
+    - `R0`: circumradius of the panels, in units of the stress-free height (scalar, ``> 0``).
+    - `delta0`: stress-free relative twist of the panels, **radians** (scalar, finite).
+    - `r_k`: diagonal-over-vertical truss stiffness ratio ``k_b / k_a`` (scalar, ``> 0``).
+    - `r_c`: diagonal-over-vertical damping ratio ``c_b / c_a`` (scalar, ``>= 0``).
+    - `chirality`: ``+1`` or ``-1`` (static).
+    """
+
+    n: int = eqx.field(static=True)
+    R0: Float[Array, ""]
+    delta0: Float[Array, ""]
+    r_k: Float[Array, ""]
+    r_c: Float[Array, ""]
+    chirality: int = eqx.field(static=True, default=1)
+
+    @property
+    def a0(self) -> Float[Array, ""]:
+        """Rest length of a vertical truss, ``a0² = 1 + 2R0²(1 - cos δ0)``."""
+        return rest_lengths(self.n, self.R0, self.delta0)[0]
+
+    @property
+    def b0(self) -> Float[Array, ""]:
+        """Rest length of a diagonal truss, ``b0² = 1 + 2R0²(1 - cos(δ0 + 2π/n))``."""
+        return rest_lengths(self.n, self.R0, self.delta0)[1]
+
+
+def module(
+    n: int = 8,
+    R0: RealLike = 0.917,
+    delta0: RealLike = math.radians(55.0),
+    r_k: RealLike = 1.0,
+    r_c: RealLike = 1.0,
+    chirality: int = 1,
+) -> KreslingModule:
+    """Build a validated `KreslingModule`.
+
+    **Arguments:** (defaults: the paper's tote, ``n = 8``, ``R0 = 0.917``, ``δ0 = 55°``)
+
+    - `n`: number of polygon sides, integer ``>= 3``.
+    - `R0`: panel circumradius (in stress-free heights), ``> 0``.
+    - `delta0`: stress-free twist in **radians**; any finite value (``0 < δ0 < π - 2π/n`` is the
+      physically meaningful range, values outside it are allowed for studies).
+    - `r_k`: stiffness ratio ``k_b/k_a``, ``> 0``.
+    - `r_c`: damping ratio ``c_b/c_a``, ``>= 0``.
+    - `chirality`: ``+1`` (default) or ``-1``.
+
+    **Returns:** a `KreslingModule`. Raises `ValueError`/`TypeError` naming the bad parameter.
+    """
+    n = _check_n(n)
+    _check_real("R0", R0, low=0.0, low_open=True)
+    _check_real("delta0", delta0)
+    _check_real("r_k", r_k, low=0.0, low_open=True)
+    _check_real("r_c", r_c, low=0.0)
+    chirality = _check_chirality(chirality)
+    R0 = _as_float(R0)
+    return KreslingModule(
+        n=n,
+        R0=R0,
+        delta0=_as_float(delta0, R0.dtype),
+        r_k=_as_float(r_k, R0.dtype),
+        r_c=_as_float(r_c, R0.dtype),
+        chirality=chirality,
+    )
+
+
+def rest_lengths(n: int, R0, delta0) -> tuple[Array, Array]:
+    """Closed-form rest lengths ``(a0, b0)`` of the vertical and diagonal trusses.
+
+    Works elementwise on arrays of `R0`, `delta0` (radians). Chirality does not change them.
+    """
+    a0 = jnp.sqrt(1.0 + 2.0 * R0**2 * (1.0 - jnp.cos(delta0)))
+    b0 = jnp.sqrt(1.0 + 2.0 * R0**2 * (1.0 - jnp.cos(delta0 + 2.0 * jnp.pi / n)))
+    return a0, b0
+
+
+def panel_nodes(n: int, R0) -> Float[Array, "n 3"]:
+    """Body-frame node positions ``R0 (cos 2πi/n, sin 2πi/n, 0)``, ``i = 0..n-1``."""
+    theta = 2.0 * jnp.pi * jnp.arange(n) / n
+    R0 = jnp.asarray(R0)
+    return jnp.stack(
+        [R0 * jnp.cos(theta), R0 * jnp.sin(theta), jnp.zeros_like(theta, dtype=R0.dtype)], axis=-1
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# A chain of modules
+# --------------------------------------------------------------------------------------------
+
+
+class Chain(eqx.Module):
+    """``N`` Kresling modules stacked in series; panel 0 is the fixed base, panel ``N`` is free.
+
+    All modules share the panel polygon (``n`` and ``R0``), because neighbours share a panel.
+    Build it with `kresling_jax.chain` (validated); add defects with `with_defect`.
+
+    **Fields** (shapes with ``N`` modules and ``n`` nodes per panel):
+
+    - `n`: polygon sides (static).
+    - `R0`: panel circumradius, scalar.
+    - `delta0`: ``(N,)`` stress-free twists, **radians** (magnitudes; the sign is `chirality`).
+    - `r_k`, `r_c`: ``(N,)`` stiffness and damping ratios of the diagonals.
+    - `chirality`: static tuple of ``N`` values ``±1``.
+    - `k_vertical`, `k_diagonal`: ``(N, n)`` per-truss stiffness factors (1 = intact). Truss ``i`` of
+      module ``j`` joins lower node ``i`` to upper node ``i`` (vertical) or ``i + χ`` (diagonal).
+    - `c_vertical`, `c_diagonal`: ``(N, n)`` per-truss damping factors (1 = intact).
+    - `damping_scale`: ``(N,)``, see `damping_rule`.
+    - `damping_rule`: static ``"critical"`` (``ζ = damping_scale · a0/√n``, default) or
+      ``"absolute"`` (``ζ = damping_scale``).
+    - `mass`: panel mass ``m = (ρ/ρ0) π R0²`` (scalar, default 1).
+    - `contact_stiffness`: ``k_c`` of the panel-contact repulsion (scalar, 0 = off, default).
+    - `thickness`: contact thickness ``t0`` (scalar).
+    """
+
+    n: int = eqx.field(static=True)
+    R0: Float[Array, ""]
+    delta0: Float[Array, " N"]
+    r_k: Float[Array, " N"]
+    r_c: Float[Array, " N"]
+    chirality: tuple[int, ...] = eqx.field(static=True)
+    k_vertical: Float[Array, "N n"]
+    k_diagonal: Float[Array, "N n"]
+    c_vertical: Float[Array, "N n"]
+    c_diagonal: Float[Array, "N n"]
+    damping_scale: Float[Array, " N"]
+    damping_rule: str = eqx.field(static=True)
+    mass: Float[Array, ""]
+    contact_stiffness: Float[Array, ""]
+    thickness: Float[Array, ""]
+
+    @property
+    def num_modules(self) -> int:
+        return len(self.chirality)
+
+    @property
+    def chirality_array(self) -> Int[Array, " N"]:
+        return jnp.asarray(self.chirality)
+
+    @property
+    def rest_lengths(self) -> tuple[Float[Array, " N"], Float[Array, " N"]]:
+        """``(a0, b0)``, each ``(N,)``."""
+        return rest_lengths(self.n, self.R0, self.delta0)
+
+    @property
+    def zeta(self) -> Float[Array, " N"]:
+        """Damping coefficient ``ζ`` of each module (MODEL.md, "Energy and forces")."""
+        if self.damping_rule == "critical":
+            return self.damping_scale * self.rest_lengths[0] / math.sqrt(self.n)
+        return self.damping_scale
+
+    @property
+    def inertia_body(self) -> Float[Array, " 3"]:
+        """Principal moments of a panel in its body frame, ``m R0²/4 · (1, 1, 2)``."""
+        i0 = self.mass * self.R0**2 / 4.0
+        return jnp.stack([i0, i0, 2.0 * i0])
+
+    @property
+    def is_uniform(self) -> bool:
+        """True when every module's trusses of one family are identical (concrete check).
+
+        Uniform trusses are what the reduced axial model needs (with no off-axis motion).
+        Under tracing the answer cannot be known and ``False`` is returned.
+        """
+        arrays = (self.k_vertical, self.k_diagonal, self.c_vertical, self.c_diagonal)
+        if not all(_is_concrete(a) for a in arrays):
+            return False
+        return all(bool(np.all(np.asarray(a) == np.asarray(a)[:, :1])) for a in arrays)
+
+    @property
+    def signed_delta0(self) -> Float[Array, " N"]:
+        return self.chirality_array * self.delta0
+
+    def module(self, j: int) -> KreslingModule:
+        """Module ``j`` (0-based, bottom first) as a `KreslingModule` (defects not included)."""
+        return KreslingModule(
+            n=self.n,
+            R0=self.R0,
+            delta0=self.delta0[j],
+            r_k=self.r_k[j],
+            r_c=self.r_c[j],
+            chirality=self.chirality[j],
+        )
+
+    def with_defect(
+        self,
+        module: int,
+        family: str,
+        truss: int | Sequence[int],
+        stiffness: RealLike = 1.0,
+        damping: RealLike = 1.0,
+    ) -> Chain:
+        """Return a copy with trusses scaled (a manufacturing defect or damage).
+
+        **Arguments:**
+
+        - `module`: module index, ``0 <= module < N`` (0 is the bottom module).
+        - `family`: ``"vertical"`` or ``"diagonal"``.
+        - `truss`: truss index or indices, ``0 <= i < n``.
+        - `stiffness`, `damping`: factors applied to those trusses (``>= 0``).
+        """
+        N = self.num_modules
+        if isinstance(module, bool) or not isinstance(module, (int, np.integer)):
+            raise TypeError(f"module must be an integer index, got {module!r}")
+        if not 0 <= module < N:
+            raise ValueError(f"module must be in [0, {N - 1}], got {module}")
+        if family not in TRUSS_FAMILIES:
+            raise ValueError(f"family must be one of {TRUSS_FAMILIES}, got {family!r}")
+        idx = [truss] if isinstance(truss, (int, np.integer)) else list(truss)
+        for i in idx:
+            if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < self.n:
+                raise ValueError(f"truss index must be an integer in [0, {self.n - 1}], got {i!r}")
+        _check_real("stiffness", stiffness, low=0.0)
+        _check_real("damping", damping, low=0.0)
+        k_name, c_name = f"k_{family}", f"c_{family}"
+        k = getattr(self, k_name).at[module, jnp.asarray(idx)].multiply(stiffness)
+        c = getattr(self, c_name).at[module, jnp.asarray(idx)].multiply(damping)
+        return eqx.tree_at(lambda ch: (getattr(ch, k_name), getattr(ch, c_name)), self, (k, c))
+
+
+def _broadcast_param(name: str, value, N: int, dtype) -> Array:
+    arr = _as_float(value, dtype)
+    if arr.ndim == 0:
+        return jnp.broadcast_to(arr, (N,)).astype(dtype)
+    if arr.shape != (N,):
+        raise ValueError(f"{name} must be a scalar or have shape ({N},), got shape {arr.shape}")
+    return arr.astype(dtype)
+
+
+def chain(
+    modules: KreslingModule | Sequence[KreslingModule] | None = None,
+    num_modules: int | None = None,
+    *,
+    damping_scale: RealLike | Sequence[RealLike] = 1.0,
+    damping_rule: str = "critical",
+    mass: RealLike | None = None,
+    density: RealLike | None = None,
+    contact_stiffness: RealLike = 0.0,
+    thickness: RealLike = 0.02,
+) -> Chain:
+    """Build a validated `Chain`.
+
+    **Arguments:**
+
+    - `modules`: one `KreslingModule` (repeated `num_modules` times) or a sequence of them, bottom
+      first. Default: `module()` (the paper's ``n = 8``, ``R0 = 0.917``, ``δ0 = 55°``).
+    - `num_modules`: number of modules when `modules` is a single module (default 1).
+    - `damping_scale`: scalar or ``(N,)``; with ``damping_rule="critical"`` (default) the damping
+      is ``ζ = damping_scale · a0/√n`` (1 = the paper's critical value); with ``"absolute"``,
+      ``ζ = damping_scale``. ``>= 0``.
+    - `mass`: panel mass (default 1, the paper's). Give at most one of `mass` or `density`.
+    - `density`: planar density ``ρ/ρ0``; then ``m = ρ/ρ0 · π R0²``.
+    - `contact_stiffness`: panel-contact stiffness ``k_c >= 0`` (0 = no contact, default).
+    - `thickness`: panel-contact thickness ``t0 > 0`` (default 0.02).
+    """
+    if modules is None:
+        modules = module()
+    if isinstance(modules, KreslingModule):
+        if num_modules is None:
+            num_modules = 1
+        if isinstance(num_modules, bool) or not isinstance(num_modules, (int, np.integer)):
+            raise TypeError(f"num_modules must be a positive integer, got {num_modules!r}")
+        if num_modules < 1:
+            raise ValueError(f"num_modules must be >= 1, got {num_modules}")
+        modules = [modules] * int(num_modules)
+    else:
+        modules = list(modules)
+        if not modules:
+            raise ValueError("modules must contain at least one KreslingModule")
+        if num_modules is not None and num_modules != len(modules):
+            raise ValueError(
+                f"num_modules={num_modules} contradicts the {len(modules)} modules given"
+            )
+    for j, m in enumerate(modules):
+        if not isinstance(m, KreslingModule):
+            raise TypeError(f"modules[{j}] must be a KreslingModule, got {type(m).__name__}")
+    first = modules[0]
+    for j, m in enumerate(modules[1:], start=1):
+        if m.n != first.n:
+            raise ValueError(
+                f"modules[{j}] has n={m.n} but modules[{j - 1}] has n={modules[j - 1].n}: "
+                "neighbouring modules share a panel, so n must match"
+            )
+        if _is_concrete(m.R0) and _is_concrete(first.R0) and not np.allclose(m.R0, first.R0):
+            raise ValueError(
+                f"modules[{j}] has R0={float(m.R0)} but modules[0] has R0={float(first.R0)}: "
+                "neighbouring modules share a panel, so R0 must match"
+            )
+    if damping_rule not in DAMPING_RULES:
+        raise ValueError(f"damping_rule must be one of {DAMPING_RULES}, got {damping_rule!r}")
+    _check_real("damping_scale", damping_scale, low=0.0)
+    _check_real("contact_stiffness", contact_stiffness, low=0.0)
+    _check_real("thickness", thickness, low=0.0, low_open=True)
+    if mass is not None and density is not None:
+        raise ValueError("give at most one of mass and density")
+    R0 = first.R0
+    dtype = R0.dtype
+    N = len(modules)
+    if density is not None:
+        _check_real("density", density, low=0.0, low_open=True)
+        mass_arr = _as_float(density, dtype) * jnp.pi * R0**2
+    else:
+        if mass is not None:
+            _check_real("mass", mass, low=0.0, low_open=True)
+        mass_arr = _as_float(1.0 if mass is None else mass, dtype)
+    ones = jnp.ones((N, first.n), dtype)
+    return Chain(
+        n=first.n,
+        R0=R0,
+        delta0=jnp.stack([m.delta0 for m in modules]).astype(dtype),
+        r_k=jnp.stack([m.r_k for m in modules]).astype(dtype),
+        r_c=jnp.stack([m.r_c for m in modules]).astype(dtype),
+        chirality=tuple(m.chirality for m in modules),
+        k_vertical=ones,
+        k_diagonal=ones,
+        c_vertical=ones,
+        c_diagonal=ones,
+        damping_scale=_broadcast_param("damping_scale", damping_scale, N, dtype),
+        damping_rule=damping_rule,
+        mass=mass_arr.astype(dtype),
+        contact_stiffness=_as_float(contact_stiffness, dtype),
+        thickness=_as_float(thickness, dtype),
+    )
+
+
+def stress_free_pose(ch: Chain) -> tuple[Float[Array, " N+1"], Float[Array, " N+1"]]:
+    """Heights and absolute twists (radians) of all ``N + 1`` panels at the stress-free state.
+
+    Panel ``j`` sits at height ``j`` and twist ``Σ_{k<=j} χ_k δ0_k`` (panel 0 is the base).
+    """
+    zero = jnp.zeros((1,), ch.delta0.dtype)
+    heights = jnp.arange(ch.num_modules + 1, dtype=ch.delta0.dtype)
+    twists = jnp.concatenate([zero, jnp.cumsum(ch.signed_delta0)])
+    return heights, twists

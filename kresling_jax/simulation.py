@@ -1,0 +1,287 @@
+"""Time integration of a chain with diffrax (MODEL.md, "Rigid-panel dynamics").
+
+`simulate` is the one entry point: it integrates the full 6-DOF or the reduced axial model with
+an adaptive Runge-Kutta method (Tsit5 by default; Dopri5, Dopri8, Bosh3 explicit; Kvaerno5
+implicit for stiff chains), optionally stops once the structure has settled, and returns a
+`Solution` with the trajectory, derived panel and module quantities, a status per run and solver
+statistics. It is `jit`-compiled at its boundary and composes with `jax.vmap` (over initial
+states and over chain parameters) and `jax.grad` (through diffrax's adjoint).
+"""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from ._types import Array, Bool, Float, Int
+from .dynamics import (
+    AXIAL_STATE_SIZE,
+    FULL_STATE_SIZE,
+    axial_total_energy,
+    axial_vector_field,
+    full_total_energy,
+    full_vector_field,
+)
+from .geometry import Chain
+from .rotations import quat_to_euler, quat_to_matrix
+
+MODELS = ("full", "axial")
+SOLVERS = {
+    "tsit5": diffrax.Tsit5,
+    "dopri5": diffrax.Dopri5,
+    "dopri8": diffrax.Dopri8,
+    "bosh3": diffrax.Bosh3,
+    "kvaerno5": diffrax.Kvaerno5,
+}
+IMPLICIT_SOLVERS = ("kvaerno5",)
+
+
+class Status(eqx.Enumeration):
+    """Outcome of one simulation (``Solution.status``)."""
+
+    completed = "integrated up to t1"
+    settled = "stopped early: the structure settled (steady-state stop)"
+    max_steps = "stopped: hit max_steps before t1 (raise max_steps or loosen the tolerance)"
+    nonfinite = "stopped: the state became NaN or Inf"
+    failed = "stopped: the solver failed (step size collapsed or an implicit solve diverged)"
+
+
+class Solution(eqx.Module):
+    """Result of `simulate` (one run; every field gains a leading batch axis under `vmap`).
+
+    **Fields** (``T`` saved times, ``N`` modules; free panels are ``1..N``, bottom first):
+
+    - `model`: ``"full"`` or ``"axial"`` (static).
+    - `ts`: ``(T,)`` saved times. Entries after `t_final` (early stop) hold the final state.
+    - `ys`: ``(T, N, 13)`` or ``(T, N, 4)`` raw states (see `kresling_jax.dynamics`).
+    - `y_final`: ``(N, k)`` state at `t_final`.
+    - `t_final`: time reached (``t1``, or the settling time with the steady-state stop).
+    - `positions`, `velocities`: ``(T, N, 3)`` panel centres and velocities.
+    - `euler`: ``(T, N, 3)`` Euler angles ``(γ, β, α)`` in **radians** (3-2-1; ``γ`` unwrapped
+      along time).
+    - `omegas`: ``(T, N, 3)`` space-frame angular velocities.
+    - `module_heights`: ``(T, N)`` height of each module (upper centre above the lower panel's
+      plane); `module_twists`: ``(T, N)`` relative twist ``φ`` of each module (radians).
+    - `energy`: ``(T,)`` total energy (kinetic + strain + contact).
+    - `final_module_heights`, `final_module_twists`: ``(N,)`` the same at `t_final`.
+    - `inverted`: ``(N,)`` a module's height went negative at a saved time or at the end (it
+      passed through the flat state into its mirror image).
+    - `status`: a `Status` item; `ok` is true for ``completed`` or ``settled``.
+    - `num_steps`, `num_accepted_steps`, `num_rejected_steps`, `num_function_evals`: solver
+      statistics.
+    """
+
+    model: str = eqx.field(static=True)
+    ts: Float[Array, " T"]
+    ys: Float[Array, "T N k"]
+    y_final: Float[Array, "N k"]
+    t_final: Float[Array, ""]
+    positions: Float[Array, "T N 3"]
+    euler: Float[Array, "T N 3"]
+    velocities: Float[Array, "T N 3"]
+    omegas: Float[Array, "T N 3"]
+    module_heights: Float[Array, "T N"]
+    module_twists: Float[Array, "T N"]
+    energy: Float[Array, " T"]
+    final_module_heights: Float[Array, " N"]
+    final_module_twists: Float[Array, " N"]
+    inverted: Bool[Array, " N"]
+    status: Status
+    num_steps: Int[Array, ""]
+    num_accepted_steps: Int[Array, ""]
+    num_rejected_steps: Int[Array, ""]
+    num_function_evals: Int[Array, ""]
+
+    @property
+    def ok(self) -> Bool[Array, ""]:
+        return (self.status == Status.completed) | (self.status == Status.settled)
+
+
+
+def vector_field(model: str):
+    """The model's vector field ``f(t, y, chain)``."""
+    return full_vector_field if model == "full" else axial_vector_field
+
+
+def total_energy(model: str):
+    """The model's total-energy function ``E(chain, y)``."""
+    return full_total_energy if model == "full" else axial_total_energy
+
+
+def _panel_quantities(model: str, ys: Float[Array, "T N k"]):
+    if model == "full":
+        positions, velocities = ys[..., 0:3], ys[..., 7:10]
+        R = quat_to_matrix(ys[..., 3:7])
+        euler = quat_to_euler(ys[..., 3:7])
+        omegas = jnp.einsum("...ab,...b->...a", R, ys[..., 10:13])
+        base_R = jnp.broadcast_to(jnp.eye(3, dtype=ys.dtype), (*R.shape[:-3], 1, 3, 3))
+        lower_R = jnp.concatenate([base_R, R[..., :-1, :, :]], axis=-3)
+        base_p = jnp.zeros((*positions.shape[:-2], 1, 3), ys.dtype)
+        lower_p = jnp.concatenate([base_p, positions[..., :-1, :]], axis=-2)
+        heights = jnp.einsum("...a,...a->...", lower_R[..., :, 2], positions - lower_p)
+        # Relative twist: the twist of R_lower^T R_upper (exact when off-axis tilts vanish).
+        rel = jnp.einsum("...ba,...bc->...ac", lower_R, R)
+        twists = jnp.arctan2(rel[..., 1, 0] - rel[..., 0, 1], rel[..., 0, 0] + rel[..., 1, 1])
+    else:
+        z = jnp.zeros_like(ys[..., 0])
+        positions = jnp.stack([z, z, ys[..., 0]], -1)
+        velocities = jnp.stack([z, z, ys[..., 2]], -1)
+        euler = jnp.stack([ys[..., 1], z, z], -1)
+        omegas = jnp.stack([z, z, ys[..., 3]], -1)
+        base = jnp.zeros_like(ys[..., :1, 0])
+        heights = jnp.diff(jnp.concatenate([base, ys[..., 0]], -1), axis=-1)
+        twists = jnp.diff(jnp.concatenate([base, ys[..., 1]], -1), axis=-1)
+    return positions, euler, velocities, omegas, heights, twists
+
+
+def _check_options(model, solver, rtol, atol, max_steps, settle_tol):
+    if model not in MODELS:
+        raise ValueError(f"model must be one of {MODELS}, got {model!r}")
+    if solver not in SOLVERS:
+        raise ValueError(f"solver must be one of {tuple(SOLVERS)}, got {solver!r}")
+    for name, v in (("rtol", rtol), ("atol", atol)):
+        if not isinstance(v, (int, float)) or not 0 < v < 1:
+            raise ValueError(f"{name} must be a number in (0, 1), got {v!r}")
+    if not isinstance(max_steps, int) or max_steps < 1:
+        raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
+    if settle_tol is not None and (not isinstance(settle_tol, (int, float)) or settle_tol <= 0):
+        raise ValueError(f"settle_tol must be None or a positive number, got {settle_tol!r}")
+
+
+def simulate(
+    ch: Chain,
+    y0: Float[Array, "N k"],
+    t1: float | Float[Array, ""],
+    *,
+    model: str = "full",
+    ts: Float[Array, " T"] | None = None,
+    solver: str = "tsit5",
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    max_steps: int = 16384,
+    settle_tol: float | None = None,
+    dt0: float | None = None,
+    adjoint: diffrax.AbstractAdjoint | None = None,
+    throw: bool = False,
+) -> Solution:
+    """Integrate a chain from ``y0`` at ``t = 0`` to ``t1``.
+
+    **Arguments:**
+
+    - `ch`: the `Chain`.
+    - `y0`: initial state, ``(N, 13)`` for ``model="full"`` or ``(N, 4)`` for ``"axial"`` (build
+      it with `kresling_jax.dynamics.full_state`, or from a scene with
+      `kresling_jax.scenes.initial_state`). Its dtype sets the precision (float32 or float64).
+    - `t1`: final time (nondimensional, ``> 0``).
+    - `model`: ``"full"`` (default) or ``"axial"`` (only valid for axisymmetric motion of chains
+      with uniform trusses; `kresling_jax.scenes` chooses it automatically).
+    - `ts`: ``(T,)`` times to save, increasing, in ``[0, t1]``; default ``(t1,)`` (final only).
+    - `solver`: ``"tsit5"`` (default), ``"dopri5"``, ``"dopri8"``, ``"bosh3"`` or ``"kvaerno5"``
+      (implicit, for stiff chains such as large ``r_k``).
+    - `rtol`, `atol`: step-size controller tolerances (defaults ``1e-8``, ``1e-10``).
+    - `max_steps`: step budget (default 16384); reaching it is reported as ``Status.max_steps``.
+    - `settle_tol`: if given, stop as soon as ``max |dy/dt| < settle_tol`` (velocities *and*
+      accelerations small: the structure is at rest in an equilibrium); saved times after that
+      hold the final state. Default ``None`` (integrate to ``t1``).
+    - `dt0`: initial step (default: chosen by diffrax).
+    - `adjoint`: diffrax adjoint for `jax.grad` (default ``RecursiveCheckpointAdjoint``).
+    - `throw`: raise a runtime error if the run did not complete or settle (default ``False``:
+      the failure is reported in ``Solution.status``, also per element under `vmap`).
+
+    **Returns:** a `Solution`.
+    """
+    _check_options(model, solver, rtol, atol, max_steps, settle_tol)
+    size = FULL_STATE_SIZE if model == "full" else AXIAL_STATE_SIZE
+    y0 = jnp.asarray(y0)
+    if y0.shape != (ch.num_modules, size):
+        raise ValueError(
+            f"y0 must have shape ({ch.num_modules}, {size}) for model={model!r} with "
+            f"{ch.num_modules} modules, got {y0.shape}"
+        )
+    if not jnp.issubdtype(y0.dtype, jnp.floating):
+        raise TypeError(f"y0 must be a floating-point array, got dtype {y0.dtype}")
+    if isinstance(t1, (int, float)) and not t1 > 0:
+        raise ValueError(f"t1 must be > 0, got {t1!r}")
+    if ts is not None:
+        ts = jnp.asarray(ts, y0.dtype)
+        if ts.ndim != 1 or ts.shape[0] < 1:
+            raise ValueError(f"ts must be a non-empty 1-D array of times, got shape {ts.shape}")
+    return _simulate(ch, y0, jnp.asarray(t1, y0.dtype), ts, model=model, solver=solver,
+                     rtol=rtol, atol=atol, max_steps=max_steps, settle_tol=settle_tol, dt0=dt0,
+                     adjoint=adjoint, throw=throw)
+
+
+@eqx.filter_jit
+def _simulate(ch, y0, t1, ts, *, model, solver, rtol, atol, max_steps, settle_tol, dt0, adjoint,
+              throw):
+    dtype = y0.dtype
+    ch = jax.tree_util.tree_map(lambda x: x.astype(dtype) if eqx.is_inexact_array(x) else x, ch)
+    f = vector_field(model)
+    term = diffrax.ODETerm(f)
+    if solver in IMPLICIT_SOLVERS:
+        # Newton tolerances tied to the step controller's, as diffrax recommends.
+        slv = SOLVERS[solver](root_finder=diffrax.VeryChord(rtol=rtol, atol=atol))
+    else:
+        slv = SOLVERS[solver]()
+    controller = diffrax.PIDController(rtol=rtol, atol=atol)
+    if ts is None:
+        saveat = diffrax.SaveAt(t1=True)
+        ts_out = t1[None]
+    else:
+        saveat = diffrax.SaveAt(ts=ts, t1=True)
+        ts_out = ts
+    event = None
+    if settle_tol is not None:
+        def settled(t, y, args, **kwargs):
+            del kwargs
+            return jnp.max(jnp.abs(f(t, y, args))) < settle_tol
+
+        event = diffrax.Event(settled)
+    sol = diffrax.diffeqsolve(
+        term, slv, t0=jnp.zeros((), dtype), t1=t1, dt0=dt0, y0=y0, args=ch, saveat=saveat,
+        stepsize_controller=controller, max_steps=max_steps, event=event, throw=False,
+        adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
+    )
+    t_final = sol.ts[-1]
+    y_final = sol.ys[-1]
+    if ts is None:
+        ys = sol.ys[-1:]
+    else:
+        ys = sol.ys[:-1]
+        # After an early (settled) stop diffrax leaves later saves unfilled: the structure is at
+        # rest in equilibrium there, so the final state is the solution.
+        after = (ts_out > t_final)[:, None, None]
+        ys = jnp.where(after, y_final[None], ys)
+
+    finite = jnp.all(jnp.isfinite(y_final))
+    res = sol.result
+    status = Status.where(
+        res == diffrax.RESULTS.successful, Status.completed,
+        Status.where(res == diffrax.RESULTS.event_occurred, Status.settled,
+                     Status.where(res == diffrax.RESULTS.max_steps_reached, Status.max_steps,
+                                  Status.failed)),
+    )
+    status = Status.where(finite, status, Status.nonfinite)
+
+    positions, euler, velocities, omegas, heights, twists = _panel_quantities(model, ys)
+    euler = euler.at[..., 0].set(jnp.unwrap(euler[..., 0], axis=0))
+    energy = jax.vmap(lambda y: total_energy(model)(ch, y))(ys)
+    _, _, _, _, h_final, tw_final = _panel_quantities(model, y_final[None])
+    inverted = jnp.any(heights < 0, axis=0) | (h_final[0] < 0)
+    stats = sol.stats
+    out = Solution(
+        model=model, ts=ts_out, ys=ys, y_final=y_final, t_final=t_final, positions=positions,
+        euler=euler, velocities=velocities, omegas=omegas, module_heights=heights,
+        module_twists=twists, energy=energy, final_module_heights=h_final[0],
+        final_module_twists=tw_final[0], inverted=inverted, status=status,
+        num_steps=stats["num_steps"], num_accepted_steps=stats["num_accepted_steps"],
+        num_rejected_steps=stats["num_rejected_steps"],
+        num_function_evals=stats.get("num_function_evals", jnp.asarray(-1)),
+    )
+    if throw:
+        ok = (status == Status.completed) | (status == Status.settled)
+        out = eqx.error_if(out, ~ok, "simulate: the run did not complete (see Solution.status)")
+    return out
+

@@ -230,7 +230,9 @@ def _simulate(ch, y0, t1, ts, *, model, solver, rtol, atol, max_steps, settle_to
         saveat = diffrax.SaveAt(t1=True)
         ts_out = t1[None]
     else:
-        saveat = diffrax.SaveAt(ts=ts, t1=True)
+        # Two sub-saves: with an event, diffrax leaves unfilled `ts` entries after it, and the
+        # final state goes in its own slot.
+        saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts), diffrax.SubSaveAt(t1=True)])
         ts_out = ts
     event = None
     if settle_tol is not None:
@@ -244,16 +246,15 @@ def _simulate(ch, y0, t1, ts, *, model, solver, rtol, atol, max_steps, settle_to
         stepsize_controller=controller, max_steps=max_steps, event=event, throw=False,
         adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
     )
-    t_final = sol.ts[-1]
-    y_final = sol.ys[-1]
     if ts is None:
-        ys = sol.ys[-1:]
+        t_final, y_final = sol.ts[-1], sol.ys[-1]
+        ys = sol.ys
     else:
-        ys = sol.ys[:-1]
-        # After an early (settled) stop diffrax leaves later saves unfilled: the structure is at
-        # rest in equilibrium there, so the final state is the solution.
+        t_final, y_final = sol.ts[1][-1], sol.ys[1][-1]
+        # After an early (settled) stop the structure is at rest in equilibrium: later saved
+        # times hold the final state.
         after = (ts_out > t_final)[:, None, None]
-        ys = jnp.where(after, y_final[None], ys)
+        ys = jnp.where(after, y_final[None], sol.ys[0])
 
     finite = jnp.all(jnp.isfinite(y_final))
     res = sol.result

@@ -11,7 +11,7 @@ import jax
 import jax.numpy as jnp
 import optimistix as optx
 
-from ._types import Array, Bool, Float
+from ._types import Array, Bool, Float, Int
 from .energy import axial_lengths, module_energy
 from .geometry import KreslingModule
 
@@ -97,5 +97,247 @@ def energy_path(mod: KreslingModule, heights: Float[Array, "..."], **kwargs) -> 
         energy=module_energy(mod, heights, phi),
         strain_vertical=La / mod.a0 - 1.0,
         strain_diagonal=Lb / mod.b0 - 1.0,
+        ok=ok,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Energy landscape, stable states, regions (MODEL.md, "Quasi-static analysis")
+# --------------------------------------------------------------------------------------------
+
+DEFAULT_HEIGHT_GRID = 96
+NUM_NEAR_ONE = 16
+MAX_STATIONARY = 4
+REGION_NAMES = ("I", "II", "III", "IV")
+DESIGN_PARAMS = ("delta0", "R0")
+
+
+def energy_landscape(
+    mod: KreslingModule, heights: Float[Array, " H"], twists: Float[Array, " T"]
+) -> Float[Array, "H T"]:
+    """Strain energy of a module on the grid ``heights × twists`` (relative twists ``φ``,
+    radians; MODEL.md scene 1). ``result[i, j] = E(heights[i], twists[j])``."""
+    heights, twists = jnp.asarray(heights), jnp.asarray(twists)
+    if heights.ndim != 1 or twists.ndim != 1:
+        raise ValueError(
+            f"heights and twists must be 1-D, got shapes {heights.shape} and {twists.shape}"
+        )
+    return module_energy(mod, heights[:, None], twists[None, :])
+
+
+def second_stress_free_state(mod: KreslingModule) -> tuple[Float[Array, ""], Float[Array, ""]]:
+    """Closed form of the second stress-free state (MODEL.md): relative twist
+    ``φ2 = χ (π - 2π/n - δ0)`` (radians) and ``h2² = 1 + 2R0²(cos φ2 - cos δ0)``.
+
+    **Returns:** ``(phi2, h2_squared)``; the state exists where ``h2_squared > 0``.
+    """
+    phi2 = jnp.pi - 2.0 * jnp.pi / mod.n - mod.delta0
+    h2sq = 1.0 + 2.0 * mod.R0**2 * (jnp.cos(phi2) - jnp.cos(mod.delta0))
+    return mod.chirality * phi2, h2sq
+
+
+def path_stiffness(mod: KreslingModule, height, **kwargs):
+    """``q(h) = (dE/dp3) / p3`` along the minimum-energy path (envelope theorem:
+    ``dE/dp3 = ∂U/∂h`` at ``φ*(h)``), ``q = n[(1 - a0/L_a) + r_k (1 - b0/L_b)]``.
+
+    ``q(0) = d²E/dp3²`` at the flat state, and ``q(1) = 0`` at the stress-free state. Scalar
+    `height`; keyword arguments go to `min_energy_twist`.
+
+    **Returns:** ``(q, phi, ok)`` with ``phi = φ*(h)`` (radians).
+    """
+    phi, ok = min_energy_twist(mod, height, **kwargs)
+    La, Lb = axial_lengths(mod.n, mod.R0, mod.chirality, height, phi)
+    La = jnp.where(La > 0, La, 1.0)
+    Lb = jnp.where(Lb > 0, Lb, 1.0)
+    q = mod.n * ((1.0 - mod.a0 / La) + mod.r_k * (1.0 - mod.b0 / Lb))
+    return q, phi, ok
+
+
+class StableStates(eqx.Module):
+    """Stable states of one module along its minimum-energy path (batched: leading axes).
+
+    Heights are ``p3`` (stress-free height 1), twists ``φ`` are relative, radians. Every field
+    has a fixed shape whatever the design, so this `vmap`s over designs; quantities that do not
+    exist for a design are set to a finite placeholder and flagged by `has_other`.
+
+    **Fields** (scalars per design):
+
+    - `extended_height`, `extended_phi`, `extended_energy`: the stress-free state (located by
+      Newton on ``dE/dp3 / p3``; 1, ``χ δ0`` and 0 up to round-off).
+    - `other_height`, `other_phi`, `other_energy`: the second stable state (lowest-energy local
+      minimum of ``E(p3)`` other than the extended one, the flat state ``p3 = 0`` included).
+      Placeholder: the extended state.
+    - `has_other`: whether a second stable state exists (bool).
+    - `region`: 1..4 for MODEL.md's regions I..IV (int). I: monostable; II: the other state has
+      positive energy (the flat state); III: zero-energy other state below 1; IV: above 1.
+    - `saddle_height`, `saddle_phi`, `saddle_energy`: highest maximum of ``E(p3)`` between the
+      two stable states (placeholder: the extended state).
+    - `barrier_deploy`: ``E_saddle - E_other`` (0 when there is no other state).
+    - `barrier_collapse`: ``E_saddle - E_extended`` (0 when there is no other state).
+    - `compaction_ratio`: ``η = h_c / h_d``, the lower over the higher stable height
+      (``other_height`` in II/III, ``1/other_height`` in IV; **0 where not bistable**, so use
+      `has_other` to tell region I from the flat state of region II).
+    - `flat_stiffness`: ``d²E/dp3²`` at ``p3 = 0`` (the flat state is a minimum iff ``> 0``).
+    - `num_stationary`: number of stationary points of ``E`` in ``0 < p3 < p_max`` other than
+      the extended state (found on the grid).
+    - `ok`: every minimisation converged and the bookkeeping is consistent.
+    """
+
+    extended_height: Float[Array, "..."]
+    extended_phi: Float[Array, "..."]
+    extended_energy: Float[Array, "..."]
+    other_height: Float[Array, "..."]
+    other_phi: Float[Array, "..."]
+    other_energy: Float[Array, "..."]
+    has_other: Bool[Array, "..."]
+    region: Int[Array, "..."]
+    saddle_height: Float[Array, "..."]
+    saddle_phi: Float[Array, "..."]
+    saddle_energy: Float[Array, "..."]
+    barrier_deploy: Float[Array, "..."]
+    barrier_collapse: Float[Array, "..."]
+    compaction_ratio: Float[Array, "..."]
+    flat_stiffness: Float[Array, "..."]
+    num_stationary: Int[Array, "..."]
+    ok: Bool[Array, "..."]
+
+
+def _deflated(h, args):
+    # Stationary points of E other than p3 = 0 and p3 = 1 are the roots of q(h)/(h - 1);
+    # dividing out the known root keeps a nearby second state resolvable (δ0 near 67.5°).
+    mod, sign, kwargs = args
+    q, _, _ = path_stiffness(mod, h, **kwargs)
+    return sign * q / (h - 1.0)
+
+
+def stable_states(
+    mod: KreslingModule,
+    *,
+    num_heights: int = DEFAULT_HEIGHT_GRID,
+    p_max=None,
+    num_grid: int = DEFAULT_TWIST_GRID,
+) -> StableStates:
+    """Stable states, saddle, barriers, region and compaction ratio of one module.
+
+    A grid of `num_heights` heights on ``[0, p_max]`` brackets the sign changes of
+    ``G(h) = (dE/dp3) / (p3 (p3 - 1))`` (the stationary points of ``E`` other than the flat and
+    the stress-free state); each bracket is refined by bisection (optimistix). A root is a
+    minimum of ``E`` iff ``(h - 1) G'(h) > 0``. The flat state is a minimum iff
+    ``d²E/dp3²(0) = ∂²U/∂h²(0, φ*(0)) > 0``. Differentiable in the design (`R0`, `delta0`,
+    `r_k`) by implicit differentiation (the root of ``G`` and the twist minimiser).
+
+    **Arguments:**
+
+    - `mod`: the `KreslingModule` (scalar fields; `vmap` for many designs).
+    - `num_heights`: size of the uniform height grid (static), default 96; ``2 × 16`` more
+      heights are placed geometrically near ``p3 = 1``.
+    - `p_max`: top of the height grid; default ``max(2, 1.5 h2)`` with ``h2`` the closed-form
+      second stress-free height.
+    - `num_grid`: twist grid of `min_energy_twist`.
+
+    **Returns:** a `StableStates`.
+    """
+    if num_heights < 4:
+        raise ValueError(f"num_heights must be >= 4, got {num_heights}")
+    dtype = jnp.result_type(mod.R0, mod.delta0)
+    eps = jnp.finfo(dtype).eps
+    tol = 1e-12 if dtype == jnp.float64 else 1e-6
+    kw = dict(num_grid=num_grid)
+    const = jax.lax.stop_gradient(mod)
+
+    _, h2sq = second_stress_free_state(const)
+    if p_max is None:
+        p_max = jnp.maximum(2.0, 1.5 * jnp.sqrt(jnp.maximum(h2sq, 0.0)))
+    p_max = jax.lax.stop_gradient(jnp.asarray(p_max, dtype))
+    hs = jnp.linspace(0.0, p_max, num_heights, dtype=dtype)
+    dh = hs[1] - hs[0]
+    hs = jnp.where(jnp.abs(hs - 1.0) < 0.1 * dh, hs + 0.3 * dh, hs)  # never on the known root
+    # Near δ0 ≈ π/2 - π/n the other state and the saddle merge into p3 = 1: refine
+    # geometrically there so both stay bracketed down to |p3 - 1| ~ 1e-5.
+    near = jnp.logspace(-5.0, -1.5, NUM_NEAR_ONE, dtype=dtype)
+    hs = jnp.sort(jnp.concatenate([hs, 1.0 - near, 1.0 + near]))
+    q_grid, _, ok_grid = jax.vmap(lambda h: path_stiffness(const, h, **kw))(hs)
+    g_grid = q_grid / (hs - 1.0)
+
+    change = jnp.sign(g_grid[:-1]) * jnp.sign(g_grid[1:]) < 0
+    count = jnp.sum(change)
+    (cells,) = jnp.nonzero(change, size=MAX_STATIONARY, fill_value=0)
+    used = jnp.arange(MAX_STATIONARY) < count
+    lower, upper = hs[cells], hs[cells + 1]
+    sign = jnp.where(g_grid[cells] < 0, 1.0, -1.0).astype(dtype)  # so that sign·G rises
+
+    def refine(lo, hi, s):
+        solver = optx.Bisection(rtol=tol, atol=tol, flip=False)
+        sol = optx.root_find(_deflated, solver, 0.5 * (lo + hi), args=(mod, s, kw),
+                             options=dict(lower=lo, upper=hi), throw=False, max_steps=128)
+        # Converged when the bracket has shrunk, even where round-off in G keeps |G| above atol
+        # (very flat E near the merger of the two branches).
+        width = jnp.abs(sol.state.upper - sol.state.lower)
+        return sol.value, width <= 4 * tol * (1.0 + jnp.abs(sol.value))
+
+    roots, conv = jax.vmap(refine)(lower, upper, sign)
+    is_min = (roots - 1.0) * sign > 0
+    root_phi, root_ok = jax.vmap(lambda h: min_energy_twist(mod, h, **kw))(roots)
+    root_e = module_energy(mod, roots, root_phi)
+
+    # The extended (stress-free) state: Newton on q from p3 = 1.
+    def q_fn(h, m):
+        return path_stiffness(m, h, **kw)[0]
+
+    ext = optx.root_find(q_fn, optx.Newton(rtol=tol, atol=tol), jnp.ones((), dtype), args=mod,
+                         throw=False, max_steps=64)
+    h_ext = ext.value
+    phi_ext, ok_ext = min_energy_twist(mod, h_ext, **kw)
+    e_ext = module_energy(mod, h_ext, phi_ext)
+
+    # The flat state.
+    q0, phi0, ok0 = path_stiffness(mod, jnp.zeros((), dtype), **kw)
+    e0 = module_energy(mod, jnp.zeros((), dtype), phi0)
+    flat_min = q0 > 0
+
+    cand_h = jnp.concatenate([roots, jnp.zeros((1,), dtype)])
+    cand_phi = jnp.concatenate([root_phi, phi0[None]])
+    cand_e = jnp.concatenate([root_e, e0[None]])
+    cand = jnp.concatenate([used & is_min, flat_min[None]])
+    has_other = jnp.any(cand)
+    k = jnp.argmin(jnp.where(cand, cand_e, jnp.inf))
+    h_o = jnp.where(has_other, cand_h[k], h_ext)
+    phi_o = jnp.where(has_other, cand_phi[k], phi_ext)
+    e_o = jnp.where(has_other, cand_e[k], e_ext)
+
+    lo_s, hi_s = jnp.minimum(h_o, h_ext), jnp.maximum(h_o, h_ext)
+    sad = used & ~is_min & (roots > lo_s) & (roots < hi_s)
+    has_saddle = jnp.any(sad)
+    j = jnp.argmax(jnp.where(sad, root_e, -jnp.inf))
+    h_s = jnp.where(has_saddle, roots[j], h_ext)
+    phi_s = jnp.where(has_saddle, root_phi[j], phi_ext)
+    e_s = jnp.where(has_saddle, root_e[j], e_ext)
+
+    zero_energy = e_o <= 1e-3 * jnp.sqrt(eps)
+    region = jnp.where(
+        ~has_other, 1, jnp.where(~zero_energy, 2, jnp.where(h_o < h_ext, 3, 4))
+    ).astype(jnp.int32)
+    eta = jnp.where(has_other, jnp.minimum(h_o, h_ext) / jnp.maximum(h_o, h_ext), 0.0)
+
+    ok = jnp.all(ok_grid) & jnp.all(jnp.where(used, conv & root_ok, True))
+    ok = ok & (count <= MAX_STATIONARY) & (ext.result == optx.RESULTS.successful) & ok_ext & ok0
+    ok = ok & (has_saddle | ~has_other)
+    return StableStates(
+        extended_height=h_ext,
+        extended_phi=phi_ext,
+        extended_energy=e_ext,
+        other_height=h_o,
+        other_phi=phi_o,
+        other_energy=e_o,
+        has_other=has_other,
+        region=region,
+        saddle_height=h_s,
+        saddle_phi=phi_s,
+        saddle_energy=e_s,
+        barrier_deploy=jnp.where(has_other, e_s - e_o, 0.0),
+        barrier_collapse=jnp.where(has_other, e_s - e_ext, 0.0),
+        compaction_ratio=eta,
+        flat_stiffness=q0,
+        num_stationary=count.astype(jnp.int32),
         ok=ok,
     )

@@ -6,9 +6,12 @@ Twists here are **radians**. ``φ`` is a module's relative twist (upper panel re
 
 from __future__ import annotations
 
+import math
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optimistix as optx
 
 from ._types import Array, Bool, Float, Int
@@ -340,4 +343,135 @@ def stable_states(
         flat_stiffness=q0,
         num_stationary=count.astype(jnp.int32),
         ok=ok,
+    )
+
+
+def classify_region(mod: KreslingModule, **kwargs) -> Int[Array, ""]:
+    """MODEL.md region of a design, 1..4 for I..IV (see `StableStates.region`). Keyword
+    arguments go to `stable_states`."""
+    return stable_states(mod, **kwargs).region
+
+
+def with_design(base: KreslingModule, param: str, value) -> KreslingModule:
+    """`base` with its design parameter `param` (``"delta0"`` in radians, or ``"R0"``) set to
+    `value` (a scalar; traced values allowed)."""
+    if param not in DESIGN_PARAMS:
+        raise ValueError(f"param must be one of {DESIGN_PARAMS}, got {param!r}")
+    value = jnp.asarray(value, dtype=jnp.result_type(getattr(base, param)))
+    return eqx.tree_at(lambda m: getattr(m, param), base, value)
+
+
+def _check_values(values, dtype) -> Float[Array, " B"]:
+    values = jnp.asarray(values, dtype=dtype)
+    if values.ndim != 1 or values.shape[0] < 1:
+        raise ValueError(f"values must be a non-empty 1-D array, got shape {values.shape}")
+    return values
+
+
+@eqx.filter_jit
+def _sweep(base, param, values, num_heights, num_grid):
+    return jax.vmap(
+        lambda v: stable_states(with_design(base, param, v), num_heights=num_heights,
+                                num_grid=num_grid)
+    )(values)
+
+
+def stability_sweep(
+    param: str,
+    values: Float[Array, " B"],
+    base: KreslingModule,
+    *,
+    num_heights: int = DEFAULT_HEIGHT_GRID,
+    num_grid: int = DEFAULT_TWIST_GRID,
+) -> StableStates:
+    """`stable_states` of the designs ``base`` with `param` (``"delta0"``, radians, or
+    ``"R0"``) set to each of `values`, as one jitted, vmapped computation.
+
+    **Returns:** a `StableStates` whose fields have shape ``(B,)``.
+    """
+    if param not in DESIGN_PARAMS:
+        raise ValueError(f"param must be one of {DESIGN_PARAMS}, got {param!r}")
+    values = _check_values(values, jnp.result_type(getattr(base, param)))
+    return _sweep(base, param, values, num_heights, num_grid)
+
+
+class RegionBoundaries(eqx.Module):
+    """Boundaries between regions along a one-parameter sweep (``K`` of them, concrete).
+
+    **Fields:** `value` ``(K,)`` (design parameter at the boundary, radians for ``delta0``),
+    `from_region`, `to_region` ``(K,)`` (1..4 on the lower- and higher-value side), `width`
+    ``(K,)`` (final bisection bracket, an error bound on `value`).
+    """
+
+    value: Float[Array, " K"]
+    from_region: Int[Array, " K"]
+    to_region: Int[Array, " K"]
+    width: Float[Array, " K"]
+
+
+@eqx.filter_jit
+def _bisect_regions(base, param, lo, hi, r_lo, num_steps, num_heights, num_grid):
+    region = jax.vmap(
+        lambda v: classify_region(with_design(base, param, v), num_heights=num_heights,
+                                  num_grid=num_grid)
+    )
+
+    def body(_, bracket):
+        lo, hi = bracket
+        mid = 0.5 * (lo + hi)
+        same = region(mid) == r_lo
+        return jnp.where(same, mid, lo), jnp.where(same, hi, mid)
+
+    lo, hi = jax.lax.fori_loop(0, num_steps, body, (lo, hi))
+    return lo, hi, region(hi)
+
+
+def region_boundaries(
+    param: str,
+    values: Float[Array, " B"],
+    base: KreslingModule,
+    *,
+    sweep: StableStates | None = None,
+    tol: float | None = None,
+    num_heights: int = DEFAULT_HEIGHT_GRID,
+    num_grid: int = DEFAULT_TWIST_GRID,
+) -> RegionBoundaries:
+    """Region boundaries along a sweep, each located by bisection on the design parameter
+    between the two neighbouring `values` whose regions differ (all brackets bisected at once).
+
+    **Arguments:** as `stability_sweep`; `sweep` reuses its result; `tol` is the final bracket
+    width (default ``0.01°`` in radians for ``delta0``, ``0.001`` for ``R0``).
+
+    **Returns:** a `RegionBoundaries` (concrete arrays; not jittable, the number of boundaries
+    is data-dependent).
+    """
+    if param not in DESIGN_PARAMS:
+        raise ValueError(f"param must be one of {DESIGN_PARAMS}, got {param!r}")
+    dtype = jnp.result_type(getattr(base, param))
+    values = _check_values(values, dtype)
+    if tol is None:
+        tol = math.radians(0.01) if param == "delta0" else 1e-3
+    if not tol > 0:
+        raise ValueError(f"tol must be > 0, got {tol}")
+    if sweep is None:
+        sweep = stability_sweep(param, values, base, num_heights=num_heights, num_grid=num_grid)
+    regions = np.asarray(sweep.region)
+    vals = np.asarray(values)
+    idx = np.nonzero(regions[:-1] != regions[1:])[0]
+    if idx.size == 0:
+        empty = jnp.zeros((0,), dtype)
+        return RegionBoundaries(empty, empty.astype(jnp.int32), empty.astype(jnp.int32), empty)
+    # Pad to a power of two so that a few bracket counts share one compilation.
+    slots = 1 << int(idx.size - 1).bit_length()
+    pad = np.concatenate([idx, np.full(slots - idx.size, idx[0])])
+    lo, hi = vals[pad], vals[pad + 1]
+    num_steps = max(1, math.ceil(math.log2(float(np.max(np.abs(hi - lo))) / tol)))
+    lo, hi, r_hi = _bisect_regions(base, param, jnp.asarray(lo, dtype), jnp.asarray(hi, dtype),
+                                   jnp.asarray(regions[pad]), num_steps, num_heights, num_grid)
+    k = idx.size
+    return RegionBoundaries(
+        value=(0.5 * (lo + hi))[:k],
+        from_region=jnp.asarray(regions[idx], jnp.int32),
+        to_region=r_hi[:k].astype(jnp.int32),
+        width=jnp.abs(hi - lo)[:k],
     )

@@ -139,6 +139,13 @@ def second_stress_free_state(mod: KreslingModule) -> tuple[Float[Array, ""], Flo
     return mod.chirality * phi2, h2sq
 
 
+def _stiffness_at(mod: KreslingModule, height, phi):
+    La, Lb = axial_lengths(mod.n, mod.R0, mod.chirality, height, phi)
+    La = jnp.where(La > 0, La, 1.0)
+    Lb = jnp.where(Lb > 0, Lb, 1.0)
+    return mod.n * ((1.0 - mod.a0 / La) + mod.r_k * (1.0 - mod.b0 / Lb))
+
+
 def path_stiffness(mod: KreslingModule, height, **kwargs):
     """``q(h) = (dE/dp3) / p3`` along the minimum-energy path (envelope theorem:
     ``dE/dp3 = ∂U/∂h`` at ``φ*(h)``), ``q = n[(1 - a0/L_a) + r_k (1 - b0/L_b)]``.
@@ -149,11 +156,7 @@ def path_stiffness(mod: KreslingModule, height, **kwargs):
     **Returns:** ``(q, phi, ok)`` with ``phi = φ*(h)`` (radians).
     """
     phi, ok = min_energy_twist(mod, height, **kwargs)
-    La, Lb = axial_lengths(mod.n, mod.R0, mod.chirality, height, phi)
-    La = jnp.where(La > 0, La, 1.0)
-    Lb = jnp.where(Lb > 0, Lb, 1.0)
-    q = mod.n * ((1.0 - mod.a0 / La) + mod.r_k * (1.0 - mod.b0 / Lb))
-    return q, phi, ok
+    return _stiffness_at(mod, height, phi), phi, ok
 
 
 class StableStates(eqx.Module):
@@ -205,12 +208,13 @@ class StableStates(eqx.Module):
     ok: Bool[Array, "..."]
 
 
-def _deflated(h, args):
+def _bracketed(h, args):
     # Stationary points of E other than p3 = 0 and p3 = 1 are the roots of q(h)/(h - 1);
     # dividing out the known root keeps a nearby second state resolvable (δ0 near 67.5°).
-    mod, sign, kwargs = args
+    # The slot with deflate = False locates the stress-free state itself (a root of q).
+    mod, sign, deflate, kwargs = args
     q, _, _ = path_stiffness(mod, h, **kwargs)
-    return sign * q / (h - 1.0)
+    return sign * q / jnp.where(deflate, h - 1.0, 1.0)
 
 
 def stable_states(
@@ -222,12 +226,14 @@ def stable_states(
 ) -> StableStates:
     """Stable states, saddle, barriers, region and compaction ratio of one module.
 
-    A grid of `num_heights` heights on ``[0, p_max]`` brackets the sign changes of
+    A grid of heights on ``[0, p_max]`` brackets the sign changes of
     ``G(h) = (dE/dp3) / (p3 (p3 - 1))`` (the stationary points of ``E`` other than the flat and
-    the stress-free state); each bracket is refined by bisection (optimistix). A root is a
+    the stress-free state); each bracket is refined by bisection (optimistix), and so is the
+    stress-free state (a root of ``(dE/dp3)/p3`` bracketed around 1). A root of ``G`` is a
     minimum of ``E`` iff ``(h - 1) G'(h) > 0``. The flat state is a minimum iff
-    ``d²E/dp3²(0) = ∂²U/∂h²(0, φ*(0)) > 0``. Differentiable in the design (`R0`, `delta0`,
-    `r_k`) by implicit differentiation (the root of ``G`` and the twist minimiser).
+    ``d²E/dp3²(0) = ∂²U/∂h²(0, φ*(0)) > 0`` (envelope theorem; ``∂²U/∂h∂φ = 0`` there as U is
+    even in h). Differentiable in the design (`R0`, `delta0`, `r_k`) by implicit
+    differentiation (of the bisection root and of the twist minimiser).
 
     **Arguments:**
 
@@ -238,7 +244,8 @@ def stable_states(
       second stress-free height.
     - `num_grid`: twist grid of `min_energy_twist`.
 
-    **Returns:** a `StableStates`.
+    **Returns:** a `StableStates`. At ``δ0 = π/2 - π/n`` exactly, where the two branches merge
+    at ``p3 = 1``, the design has one (degenerate) stable state: region I.
     """
     if num_heights < 4:
         raise ValueError(f"num_heights must be >= 4, got {num_heights}")
@@ -266,41 +273,32 @@ def stable_states(
     count = jnp.sum(change)
     (cells,) = jnp.nonzero(change, size=MAX_STATIONARY, fill_value=0)
     used = jnp.arange(MAX_STATIONARY) < count
-    lower, upper = hs[cells], hs[cells + 1]
-    sign = jnp.where(g_grid[cells] < 0, 1.0, -1.0).astype(dtype)  # so that sign·G rises
+    # Slot 0: the stress-free state, q rising through 0 inside [1 - 1e-5, 1 + 1e-5].
+    lower = jnp.concatenate([(1.0 - near[:1]), hs[cells]])
+    upper = jnp.concatenate([(1.0 + near[:1]), hs[cells + 1]])
+    sign = jnp.concatenate([jnp.ones((1,), dtype), jnp.where(g_grid[cells] < 0, 1.0, -1.0)])
+    deflate = jnp.arange(MAX_STATIONARY + 1) > 0
 
-    def refine(lo, hi, s):
-        solver = optx.Bisection(rtol=tol, atol=tol, flip=False)
-        sol = optx.root_find(_deflated, solver, 0.5 * (lo + hi), args=(mod, s, kw),
+    def refine(lo, hi, s, dfl):
+        solver = optx.Bisection(rtol=tol, atol=tol, flip=False)  # s·G rises through 0
+        sol = optx.root_find(_bracketed, solver, 0.5 * (lo + hi), args=(mod, s, dfl, kw),
                              options=dict(lower=lo, upper=hi), throw=False, max_steps=128)
         # Converged when the bracket has shrunk, even where round-off in G keeps |G| above atol
         # (very flat E near the merger of the two branches).
         width = jnp.abs(sol.state.upper - sol.state.lower)
         return sol.value, width <= 4 * tol * (1.0 + jnp.abs(sol.value))
 
-    roots, conv = jax.vmap(refine)(lower, upper, sign)
-    is_min = (roots - 1.0) * sign > 0
-    root_phi, root_ok = jax.vmap(lambda h: min_energy_twist(mod, h, **kw))(roots)
-    root_e = module_energy(mod, roots, root_phi)
-
-    # The extended (stress-free) state: Newton on q from p3 = 1.
-    def q_fn(h, m):
-        return path_stiffness(m, h, **kw)[0]
-
-    ext = optx.root_find(q_fn, optx.Newton(rtol=tol, atol=tol), jnp.ones((), dtype), args=mod,
-                         throw=False, max_steps=64)
-    h_ext = ext.value
-    phi_ext, ok_ext = min_energy_twist(mod, h_ext, **kw)
-    e_ext = module_energy(mod, h_ext, phi_ext)
-
-    # The flat state.
-    q0, phi0, ok0 = path_stiffness(mod, jnp.zeros((), dtype), **kw)
-    e0 = module_energy(mod, jnp.zeros((), dtype), phi0)
+    found, conv = jax.vmap(refine)(lower, upper, sign.astype(dtype), deflate)
+    h_all = jnp.concatenate([found, jnp.zeros((1,), dtype)])  # ..., and the flat state
+    phi_all, ok_all = jax.vmap(lambda h: min_energy_twist(mod, h, **kw))(h_all)
+    e_all = module_energy(mod, h_all, phi_all)
+    h_ext, phi_ext, e_ext = h_all[0], phi_all[0], e_all[0]
+    roots, root_phi, root_e = h_all[1:-1], phi_all[1:-1], e_all[1:-1]
+    is_min = (roots - 1.0) * sign[1:] > 0
+    q0 = _stiffness_at(mod, h_all[-1], phi_all[-1])
     flat_min = q0 > 0
 
-    cand_h = jnp.concatenate([roots, jnp.zeros((1,), dtype)])
-    cand_phi = jnp.concatenate([root_phi, phi0[None]])
-    cand_e = jnp.concatenate([root_e, e0[None]])
+    cand_h, cand_phi, cand_e = h_all[1:], phi_all[1:], e_all[1:]
     cand = jnp.concatenate([used & is_min, flat_min[None]])
     has_other = jnp.any(cand)
     k = jnp.argmin(jnp.where(cand, cand_e, jnp.inf))
@@ -322,8 +320,9 @@ def stable_states(
     ).astype(jnp.int32)
     eta = jnp.where(has_other, jnp.minimum(h_o, h_ext) / jnp.maximum(h_o, h_ext), 0.0)
 
-    ok = jnp.all(ok_grid) & jnp.all(jnp.where(used, conv & root_ok, True))
-    ok = ok & (count <= MAX_STATIONARY) & (ext.result == optx.RESULTS.successful) & ok_ext & ok0
+    solved = jnp.concatenate([jnp.ones((1,), bool), used, jnp.ones((1,), bool)])
+    ok = jnp.all(ok_grid) & jnp.all(jnp.where(solved, ok_all, True))
+    ok = ok & conv[0] & jnp.all(jnp.where(used, conv[1:], True)) & (count <= MAX_STATIONARY)
     ok = ok & (has_saddle | ~has_other)
     return StableStates(
         extended_height=h_ext,
@@ -368,10 +367,18 @@ def _check_values(values, dtype) -> Float[Array, " B"]:
     return values
 
 
+def _set_design(base: KreslingModule, which, value) -> KreslingModule:
+    # `which` is traced (0: δ0, 1: R0) so that sweeps over either parameter share one
+    # compilation.
+    delta0 = jnp.where(which == 0, value, base.delta0)
+    R0 = jnp.where(which == 1, value, base.R0)
+    return eqx.tree_at(lambda m: (m.delta0, m.R0), base, (delta0, R0))
+
+
 @eqx.filter_jit
-def _sweep(base, param, values, num_heights, num_grid):
+def _sweep(base, which, values, num_heights, num_grid):
     return jax.vmap(
-        lambda v: stable_states(with_design(base, param, v), num_heights=num_heights,
+        lambda v: stable_states(_set_design(base, which, v), num_heights=num_heights,
                                 num_grid=num_grid)
     )(values)
 
@@ -392,7 +399,7 @@ def stability_sweep(
     if param not in DESIGN_PARAMS:
         raise ValueError(f"param must be one of {DESIGN_PARAMS}, got {param!r}")
     values = _check_values(values, jnp.result_type(getattr(base, param)))
-    return _sweep(base, param, values, num_heights, num_grid)
+    return _sweep(base, jnp.asarray(DESIGN_PARAMS.index(param)), values, num_heights, num_grid)
 
 
 class RegionBoundaries(eqx.Module):
@@ -410,9 +417,9 @@ class RegionBoundaries(eqx.Module):
 
 
 @eqx.filter_jit
-def _bisect_regions(base, param, lo, hi, r_lo, num_steps, num_heights, num_grid):
+def _bisect_regions(base, which, lo, hi, r_lo, num_steps, num_heights, num_grid):
     region = jax.vmap(
-        lambda v: classify_region(with_design(base, param, v), num_heights=num_heights,
+        lambda v: classify_region(_set_design(base, which, v), num_heights=num_heights,
                                   num_grid=num_grid)
     )
 
@@ -422,6 +429,7 @@ def _bisect_regions(base, param, lo, hi, r_lo, num_steps, num_heights, num_grid)
         same = region(mid) == r_lo
         return jnp.where(same, mid, lo), jnp.where(same, hi, mid)
 
+    # A traced trip count: sweeps of other spacings reuse the compilation.
     lo, hi = jax.lax.fori_loop(0, num_steps, body, (lo, hi))
     return lo, hi, region(hi)
 
@@ -462,12 +470,14 @@ def region_boundaries(
         empty = jnp.zeros((0,), dtype)
         return RegionBoundaries(empty, empty.astype(jnp.int32), empty.astype(jnp.int32), empty)
     # Pad to a power of two so that a few bracket counts share one compilation.
-    slots = 1 << int(idx.size - 1).bit_length()
+    slots = max(4, 1 << int(idx.size - 1).bit_length())
     pad = np.concatenate([idx, np.full(slots - idx.size, idx[0])])
     lo, hi = vals[pad], vals[pad + 1]
     num_steps = max(1, math.ceil(math.log2(float(np.max(np.abs(hi - lo))) / tol)))
-    lo, hi, r_hi = _bisect_regions(base, param, jnp.asarray(lo, dtype), jnp.asarray(hi, dtype),
-                                   jnp.asarray(regions[pad]), num_steps, num_heights, num_grid)
+    which = jnp.asarray(DESIGN_PARAMS.index(param))
+    lo, hi, r_hi = _bisect_regions(base, which, jnp.asarray(lo, dtype), jnp.asarray(hi, dtype),
+                                   jnp.asarray(regions[pad]), jnp.asarray(num_steps), num_heights,
+                                   num_grid)
     k = idx.size
     return RegionBoundaries(
         value=(0.5 * (lo + hi))[:k],

@@ -1,0 +1,187 @@
+"""Statics: stable states, regions and their boundaries (MODEL.md, "Quasi-static analysis")."""
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.optimize import brentq, minimize_scalar
+
+from kresling_jax import module
+from kresling_jax.statics import (
+    energy_landscape,
+    region_boundaries,
+    second_stress_free_state,
+    stability_sweep,
+    stable_states,
+)
+
+N_SWEEP = 60  # avoids δ0 = 67.5° exactly, where the two branches merge (region I)
+SWEEP_DEG = (10.0, 85.0)
+
+
+@jax.jit
+def _states_jvp(delta0, R0, t_delta0, t_R0):
+    # One compilation serves values (primal, for finite differences) and directional derivatives.
+    return jax.jvp(lambda d, r: stable_states(module(delta0=d, R0=r)), (delta0, R0),
+                   (t_delta0, t_R0))
+
+
+def _f64(x):
+    return jnp.asarray(x, jnp.float64)  # strong dtype: no retrace for weakly typed floats
+
+
+def states_at(delta0, R0=0.917):
+    return _states_jvp(_f64(delta0), _f64(R0), _f64(0.0), _f64(0.0))[0]
+
+
+@pytest.fixture(scope="module")
+def base():
+    return module(n=8, R0=0.917, delta0=math.radians(55.0), r_k=1.0)
+
+
+@pytest.fixture(scope="module")
+def sweep(base):
+    values = jnp.radians(jnp.linspace(*SWEEP_DEG, N_SWEEP))
+    return values, stability_sweep("delta0", values, base)
+
+
+@pytest.fixture(scope="module")
+def boundaries(base, sweep):
+    values, sw = sweep
+    return region_boundaries("delta0", values, base, sweep=sw)
+
+
+def test_sweep_ok_and_shapes(sweep):
+    values, sw = sweep
+    assert sw.region.shape == (N_SWEEP,)
+    assert bool(jnp.all(sw.ok))
+    np.testing.assert_allclose(sw.extended_height, 1.0, atol=1e-12)
+    np.testing.assert_allclose(sw.extended_energy, 0.0, atol=1e-20)
+    np.testing.assert_allclose(sw.extended_phi, values, atol=1e-9)
+    # Regions are monotone in δ0 for the paper's tote: I, II, III, IV.
+    assert np.all(np.diff(np.asarray(sw.region)) >= 0)
+    assert set(np.asarray(sw.region).tolist()) == {1, 2, 3, 4}
+
+
+def test_second_state_matches_closed_form(base, sweep):
+    values, sw = sweep
+    mods = jax.vmap(lambda d: eqx.tree_at(lambda m: m.delta0, base, d))(values)
+    phi2, h2sq = jax.vmap(second_stress_free_state)(mods)
+    zero_state = np.asarray(sw.region) >= 3
+    np.testing.assert_array_equal(zero_state, np.asarray(h2sq) > 0)
+    h = np.asarray(sw.other_height)[zero_state]
+    np.testing.assert_allclose(h, np.sqrt(np.asarray(h2sq)[zero_state]), atol=1e-8, rtol=0)
+    np.testing.assert_allclose(np.asarray(sw.other_phi)[zero_state],
+                               np.asarray(phi2)[zero_state], atol=1e-6)
+    assert np.all(np.asarray(sw.other_energy)[zero_state] < 1e-16)
+    # Region II: the other state is the flat one, with positive energy and curvature.
+    flat = np.asarray(sw.region) == 2
+    np.testing.assert_array_equal(np.asarray(sw.other_height)[flat], 0.0)
+    assert np.all(np.asarray(sw.flat_stiffness)[flat] > 0)
+    assert np.all(np.asarray(sw.other_energy)[flat] > 0)
+    # Barriers and compaction ratio are consistent.
+    bi = np.asarray(sw.has_other)
+    assert np.all(np.asarray(sw.barrier_deploy)[bi] > 0)
+    assert np.all(np.asarray(sw.barrier_collapse)[bi] > 0)
+    eta = np.asarray(sw.compaction_ratio)
+    assert np.all((eta[bi] >= 0) & (eta[bi] < 1)) and np.all(eta[~bi] == 0)
+    lo = np.minimum(h, 1.0) / np.maximum(h, 1.0)
+    np.testing.assert_allclose(eta[zero_state], lo, rtol=1e-8)
+
+
+def test_region_boundaries_match_model(boundaries):
+    b = boundaries
+    assert np.asarray(b.from_region).tolist() == [1, 2, 3]
+    assert np.asarray(b.to_region).tolist() == [2, 3, 4]
+    found = np.degrees(np.asarray(b.value))
+    np.testing.assert_allclose(found, [24.0, 49.5, 67.5], atol=1.0)
+    assert np.all(np.degrees(np.asarray(b.width)) < 0.05)
+
+
+def _flat_curvature_independent(delta0, n=8, R0=0.917):
+    # d²E/dp3² at p3 = 0 from scratch: minimise U(0, φ) over φ, then ∂²U/∂h² = Σ k (1 - L0/L).
+    a0 = math.sqrt(1 + 2 * R0**2 * (1 - math.cos(delta0)))
+    b0 = math.sqrt(1 + 2 * R0**2 * (1 - math.cos(delta0 + 2 * math.pi / n)))
+
+    def lengths(phi):
+        La = np.sqrt(2 * R0**2 * (1 - np.cos(phi)))
+        Lb = np.sqrt(2 * R0**2 * (1 - np.cos(phi + 2 * np.pi / n)))
+        return La, Lb
+
+    def U(phi):
+        La, Lb = lengths(phi)
+        return 0.5 * n * ((La - a0) ** 2 + (Lb - b0) ** 2)
+
+    grid = np.linspace(-math.pi, math.pi, 2001)
+    start = grid[np.argmin(U(grid))]
+    res = minimize_scalar(U, bounds=(start - 0.01, start + 0.01), method="bounded",
+                          options=dict(xatol=1e-12))
+    La, Lb = lengths(res.x)
+    return n * ((1 - a0 / La) + (1 - b0 / Lb))
+
+
+def test_flat_boundary_vs_second_derivative(boundaries):
+    flat = brentq(_flat_curvature_independent, math.radians(15), math.radians(35), xtol=1e-12)
+    found = float(boundaries.value[0])
+    assert abs(found - flat) < 0.5 * float(boundaries.width[0]) + 1e-9
+    R0, n = 0.917, 8
+    h2_zero = brentq(lambda d: 1 + 2 * R0**2 * (math.cos(math.pi - 2 * math.pi / n - d)
+                                               - math.cos(d)), 0.6, 1.1, xtol=1e-14)
+    assert abs(float(boundaries.value[1]) - h2_zero) < 0.5 * float(boundaries.width[1]) + 1e-9
+    # The flat-state curvature of the solver agrees with the independent derivation.
+    d = math.radians(32.0)
+    s = states_at(d)
+    np.testing.assert_allclose(float(s.flat_stiffness), _flat_curvature_independent(d),
+                               rtol=1e-6)
+
+
+def test_r0_sweep_boundaries(base):
+    b0 = module(delta0=math.radians(53.0))
+    values = jnp.linspace(0.6, 1.8, N_SWEEP)
+    b = region_boundaries("R0", values, b0)
+    assert np.asarray(b.from_region).tolist() == [3, 2]
+    assert np.all(np.asarray(b.width) < 0.005)
+    # III -> II where the second stress-free state reaches p3 = 0 (closed form).
+    d = math.radians(53.0)
+    r_star = math.sqrt(-1 / (2 * (math.cos(math.pi - math.pi / 4 - d) - math.cos(d))))
+    assert abs(float(b.value[0]) - r_star) < 0.005
+
+
+def _fields(s):
+    return np.array([s.other_height, s.barrier_deploy, s.saddle_height, s.other_energy,
+                     s.barrier_collapse])
+
+
+@pytest.mark.parametrize("deg", [40.0, 55.0])
+def test_gradients_vs_finite_differences(deg):
+    d, R0, eps = math.radians(deg), 0.917, 1e-6
+    for td, tr in [(1.0, 0.0), (0.0, 1.0)]:
+        _, tangent = _states_jvp(_f64(d), _f64(R0), _f64(td), _f64(tr))
+        plus = _fields(states_at(d + eps * td, R0 + eps * tr))
+        minus = _fields(states_at(d - eps * td, R0 - eps * tr))
+        np.testing.assert_allclose(_fields(tangent), (plus - minus) / (2 * eps), rtol=2e-5,
+                                   atol=1e-9)
+        if deg == 55.0 and td == 1.0:
+            # Closed form: h2² = 1 + 2R0²(cos(π - 2π/n - δ0) - cos δ0).
+            phi2 = math.pi - math.pi / 4 - d
+            h2 = math.sqrt(1 + 2 * R0**2 * (math.cos(phi2) - math.cos(d)))
+            dh = R0**2 * (math.sin(phi2) + math.sin(d)) / h2
+            np.testing.assert_allclose(float(tangent.other_height), dh, rtol=1e-7)
+
+
+def test_landscape(base):
+    heights = jnp.linspace(0.0, 1.5, 7)
+    twists = jnp.linspace(-math.pi, math.pi, 9)
+    land = energy_landscape(base, heights, twists)
+    assert land.shape == (7, 9)
+    assert float(energy_landscape(base, jnp.ones(1), base.delta0[None])[0, 0]) < 1e-28
+    s = states_at(float(base.delta0))
+    e_other = energy_landscape(base, s.other_height[None], s.other_phi[None])[0, 0]
+    np.testing.assert_allclose(float(e_other), float(s.other_energy), atol=1e-14)
+    with pytest.raises(ValueError, match="heights"):
+        energy_landscape(base, jnp.zeros((2, 2)), twists)
+    with pytest.raises(ValueError, match="param"):
+        stability_sweep("n", jnp.ones(3), base)

@@ -208,13 +208,17 @@ def simulate(
         ts = jnp.asarray(ts, y0.dtype)
         if ts.ndim != 1 or ts.shape[0] < 1:
             raise ValueError(f"ts must be a non-empty 1-D array of times, got shape {ts.shape}")
-    return _simulate(ch, y0, jnp.asarray(t1, y0.dtype), ts, model=model, solver=solver,
-                     rtol=rtol, atol=atol, max_steps=max_steps, settle_tol=settle_tol, dt0=dt0,
-                     adjoint=adjoint, throw=throw)
+    # Tolerances travel as arrays, so that one compiled program serves every tolerance.
+    dtype = y0.dtype
+    return _simulate(ch, y0, jnp.asarray(t1, dtype), ts, jnp.asarray(rtol, dtype),
+                     jnp.asarray(atol, dtype),
+                     None if settle_tol is None else jnp.asarray(settle_tol, dtype),
+                     None if dt0 is None else jnp.asarray(dt0, dtype), model=model,
+                     solver=solver, max_steps=max_steps, adjoint=adjoint, throw=throw)
 
 
 @eqx.filter_jit
-def _simulate(ch, y0, t1, ts, *, model, solver, rtol, atol, max_steps, settle_tol, dt0, adjoint,
+def _simulate(ch, y0, t1, ts, rtol, atol, settle_tol, dt0, *, model, solver, max_steps, adjoint,
               throw):
     dtype = y0.dtype
     ch = jax.tree_util.tree_map(lambda x: x.astype(dtype) if eqx.is_inexact_array(x) else x, ch)

@@ -1,0 +1,839 @@
+"""Basin-of-attraction maps (MODEL.md, scene 5): where does a released module settle?
+
+A map is a grid of **designs** (one or two design parameters: ``delta0``, ``R0``, ``r_k`` or the
+damping scale) × **initial compressions**. Every cell is one module (or a chain of ``N``
+identical modules) released from rest at height ``p3_0 = compression`` (every module), at its
+minimum-energy twist, with the chain's default damping (MODEL.md, "Defaults").
+
+**Classification (rigorous energy criterion).** Let ``h_s`` be the saddle height of the design's
+minimum-energy path ``E(p3)`` and ``E_s = E(h_s)`` its energy (from
+`kresling_jax.statics.stable_states`; for a monostable design the flat state ``p3 = 0`` plays the
+saddle, it separates the stress-free state from its mirror image). Any axisymmetric state at
+height ``h_s`` has strain energy ``U ≥ E_s`` (``E`` is the minimum of ``U`` over the twist), and
+the total energy of the damped motion never rises, so once a cell's total energy is below
+``E_s`` no module can cross ``h_s`` any more (``E`` is even in ``p3``, so ``|p3|`` is used, and
+the mirror side counts as the same well; `inverted` flags it). For a chain with ``S`` modules
+on the other side of the saddle, crossing needs ``E_s + (S - 1) E_o`` at least (every other
+module on that side holds at least the other state's energy ``E_o``), which is the threshold
+used. A cell is **decided** at the first accepted step below the threshold and its run stops
+there; its label is the number of modules on the stress-free side of ``h_s`` (one module:
+``1`` = deployed, the well of the stress-free state ``p3 = 1``; ``0`` = the other stable state).
+Cells not decided by the horizon `t1`, or whose solve failed, are labelled ``-1`` and get a
+per-cell `status` code (`CELL_STATUS`): never a guess.
+
+The criterion bounds ``U`` on axisymmetric states; with the full 6-DOF model a path through
+off-axis states could in principle pass lower, so there it is the axisymmetric barrier.
+
+**Integration.** A purpose-built batched explicit Runge-Kutta integrator (the Butcher tableaux of
+diffrax's Tsit5, Dopri5, Bosh3, Dopri8; the same error norm and I-controller as
+`diffrax.PIDController`) advances a fixed pool of ``W`` lanes inside one `lax.while_loop`.
+Every lane holds one cell; a lane whose cell is decided (or fails, or reaches ``t1``) writes its
+result and is refilled from the chunk's queue every few steps, so decided cells stop costing
+work and the loop runs until the queue is empty. Cells decided at ``t = 0`` never enter the
+pool. The axial model uses a closed-form right-hand side (all ``n`` trusses of a family alike);
+the full model vmaps `kresling_jax.dynamics.full_vector_field` over the lanes.
+
+**Scale.** Cells are processed in chunks (one compiled program per chunk shape); with `out_dir`
+every finished chunk is written atomically and a rerun resumes from the chunks on disk (a
+finished map is never recomputed). Each chunk is split over all `jax.devices()`: with
+``partition="shard_map"`` (default) every device runs its own pool on its share (no
+communication inside the solve); ``"auto"`` instead hands one global pool to XLA's automatic
+partitioner (reported far slower for adaptive while-loops, diffrax issue 407; measured in
+``benchmarks/basin_throughput.py``). Several hosts: call `jax.distributed.initialize()` on
+every host first; `jax.devices()` then lists every host's devices and the same call shards over
+all of them (every host runs the same program and writes the same chunk files, so give each host
+its own `out_dir` or a shared file system).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import json
+import math
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import _io
+from ._types import Array, Bool, Float, Int
+from .dynamics import axial_to_full, full_total_energy, full_vector_field
+from .geometry import KreslingModule, chain, module, rest_lengths
+from .rotations import quat_to_matrix
+from .statics import min_energy_twist, stable_states
+
+BASIN_PARAMS = ("delta0", "R0", "r_k", "damping")
+BASIN_MODELS = ("auto", "axial", "full")
+PARTITIONS = ("shard_map", "auto", "none")
+# Explicit solvers of the batched integrator: diffrax tableau and the controller's exponent.
+_TABLEAUX = {
+    "tsit5": (diffrax.Tsit5, 5),
+    "dopri5": (diffrax.Dopri5, 5),
+    "bosh3": (diffrax.Bosh3, 3),
+    "dopri8": (diffrax.Dopri8, 8),
+}
+BASIN_SOLVERS = tuple(_TABLEAUX)
+
+# Per-cell status codes (`BasinMap.status`).
+DECIDED, UNDECIDED, MAX_STEPS, NONFINITE, STATICS_FAILED = 0, 1, 2, 3, 4
+CELL_STATUS = ("decided", "undecided_by_t1", "max_steps", "nonfinite", "statics_failed")
+
+_SAFETY, _FACTOR_MIN, _FACTOR_MAX = 0.9, 0.2, 10.0
+
+
+# --------------------------------------------------------------------------------------------
+# Result
+# --------------------------------------------------------------------------------------------
+
+
+class BasinMap(eqx.Module):
+    """A basin-of-attraction map (arrays are NumPy/JAX arrays; shapes with ``K`` values of the
+    first parameter, ``K2`` of the second (1 when there is none), ``M`` compressions, ``N``
+    modules, ``S`` = 4 (axial) or 13 (full) state entries per free panel).
+
+    **Fields:**
+
+    - `param`, `param2`: static names of the design parameters (``param2`` None for one).
+    - `values` ``(K,)``, `values2` ``(K2,)``: their values, in the Python API's units (**radians**
+      for ``delta0``; ``damping`` is the scale of the critical damping).
+    - `compressions` ``(M,)``: initial heights as fractions of the stress-free height.
+    - `labels` ``(K, K2, M)`` int32: modules deployed (one module: 1 deployed, 0 other state),
+      ``-1`` undecided or failed.
+    - `status` ``(K, K2, M)`` int8: `CELL_STATUS` code of every cell.
+    - `inverted` ``(K, K2, M)`` bool: some module ended on the mirror side (``p3 < 0``).
+    - `final_states` ``(K, K2, M, N, S)``: state when the cell was decided (or stopped).
+    - `t_final`, `energy_final` ``(K, K2, M)``: its time and total energy.
+    - `num_steps`, `num_rejected_steps` ``(K, K2, M)`` int32: solver statistics per cell.
+    - `region`, `saddle_height`, `barrier`, `other_energy`, `ok_statics` ``(K, K2)``: the
+      design's region (1..4), saddle height, barrier energy ``E_s`` and other-state energy used
+      by the criterion, and whether `stable_states` succeeded.
+    - `model`, `solver` (static strings), `num_modules` (static), `rtol`, `atol`, `t1`
+      (static floats).
+    - `wall_time_s`: solve time of the chunks computed by this call (seconds, compilation
+      excluded); `compile_time_s`: compilation time; `cells_computed`: cells solved by this
+      call (the rest came from disk).
+    """
+
+    param: str = eqx.field(static=True)
+    param2: str | None = eqx.field(static=True)
+    values: Float[Array, " K"]
+    values2: Float[Array, " K2"]
+    compressions: Float[Array, " M"]
+    labels: Int[Array, "K K2 M"]
+    status: Int[Array, "K K2 M"]
+    inverted: Bool[Array, "K K2 M"]
+    final_states: Float[Array, "K K2 M N S"]
+    t_final: Float[Array, "K K2 M"]
+    energy_final: Float[Array, "K K2 M"]
+    num_steps: Int[Array, "K K2 M"]
+    num_rejected_steps: Int[Array, "K K2 M"]
+    region: Int[Array, "K K2"]
+    saddle_height: Float[Array, "K K2"]
+    barrier: Float[Array, "K K2"]
+    other_energy: Float[Array, "K K2"]
+    ok_statics: Bool[Array, "K K2"]
+    model: str = eqx.field(static=True)
+    solver: str = eqx.field(static=True)
+    num_modules: int = eqx.field(static=True)
+    rtol: float = eqx.field(static=True)
+    atol: float = eqx.field(static=True)
+    t1: float = eqx.field(static=True)
+    wall_time_s: float = eqx.field(static=True)
+    compile_time_s: float = eqx.field(static=True)
+    cells_computed: int = eqx.field(static=True)
+
+    @property
+    def num_cells(self) -> int:
+        return int(np.prod(np.shape(self.labels)))
+
+    @property
+    def decided(self) -> Bool[Array, "K K2 M"]:
+        return np.asarray(self.status) == DECIDED
+
+    @property
+    def cells_per_second(self) -> float:
+        """Decided cells per second of solve time (compilation excluded; cells from disk and
+        cells decided at ``t = 0`` included; ``nan`` when nothing was computed)."""
+        if self.cells_computed == 0 or self.wall_time_s <= 0:
+            return float("nan")
+        frac = float(np.mean(self.decided))
+        return self.cells_computed * frac / self.wall_time_s
+
+    def labels_2d(self) -> Int[Array, "K M"]:
+        """Labels of a one-parameter map as ``(K, M)``."""
+        if self.param2 is not None:
+            raise ValueError("labels_2d needs a one-parameter map (param2 is set)")
+        return np.asarray(self.labels)[:, 0, :]
+
+
+_ARRAY_FIELDS = ("values", "values2", "compressions", "labels", "status", "inverted",
+                 "final_states", "t_final", "energy_final", "num_steps", "num_rejected_steps",
+                 "region", "saddle_height", "barrier", "other_energy", "ok_statics")
+_META_FIELDS = ("param", "param2", "model", "solver", "num_modules", "rtol", "atol", "t1",
+                "wall_time_s", "compile_time_s", "cells_computed")
+
+
+def save(path: str | Path, bm: BasinMap) -> Path:
+    """Write a `BasinMap` to an ``.npz`` file (atomically); `load` reads it back."""
+    meta = {k: getattr(bm, k) for k in _META_FIELDS}
+    arrays = {k: np.asarray(getattr(bm, k)) for k in _ARRAY_FIELDS}
+    return _io.save_npz(path, meta=np.asarray(json.dumps(meta)), **arrays)
+
+
+def load(path: str | Path) -> BasinMap:
+    """Read a `BasinMap` written by `save`."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"basin map file not found: {path}")
+    with np.load(path, allow_pickle=False) as f:
+        meta = json.loads(str(f["meta"]))
+        arrays = {k: f[k] for k in _ARRAY_FIELDS}
+    return BasinMap(**arrays, **meta)
+
+
+# --------------------------------------------------------------------------------------------
+# Per-lane physics (closed-form axial model; full model by vmap)
+# --------------------------------------------------------------------------------------------
+
+
+class _Cells(eqx.Module):
+    """Per-cell inputs of the integrator, every leaf with a leading cell axis ``(C, ...)``."""
+
+    R0: Array
+    delta0: Array
+    r_k: Array
+    r_c: Array
+    damping: Array
+    a0: Array
+    b0: Array
+    zeta: Array
+    h_s: Array  # saddle height
+    e_s: Array  # barrier energy
+    e_o: Array  # other-state energy (lower bound on the other side of the saddle)
+    ext_above: Array  # bool: the stress-free well is on the side |p3| > h_s
+    y0: Array  # (C, N, S)
+    ok: Array  # bool: statics succeeded
+
+
+def _axial_parts(n, p, y):
+    """Module heights, twists, truss lengths and rates of a lane batch ``y (W, N, 4)``."""
+    zero = jnp.zeros_like(y[:, :1, 0])
+    z, g, zd, gd = y[..., 0], y[..., 1], y[..., 2], y[..., 3]
+    h = jnp.diff(jnp.concatenate([zero, z], 1), axis=1)
+    phi = jnp.diff(jnp.concatenate([zero, g], 1), axis=1)
+    hd = jnp.diff(jnp.concatenate([zero, zd], 1), axis=1)
+    phid = jnp.diff(jnp.concatenate([zero, gd], 1), axis=1)
+    R2 = (p.R0**2)[:, None]
+    ca, sa = jnp.cos(phi), jnp.sin(phi)
+    c_n, s_n = math.cos(2 * math.pi / n), math.sin(2 * math.pi / n)
+    cb, sb = ca * c_n - sa * s_n, sa * c_n + ca * s_n  # cos, sin of φ + 2π/n
+    La2 = h * h + 2.0 * R2 * (1.0 - ca)
+    Lb2 = h * h + 2.0 * R2 * (1.0 - cb)
+    La = jnp.sqrt(jnp.maximum(La2, 0.0))
+    Lb = jnp.sqrt(jnp.maximum(Lb2, 0.0))
+    return h, hd, phid, R2, sa, sb, La, Lb
+
+
+def _axial_rhs(n, p, y):
+    """Closed-form ``dy/dt`` of the axial model for a lane batch ``y (W, N, 4)`` of uniform
+    chains (mass 1, ``I_zz = R0²/2``): the gradient of MODEL.md's ``U`` and ``D`` by hand."""
+    h, hd, phid, R2, sa, sb, La, Lb = _axial_parts(n, p, y)
+    a0, b0 = p.a0[:, None], p.b0[:, None]
+    iLa = 1.0 / jnp.where(La > 0, La, 1.0)
+    iLb = 1.0 / jnp.where(Lb > 0, Lb, 1.0)
+    rate_a = (h * hd + R2 * sa * phid) * iLa
+    rate_b = (h * hd + R2 * sb * phid) * iLb
+    two_zeta = 2.0 * p.zeta[:, None]
+    ga = n * ((La - a0) + two_zeta * rate_a) * iLa
+    gb = n * (p.r_k[:, None] * (Lb - b0) + two_zeta * p.r_c[:, None] * rate_b) * iLb
+    qh = -h * (ga + gb)  # generalised force on each module's height
+    qp = -R2 * (sa * ga + sb * gb)  # and on its twist
+    pad = jnp.zeros_like(qh[:, :1])
+    fz = qh - jnp.concatenate([qh[:, 1:], pad], 1)  # module j pushes panel j, pulls panel j-1
+    tz = qp - jnp.concatenate([qp[:, 1:], pad], 1)
+    return jnp.stack([y[..., 2], y[..., 3], fz, tz / (0.5 * R2)], axis=-1)
+
+
+def _axial_energy(n, p, y):
+    """Total energy ``(W,)`` of an axial lane batch, and module heights ``(W, N)``."""
+    h, _, _, R2, _, _, La, Lb = _axial_parts(n, p, y)
+    U = 0.5 * n * jnp.sum((La - p.a0[:, None]) ** 2 + p.r_k[:, None] * (Lb - p.b0[:, None]) ** 2,
+                          axis=1)
+    K = 0.5 * jnp.sum(y[..., 2] ** 2 + 0.5 * R2 * y[..., 3] ** 2, axis=1)
+    return U + K, h
+
+
+def _lane_chain(n, N, p):
+    return chain(module(n=n, R0=p.R0, delta0=p.delta0, r_k=p.r_k, r_c=p.r_c), num_modules=N,
+                 damping_scale=p.damping)
+
+
+def _full_rhs(n, p, y):
+    N = y.shape[1]
+    return jax.vmap(lambda pi, yi: full_vector_field(0.0, yi, _lane_chain(n, N, pi)))(p, y)
+
+
+def _full_energy(n, p, y):
+    N = y.shape[1]
+    e = jax.vmap(lambda pi, yi: full_total_energy(_lane_chain(n, N, pi), yi))(p, y)
+    R = quat_to_matrix(y[..., 3:7])  # (W, N, 3, 3)
+    e3 = jnp.concatenate([jnp.broadcast_to(jnp.asarray([0.0, 0.0, 1.0], y.dtype),
+                                           (y.shape[0], 1, 3)), R[:, :-1, :, 2]], 1)
+    pos = y[..., 0:3]
+    lower = jnp.concatenate([jnp.zeros_like(pos[:, :1]), pos[:, :-1]], 1)
+    h = jnp.sum(e3 * (pos - lower), -1)
+    return e, h
+
+
+# --------------------------------------------------------------------------------------------
+# Batched lane-pool integrator
+# --------------------------------------------------------------------------------------------
+
+
+class _Config(eqx.Module):
+    """Static configuration of one compiled pool program."""
+
+    model: str = eqx.field(static=True)
+    solver: str = eqx.field(static=True)
+    n: int = eqx.field(static=True)
+    rtol: float = eqx.field(static=True)
+    atol: float = eqx.field(static=True)
+    t1: float = eqx.field(static=True)
+    max_steps: int = eqx.field(static=True)
+    lanes: int = eqx.field(static=True)
+    refill_every: int = eqx.field(static=True)
+
+
+def _classify(cfg, p, e, h):
+    """Decision and label of lanes: ``decided (W,)``, ``label (W,)``, ``inverted (W,)``."""
+    a = jnp.abs(h)
+    hs = p.h_s[:, None]
+    on_ext = jnp.where(p.ext_above[:, None], a > hs, a < hs)
+    n_other = jnp.sum(~on_ext, axis=1)
+    thr = p.e_s + jnp.maximum(n_other - 1, 0) * jnp.maximum(p.e_o, 0.0)
+    decided = (e < thr) & p.ok
+    return decided, jnp.sum(on_ext, axis=1).astype(jnp.int32), jnp.any(h < 0, axis=1)
+
+
+def _rms(x):
+    return jnp.sqrt(jnp.mean(x * x, axis=tuple(range(1, x.ndim))))
+
+
+def _functions(cfg):
+    if cfg.model == "axial":
+        return (functools.partial(_axial_rhs, cfg.n), functools.partial(_axial_energy, cfg.n))
+    return functools.partial(_full_rhs, cfg.n), functools.partial(_full_energy, cfg.n)
+
+
+def _initial_dt(cfg, rhs, p, y0, f0, order):
+    # Hairer, Nørsett & Wanner's starting step (as diffrax's `PIDController`).
+    scale = cfg.atol + cfg.rtol * jnp.abs(y0)
+    d0, d1 = _rms(y0 / scale), _rms(f0 / scale)
+    h0 = jnp.where((d0 < 1e-5) | (d1 < 1e-5), 1e-6, 0.01 * d0 / jnp.where(d1 > 0, d1, 1.0))
+    y1 = y0 + h0[:, None, None] * f0
+    d2 = _rms((rhs(p, y1) - f0) / scale) / h0
+    m = jnp.maximum(d1, d2)
+    h1 = jnp.where(m <= 1e-15, jnp.maximum(1e-6, h0 * 1e-3),
+                   (0.01 / jnp.where(m > 0, m, 1.0)) ** (1.0 / order))
+    return jnp.minimum(100 * h0, h1)
+
+
+def _rk_step(tab, rhs, p, y0, f0, dt):
+    dtb = dt[:, None, None]
+    ks = [f0]
+    for i, a in enumerate(tab.a_lower):
+        yi = y0 + dtb * sum(float(aij) * k for aij, k in zip(a, ks) if aij != 0)
+        ks.append(rhs(p, yi))
+        del i
+    y1 = y0 + dtb * sum(float(b) * k for b, k in zip(tab.b_sol, ks) if b != 0)
+    err = dtb * sum(float(b) * k for b, k in zip(tab.b_error, ks) if b != 0)
+    f1 = ks[-1] if tab.fsal else rhs(p, y1)
+    return y1, f1, err
+
+
+def _pool(cfg: _Config, cells: _Cells):
+    """Integrate every cell of ``cells`` (leading axis ``C``) in a pool of ``cfg.lanes`` lanes.
+
+    Returns per-cell ``(label, status, inverted, y_final, t_final, e_final, steps, rejected)``.
+    """
+    rhs, energy = _functions(cfg)
+    cls, order = _TABLEAUX[cfg.solver]
+    tab = cls.tableau
+    C = cells.y0.shape[0]
+    W = min(cfg.lanes, C)
+    dtype = cells.y0.dtype
+    t1 = jnp.asarray(cfg.t1, dtype)
+
+    # Cells decided at t = 0 (or whose statics failed) never enter the pool.
+    e0, h0 = energy(cells, cells.y0)
+    dec0, lab0, inv0 = _classify(cfg, cells, e0, h0)
+    status0 = jnp.where(cells.ok, jnp.where(dec0, DECIDED, UNDECIDED), STATICS_FAILED)
+    todo = cells.ok & ~dec0
+    n_todo = jnp.sum(todo)
+    order_idx = jnp.argsort(~todo, stable=True).astype(jnp.int32)  # queue: undecided cells first, in order
+
+    out = dict(label=jnp.where(dec0, lab0, -1).astype(jnp.int32),
+               status=status0.astype(jnp.int8), inverted=inv0 & dec0, y=cells.y0,
+               t=jnp.zeros(C, dtype), e=e0, steps=jnp.zeros(C, jnp.int32),
+               rej=jnp.zeros(C, jnp.int32))
+
+    def take(idx):
+        return jax.tree_util.tree_map(lambda x: x[idx], cells)
+
+    def load(lane):
+        # Fill free lanes from the queue.
+        free = ~lane["active"]
+        rank = jnp.cumsum(free) - 1
+        pos = lane["ptr"] + rank
+        fill = free & (pos < n_todo)
+        cell = order_idx[jnp.clip(pos, 0, C - 1)].astype(jnp.int32)
+        pn = take(cell)
+        p = jax.tree_util.tree_map(
+            lambda new, old: jnp.where(fill.reshape(-1, *([1] * (new.ndim - 1))), new, old),
+            pn, lane["p"])
+        y = jnp.where(fill[:, None, None], pn.y0, lane["y"])
+        f = rhs(p, y)
+        dt = _initial_dt(cfg, rhs, p, y, f, order)
+        sel = fill[:, None, None]
+        return dict(
+            active=lane["active"] | fill, cell=jnp.where(fill, cell, lane["cell"]), p=p,
+            y=y, f=jnp.where(sel, f, lane["f"]), t=jnp.where(fill, 0.0, lane["t"]),
+            dt=jnp.where(fill, dt, lane["dt"]), steps=jnp.where(fill, 0, lane["steps"]),
+            rej=jnp.where(fill, 0, lane["rej"]), status=jnp.where(fill, -1, lane["status"]),
+            label=jnp.where(fill, -1, lane["label"]),
+            inv=jnp.where(fill, False, lane["inv"]), e=lane["e"],
+            ptr=lane["ptr"] + jnp.sum(free),
+        )
+
+    def step(_, lane):
+        act = lane["active"]
+        t, dt = lane["t"], jnp.minimum(lane["dt"], t1 - lane["t"])
+        y1, f1, err = _rk_step(tab, rhs, lane["p"], lane["y"], lane["f"], dt)
+        scale = cfg.atol + cfg.rtol * jnp.maximum(jnp.abs(lane["y"]), jnp.abs(y1))
+        en = _rms(err / scale)
+        finite = jnp.isfinite(en) & jnp.all(jnp.isfinite(y1), axis=(1, 2))
+        accept = act & finite & (en <= 1.0)
+        safe_en = jnp.where(finite & (en > 0), en, 1.0)
+        factor = jnp.where(en > 0, _SAFETY * safe_en ** (-1.0 / order), _FACTOR_MAX)
+        factor = jnp.clip(factor, _FACTOR_MIN, _FACTOR_MAX)
+        factor = jnp.where(en <= 1.0, factor, jnp.minimum(factor, 1.0))
+        factor = jnp.where(finite, factor, _FACTOR_MIN)
+        tn = jnp.where(accept, t + dt, t)
+        yn = jnp.where(accept[:, None, None], y1, lane["y"])
+        fn = jnp.where(accept[:, None, None], f1, lane["f"])
+        e, h = energy(lane["p"], yn)
+        decided, label, inv = _classify(cfg, lane["p"], e, h)
+        steps = lane["steps"] + act
+        rej = lane["rej"] + (act & ~accept)
+        status = jnp.where(decided & accept, DECIDED,
+                  jnp.where(~jnp.isfinite(en) | ~jnp.all(jnp.isfinite(y1), axis=(1, 2)),
+                            NONFINITE,
+                  jnp.where(tn >= t1, UNDECIDED,
+                  jnp.where(steps >= cfg.max_steps, MAX_STEPS, -1))))
+        done = act & (status >= 0)
+        return dict(
+            lane, active=act & ~done, t=tn, y=yn, f=fn,
+            dt=jnp.where(act, dt * factor, lane["dt"]), steps=steps, rej=rej,
+            status=jnp.where(done, status, lane["status"]),
+            label=jnp.where(done, jnp.where(status == DECIDED, label, -1), lane["label"]),
+            inv=jnp.where(done, inv & (status == DECIDED), lane["inv"]),
+            e=jnp.where(done | act, e, lane["e"]),
+        )
+
+    def flush(lane, out):
+        # Lanes that finished since the last flush write their cell's result.
+        fin = (~lane["active"]) & (lane["cell"] >= 0) & (lane["status"] >= 0)
+        idx = jnp.where(fin, lane["cell"], C)
+        upd = dict(label=lane["label"], status=lane["status"].astype(jnp.int8),
+                   inverted=lane["inv"], y=lane["y"], t=lane["t"], e=lane["e"],
+                   steps=lane["steps"], rej=lane["rej"])
+        out = {k: out[k].at[idx].set(upd[k].astype(out[k].dtype), mode="drop") for k in out}
+        lane = dict(lane, cell=jnp.where(fin, -1, lane["cell"]))
+        return lane, out
+
+    p_init = take(jnp.zeros(W, jnp.int32))
+    lane = dict(active=jnp.zeros(W, bool), cell=jnp.full(W, -1, jnp.int32), p=p_init,
+                y=p_init.y0, f=jnp.zeros_like(p_init.y0), t=jnp.zeros(W, dtype),
+                dt=jnp.ones(W, dtype), steps=jnp.zeros(W, jnp.int32),
+                rej=jnp.zeros(W, jnp.int32), status=jnp.full(W, -1, jnp.int32),
+                label=jnp.full(W, -1, jnp.int32), inv=jnp.zeros(W, bool),
+                e=jnp.zeros(W, dtype), ptr=jnp.zeros((), n_todo.dtype))
+
+    def cond(carry):
+        lane, _ = carry
+        return jnp.any(lane["active"]) | (lane["ptr"] < n_todo)
+
+    def body(carry):
+        lane, out = carry
+        lane = load(lane)
+        lane = jax.lax.fori_loop(0, cfg.refill_every, step, lane)
+        return flush(lane, out)
+
+    _, out = jax.lax.while_loop(cond, body, (lane, out))
+    return (out["label"], out["status"], out["inverted"], out["y"], out["t"], out["e"],
+            out["steps"], out["rej"])
+
+
+@functools.lru_cache(maxsize=32)
+def _compiled_runner(cfg: _Config, partition: str, devices: tuple):
+    """A jitted function ``cells -> outputs`` for a chunk, split over `devices`."""
+    if partition == "none" or len(devices) == 1:
+        return jax.jit(functools.partial(_pool, cfg))
+    mesh = jax.sharding.Mesh(np.asarray(devices), ("cells",))
+    spec = jax.sharding.PartitionSpec("cells")
+    if partition == "shard_map":
+        fn = jax.shard_map(functools.partial(_pool, cfg), mesh=mesh, in_specs=spec,
+                           out_specs=spec, check_vma=False)
+        return jax.jit(fn)
+    sharding = jax.sharding.NamedSharding(mesh, spec)
+    return jax.jit(functools.partial(_pool, cfg), in_shardings=sharding,
+                   out_shardings=sharding)
+
+
+# --------------------------------------------------------------------------------------------
+# Designs, statics and initial states
+# --------------------------------------------------------------------------------------------
+
+
+def _design(base: KreslingModule, param: str, value):
+    """(module, damping scale) of a design: `base` with `param` set to `value`."""
+    if param == "damping":
+        return base, value
+    return eqx.tree_at(lambda m: getattr(m, param), base, value), None
+
+
+@functools.partial(jax.jit, static_argnames=("params", "N", "n"))
+def _prepare(base_arrays, damping0, vals, comps, *, params, N, n):
+    """Per-design statics and per-cell initial states. `vals` ``(D, P)`` design values in
+    `params` order; `comps` ``(M,)``. Returns design statics ``(D,)`` and `_Cells` ``(D*M,)``."""
+    R0, delta0, r_k, r_c = base_arrays
+
+    def design(v):
+        d = dict(R0=R0, delta0=delta0, r_k=r_k, r_c=r_c, damping=damping0)
+        for k, name in enumerate(params):
+            d[name] = v[k]
+        return d
+
+    def statics(v):
+        d = design(v)
+        mod = KreslingModule(n=n, R0=d["R0"], delta0=d["delta0"], r_k=d["r_k"], r_c=d["r_c"])
+        st = stable_states(mod)
+        phi0, ok0 = min_energy_twist(mod, jnp.zeros_like(d["R0"]))
+        from .energy import module_energy
+        e_flat = module_energy(mod, jnp.zeros_like(d["R0"]), phi0)
+        bistable = st.has_other
+        h_s = jnp.where(bistable, st.saddle_height, 0.0)
+        e_s = jnp.where(bistable, st.saddle_energy, e_flat)
+        e_o = jnp.where(bistable, st.other_energy, 0.0)
+        ext_above = jnp.where(bistable, st.extended_height > st.saddle_height, True)
+        ok = st.ok & ok0 & jnp.isfinite(e_s) & jnp.isfinite(h_s)
+
+        def init(c):
+            phi, okp = min_energy_twist(mod, c)
+            return phi, okp
+
+        phis, okp = jax.vmap(init)(comps)
+        a0, b0 = rest_lengths(n, d["R0"], d["delta0"])
+        return d, dict(h_s=h_s, e_s=e_s, e_o=e_o, ext_above=ext_above, ok=ok,
+                       region=st.region, a0=a0, b0=b0), phis, okp
+
+    d, st, phis, okp = jax.vmap(statics)(vals)
+    D, M = phis.shape
+    rep = lambda x: jnp.repeat(x, M)  # noqa: E731 (cell = design-major, compression-minor)
+    hs = jnp.broadcast_to(comps, (D, M)).reshape(-1)
+    ph = phis.reshape(-1)
+    k = jnp.arange(1, N + 1, dtype=hs.dtype)
+    z = hs[:, None] * k
+    g = ph[:, None] * k
+    zeros = jnp.zeros_like(z)
+    y0 = jnp.stack([z, g, zeros, zeros], -1)
+    cells = _Cells(
+        R0=rep(d["R0"]), delta0=rep(d["delta0"]), r_k=rep(d["r_k"]), r_c=rep(d["r_c"]),
+        damping=rep(d["damping"]), a0=rep(st["a0"]), b0=rep(st["b0"]),
+        zeta=rep(d["damping"] * st["a0"] / math.sqrt(n)), h_s=rep(st["h_s"]),
+        e_s=rep(st["e_s"]), e_o=rep(st["e_o"]), ext_above=rep(st["ext_above"]), y0=y0,
+        ok=rep(st["ok"]) & okp.reshape(-1),
+    )
+    return st, cells
+
+
+# --------------------------------------------------------------------------------------------
+# Public entry point
+# --------------------------------------------------------------------------------------------
+
+
+def _check_values(name, values, dtype):
+    arr = np.asarray(values, dtype=float)
+    if arr.ndim != 1 or arr.shape[0] < 1:
+        raise ValueError(f"{name} must be a non-empty 1-D sequence, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr}")
+    return arr.astype(dtype)
+
+
+def _check_param_values(name, param, arr):
+    if param in ("R0", "r_k") and np.any(arr <= 0):
+        raise ValueError(f"{name} for {param} must be > 0, got {arr}")
+    if param == "damping" and np.any(arr < 0):
+        raise ValueError(f"{name} for damping must be >= 0, got {arr}")
+
+
+def _fingerprint(config: dict) -> str:
+    return hashlib.sha256(json.dumps(config, sort_keys=True).encode()).hexdigest()[:16]
+
+
+class _Progress:
+    """Plain-text progress line on stderr: cells done, cells per second, time left."""
+
+    def __init__(self, total: int, enabled: bool):
+        self.total, self.enabled, self.t0 = total, enabled, time.perf_counter()
+
+    def __call__(self, done: int, computed: int) -> None:
+        if not self.enabled:
+            return
+        el = time.perf_counter() - self.t0
+        rate = computed / el if el > 0 and computed else float("nan")
+        left = (self.total - done) / rate if rate == rate and rate > 0 else float("nan")
+        frac = done / self.total
+        bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
+        sys.stderr.write(f"\rbasin [{bar}] {done}/{self.total} cells  {rate:8.0f} cells/s  "
+                         f"{left:6.1f} s left")
+        if done >= self.total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def basin_map(
+    param: str,
+    values: Sequence[float],
+    compressions: Sequence[float],
+    *,
+    base: KreslingModule | None = None,
+    param2: str | None = None,
+    values2: Sequence[float] | None = None,
+    num_modules: int = 1,
+    damping_scale: float = 1.0,
+    model: str = "auto",
+    solver: str = "tsit5",
+    rtol: float = 1e-6,
+    atol: float = 1e-8,
+    t1: float = 1000.0,
+    max_steps: int = 100_000,
+    chunk_size: int = 65536,
+    lanes: int | None = None,
+    refill_every: int = 8,
+    out_dir: str | Path | None = None,
+    partition: str = "shard_map",
+    devices: Sequence | None = None,
+    progress: bool | Callable[[int, int], None] = False,
+    dtype=None,
+) -> BasinMap:
+    """Compute a basin-of-attraction map (see the module docstring for the criterion).
+
+    **Arguments:**
+
+    - `param`: design parameter of the first axis, ``"delta0"`` (**radians**), ``"R0"``,
+      ``"r_k"`` or ``"damping"`` (scale of the critical damping ``ζ = s a0/√n``).
+    - `values`: ``(K,)`` its values. `compressions`: ``(M,)`` initial heights, fractions of the
+      stress-free height, in ``(0, 3]``.
+    - `base`: the design the parameters vary around (default `kresling_jax.module()`: ``n = 8``,
+      ``R0 = 0.917``, ``δ0 = 55°``, ``r_k = r_c = 1``; chirality is irrelevant to the labels, the
+      map is computed right-handed). `param2`, `values2`: optional second design axis.
+    - `num_modules`: modules ``N`` of the chain (all alike, all at the same compression).
+    - `damping_scale`: default damping scale (1 = the paper's critical value).
+    - `model`: ``"auto"`` (= ``"axial"``: basin cells are axisymmetric), ``"axial"`` or
+      ``"full"`` (6-DOF, same initial state; slower).
+    - `solver`: ``"tsit5"`` (default), ``"dopri5"``, ``"bosh3"`` or ``"dopri8"``.
+    - `rtol`, `atol`: tolerances (defaults ``1e-6``, ``1e-8``). `t1`: horizon (default 1000).
+      `max_steps`: step budget per cell.
+    - `chunk_size`: cells per chunk (one compiled program; memory ``~ chunk_size × N × S``).
+      `lanes`: pool width per device (default ``min(chunk share, 4096)``; ``512`` for the full
+      model). `refill_every`: steps between refills of finished lanes.
+    - `out_dir`: if given, chunks are written there as they finish (atomically) and a rerun
+      with the same arguments resumes from them; the finished map is saved as ``basin.npz``.
+    - `partition`: ``"shard_map"`` (each device runs its share, default), ``"auto"`` (XLA's
+      automatic partitioner) or ``"none"`` (first device only). `devices`: default
+      `jax.devices()`.
+    - `progress`: print a progress line on stderr (True), or a callback
+      ``progress(cells_done, cells_total)``.
+    - `dtype`: float dtype (default float64 if ``jax_enable_x64``, else float32).
+
+    **Returns:** a `BasinMap`.
+    """
+    if param not in BASIN_PARAMS:
+        raise ValueError(f"param must be one of {BASIN_PARAMS}, got {param!r}")
+    if (param2 is None) != (values2 is None):
+        raise ValueError("param2 and values2 must be given together")
+    if param2 is not None:
+        if param2 not in BASIN_PARAMS:
+            raise ValueError(f"param2 must be one of {BASIN_PARAMS}, got {param2!r}")
+        if param2 == param:
+            raise ValueError(f"param2 must differ from param, both are {param!r}")
+    if model not in BASIN_MODELS:
+        raise ValueError(f"model must be one of {BASIN_MODELS}, got {model!r}")
+    model = "axial" if model == "auto" else model
+    if solver not in _TABLEAUX:
+        raise ValueError(f"solver must be one of {BASIN_SOLVERS} (explicit solvers of the "
+                         f"batched integrator), got {solver!r}")
+    for name, v in (("rtol", rtol), ("atol", atol)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < 1:
+            raise ValueError(f"{name} must be a number in (0, 1), got {v!r}")
+    if isinstance(t1, bool) or not isinstance(t1, (int, float)) or not (
+            math.isfinite(t1) and t1 > 0):
+        raise ValueError(f"t1 must be a finite number > 0, got {t1!r}")
+    for name, v in (("num_modules", num_modules), ("max_steps", max_steps),
+                    ("chunk_size", chunk_size), ("refill_every", refill_every)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+            raise ValueError(f"{name} must be a positive integer, got {v!r}")
+    if lanes is not None and (isinstance(lanes, bool) or not isinstance(lanes, int) or lanes < 1):
+        raise ValueError(f"lanes must be None or a positive integer, got {lanes!r}")
+    if partition not in PARTITIONS:
+        raise ValueError(f"partition must be one of {PARTITIONS}, got {partition!r}")
+    if not (isinstance(damping_scale, (int, float)) and damping_scale >= 0):
+        raise ValueError(f"damping_scale must be a number >= 0, got {damping_scale!r}")
+    if dtype is None:
+        dtype = jnp.float64 if jax.config.jax_enable_x64 else jnp.float32
+    dtype = jnp.dtype(dtype)
+    if dtype == jnp.float64 and not jax.config.jax_enable_x64:
+        raise ValueError("dtype float64 needs jax.config.update('jax_enable_x64', True)")
+    base = module() if base is None else base
+    if not isinstance(base, KreslingModule):
+        raise TypeError(f"base must be a KreslingModule, got {type(base).__name__}")
+
+    vals = _check_values("values", values, dtype)
+    _check_param_values("values", param, vals)
+    comps = _check_values("compressions", compressions, dtype)
+    if np.any(comps <= 0) or np.any(comps > 3):
+        raise ValueError(f"compressions must be in (0, 3], got {comps}")
+    if param2 is not None:
+        vals2 = _check_values("values2", values2, dtype)
+        _check_param_values("values2", param2, vals2)
+        params = (param, param2)
+        grid = np.stack(np.meshgrid(vals, vals2, indexing="ij"), -1).reshape(-1, 2)
+    else:
+        vals2 = np.zeros(1, dtype)
+        params = (param,)
+        grid = vals[:, None]
+    K, K2, M, N = len(vals), len(vals2), len(comps), int(num_modules)
+    devices = tuple(jax.devices() if devices is None else devices)
+    ndev = 1 if partition == "none" else len(devices)
+    if partition == "none":
+        devices = devices[:1]
+    S = 4 if model == "axial" else 13
+    if lanes is None:
+        lanes = 4096 if model == "axial" else 512
+    total = K * K2 * M
+
+    # Statics and initial states of every cell (one compiled, vmapped computation).
+    t_prep = time.perf_counter()
+    base_arrays = tuple(jnp.asarray(getattr(base, k), dtype) for k in ("R0", "delta0", "r_k",
+                                                                        "r_c"))
+    st, cells = _prepare(base_arrays, jnp.asarray(damping_scale, dtype), jnp.asarray(grid),
+                         jnp.asarray(comps), params=params, N=N, n=base.n)
+    if model == "full":
+        cells = dataclasses.replace(cells, y0=jax.vmap(axial_to_full)(cells.y0))
+    cells = jax.device_get(cells)
+    st = jax.device_get(st)
+    prep_time = time.perf_counter() - t_prep
+
+    config = dict(param=param, param2=param2, values=vals.tolist(), values2=vals2.tolist(),
+                  compressions=comps.tolist(), N=N, model=model, solver=solver, rtol=rtol,
+                  atol=atol, t1=float(t1), max_steps=int(max_steps), dtype=str(dtype),
+                  base=[float(np.asarray(x)) for x in base_arrays], n=base.n,
+                  damping_scale=float(damping_scale), chunk_size=int(chunk_size))
+    fp = _fingerprint(config)
+    if out_dir is not None:
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        manifest = out_dir / "manifest.json"
+        if manifest.exists():
+            old = json.loads(manifest.read_text())
+            if old.get("fingerprint") != fp:
+                raise ValueError(f"out_dir {out_dir} holds chunks of a different map "
+                                 "(other arguments); use a new directory")
+        else:
+            _io.save_json(manifest, dict(fingerprint=fp, config=config))
+
+    # Chunks: a multiple of the device count (padding repeats the last cell).
+    csize = int(min(chunk_size, total))
+    csize = ndev * math.ceil(csize / ndev)
+    share = csize // ndev
+    cfg = _Config(model=model, solver=solver, n=base.n, rtol=float(rtol), atol=float(atol),
+                  t1=float(t1), max_steps=int(max_steps), lanes=int(min(lanes, share)),
+                  refill_every=int(refill_every))
+    runner = _compiled_runner(cfg, partition, devices)
+    if ndev > 1:
+        mesh = jax.sharding.Mesh(np.asarray(devices), ("cells",))
+        in_sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("cells"))
+    else:
+        in_sharding = devices[0]
+
+    outs = dict(label=np.full(total, -1, np.int32), status=np.zeros(total, np.int8),
+                inverted=np.zeros(total, bool), y=np.zeros((total, N, S), dtype),
+                t=np.zeros(total, dtype), e=np.zeros(total, dtype),
+                steps=np.zeros(total, np.int32), rej=np.zeros(total, np.int32))
+    keys = tuple(outs)
+    starts = list(range(0, total, csize))
+    report = progress if callable(progress) else _Progress(total, bool(progress))
+    compile_time, wall, computed, done = 0.0, 0.0, 0, 0
+    compiled = None
+    for ci, start in enumerate(starts):
+        stop = min(start + csize, total)
+        path = None if out_dir is None else out_dir / f"chunk_{ci:05d}.npz"
+        if path is not None and path.exists():
+            try:
+                with np.load(path, allow_pickle=False) as f:
+                    if str(f["fingerprint"]) == fp and f["label"].shape[0] == stop - start:
+                        for k in keys:
+                            outs[k][start:stop] = f[k]
+                        done += stop - start
+                        report(done, total) if callable(progress) else report(done, computed)
+                        continue
+            except (OSError, KeyError, ValueError):
+                pass  # unreadable chunk: recompute it
+        idx = np.minimum(np.arange(start, start + csize), total - 1)
+        chunk = jax.tree_util.tree_map(lambda x: x[idx], cells)
+        chunk = jax.device_put(chunk, in_sharding)
+        if compiled is None:
+            t0 = time.perf_counter()
+            compiled = runner.lower(chunk).compile()
+            compile_time = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        res = jax.block_until_ready(compiled(chunk))
+        wall += time.perf_counter() - t0
+        res = [np.asarray(r)[: stop - start] for r in res]
+        for k, r in zip(keys, res):
+            outs[k][start:stop] = r
+        if path is not None:
+            _io.save_npz(path, fingerprint=np.asarray(fp), **dict(zip(keys, res)))
+        computed += stop - start
+        done += stop - start
+        report(done, total) if callable(progress) else report(done, computed)
+
+    shp = (K, K2, M)
+    bm = BasinMap(
+        param=param, param2=param2, values=vals, values2=vals2, compressions=comps,
+        labels=outs["label"].reshape(shp), status=outs["status"].reshape(shp),
+        inverted=outs["inverted"].reshape(shp), final_states=outs["y"].reshape(*shp, N, S),
+        t_final=outs["t"].reshape(shp), energy_final=outs["e"].reshape(shp),
+        num_steps=outs["steps"].reshape(shp), num_rejected_steps=outs["rej"].reshape(shp),
+        region=np.asarray(st["region"]).reshape(K, K2),
+        saddle_height=np.asarray(st["h_s"]).reshape(K, K2),
+        barrier=np.asarray(st["e_s"]).reshape(K, K2),
+        other_energy=np.asarray(st["e_o"]).reshape(K, K2),
+        ok_statics=np.asarray(st["ok"]).reshape(K, K2),
+        model=model, solver=solver, num_modules=N, rtol=float(rtol), atol=float(atol),
+        t1=float(t1), wall_time_s=float(wall), compile_time_s=float(compile_time + prep_time),
+        cells_computed=int(computed),
+    )
+    if out_dir is not None:
+        save(out_dir / "basin.npz", bm)
+    return bm

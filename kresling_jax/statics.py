@@ -27,6 +27,7 @@ def _as_positive(mod: KreslingModule) -> KreslingModule:
                           chirality=1)
 
 
+@eqx.filter_jit
 def min_energy_twist(
     mod: KreslingModule, height, *, num_grid: int = DEFAULT_TWIST_GRID, rtol: float | None = None
 ) -> tuple[Float[Array, ""], Bool[Array, ""]]:
@@ -485,3 +486,27 @@ def region_boundaries(
         to_region=r_hi[:k].astype(jnp.int32),
         width=jnp.abs(hi - lo)[:k],
     )
+
+
+@eqx.filter_jit
+def _energy_map(base, which, values, heights, num_grid):
+    return jax.vmap(
+        lambda v: energy_path(_set_design(base, which, v), heights, num_grid=num_grid).energy
+    )(values)
+
+
+def energy_map(
+    param: str,
+    values: Float[Array, " B"],
+    base: KreslingModule,
+    heights: Float[Array, " H"],
+    *,
+    num_grid: int = DEFAULT_TWIST_GRID,
+) -> Float[Array, "B H"]:
+    """Energy ``E(p3)`` along the minimum-energy path for every design of a sweep of `param`
+    (``"delta0"`` radians, or ``"R0"``) at the given heights: ``(B, H)`` (MODEL.md scene 2)."""
+    if param not in DESIGN_PARAMS:
+        raise ValueError(f"param must be one of {DESIGN_PARAMS}, got {param!r}")
+    values = _check_values(values, jnp.result_type(getattr(base, param)))
+    heights = _check_values(heights, values.dtype)
+    return _energy_map(base, jnp.asarray(DESIGN_PARAMS.index(param)), values, heights, num_grid)

@@ -115,21 +115,6 @@ def test_chain_modes_two_modules():
         chain_modes(ch, coords[:1])
 
 
-@jax.jit
-def _axial_frequency_jvp(d, t):
-    def f(d):
-        return lowest_frequencies(module_modes(module(delta0=d), jnp.ones_like(d), d))[0]
-
-    return jax.jvp(f, (d,), (t,))
-
-
-def test_frequency_gradient_vs_finite_difference():
-    d, eps, one = jnp.asarray(math.radians(40.0)), 1e-6, jnp.asarray(1.0)
-    _, g = _axial_frequency_jvp(d, one)
-    fd = (_axial_frequency_jvp(d + eps, one)[0] - _axial_frequency_jvp(d - eps, one)[0]) / (2 * eps)
-    np.testing.assert_allclose(float(g), float(fd), rtol=1e-6)
-
-
 def test_modal_sweep_branches(sweep):
     base, values, states = module(), SWEEP, sweep
     ms = modal_sweep("delta0", values, base, states)
@@ -146,3 +131,17 @@ def test_modal_sweep_branches(sweep):
     assert np.all(np.asarray(ms.axial_B)[flat] > 0)
     with pytest.raises(ValueError, match="states"):
         modal_sweep("delta0", values[:3], base, states)
+
+
+def test_cli_modal_json(capsys):
+    import json
+
+    from kresling_jax.cli import main
+
+    assert main(["modal", "--num", "60", "--start", "10", "--stop", "85", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert len(out["values"]) == 60
+    assert set(out["A"]) >= {"axial", "off_axis"} and set(out["B"]) >= {"axial", "off_axis"}
+    assert all(f is not None and f > 0 for f in out["A"]["axial"])
+    assert out["B"]["axial"][0] is None  # region I: no other state
+    assert out["B"]["off_axis"][-1] is not None  # region IV

@@ -185,3 +185,24 @@ def test_landscape(base):
         energy_landscape(base, jnp.zeros((2, 2)), twists)
     with pytest.raises(ValueError, match="param"):
         stability_sweep("n", jnp.ones(3), base)
+
+
+def test_cli_stability_json(capsys, tmp_path):
+    import json
+
+    from kresling_jax.cli import main
+
+    # 60 designs: the same shapes as the sweep above, so the compiled functions are reused.
+    assert main(["stability", "--num", str(N_SWEEP), "--start", "10", "--stop", "85",
+                 "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert len(out["values"]) == N_SWEEP and len(out["region"]) == N_SWEEP
+    assert len(out["stable_heights"]) == len(out["energies"]) == len(out["compaction_ratio"])
+    assert [(b["from"], b["to"]) for b in out["boundaries"]] == [("I", "II"), ("II", "III"),
+                                                                  ("III", "IV")]
+    np.testing.assert_allclose([b["value"] for b in out["boundaries"]], [24.0, 49.5, 67.5],
+                               atol=1.0)
+    assert out["compaction_ratio"][0] is None
+    assert out["stable_heights"][0] == [pytest.approx(1.0, abs=1e-12)]
+    assert main(["stability", "--num", "1", "--json"]) == 2
+    assert "--num" in capsys.readouterr().err

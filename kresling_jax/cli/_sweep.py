@@ -1,0 +1,73 @@
+"""Options and helpers shared by the design-sweep subcommands (``stability``, ``modal``).
+
+Angles at the CLI are **degrees**; they are converted to radians here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .. import _io
+from ..geometry import module
+from ..statics import REGION_NAMES
+
+DEFAULT_RANGES = {"delta0": (10.0, 85.0), "R0": (0.6, 1.8)}
+
+
+def add_sweep_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--param", choices=("delta0", "R0"), default="delta0",
+                   help="design parameter swept (default delta0, in degrees)")
+    p.add_argument("--start", type=float, default=None,
+                   help="first value (default 10 deg for delta0, 0.6 for R0)")
+    p.add_argument("--stop", type=float, default=None,
+                   help="last value (default 85 deg for delta0, 1.8 for R0)")
+    p.add_argument("--num", type=int, default=300, help="number of designs (default 300)")
+    p.add_argument("--n", type=int, default=8, help="polygon sides (default 8)")
+    p.add_argument("--R0", type=float, default=0.917, help="panel radius (default 0.917)")
+    p.add_argument("--delta0", type=float, default=53.0,
+                   help="stress-free twist in degrees when sweeping R0 (default 53)")
+    p.add_argument("--rk", type=float, default=1.0, help="stiffness ratio k_b/k_a (default 1)")
+    p.add_argument("--json", action="store_true", help="print one JSON object, write no files")
+    p.add_argument("--out", default=None, help="output directory (default runs/CMD/TIMESTAMP)")
+    p.add_argument("--force", action="store_true", help="overwrite results already in --out")
+    p.add_argument("--precision", choices=("f64", "f32"), default="f64",
+                   help="floating-point precision (default f64)")
+
+
+def sweep_setup(args):
+    """``(base module, values in radians/R0 units, values as printed)`` from the arguments."""
+    if args.num < 2:
+        raise ValueError(f"--num must be >= 2, got {args.num}")
+    start, stop = DEFAULT_RANGES[args.param]
+    start = start if args.start is None else args.start
+    stop = stop if args.stop is None else args.stop
+    if not (math.isfinite(start) and math.isfinite(stop)) or not start < stop:
+        raise ValueError(f"--start must be finite and below --stop, got {start} and {stop}")
+    dtype = jnp.float32 if args.precision == "f32" else jnp.float64
+    base = module(n=args.n, R0=args.R0, delta0=math.radians(args.delta0), r_k=args.rk)
+    if dtype == jnp.float32:
+        base = jax.tree_util.tree_map(lambda x: x.astype(dtype), base)
+    shown = np.linspace(start, stop, args.num)
+    values = np.radians(shown) if args.param == "delta0" else shown
+    return base, jnp.asarray(values, dtype), shown
+
+
+def shown_value(x, param: str) -> float:
+    return float(np.degrees(x)) if param == "delta0" else float(x)
+
+
+def region_names(region) -> list[str]:
+    return [REGION_NAMES[int(r) - 1] for r in np.asarray(region)]
+
+
+def out_dir(args, command: str) -> Path:
+    out = Path("runs") / command / time.strftime("%Y%m%d-%H%M%S") if args.out is None \
+        else Path(args.out)
+    return _io.prepare_out_dir(out, args.force)

@@ -1,0 +1,80 @@
+"""``kresling stability``: stable states, regions I-IV and their boundaries over a design sweep."""
+
+from __future__ import annotations
+
+import time
+
+import jax
+import numpy as np
+
+from .. import _io
+from ..statics import energy_map, region_boundaries, stability_sweep
+from ._common import print_json, to_jsonable
+from ._sweep import add_sweep_options, out_dir, region_names, shown_value, sweep_setup
+
+
+def register(sub) -> None:
+    p = sub.add_parser("stability", help="stable states and regions over delta0 or R0",
+                       description="Stable states, barriers, compaction ratio and regions I-IV "
+                       "(MODEL.md) over a sweep of delta0 (degrees) or R0; region boundaries "
+                       "by bisection.")
+    add_sweep_options(p)
+    p.set_defaults(func=_run)
+
+
+def summary(args):
+    """The sweep, its boundaries and the JSON-ready summary."""
+    base, values, shown = sweep_setup(args)
+    t0 = time.perf_counter()
+    states = stability_sweep(args.param, values, base)
+    jax.block_until_ready(states)
+    wall = time.perf_counter() - t0
+    bounds = region_boundaries(args.param, values, base, sweep=states)
+    has = np.asarray(states.has_other)
+    ext_h, oth_h = np.asarray(states.extended_height), np.asarray(states.other_height)
+    ext_e, oth_e = np.asarray(states.extended_energy), np.asarray(states.other_energy)
+    data = {
+        "param": args.param,
+        "units": "deg" if args.param == "delta0" else "1",
+        "values": shown,
+        "region": region_names(states.region),
+        "stable_heights": [[ext_h[i], oth_h[i]] if has[i] else [ext_h[i]]
+                           for i in range(len(shown))],
+        "energies": [[ext_e[i], oth_e[i]] if has[i] else [ext_e[i]] for i in range(len(shown))],
+        "compaction_ratio": np.where(has, np.asarray(states.compaction_ratio), np.nan),
+        "barrier_deploy": np.where(has, np.asarray(states.barrier_deploy), np.nan),
+        "ok": np.asarray(states.ok),
+        "boundaries": [
+            {"value": shown_value(v, args.param), "from": region_names([a])[0],
+             "to": region_names([b])[0]}
+            for v, a, b in zip(np.asarray(bounds.value), np.asarray(bounds.from_region),
+                               np.asarray(bounds.to_region))
+        ],
+        "sweep_seconds": wall,
+    }
+    return base, values, states, bounds, data
+
+
+def _run(args) -> int:
+    base, values, states, bounds, data = summary(args)
+    if args.json:
+        print_json(data)
+        return 0
+    from ..plotting import plot_compaction, plot_energy_vs_design
+
+    out = out_dir(args, "stability")
+    hmax = max(2.0, 1.2 * float(np.max(np.asarray(states.other_height))))
+    heights = np.linspace(0.0, hmax, 81)
+    energies = energy_map(args.param, values, base, heights)
+    _io.save_json(out / "stability.json", to_jsonable(data))
+    _io.save_npz(out / "stability.npz", values=values, heights=heights, energies=energies,
+                 **{k: getattr(states, k) for k in states.__dataclass_fields__})
+    _io.save_figure(out / "energy_vs_design.png",
+                    plot_energy_vs_design(values, heights, energies, states, args.param, bounds))
+    _io.save_figure(out / "compaction.png", plot_compaction(values, states, args.param))
+    unit = "deg" if args.param == "delta0" else ""
+    print(f"{len(data['values'])} designs in {data['sweep_seconds']:.2f} s -> {out}")
+    print(f"{'boundary (' + args.param + ')':>20}  from  to")
+    for b in data["boundaries"]:
+        print(f"{b['value']:>17.3f} {unit:<3} {b['from']:>4}  {b['to']}")
+    return 0

@@ -1,0 +1,150 @@
+"""Figures of the quasi-static and modal analysis (MODEL.md scenes 1, 2 and 7).
+
+Every function returns a `matplotlib.figure.Figure` (no pyplot state). Twists and ``δ0`` are
+drawn in degrees.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from ..statics import REGION_NAMES, energy_landscape, energy_path
+
+_REGION_COLOURS = ("#dddddd", "#fde0c5", "#c6e2f5", "#d4f0c0")
+
+
+def _design_axis(values, param: str):
+    values = np.asarray(values)
+    if param == "delta0":
+        return np.degrees(values), r"$\delta_0$ (deg)"
+    return values, r"$R_0$"
+
+
+def plot_landscape(mod, heights=None, twists=None, *, path_heights=None) -> Figure:
+    """Energy contour over ``(p3, γ)`` (``γ = φ - χ δ0``, degrees) with the minimum-energy path.
+
+    **Arguments:** `mod`, a `KreslingModule`; `heights` ``(H,)`` and relative twists `twists`
+    ``(T,)`` in radians (defaults: ``p3 ∈ [0, 1.6]``, ``γ ∈ [-δ0 - 60°, 90°]``); `path_heights`
+    where the path is drawn (default: `heights`).
+    """
+    d0 = float(mod.chirality * mod.delta0)
+    if heights is None:
+        heights = np.linspace(0.0, 1.6, 121)
+    if twists is None:
+        twists = d0 + np.radians(np.linspace(-abs(np.degrees(d0)) - 60.0, 90.0, 151))
+    heights, twists = np.asarray(heights), np.asarray(twists)
+    E = np.asarray(energy_landscape(mod, heights, twists))
+    path = energy_path(mod, heights if path_heights is None else np.asarray(path_heights))
+    fig = Figure(figsize=(6.5, 4.5), layout="constrained")
+    ax = fig.subplots()
+    levels = np.quantile(E, np.linspace(0.0, 0.9, 30))
+    cs = ax.contourf(heights, np.degrees(twists - d0), E.T, levels=np.unique(levels),
+                     cmap="viridis", extend="max")
+    fig.colorbar(cs, ax=ax, label="strain energy $U$")
+    ax.plot(np.asarray(path.height), np.degrees(np.asarray(path.gamma)), "w-", lw=2,
+            label=r"minimum-energy path $\gamma^*(p_3)$")
+    ax.set_xlabel("height $p_3$")
+    ax.set_ylabel(r"twist $\gamma$ (deg)")
+    ax.set_title(rf"$n={mod.n}$, $R_0={float(mod.R0):.3g}$, $\delta_0={np.degrees(d0):.1f}°$")
+    ax.legend(loc="upper right", fontsize="small")
+    return fig
+
+
+def plot_strains(path) -> Figure:
+    """Vertical and diagonal truss strains ``Δa/a0``, ``Δb/b0`` along a `PathPoint` path."""
+    h = np.asarray(path.height)
+    fig = Figure(figsize=(6, 4), layout="constrained")
+    ax = fig.subplots()
+    ax.plot(h, np.asarray(path.strain_vertical), label=r"vertical $\Delta a/a_0$")
+    ax.plot(h, np.asarray(path.strain_diagonal), label=r"diagonal $\Delta b/b_0$")
+    ax.axhline(0.0, color="k", lw=0.5)
+    ax.set_xlabel("height $p_3$")
+    ax.set_ylabel("strain")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def _shade_regions(ax, x, region):
+    region = np.asarray(region)
+    edges = np.concatenate([[x[0]], 0.5 * (x[1:] + x[:-1]), [x[-1]]])
+    start = 0
+    for k in range(1, len(x) + 1):
+        if k == len(x) or region[k] != region[start]:
+            r = int(region[start])
+            ax.axvspan(edges[start], edges[k], color=_REGION_COLOURS[r - 1], alpha=0.5, lw=0)
+            ax.text(0.5 * (edges[start] + edges[k]), 0.98, REGION_NAMES[r - 1],
+                    transform=ax.get_xaxis_transform(), ha="center", va="top")
+            start = k
+
+
+def plot_energy_vs_design(values, heights, energies, states, param: str = "delta0",
+                          boundaries=None) -> Figure:
+    """Energy along the path ``E(p3)`` over a design sweep (contour), with the stable branches
+    and the regions I-IV labelled.
+
+    **Arguments:** `values` ``(B,)`` (radians for ``delta0``), `heights` ``(H,)``, `energies`
+    ``(B, H)`` (`kresling_jax.statics.energy_map`), `states` (a batched `StableStates`),
+    `param`, optional `boundaries` (`RegionBoundaries`) drawn as dashed lines.
+    """
+    x, label = _design_axis(values, param)
+    E = np.asarray(energies)
+    fig = Figure(figsize=(7, 4.5), layout="constrained")
+    ax = fig.subplots()
+    levels = np.unique(np.quantile(E, np.linspace(0.0, 0.95, 30)))
+    cs = ax.contourf(x, np.asarray(heights), E.T, levels=levels, cmap="magma_r", extend="max")
+    fig.colorbar(cs, ax=ax, label=r"$E(p_3)$")
+    ax.plot(x, np.asarray(states.extended_height), "b-", lw=2, label="stress-free state")
+    other = np.where(np.asarray(states.has_other), np.asarray(states.other_height), np.nan)
+    ax.plot(x, other, "c-", lw=2, label="other stable state")
+    saddle = np.where(np.asarray(states.has_other), np.asarray(states.saddle_height), np.nan)
+    ax.plot(x, saddle, "w--", lw=1, label="saddle")
+    if boundaries is not None:
+        bx, _ = _design_axis(boundaries.value, param)
+        for b in np.atleast_1d(bx):
+            ax.axvline(b, color="k", ls=":", lw=1)
+    region = np.asarray(states.region)
+    edges = np.concatenate([[0], np.nonzero(np.diff(region))[0] + 1, [len(x)]])
+    for a, b in zip(edges[:-1], edges[1:]):
+        ax.text(0.5 * (x[a] + x[b - 1]), 0.97, REGION_NAMES[int(region[a]) - 1],
+                transform=ax.get_xaxis_transform(), ha="center", va="top", weight="bold",
+                bbox=dict(boxstyle="round", fc="white", alpha=0.8, lw=0))
+    ax.set_xlabel(label)
+    ax.set_ylabel("height $p_3$")
+    ax.legend(loc="lower left", fontsize="small")
+    return fig
+
+
+def plot_compaction(values, states, param: str = "delta0") -> Figure:
+    """Compaction ratio ``η = h_c/h_d`` over a design sweep (bistable designs only), regions
+    shaded."""
+    x, label = _design_axis(values, param)
+    eta = np.where(np.asarray(states.has_other), np.asarray(states.compaction_ratio), np.nan)
+    fig = Figure(figsize=(6, 4), layout="constrained")
+    ax = fig.subplots()
+    _shade_regions(ax, x, states.region)
+    ax.plot(x, eta, "k.-")
+    ax.set_xlabel(label)
+    ax.set_ylabel(r"compaction ratio $\eta = h_c/h_d$")
+    ax.set_ylim(-0.02, 1.05)
+    return fig
+
+
+def plot_modal(sweep, param: str = "delta0", states=None) -> Figure:
+    """Lowest axial and off-axis frequencies over a design sweep on both stable branches
+    (a `kresling_jax.modes.ModalSweep`; MODEL.md scene 7). Regions shaded if `states`."""
+    x, label = _design_axis(sweep.values, param)
+    fig = Figure(figsize=(7, 4.5), layout="constrained")
+    ax = fig.subplots()
+    if states is not None:
+        _shade_regions(ax, x, states.region)
+    ax.plot(x, np.asarray(sweep.axial_A), "b-", label="A (stress-free), axial")
+    ax.plot(x, np.asarray(sweep.off_axis_A), "b--", label="A, off-axis")
+    ax.plot(x, np.asarray(sweep.axial_B), "r-", label="B (other state), axial")
+    ax.plot(x, np.asarray(sweep.off_axis_B), "r--", label="B, off-axis")
+    ax.set_xlabel(label)
+    ax.set_ylabel(r"natural frequency $\omega$")
+    ax.legend(fontsize="small")
+    ax.grid(alpha=0.3)
+    return fig

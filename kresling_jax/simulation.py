@@ -186,7 +186,12 @@ def simulate(
       accelerations small: the structure is at rest in an equilibrium); saved times after that
       hold the final state. Default ``None`` (integrate to ``t1``).
     - `dt0`: initial step (default: chosen by diffrax).
-    - `adjoint`: diffrax adjoint for `jax.grad` (default ``RecursiveCheckpointAdjoint``).
+    - `adjoint`: diffrax adjoint (default ``RecursiveCheckpointAdjoint``, reverse mode for
+      `jax.grad`). For gradients with respect to a few design parameters prefer
+      ``diffrax.ForwardMode()`` with `jax.jacfwd`: it is cheaper and exact to the solver's
+      accuracy, whereas reverse mode through the adaptive step controller drifts at very tight
+      tolerances (measured with Tsit5 on one module: 6e-10 relative error at ``rtol = 1e-8``,
+      4e-5 at ``rtol = 1e-12``; cf. diffrax issue 499).
     - `throw`: raise a runtime error if the run did not complete or settle (default ``False``:
       the failure is reported in ``Solution.status``, also per element under `vmap`).
 

@@ -1,0 +1,151 @@
+"""Simulation of scenes: model choice, the paper's Fig. 9, jit/vmap/grad, failures reported."""
+
+import math
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import kresling_jax as kj
+from kresling_jax import scenes
+
+
+@pytest.fixture(scope="module")
+def fig10a_both_models():
+    sc = scenes.get_scene("fig10a")
+    sc = eqx.tree_at(lambda s: s.t1, sc, jnp.asarray(60.0))
+    axial = scenes.run_scene(sc, model="auto")
+    full = scenes.run_scene(sc, model="full")
+    return axial, full
+
+
+def test_auto_model_choice():
+    assert scenes.choose_model(scenes.get_scene("fig10a"))[0] == "axial"
+    assert scenes.choose_model(scenes.get_scene("fig12a"))[0] == "full"
+    model, why = scenes.choose_model(scenes.get_scene("fig12c"))
+    assert model == "full" and "defect" in why
+    with pytest.raises(ValueError, match="axisymmetric"):
+        scenes.choose_model(scenes.get_scene("fig12b"), "axial")
+
+
+def test_axisymmetric_scene_stays_on_axis_in_full_model(fig10a_both_models):
+    _, full = fig10a_both_models
+    assert full.model == "full" and full.solution.ok
+    sol = full.solution
+    off = jnp.concatenate([sol.positions[..., :2].reshape(-1), sol.euler[..., 1:].reshape(-1)])
+    assert float(jnp.max(jnp.abs(off))) < 1e-12
+
+
+def test_axial_and_full_models_give_the_same_trajectory(fig10a_both_models):
+    axial, full = fig10a_both_models
+    assert axial.model == "axial"
+    # The scene really moves: modules deploy from 22.5 % of their height.
+    assert float(jnp.max(axial.solution.module_heights)) > 0.9
+    np.testing.assert_allclose(axial.solution.module_heights, full.solution.module_heights,
+                               atol=1e-6)
+    np.testing.assert_allclose(axial.solution.module_twists, full.solution.module_twists,
+                               atol=1e-6)
+
+
+def test_fig9_deploys_every_module():
+    run = scenes.run_scene(scenes.get_scene("fig9"))
+    sol = run.solution
+    assert sol.status == kj.Status.settled
+    assert not bool(jnp.any(sol.inverted))
+    assert bool(jnp.all(run.deployed))
+    np.testing.assert_allclose(sol.final_module_heights, 1.0, atol=1e-3)
+    np.testing.assert_allclose(sol.final_module_twists, math.radians(22.0), atol=1e-3)
+
+
+def test_bare_truss_model_inversion_is_flagged():
+    # Without panel contact one module passes through the flat state into its mirror image:
+    # the result says so and does not call it deployed.
+    run = scenes.run_scene(scenes.get_scene("fig9-bare"))
+    inv = np.asarray(run.solution.inverted)
+    assert inv.any()
+    assert not np.any(np.asarray(run.deployed)[inv])
+    assert np.all(np.asarray(run.solution.final_module_heights)[inv] < 0)
+
+
+def _one_module_axial(delta0, compression, t1=5.0, rtol=1e-12, adjoint=None):
+    mod = kj.module(delta0=delta0)
+    ch = kj.chain(mod)
+    phi, _ = kj.min_energy_twist(mod, compression)
+    y0 = jnp.stack([compression, phi, 0.0 * phi, 0.0 * phi])[None]
+    return kj.simulate(ch, y0, t1, model="axial", rtol=rtol, atol=rtol * 1e-2, adjoint=adjoint)
+
+
+# One compiled program for the unbatched reference runs and the finite differences below.
+_final_height = jax.jit(lambda d, c: _one_module_axial(d, c).final_module_heights[0])
+
+
+def test_jit_and_vmap_over_initial_compressions():
+    comps = jnp.array([0.2, 0.4, 0.6, 0.8])
+    batched = jax.jit(jax.vmap(lambda c: _one_module_axial(math.radians(55), c)))(comps)
+    assert batched.final_module_heights.shape == (4, 1)
+    ref = [_final_height(math.radians(55), c) for c in comps]
+    np.testing.assert_allclose(batched.final_module_heights[:, 0], ref, rtol=1e-9)
+    assert np.all(np.asarray(batched.status == kj.Status.completed))
+
+
+def test_vmap_over_design_parameters():
+    deltas = jnp.radians(jnp.array([30.0, 45.0, 60.0]))
+    out = jax.vmap(lambda d: _final_height(d, 0.5))(deltas)
+    ref = [_final_height(d, 0.5) for d in deltas]
+    np.testing.assert_allclose(out, ref, rtol=1e-9)
+
+
+def test_grad_of_final_height_wrt_delta0_matches_finite_differences():
+    """Through the initial state (implicit differentiation of the min-energy twist), the damping
+    rule (ζ depends on a0(δ0)) and the solve. Finite differences at rtol 1e-12 are the
+    reference; reverse mode runs at the default rtol 1e-8, forward mode at 1e-12."""
+
+    def final_height(d, rtol=1e-12, adjoint=None):
+        return _one_module_axial(d, 0.4, rtol=rtol, adjoint=adjoint).final_module_heights[0]
+
+    d0 = math.radians(40.0)
+    eps = 1e-5
+    fd = (_final_height(d0 + eps, 0.4) - _final_height(d0 - eps, 0.4)) / (2 * eps)
+    g = jax.jit(jax.grad(lambda d: final_height(d, rtol=1e-8)))(d0)
+    assert abs(float(g)) > 1e-2
+    np.testing.assert_allclose(g, fd, rtol=1e-5)
+    gf = jax.jit(jax.jacfwd(lambda d: final_height(d, adjoint=diffrax.ForwardMode())))(d0)
+    np.testing.assert_allclose(gf, fd, rtol=1e-6)
+
+
+def test_step_limit_is_reported_not_hidden():
+    sc = scenes.get_scene("single55")
+    sol = kj.simulate(sc.chain, scenes.initial_state(sc, "axial"), 100.0, model="axial",
+                      max_steps=20)
+    assert sol.status == kj.Status.max_steps
+    assert not bool(sol.ok)
+    with pytest.raises(Exception, match="did not complete"):
+        kj.simulate(sc.chain, scenes.initial_state(sc, "axial"), 100.0, model="axial",
+                    max_steps=20, throw=True)
+
+
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        (dict(model="reduced"), "model"),
+        (dict(solver="euler"), "solver"),
+        (dict(rtol=0.0), "rtol"),
+        (dict(max_steps=0), "max_steps"),
+        (dict(settle_tol=-1.0), "settle_tol"),
+    ],
+)
+def test_simulate_validation(kwargs, match):
+    ch = kj.chain(kj.module())
+    with pytest.raises(ValueError, match=match):
+        kj.simulate(ch, jnp.zeros((1, 13)), 1.0, **kwargs)
+
+
+def test_simulate_rejects_wrong_state_shape():
+    ch = kj.chain(kj.module(), 2)
+    with pytest.raises(ValueError, match="y0 must have shape"):
+        kj.simulate(ch, jnp.zeros((1, 13)), 1.0)
+    with pytest.raises(ValueError, match="t1"):
+        kj.simulate(ch, jnp.zeros((2, 13)), -1.0)

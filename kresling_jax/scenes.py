@@ -162,6 +162,7 @@ def initial_twists(sc: Scene) -> Float[Array, " N"]:
     return jax.vmap(one)((ch.delta0, ch.r_k, ch.r_c, chi), sc.compression)
 
 
+@eqx.filter_jit
 def initial_state(sc: Scene, model: str) -> Float[Array, "N k"]:
     """Initial state of the scene for ``model`` (``"axial"``: ``(N, 4)``, ``"full"``:
     ``(N, 13)``); heights ``cumsum(compression)``, absolute twists ``cumsum(φ)``, kicks added."""

@@ -8,5 +8,7 @@ from . import dynamics, energy, geometry, rotations, simulation, statics
 from .geometry import Chain, KreslingModule, chain, module, rest_lengths, stress_free_pose
 from .simulation import Solution, Status, simulate
 from .statics import PathPoint, energy_path, min_energy_twist
+from .statics import StableStates, region_boundaries, stability_sweep, stable_states
+from . import modes  # noqa: E402  (statics -> modes)
 
 __version__ = "0.1.0"

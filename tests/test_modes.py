@@ -145,3 +145,12 @@ def test_cli_modal_json(capsys):
     assert all(f is not None and f > 0 for f in out["A"]["axial"])
     assert out["B"]["axial"][0] is None  # region I: no other state
     assert out["B"]["off_axis"][-1] is not None  # region IV
+
+
+def test_modal_figure(sweep):
+    from matplotlib.figure import Figure
+
+    from kresling_jax.plotting import plot_modal
+
+    ms = modal_sweep("delta0", SWEEP, module(), sweep)
+    assert isinstance(plot_modal(ms, "delta0", sweep), Figure)

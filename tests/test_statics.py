@@ -206,3 +206,16 @@ def test_cli_stability_json(capsys, tmp_path):
     assert out["stable_heights"][0] == [pytest.approx(1.0, abs=1e-12)]
     assert main(["stability", "--num", "1", "--json"]) == 2
     assert "--num" in capsys.readouterr().err
+
+
+def test_figures(sweep, boundaries):
+    from matplotlib.figure import Figure
+
+    from kresling_jax.plotting import plot_compaction, plot_energy_vs_design
+
+    values, sw = sweep
+    heights = np.linspace(0.0, 2.0, 5)
+    energies = np.outer(np.ones(len(values)), (heights - 1.0) ** 2)  # any (B, H) field
+    fig = plot_energy_vs_design(values, heights, energies, sw, "delta0", boundaries)
+    assert isinstance(fig, Figure)
+    assert isinstance(plot_compaction(values, sw, "delta0"), Figure)

@@ -21,6 +21,13 @@ from ..statics import REGION_NAMES
 DEFAULT_RANGES = {"delta0": (10.0, 85.0), "R0": (0.6, 1.8)}
 
 
+def add_sweep_parser(sub, name: str, help: str, description: str, func) -> None:
+    """Register subcommand `name` with the common sweep options; `func(args) -> int`."""
+    p = sub.add_parser(name, help=help, description=description)
+    add_sweep_options(p)
+    p.set_defaults(func=func)
+
+
 def add_sweep_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--param", choices=("delta0", "R0"), default="delta0",
                    help="design parameter swept (default delta0, in degrees)")

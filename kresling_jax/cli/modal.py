@@ -8,16 +8,14 @@ from .. import _io
 from ..modes import modal_sweep
 from ..statics import stability_sweep
 from ._common import print_json, to_jsonable
-from ._sweep import add_sweep_options, out_dir, region_names, sweep_setup
+from ._sweep import add_sweep_parser, out_dir, region_names, sweep_setup
 
 
 def register(sub) -> None:
-    p = sub.add_parser("modal", help="modal frequencies over delta0 or R0 on both branches",
-                       description="Lowest axial and off-axis natural frequencies about the "
-                       "stress-free state (branch A) and the other stable state (branch B) over "
-                       "a sweep of delta0 (degrees) or R0. Unstable or missing: null.")
-    add_sweep_options(p)
-    p.set_defaults(func=_run)
+    add_sweep_parser(sub, "modal", "modal frequencies over delta0 or R0 on both branches",
+                     "Lowest axial and off-axis natural frequencies about the stress-free state "
+                     "(branch A) and the other stable state (branch B) over a sweep of delta0 "
+                     "(degrees) or R0. Unstable or missing: null.", _run)
 
 
 def _branch(freq, valid):

@@ -10,16 +10,14 @@ import numpy as np
 from .. import _io
 from ..statics import energy_map, region_boundaries, stability_sweep
 from ._common import print_json, to_jsonable
-from ._sweep import add_sweep_options, out_dir, region_names, shown_value, sweep_setup
+from ._sweep import add_sweep_parser, out_dir, region_names, shown_value, sweep_setup
 
 
 def register(sub) -> None:
-    p = sub.add_parser("stability", help="stable states and regions over delta0 or R0",
-                       description="Stable states, barriers, compaction ratio and regions I-IV "
-                       "(MODEL.md) over a sweep of delta0 (degrees) or R0; region boundaries "
-                       "by bisection.")
-    add_sweep_options(p)
-    p.set_defaults(func=_run)
+    add_sweep_parser(sub, "stability", "stable states and regions over delta0 or R0",
+                     "Stable states, barriers, compaction ratio and regions I-IV (MODEL.md) "
+                     "over a sweep of delta0 (degrees) or R0; region boundaries by bisection.",
+                     _run)
 
 
 def summary(args):

@@ -36,6 +36,8 @@ SOLVERS = {
     "kvaerno5": diffrax.Kvaerno5,
 }
 IMPLICIT_SOLVERS = ("kvaerno5",)
+# New vector-field evaluations per attempted step of the explicit solvers (FSAL tableaus).
+_EVALS_PER_STEP = {"tsit5": 6, "dopri5": 6, "dopri8": 13, "bosh3": 3}
 
 
 class Status(eqx.Enumeration):
@@ -69,8 +71,9 @@ class Solution(eqx.Module):
     - `inverted`: ``(N,)`` a module's height went negative at a saved time or at the end (it
       passed through the flat state into its mirror image).
     - `status`: a `Status` item; `ok` is true for ``completed`` or ``settled``.
-    - `num_steps`, `num_accepted_steps`, `num_rejected_steps`, `num_function_evals`: solver
-      statistics.
+    - `num_steps`, `num_accepted_steps`, `num_rejected_steps`: solver statistics;
+      `num_function_evals`: vector-field evaluations of explicit solvers (from the tableau's
+      stage count per attempted step; -1 for the implicit Kvaerno5).
     """
 
     model: str = eqx.field(static=True)
@@ -134,6 +137,17 @@ def _panel_quantities(model: str, ys: Float[Array, "T N k"]):
         heights = jnp.diff(jnp.concatenate([base, ys[..., 0]], -1), axis=-1)
         twists = jnp.diff(jnp.concatenate([base, ys[..., 1]], -1), axis=-1)
     return positions, euler, velocities, omegas, heights, twists
+
+
+def _function_evals(solver, num_steps, chose_dt0, settle):
+    """Vector-field evaluations of an explicit solve: per attempted step the tableau's new
+    stages, one at the start (first-same-as-last), two to choose the first step, and one per
+    step for the steady-state test. -1 for implicit solvers (their Newton iterations are not
+    counted)."""
+    if solver not in _EVALS_PER_STEP:
+        return jnp.asarray(-1)
+    per_step = _EVALS_PER_STEP[solver] + (1 if settle else 0)
+    return per_step * num_steps + 1 + (2 if chose_dt0 else 0)
 
 
 def _check_options(model, solver, rtol, atol, max_steps, settle_tol):
@@ -288,7 +302,8 @@ def _simulate(ch, y0, t1, ts, rtol, atol, settle_tol, dt0, *, model, solver, max
         final_module_twists=tw_final[0], inverted=inverted, status=status,
         num_steps=stats["num_steps"], num_accepted_steps=stats["num_accepted_steps"],
         num_rejected_steps=stats["num_rejected_steps"],
-        num_function_evals=stats.get("num_function_evals", jnp.asarray(-1)),
+        num_function_evals=_function_evals(solver, stats["num_steps"], dt0 is None,
+                                           settle_tol is not None),
     )
     if throw:
         ok = (status == Status.completed) | (status == Status.settled)

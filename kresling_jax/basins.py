@@ -68,6 +68,7 @@ from ._types import Array, Bool, Float, Int
 from .dynamics import axial_to_full, full_total_energy, full_vector_field
 from .geometry import KreslingModule, chain, module, rest_lengths
 from .rotations import quat_to_matrix
+from .energy import module_energy
 from .statics import min_energy_twist, stable_states
 
 BASIN_PARAMS = ("delta0", "R0", "r_k", "damping")
@@ -223,52 +224,65 @@ class _Cells(eqx.Module):
     ok: Array  # bool: statics succeeded
 
 
+# Inside the integrator, lane batches are **lanes-last**: states ``(S, N, W)`` and parameters
+# ``(W,)``, so that every elementwise operation and every reduction over a cell's entries runs
+# contiguously over the lanes (about twice as fast on CPU as ``(W, N, S)``).
+
+
 def _axial_parts(n, p, y):
-    """Module heights, twists, truss lengths and rates of a lane batch ``y (W, N, 4)``."""
-    zero = jnp.zeros_like(y[:, :1, 0])
-    z, g, zd, gd = y[..., 0], y[..., 1], y[..., 2], y[..., 3]
-    h = jnp.diff(jnp.concatenate([zero, z], 1), axis=1)
-    phi = jnp.diff(jnp.concatenate([zero, g], 1), axis=1)
-    hd = jnp.diff(jnp.concatenate([zero, zd], 1), axis=1)
-    phid = jnp.diff(jnp.concatenate([zero, gd], 1), axis=1)
-    R2 = (p.R0**2)[:, None]
-    ca, sa = jnp.cos(phi), jnp.sin(phi)
+    """Module heights, rates, sines and truss lengths of an augmented axial lane batch
+    ``y (6, N, W)`` = ``[z, γ, cos φ, sin φ, ż, γ̇]`` (``φ`` the module's relative twist)."""
+    zero = jnp.zeros_like(y[0, :1])
+    h = jnp.diff(jnp.concatenate([zero, y[0]], 0), axis=0)
+    hd = jnp.diff(jnp.concatenate([zero, y[4]], 0), axis=0)
+    phid = jnp.diff(jnp.concatenate([zero, y[5]], 0), axis=0)
+    ca, sa = y[2], y[3]
+    R2 = p.R0**2
     c_n, s_n = math.cos(2 * math.pi / n), math.sin(2 * math.pi / n)
     cb, sb = ca * c_n - sa * s_n, sa * c_n + ca * s_n  # cos, sin of φ + 2π/n
-    La2 = h * h + 2.0 * R2 * (1.0 - ca)
-    Lb2 = h * h + 2.0 * R2 * (1.0 - cb)
-    La = jnp.sqrt(jnp.maximum(La2, 0.0))
-    Lb = jnp.sqrt(jnp.maximum(Lb2, 0.0))
-    return h, hd, phid, R2, sa, sb, La, Lb
+    La = jnp.sqrt(jnp.maximum(h * h + 2.0 * R2 * (1.0 - ca), 0.0))
+    Lb = jnp.sqrt(jnp.maximum(h * h + 2.0 * R2 * (1.0 - cb), 0.0))
+    return h, hd, phid, R2, ca, sa, sb, La, Lb
 
 
 def _axial_rhs(n, p, y):
-    """Closed-form ``dy/dt`` of the axial model for a lane batch ``y (W, N, 4)`` of uniform
-    chains (mass 1, ``I_zz = R0²/2``): the gradient of MODEL.md's ``U`` and ``D`` by hand."""
-    h, hd, phid, R2, sa, sb, La, Lb = _axial_parts(n, p, y)
-    a0, b0 = p.a0[:, None], p.b0[:, None]
+    """Closed-form ``dy/dt`` of the augmented axial model ``y (6, N, W)`` of uniform chains
+    (mass 1, ``I_zz = R0²/2``): the gradient of MODEL.md's ``U`` and ``D`` by hand. Carrying
+    ``cos φ``, ``sin φ`` as states (``d cos φ/dt = -sin φ φ̇``) keeps transcendental functions
+    out of the stages: they dominate the cost of a float64 evaluation on CPU."""
+    h, hd, phid, R2, ca, sa, sb, La, Lb = _axial_parts(n, p, y)
     iLa = 1.0 / jnp.where(La > 0, La, 1.0)
     iLb = 1.0 / jnp.where(Lb > 0, Lb, 1.0)
     rate_a = (h * hd + R2 * sa * phid) * iLa
     rate_b = (h * hd + R2 * sb * phid) * iLb
-    two_zeta = 2.0 * p.zeta[:, None]
-    ga = n * ((La - a0) + two_zeta * rate_a) * iLa
-    gb = n * (p.r_k[:, None] * (Lb - b0) + two_zeta * p.r_c[:, None] * rate_b) * iLb
+    two_zeta = 2.0 * p.zeta
+    ga = n * ((La - p.a0) + two_zeta * rate_a) * iLa
+    gb = n * (p.r_k * (Lb - p.b0) + two_zeta * p.r_c * rate_b) * iLb
     qh = -h * (ga + gb)  # generalised force on each module's height
     qp = -R2 * (sa * ga + sb * gb)  # and on its twist
-    pad = jnp.zeros_like(qh[:, :1])
-    fz = qh - jnp.concatenate([qh[:, 1:], pad], 1)  # module j pushes panel j, pulls panel j-1
-    tz = qp - jnp.concatenate([qp[:, 1:], pad], 1)
-    return jnp.stack([y[..., 2], y[..., 3], fz, tz / (0.5 * R2)], axis=-1)
+    pad = jnp.zeros_like(qh[:1])
+    fz = qh - jnp.concatenate([qh[1:], pad], 0)  # module j pushes panel j, pulls panel j-1
+    tz = qp - jnp.concatenate([qp[1:], pad], 0)
+    return jnp.stack([y[4], y[5], -sa * phid, ca * phid, fz, tz / (0.5 * R2)], 0)
 
 
 def _axial_energy(n, p, y):
-    """Total energy ``(W,)`` of an axial lane batch, and module heights ``(W, N)``."""
-    h, _, _, R2, _, _, La, Lb = _axial_parts(n, p, y)
-    U = 0.5 * n * jnp.sum((La - p.a0[:, None]) ** 2 + p.r_k[:, None] * (Lb - p.b0[:, None]) ** 2,
-                          axis=1)
-    K = 0.5 * jnp.sum(y[..., 2] ** 2 + 0.5 * R2 * y[..., 3] ** 2, axis=1)
+    """Total energy ``(W,)`` of an augmented axial lane batch, and module heights ``(N, W)``."""
+    h, _, _, R2, _, _, _, La, Lb = _axial_parts(n, p, y)
+    U = 0.5 * n * jnp.sum((La - p.a0) ** 2 + p.r_k * (Lb - p.b0) ** 2, axis=0)
+    K = 0.5 * jnp.sum(y[4] ** 2 + 0.5 * R2 * y[5] ** 2, axis=0)
     return U + K, h
+
+
+def _axial_augment(y):
+    """Lanes-last axial states ``(4, N, W)`` to the augmented ``(6, N, W)`` (exact sines)."""
+    zero = jnp.zeros_like(y[1, :1])
+    phi = jnp.diff(jnp.concatenate([zero, y[1]], 0), axis=0)
+    return jnp.stack([y[0], y[1], jnp.cos(phi), jnp.sin(phi), y[2], y[3]], 0)
+
+
+def _axial_reduce(y):
+    return jnp.stack([y[0], y[1], y[4], y[5]], 0)
 
 
 def _lane_chain(n, N, p):
@@ -278,19 +292,22 @@ def _lane_chain(n, N, p):
 
 def _full_rhs(n, p, y):
     N = y.shape[1]
-    return jax.vmap(lambda pi, yi: full_vector_field(0.0, yi, _lane_chain(n, N, pi)))(p, y)
+    yc = jnp.transpose(y, (2, 1, 0))
+    f = jax.vmap(lambda pi, yi: full_vector_field(0.0, yi, _lane_chain(n, N, pi)))(p, yc)
+    return jnp.transpose(f, (2, 1, 0))
 
 
 def _full_energy(n, p, y):
     N = y.shape[1]
-    e = jax.vmap(lambda pi, yi: full_total_energy(_lane_chain(n, N, pi), yi))(p, y)
-    R = quat_to_matrix(y[..., 3:7])  # (W, N, 3, 3)
+    yc = jnp.transpose(y, (2, 1, 0))  # (W, N, 13)
+    e = jax.vmap(lambda pi, yi: full_total_energy(_lane_chain(n, N, pi), yi))(p, yc)
+    R = quat_to_matrix(yc[..., 3:7])  # (W, N, 3, 3)
     e3 = jnp.concatenate([jnp.broadcast_to(jnp.asarray([0.0, 0.0, 1.0], y.dtype),
-                                           (y.shape[0], 1, 3)), R[:, :-1, :, 2]], 1)
-    pos = y[..., 0:3]
+                                           (yc.shape[0], 1, 3)), R[:, :-1, :, 2]], 1)
+    pos = yc[..., 0:3]
     lower = jnp.concatenate([jnp.zeros_like(pos[:, :1]), pos[:, :-1]], 1)
     h = jnp.sum(e3 * (pos - lower), -1)
-    return e, h
+    return e, h.T
 
 
 # --------------------------------------------------------------------------------------------
@@ -313,113 +330,132 @@ class _Config(eqx.Module):
 
 
 def _classify(cfg, p, e, h):
-    """Decision and label of lanes: ``decided (W,)``, ``label (W,)``, ``inverted (W,)``."""
+    """Decision and label of lanes from energies ``(W,)`` and module heights ``(N, W)``:
+    ``decided (W,)``, ``label (W,)`` (modules on the stress-free side), ``inverted (W,)``."""
+    del cfg
     a = jnp.abs(h)
-    hs = p.h_s[:, None]
-    on_ext = jnp.where(p.ext_above[:, None], a > hs, a < hs)
-    n_other = jnp.sum(~on_ext, axis=1)
+    on_ext = jnp.where(p.ext_above, a > p.h_s, a < p.h_s)
+    n_other = jnp.sum(~on_ext, axis=0)
     thr = p.e_s + jnp.maximum(n_other - 1, 0) * jnp.maximum(p.e_o, 0.0)
     decided = (e < thr) & p.ok
-    return decided, jnp.sum(on_ext, axis=1).astype(jnp.int32), jnp.any(h < 0, axis=1)
+    return decided, jnp.sum(on_ext, axis=0).astype(jnp.int32), jnp.any(h < 0, axis=0)
 
 
-def _rms(x):
-    return jnp.sqrt(jnp.mean(x * x, axis=tuple(range(1, x.ndim))))
+def _rms(x, weights):
+    """Weighted RMS over a lane batch's entries ``(S, N, W) -> (W,)`` (``weights (S,)``: 1 for
+    the entries of the stored state, 0 for the auxiliary ones)."""
+    w = jnp.asarray(weights, x.dtype)[:, None, None]
+    return jnp.sqrt(jnp.sum(w * x * x, axis=(0, 1)) / (sum(weights) * x.shape[1]))
 
 
-def _functions(cfg):
+class _Model(eqx.Module):
+    """The integrator's view of a model: right-hand side and energy of a lane batch, the map
+    between the stored state and the integrated one, and the error norm's weights."""
+
+    rhs: Callable = eqx.field(static=True)
+    energy: Callable = eqx.field(static=True)
+    augment: Callable = eqx.field(static=True)
+    reduce: Callable = eqx.field(static=True)
+    weights: tuple = eqx.field(static=True)
+
+
+def _functions(cfg) -> _Model:
     if cfg.model == "axial":
-        return (functools.partial(_axial_rhs, cfg.n), functools.partial(_axial_energy, cfg.n))
-    return functools.partial(_full_rhs, cfg.n), functools.partial(_full_energy, cfg.n)
+        return _Model(rhs=functools.partial(_axial_rhs, cfg.n),
+                      energy=functools.partial(_axial_energy, cfg.n), augment=_axial_augment,
+                      reduce=_axial_reduce, weights=(1, 1, 0, 0, 1, 1))
+    ident = lambda y: y  # noqa: E731
+    return _Model(rhs=functools.partial(_full_rhs, cfg.n),
+                  energy=functools.partial(_full_energy, cfg.n), augment=ident, reduce=ident,
+                  weights=(1,) * 13)
 
 
-def _initial_dt(cfg, rhs, p, y0, f0, order):
-    # Hairer, Nørsett & Wanner's starting step (as diffrax's `PIDController`).
+def _initial_dt(cfg, md, y0, f0):
+    # First guess of Hairer, Nørsett & Wanner's starting step, ``0.01 |y0| / |f0|`` in the
+    # error norm (the controller corrects it within a step or two).
     scale = cfg.atol + cfg.rtol * jnp.abs(y0)
-    d0, d1 = _rms(y0 / scale), _rms(f0 / scale)
+    d0, d1 = _rms(y0 / scale, md.weights), _rms(f0 / scale, md.weights)
     h0 = jnp.where((d0 < 1e-5) | (d1 < 1e-5), 1e-6, 0.01 * d0 / jnp.where(d1 > 0, d1, 1.0))
-    y1 = y0 + h0[:, None, None] * f0
-    d2 = _rms((rhs(p, y1) - f0) / scale) / h0
-    m = jnp.maximum(d1, d2)
-    h1 = jnp.where(m <= 1e-15, jnp.maximum(1e-6, h0 * 1e-3),
-                   (0.01 / jnp.where(m > 0, m, 1.0)) ** (1.0 / order))
-    return jnp.minimum(100 * h0, h1)
+    return jnp.minimum(h0, 0.1)
 
 
 def _rk_step(tab, rhs, p, y0, f0, dt):
-    dtb = dt[:, None, None]
     ks = [f0]
-    for i, a in enumerate(tab.a_lower):
-        yi = y0 + dtb * sum(float(aij) * k for aij, k in zip(a, ks) if aij != 0)
+    for a in tab.a_lower:
+        yi = y0 + dt * sum(float(aij) * k for aij, k in zip(a, ks) if aij != 0)
         ks.append(rhs(p, yi))
-        del i
-    y1 = y0 + dtb * sum(float(b) * k for b, k in zip(tab.b_sol, ks) if b != 0)
-    err = dtb * sum(float(b) * k for b, k in zip(tab.b_error, ks) if b != 0)
+    y1 = y0 + dt * sum(float(b) * k for b, k in zip(tab.b_sol, ks) if b != 0)
+    err = dt * sum(float(b) * k for b, k in zip(tab.b_error, ks) if b != 0)
     f1 = ks[-1] if tab.fsal else rhs(p, y1)
     return y1, f1, err
+
+
+def _pool_widths(W: int, min_width: int = 64) -> list[int]:
+    widths = [W]
+    while widths[-1] // 4 >= min_width:
+        widths.append(widths[-1] // 4)
+    return widths
 
 
 def _pool(cfg: _Config, cells: _Cells):
     """Integrate every cell of ``cells`` (leading axis ``C``) in a pool of ``cfg.lanes`` lanes.
 
+    Once the queue is empty the pool shrinks by 4× whenever that many lanes are idle (the
+    running lanes are compacted), so that the slow tail of a chunk does not pay for idle lanes.
+
     Returns per-cell ``(label, status, inverted, y_final, t_final, e_final, steps, rejected)``.
     """
-    rhs, energy = _functions(cfg)
+    md = _functions(cfg)
     cls, order = _TABLEAUX[cfg.solver]
     tab = cls.tableau
     C = cells.y0.shape[0]
     W = min(cfg.lanes, C)
     dtype = cells.y0.dtype
     t1 = jnp.asarray(cfg.t1, dtype)
+    params = dataclasses.replace(cells, y0=None)
+    y0_all = md.augment(jnp.transpose(cells.y0, (2, 1, 0)))  # (S, N, C)
 
     # Cells decided at t = 0 (or whose statics failed) never enter the pool.
-    e0, h0 = energy(cells, cells.y0)
-    dec0, lab0, inv0 = _classify(cfg, cells, e0, h0)
+    e0, h0 = md.energy(params, y0_all)
+    dec0, lab0, inv0 = _classify(cfg, params, e0, h0)
     status0 = jnp.where(cells.ok, jnp.where(dec0, DECIDED, UNDECIDED), STATICS_FAILED)
     todo = cells.ok & ~dec0
-    n_todo = jnp.sum(todo)
-    order_idx = jnp.argsort(~todo, stable=True).astype(jnp.int32)  # queue: undecided cells first, in order
+    n_todo = jnp.sum(todo).astype(jnp.int32)
+    order_idx = jnp.argsort(~todo, stable=True).astype(jnp.int32)  # undecided cells first
 
     out = dict(label=jnp.where(dec0, lab0, -1).astype(jnp.int32),
-               status=status0.astype(jnp.int8), inverted=inv0 & dec0, y=cells.y0,
-               t=jnp.zeros(C, dtype), e=e0, steps=jnp.zeros(C, jnp.int32),
-               rej=jnp.zeros(C, jnp.int32))
+               status=status0.astype(jnp.int8), inverted=inv0 & dec0,
+               y=jnp.transpose(cells.y0, (2, 1, 0)), t=jnp.zeros(C, dtype), e=e0,
+               steps=jnp.zeros(C, jnp.int32), rej=jnp.zeros(C, jnp.int32))
 
-    def take(idx):
-        return jax.tree_util.tree_map(lambda x: x[idx], cells)
+    def take(tree, idx):
+        return jax.tree_util.tree_map(lambda x: x[..., idx], tree)
 
-    def load(lane):
-        # Fill free lanes from the queue.
+    def where_lanes(mask, new, old):
+        return jax.tree_util.tree_map(lambda a, b: jnp.where(mask, a, b), new, old)
+
+    def load(carry):
+        lane, ptr = carry
         free = ~lane["active"]
-        rank = jnp.cumsum(free) - 1
-        pos = lane["ptr"] + rank
+        pos = ptr + jnp.cumsum(free, dtype=jnp.int32) - 1
         fill = free & (pos < n_todo)
-        cell = order_idx[jnp.clip(pos, 0, C - 1)].astype(jnp.int32)
-        pn = take(cell)
-        p = jax.tree_util.tree_map(
-            lambda new, old: jnp.where(fill.reshape(-1, *([1] * (new.ndim - 1))), new, old),
-            pn, lane["p"])
-        y = jnp.where(fill[:, None, None], pn.y0, lane["y"])
-        f = rhs(p, y)
-        dt = _initial_dt(cfg, rhs, p, y, f, order)
-        sel = fill[:, None, None]
-        return dict(
-            active=lane["active"] | fill, cell=jnp.where(fill, cell, lane["cell"]), p=p,
-            y=y, f=jnp.where(sel, f, lane["f"]), t=jnp.where(fill, 0.0, lane["t"]),
-            dt=jnp.where(fill, dt, lane["dt"]), steps=jnp.where(fill, 0, lane["steps"]),
-            rej=jnp.where(fill, 0, lane["rej"]), status=jnp.where(fill, -1, lane["status"]),
-            label=jnp.where(fill, -1, lane["label"]),
-            inv=jnp.where(fill, False, lane["inv"]), e=lane["e"],
-            ptr=lane["ptr"] + jnp.sum(free),
-        )
+        cell = order_idx[jnp.clip(pos, 0, C - 1)]
+        p = where_lanes(fill, take(params, cell), lane["p"])
+        y = jnp.where(fill, y0_all[..., cell], lane["y"])
+        f = md.rhs(p, y)
+        zi = jnp.zeros_like(lane["steps"])
+        new = dict(active=jnp.ones_like(fill), cell=cell, p=p, y=y, f=f,
+                   t=jnp.zeros_like(lane["t"]), dt=_initial_dt(cfg, md, y, f), steps=zi,
+                   rej=zi, status=zi - 1, label=zi - 1, inv=jnp.zeros_like(fill), e=lane["e"])
+        return where_lanes(fill, new, lane), ptr + jnp.sum(free, dtype=jnp.int32)
 
     def step(_, lane):
         act = lane["active"]
         t, dt = lane["t"], jnp.minimum(lane["dt"], t1 - lane["t"])
-        y1, f1, err = _rk_step(tab, rhs, lane["p"], lane["y"], lane["f"], dt)
+        y1, f1, err = _rk_step(tab, md.rhs, lane["p"], lane["y"], lane["f"], dt)
         scale = cfg.atol + cfg.rtol * jnp.maximum(jnp.abs(lane["y"]), jnp.abs(y1))
-        en = _rms(err / scale)
-        finite = jnp.isfinite(en) & jnp.all(jnp.isfinite(y1), axis=(1, 2))
+        en = _rms(err / scale, md.weights)
+        finite = jnp.isfinite(en) & jnp.all(jnp.isfinite(y1), axis=(0, 1))
         accept = act & finite & (en <= 1.0)
         safe_en = jnp.where(finite & (en > 0), en, 1.0)
         factor = jnp.where(en > 0, _SAFETY * safe_en ** (-1.0 / order), _FACTOR_MAX)
@@ -427,59 +463,67 @@ def _pool(cfg: _Config, cells: _Cells):
         factor = jnp.where(en <= 1.0, factor, jnp.minimum(factor, 1.0))
         factor = jnp.where(finite, factor, _FACTOR_MIN)
         tn = jnp.where(accept, t + dt, t)
-        yn = jnp.where(accept[:, None, None], y1, lane["y"])
-        fn = jnp.where(accept[:, None, None], f1, lane["f"])
-        e, h = energy(lane["p"], yn)
+        yn = jnp.where(accept, y1, lane["y"])
+        fn = jnp.where(accept, f1, lane["f"])
+        e, h = md.energy(lane["p"], yn)
         decided, label, inv = _classify(cfg, lane["p"], e, h)
         steps = lane["steps"] + act
-        rej = lane["rej"] + (act & ~accept)
-        status = jnp.where(decided & accept, DECIDED,
-                  jnp.where(~jnp.isfinite(en) | ~jnp.all(jnp.isfinite(y1), axis=(1, 2)),
-                            NONFINITE,
-                  jnp.where(tn >= t1, UNDECIDED,
-                  jnp.where(steps >= cfg.max_steps, MAX_STEPS, -1))))
+        status = jnp.where(
+            decided & accept, DECIDED,
+            jnp.where(~finite, NONFINITE,
+                      jnp.where(tn >= t1, UNDECIDED,
+                                jnp.where(steps >= cfg.max_steps, MAX_STEPS, -1))))
         done = act & (status >= 0)
         return dict(
             lane, active=act & ~done, t=tn, y=yn, f=fn,
-            dt=jnp.where(act, dt * factor, lane["dt"]), steps=steps, rej=rej,
+            dt=jnp.where(act, dt * factor, lane["dt"]), steps=steps,
+            rej=lane["rej"] + (act & ~accept),
             status=jnp.where(done, status, lane["status"]),
             label=jnp.where(done, jnp.where(status == DECIDED, label, -1), lane["label"]),
             inv=jnp.where(done, inv & (status == DECIDED), lane["inv"]),
-            e=jnp.where(done | act, e, lane["e"]),
+            e=jnp.where(act, e, lane["e"]),
         )
 
     def flush(lane, out):
         # Lanes that finished since the last flush write their cell's result.
         fin = (~lane["active"]) & (lane["cell"] >= 0) & (lane["status"] >= 0)
         idx = jnp.where(fin, lane["cell"], C)
-        upd = dict(label=lane["label"], status=lane["status"].astype(jnp.int8),
-                   inverted=lane["inv"], y=lane["y"], t=lane["t"], e=lane["e"],
-                   steps=lane["steps"], rej=lane["rej"])
-        out = {k: out[k].at[idx].set(upd[k].astype(out[k].dtype), mode="drop") for k in out}
-        lane = dict(lane, cell=jnp.where(fin, -1, lane["cell"]))
-        return lane, out
-
-    p_init = take(jnp.zeros(W, jnp.int32))
-    lane = dict(active=jnp.zeros(W, bool), cell=jnp.full(W, -1, jnp.int32), p=p_init,
-                y=p_init.y0, f=jnp.zeros_like(p_init.y0), t=jnp.zeros(W, dtype),
-                dt=jnp.ones(W, dtype), steps=jnp.zeros(W, jnp.int32),
-                rej=jnp.zeros(W, jnp.int32), status=jnp.full(W, -1, jnp.int32),
-                label=jnp.full(W, -1, jnp.int32), inv=jnp.zeros(W, bool),
-                e=jnp.zeros(W, dtype), ptr=jnp.zeros((), n_todo.dtype))
-
-    def cond(carry):
-        lane, _ = carry
-        return jnp.any(lane["active"]) | (lane["ptr"] < n_todo)
+        upd = dict(label=lane["label"], status=lane["status"], inverted=lane["inv"],
+                   y=md.reduce(lane["y"]), t=lane["t"], e=lane["e"], steps=lane["steps"],
+                   rej=lane["rej"])
+        out = {k: out[k].at[..., idx].set(upd[k].astype(out[k].dtype), mode="drop")
+               for k in out}
+        return dict(lane, cell=jnp.where(fin, -1, lane["cell"])), out
 
     def body(carry):
-        lane, out = carry
-        lane = load(lane)
+        lane, ptr, out = carry
+        lane, ptr = jax.lax.cond(ptr < n_todo, load, lambda c: c, (lane, ptr))
         lane = jax.lax.fori_loop(0, cfg.refill_every, step, lane)
-        return flush(lane, out)
+        # Re-project cos φ, sin φ on the integrated twist (no drift off the unit circle).
+        lane = dict(lane, y=md.augment(md.reduce(lane["y"])))
+        lane, out = flush(lane, out)
+        return lane, ptr, out
 
-    _, out = jax.lax.while_loop(cond, body, (lane, out))
-    return (out["label"], out["status"], out["inverted"], out["y"], out["t"], out["e"],
-            out["steps"], out["rej"])
+    first = jnp.zeros(W, jnp.int32)
+    p0, yi = take(params, first), y0_all[..., first]
+    zi = jnp.zeros(W, jnp.int32)
+    lane = dict(active=jnp.zeros(W, bool), cell=zi - 1, p=p0, y=yi, f=jnp.zeros_like(yi),
+                t=jnp.zeros(W, dtype), dt=jnp.ones(W, dtype), steps=zi, rej=zi,
+                status=zi - 1, label=zi - 1, inv=jnp.zeros(W, bool), e=jnp.zeros(W, dtype))
+    ptr = jnp.zeros((), jnp.int32)
+    widths = _pool_widths(W)
+    for k in range(len(widths)):
+        nxt = widths[k + 1] if k + 1 < len(widths) else 0
+
+        def cond(carry, nxt=nxt):
+            lane, ptr, _ = carry
+            return (ptr < n_todo) | (jnp.sum(lane["active"]) > nxt)
+
+        lane, ptr, out = jax.lax.while_loop(cond, body, (lane, ptr, out))
+        if nxt:
+            lane = take(lane, jnp.argsort(~lane["active"], stable=True)[:nxt])
+    return (out["label"], out["status"], out["inverted"], jnp.transpose(out["y"], (2, 1, 0)),
+            out["t"], out["e"], out["steps"], out["rej"])
 
 
 @functools.lru_cache(maxsize=32)
@@ -503,71 +547,83 @@ def _compiled_runner(cfg: _Config, partition: str, devices: tuple):
 # --------------------------------------------------------------------------------------------
 
 
-def _design(base: KreslingModule, param: str, value):
-    """(module, damping scale) of a design: `base` with `param` set to `value`."""
-    if param == "damping":
-        return base, value
-    return eqx.tree_at(lambda m: getattr(m, param), base, value), None
+_STATICS_BATCH = 64  # designs per compiled statics call (fixed: one compilation)
+_INIT_BATCH = 1024  # cells per compiled initial-state call
 
 
-@functools.partial(jax.jit, static_argnames=("params", "N", "n"))
-def _prepare(base_arrays, damping0, vals, comps, *, params, N, n):
-    """Per-design statics and per-cell initial states. `vals` ``(D, P)`` design values in
-    `params` order; `comps` ``(M,)``. Returns design statics ``(D,)`` and `_Cells` ``(D*M,)``."""
-    R0, delta0, r_k, r_c = base_arrays
+def _batched(fn, n_rows: int, batch: int, *arrays):
+    """Apply a jitted row-wise `fn` to ``arrays`` (leading axis `n_rows`) in fixed-size
+    batches (padding repeats the last row), so that every map size shares one compilation."""
+    outs = []
+    for s0 in range(0, n_rows, batch):
+        idx = np.minimum(np.arange(s0, s0 + batch), n_rows - 1)
+        res = jax.device_get(fn(*(a[idx] for a in arrays)))
+        outs.append(jax.tree_util.tree_map(lambda x: x[: min(batch, n_rows - s0)], res))
+    return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *outs)
 
-    def design(v):
-        d = dict(R0=R0, delta0=delta0, r_k=r_k, r_c=r_c, damping=damping0)
-        for k, name in enumerate(params):
-            d[name] = v[k]
-        return d
 
-    def statics(v):
-        d = design(v)
-        mod = KreslingModule(n=n, R0=d["R0"], delta0=d["delta0"], r_k=d["r_k"], r_c=d["r_c"])
+@functools.partial(jax.jit, static_argnames=("n",))
+def _design_statics(designs, *, n):
+    """Criterion inputs of designs ``(D, 5)`` = ``(R0, delta0, r_k, r_c, damping)`` rows."""
+
+    def one(d):
+        mod = KreslingModule(n=n, R0=d[0], delta0=d[1], r_k=d[2], r_c=d[3])
         st = stable_states(mod)
-        phi0, ok0 = min_energy_twist(mod, jnp.zeros_like(d["R0"]))
-        from .energy import module_energy
-        e_flat = module_energy(mod, jnp.zeros_like(d["R0"]), phi0)
-        bistable = st.has_other
-        h_s = jnp.where(bistable, st.saddle_height, 0.0)
-        e_s = jnp.where(bistable, st.saddle_energy, e_flat)
-        e_o = jnp.where(bistable, st.other_energy, 0.0)
-        ext_above = jnp.where(bistable, st.extended_height > st.saddle_height, True)
+        zero = jnp.zeros_like(d[0])
+        phi0, ok0 = min_energy_twist(mod, zero)
+        e_flat = module_energy(mod, zero, phi0)
+        # Bistable: the saddle separates the two wells. Monostable: the flat state separates
+        # the stress-free state from its mirror image.
+        bi = st.has_other
+        h_s = jnp.where(bi, st.saddle_height, 0.0)
+        e_s = jnp.where(bi, st.saddle_energy, e_flat)
         ok = st.ok & ok0 & jnp.isfinite(e_s) & jnp.isfinite(h_s)
+        a0, b0 = rest_lengths(n, d[0], d[1])
+        return dict(h_s=h_s, e_s=e_s, e_o=jnp.where(bi, st.other_energy, 0.0),
+                    ext_above=jnp.where(bi, st.extended_height > st.saddle_height, True),
+                    ok=ok, region=st.region, a0=a0, b0=b0)
 
-        def init(c):
-            phi, okp = min_energy_twist(mod, c)
-            return phi, okp
+    return jax.vmap(one)(designs)
 
-        phis, okp = jax.vmap(init)(comps)
-        a0, b0 = rest_lengths(n, d["R0"], d["delta0"])
-        return d, dict(h_s=h_s, e_s=e_s, e_o=e_o, ext_above=ext_above, ok=ok,
-                       region=st.region, a0=a0, b0=b0), phis, okp
 
-    d, st, phis, okp = jax.vmap(statics)(vals)
-    D, M = phis.shape
-    rep = lambda x: jnp.repeat(x, M)  # noqa: E731 (cell = design-major, compression-minor)
-    hs = jnp.broadcast_to(comps, (D, M)).reshape(-1)
-    ph = phis.reshape(-1)
-    k = jnp.arange(1, N + 1, dtype=hs.dtype)
-    z = hs[:, None] * k
-    g = ph[:, None] * k
-    zeros = jnp.zeros_like(z)
-    y0 = jnp.stack([z, g, zeros, zeros], -1)
+@functools.partial(jax.jit, static_argnames=("n",))
+def _initial_twists(designs, comps, *, n):
+    """Minimum-energy twist (radians) and its flag of cells ``(C, 5)`` design rows at
+    heights ``(C,)``."""
+
+    def one(d, c):
+        return min_energy_twist(KreslingModule(n=n, R0=d[0], delta0=d[1], r_k=d[2], r_c=d[3]), c)
+
+    return jax.vmap(one)(designs, comps)
+
+
+def _prepare(base: KreslingModule, damping0, grid, params, comps, N: int, dtype):
+    """Design statics ``(D,)`` (dict of NumPy arrays) and the `_Cells` ``(D*M,)`` of the map
+    (cells design-major, compression-minor). `grid` ``(D, P)`` holds the values of `params`."""
+    cols = dict(R0=0, delta0=1, r_k=2, r_c=3, damping=4)
+    D, M = grid.shape[0], comps.shape[0]
+    designs = np.empty((D, 5), dtype)
+    designs[:] = [float(base.R0), float(base.delta0), float(base.r_k), float(base.r_c),
+                  float(damping0)]
+    for k, name in enumerate(params):
+        designs[:, cols[name]] = grid[:, k]
+    st = _batched(functools.partial(_design_statics, n=base.n), D, _STATICS_BATCH, designs)
+    rows = np.repeat(designs, M, axis=0)
+    hs = np.tile(comps, D)
+    phi, okp = _batched(functools.partial(_initial_twists, n=base.n), D * M, _INIT_BATCH, rows,
+                        hs)
+    k = np.arange(1, N + 1, dtype=dtype)
+    z, g = hs[:, None] * k, phi[:, None] * k
+    y0 = np.stack([z, g, np.zeros_like(z), np.zeros_like(z)], -1).astype(dtype)
+    rep = lambda x: np.repeat(np.asarray(x), M)  # noqa: E731
     cells = _Cells(
-        R0=rep(d["R0"]), delta0=rep(d["delta0"]), r_k=rep(d["r_k"]), r_c=rep(d["r_c"]),
-        damping=rep(d["damping"]), a0=rep(st["a0"]), b0=rep(st["b0"]),
-        zeta=rep(d["damping"] * st["a0"] / math.sqrt(n)), h_s=rep(st["h_s"]),
-        e_s=rep(st["e_s"]), e_o=rep(st["e_o"]), ext_above=rep(st["ext_above"]), y0=y0,
-        ok=rep(st["ok"]) & okp.reshape(-1),
+        R0=rows[:, 0], delta0=rows[:, 1], r_k=rows[:, 2], r_c=rows[:, 3], damping=rows[:, 4],
+        a0=rep(st["a0"]), b0=rep(st["b0"]),
+        zeta=(rows[:, 4] * rep(st["a0"]) / math.sqrt(base.n)).astype(dtype),
+        h_s=rep(st["h_s"]), e_s=rep(st["e_s"]), e_o=rep(st["e_o"]),
+        ext_above=rep(st["ext_above"]), y0=y0, ok=rep(st["ok"]) & np.asarray(okp),
     )
     return st, cells
-
-
-# --------------------------------------------------------------------------------------------
-# Public entry point
-# --------------------------------------------------------------------------------------------
 
 
 def _check_values(name, values, dtype):
@@ -734,20 +790,16 @@ def basin_map(
 
     # Statics and initial states of every cell (one compiled, vmapped computation).
     t_prep = time.perf_counter()
-    base_arrays = tuple(jnp.asarray(getattr(base, k), dtype) for k in ("R0", "delta0", "r_k",
-                                                                        "r_c"))
-    st, cells = _prepare(base_arrays, jnp.asarray(damping_scale, dtype), jnp.asarray(grid),
-                         jnp.asarray(comps), params=params, N=N, n=base.n)
+    st, cells = _prepare(base, damping_scale, grid, params, comps, N, dtype)
     if model == "full":
-        cells = dataclasses.replace(cells, y0=jax.vmap(axial_to_full)(cells.y0))
-    cells = jax.device_get(cells)
-    st = jax.device_get(st)
+        cells = dataclasses.replace(cells, y0=np.asarray(jax.vmap(axial_to_full)(cells.y0)))
     prep_time = time.perf_counter() - t_prep
 
     config = dict(param=param, param2=param2, values=vals.tolist(), values2=vals2.tolist(),
                   compressions=comps.tolist(), N=N, model=model, solver=solver, rtol=rtol,
                   atol=atol, t1=float(t1), max_steps=int(max_steps), dtype=str(dtype),
-                  base=[float(np.asarray(x)) for x in base_arrays], n=base.n,
+                  base=[float(base.R0), float(base.delta0), float(base.r_k),
+                        float(base.r_c)], n=base.n,
                   damping_scale=float(damping_scale), chunk_size=int(chunk_size))
     fp = _fingerprint(config)
     if out_dir is not None:
@@ -837,3 +889,71 @@ def basin_map(
     if out_dir is not None:
         save(out_dir / "basin.npz", bm)
     return bm
+
+
+# --------------------------------------------------------------------------------------------
+# Independent reference route (NumPy right-hand side, scipy RK45): validation and benchmarks
+# --------------------------------------------------------------------------------------------
+
+
+def numpy_axial_rhs(t, y, n, R0, delta0, r_k=1.0, r_c=1.0, damping=1.0):
+    """``dy/dt`` of one module's axial motion, ``y = [h, φ, ḣ, φ̇]`` (radians), written from
+    MODEL.md's truss forces on explicit node positions in NumPy (independent of the JAX code;
+    mass 1, critical damping times `damping`)."""
+    del t
+    h, phi, hd, phid = y
+    theta = 2.0 * np.pi * np.arange(n) / n
+    A = np.stack([R0 * np.cos(theta), R0 * np.sin(theta), np.zeros(n)], -1)
+    B = np.stack([R0 * np.cos(theta + phi), R0 * np.sin(theta + phi), np.full(n, h)], -1)
+    Bd = np.stack([-R0 * np.sin(theta + phi) * phid, R0 * np.cos(theta + phi) * phid,
+                   np.full(n, hd)], -1)
+    a0 = math.sqrt(1 + 2 * R0**2 * (1 - math.cos(delta0)))
+    b0 = math.sqrt(1 + 2 * R0**2 * (1 - math.cos(delta0 + 2 * math.pi / n)))
+    zeta = damping * a0 / math.sqrt(n)
+    force = np.zeros((n, 3))
+    for upper, rest, k, c in ((B, a0, 1.0, 1.0), (np.roll(B, -1, 0), b0, r_k, r_c)):
+        vel = Bd if upper is B else np.roll(Bd, -1, 0)
+        d = upper - A
+        L = np.linalg.norm(d, axis=1)
+        e = d / L[:, None]
+        f = -(k * (L - rest) + 2 * zeta * c * np.sum(vel * e, 1))[:, None] * e
+        force += f if upper is B else np.roll(f, 1, 0)  # force on the upper node it ends at
+    Bc = B - np.array([0.0, 0.0, h])
+    torque = np.sum(Bc[:, 0] * force[:, 1] - Bc[:, 1] * force[:, 0])
+    return np.array([hd, phid, np.sum(force[:, 2]), torque / (0.5 * R0**2)])
+
+
+def numpy_axial_energy(y, n, R0, delta0, r_k=1.0):
+    """Total energy of `numpy_axial_rhs`'s state (NumPy)."""
+    h, phi, hd, phid = y
+    a0 = math.sqrt(1 + 2 * R0**2 * (1 - math.cos(delta0)))
+    b0 = math.sqrt(1 + 2 * R0**2 * (1 - math.cos(delta0 + 2 * math.pi / n)))
+    La = math.sqrt(h * h + 2 * R0**2 * (1 - math.cos(phi)))
+    Lb = math.sqrt(h * h + 2 * R0**2 * (1 - math.cos(phi + 2 * math.pi / n)))
+    U = 0.5 * n * ((La - a0) ** 2 + r_k * (Lb - b0) ** 2)
+    return U + 0.5 * hd**2 + 0.25 * R0**2 * phid**2
+
+
+def scipy_cell(y0, *, n, R0, delta0, saddle_height, barrier, ext_above=True, r_k=1.0,
+               r_c=1.0, damping=1.0, t1=1000.0, rtol=1e-6, atol=1e-8):
+    """The classical route for one single-module cell: `scipy.integrate.solve_ivp` (RK45, the
+    analogue of MATLAB's ``ode45``) of `numpy_axial_rhs` from ``y0 = [h, φ, 0, 0]`` with a
+    terminal event at the energy criterion. **Returns** ``(label, t_final, num_fevals)`` with
+    label 1 / 0 / -1 as `BasinMap.labels`."""
+    from scipy.integrate import solve_ivp
+
+    def label_of(y):
+        return int((abs(y[0]) > saddle_height) == ext_above)
+
+    if numpy_axial_energy(y0, n, R0, delta0, r_k) < barrier:
+        return label_of(y0), 0.0, 0
+
+    def event(t, y, *args):
+        return numpy_axial_energy(y, n, R0, delta0, r_k) - barrier
+
+    event.terminal, event.direction = True, -1
+    sol = solve_ivp(numpy_axial_rhs, (0.0, t1), np.asarray(y0, float), method="RK45",
+                    rtol=rtol, atol=atol, events=event, args=(n, R0, delta0, r_k, r_c, damping))
+    if sol.status != 1:
+        return -1, float(sol.t[-1]), int(sol.nfev)
+    return label_of(sol.y_events[0][0]), float(sol.t_events[0][0]), int(sol.nfev)

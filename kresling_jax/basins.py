@@ -113,9 +113,12 @@ class BasinMap(eqx.Module):
     - `final_states` ``(K, K2, M, N, S)``: state when the cell was decided (or stopped).
     - `t_final`, `energy_final` ``(K, K2, M)``: its time and total energy.
     - `num_steps`, `num_rejected_steps` ``(K, K2, M)`` int32: solver statistics per cell.
-    - `region`, `saddle_height`, `barrier`, `other_energy`, `ok_statics` ``(K, K2)``: the
-      design's region (1..4), saddle height, barrier energy ``E_s`` and other-state energy used
-      by the criterion, and whether `stable_states` succeeded.
+    - `region`, `saddle_height`, `other_height`, `barrier`, `other_energy`, `ok_statics`
+      ``(K, K2)``: the design's region (1..4), saddle height (0 for a monostable design: the
+      flat state), the second stable state's height (placeholder where
+      monostable, region 1: the stress-free height, as `StableStates`), the barrier energy
+      ``E_s`` and other-state energy used by the criterion, and whether `stable_states`
+      succeeded.
     - `model`, `solver` (static strings), `num_modules` (static), `rtol`, `atol`, `t1`
       (static floats).
     - `wall_time_s`: solve time of the chunks computed by this call (seconds, compilation
@@ -138,6 +141,7 @@ class BasinMap(eqx.Module):
     num_rejected_steps: Int[Array, "K K2 M"]
     region: Int[Array, "K K2"]
     saddle_height: Float[Array, "K K2"]
+    other_height: Float[Array, "K K2"]
     barrier: Float[Array, "K K2"]
     other_energy: Float[Array, "K K2"]
     ok_statics: Bool[Array, "K K2"]
@@ -177,7 +181,7 @@ class BasinMap(eqx.Module):
 
 _ARRAY_FIELDS = ("values", "values2", "compressions", "labels", "status", "inverted",
                  "final_states", "t_final", "energy_final", "num_steps", "num_rejected_steps",
-                 "region", "saddle_height", "barrier", "other_energy", "ok_statics")
+                 "region", "saddle_height", "other_height", "barrier", "other_energy", "ok_statics")
 _META_FIELDS = ("param", "param2", "model", "solver", "num_modules", "rtol", "atol", "t1",
                 "wall_time_s", "compile_time_s", "cells_computed")
 
@@ -581,7 +585,8 @@ def _design_statics(designs, *, n):
         a0, b0 = rest_lengths(n, d[0], d[1])
         return dict(h_s=h_s, e_s=e_s, e_o=jnp.where(bi, st.other_energy, 0.0),
                     ext_above=jnp.where(bi, st.extended_height > st.saddle_height, True),
-                    ok=ok, region=st.region, a0=a0, b0=b0)
+                    ok=ok, region=st.region, a0=a0, b0=b0,
+                    other_height=st.other_height)
 
     return jax.vmap(one)(designs)
 
@@ -647,21 +652,20 @@ def _fingerprint(config: dict) -> str:
 
 
 class _Progress:
-    """Plain-text progress line on stderr: cells done, cells per second, time left."""
+    """Plain-text progress line on stderr: cells done, cells per second (of solve time,
+    compilation excluded), time left."""
 
     def __init__(self, total: int, enabled: bool):
-        self.total, self.enabled, self.t0 = total, enabled, time.perf_counter()
+        self.total, self.enabled = total, enabled
 
-    def __call__(self, done: int, computed: int) -> None:
+    def __call__(self, done: int, computed: int, wall: float) -> None:
         if not self.enabled:
             return
-        el = time.perf_counter() - self.t0
-        rate = computed / el if el > 0 and computed else float("nan")
+        rate = computed / wall if wall > 0 and computed else float("nan")
         left = (self.total - done) / rate if rate == rate and rate > 0 else float("nan")
-        frac = done / self.total
-        bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
-        sys.stderr.write(f"\rbasin [{bar}] {done}/{self.total} cells  {rate:8.0f} cells/s  "
-                         f"{left:6.1f} s left")
+        k = int(30 * done / self.total)
+        sys.stderr.write(f"\rbasin [{'#' * k}{'-' * (30 - k)}] {done}/{self.total} cells  "
+                         f"{rate:8.0f} cells/s  {left:6.1f} s left")
         if done >= self.total:
             sys.stderr.write("\n")
         sys.stderr.flush()
@@ -834,7 +838,13 @@ def basin_map(
                 steps=np.zeros(total, np.int32), rej=np.zeros(total, np.int32))
     keys = tuple(outs)
     starts = list(range(0, total, csize))
-    report = progress if callable(progress) else _Progress(total, bool(progress))
+    bar = _Progress(total, bool(progress) and not callable(progress))
+
+    def report(done, computed, wall):
+        if callable(progress):
+            progress(done, total)
+        bar(done, computed, wall)
+
     compile_time, wall, computed, done = 0.0, 0.0, 0, 0
     compiled = None
     for ci, start in enumerate(starts):
@@ -847,7 +857,7 @@ def basin_map(
                         for k in keys:
                             outs[k][start:stop] = f[k]
                         done += stop - start
-                        report(done, total) if callable(progress) else report(done, computed)
+                        report(done, computed, wall)
                         continue
             except (OSError, KeyError, ValueError):
                 pass  # unreadable chunk: recompute it
@@ -868,7 +878,7 @@ def basin_map(
             _io.save_npz(path, fingerprint=np.asarray(fp), **dict(zip(keys, res)))
         computed += stop - start
         done += stop - start
-        report(done, total) if callable(progress) else report(done, computed)
+        report(done, computed, wall)
 
     shp = (K, K2, M)
     bm = BasinMap(
@@ -879,6 +889,7 @@ def basin_map(
         num_steps=outs["steps"].reshape(shp), num_rejected_steps=outs["rej"].reshape(shp),
         region=np.asarray(st["region"]).reshape(K, K2),
         saddle_height=np.asarray(st["h_s"]).reshape(K, K2),
+        other_height=np.asarray(st["other_height"]).reshape(K, K2),
         barrier=np.asarray(st["e_s"]).reshape(K, K2),
         other_energy=np.asarray(st["e_o"]).reshape(K, K2),
         ok_statics=np.asarray(st["ok"]).reshape(K, K2),

@@ -7,3 +7,4 @@ from ._statics import plot_energy_vs_design as plot_energy_vs_design
 from ._statics import plot_landscape as plot_landscape
 from ._statics import plot_modal as plot_modal
 from ._statics import plot_strains as plot_strains
+from ._basins import plot_basin_map as plot_basin_map

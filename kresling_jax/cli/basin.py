@@ -1,0 +1,111 @@
+"""``kresling basin``: a basin-of-attraction map over a design parameter × initial compression.
+
+Angles are **degrees** here (converted to radians for `kresling_jax.basins.basin_map`). The map's
+chunks, its data file ``basin.npz`` and its figure ``basin.png`` go to ``--out``; rerunning the
+same command there resumes an interrupted map (finished chunks are never recomputed).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .. import _io
+from ..basins import BASIN_PARAMS, BASIN_SOLVERS, basin_map
+from ._common import print_json
+
+
+def register(sub) -> None:
+    p = sub.add_parser("basin", help="basin-of-attraction map (design × initial compression)",
+                       description="Release every cell of a grid of designs × initial "
+                       "compressions from rest and classify where it settles (rigorous energy "
+                       "criterion; -1 = undecided by --t1 or failed). Angles in degrees.")
+    p.add_argument("--param", choices=BASIN_PARAMS, default="delta0",
+                   help="design parameter (default delta0, degrees)")
+    p.add_argument("--start", type=float, required=True, help="first parameter value")
+    p.add_argument("--stop", type=float, required=True, help="last parameter value")
+    p.add_argument("--num", type=int, required=True, help="number of parameter values")
+    p.add_argument("--compression-start", type=float, default=0.05,
+                   help="first initial height, fraction of the stress-free one (default 0.05)")
+    p.add_argument("--compression-stop", type=float, default=0.95,
+                   help="last initial height (default 0.95)")
+    p.add_argument("--compression-num", type=int, default=100,
+                   help="number of initial heights (default 100)")
+    p.add_argument("--modules", type=int, default=1, help="modules in the chain (default 1)")
+    p.add_argument("--n", type=int, default=8, help="polygon sides (default 8)")
+    p.add_argument("--R0", type=float, default=0.917, help="panel radius (default 0.917)")
+    p.add_argument("--delta0", type=float, default=55.0,
+                   help="stress-free twist in degrees when not swept (default 55)")
+    p.add_argument("--rk", type=float, default=1.0, help="stiffness ratio (default 1)")
+    p.add_argument("--t1", type=float, default=1000.0, help="horizon (default 1000)")
+    p.add_argument("--model", choices=("auto", "axial", "full"), default="auto",
+                   help="auto (default: axial, basin cells are axisymmetric), axial or full")
+    p.add_argument("--solver", choices=BASIN_SOLVERS, default="tsit5",
+                   help="explicit Runge-Kutta solver (default tsit5)")
+    p.add_argument("--rtol", type=float, default=1e-6, help="relative tolerance (default 1e-6)")
+    p.add_argument("--atol", type=float, default=1e-8, help="absolute tolerance (default 1e-8)")
+    p.add_argument("--precision", choices=("f64", "f32"), default="f64",
+                   help="floating-point precision (default f64)")
+    p.add_argument("--chunk-size", type=int, default=65536, help="cells per chunk")
+    p.add_argument("--partition", choices=("shard_map", "auto", "none"), default="shard_map",
+                   help="how chunks are split over the JAX devices (default shard_map)")
+    p.add_argument("--out", required=True, help="output directory (resumed if it holds chunks "
+                   "of the same map)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--progress", action="store_true", help="progress line on stderr")
+    p.set_defaults(func=_run)
+
+
+def _linspace(name, start, stop, num):
+    if num < 1:
+        raise ValueError(f"--{name}num must be >= 1, got {num}")
+    if not (math.isfinite(start) and math.isfinite(stop)) or stop < start:
+        raise ValueError(f"--{name}start must be finite and <= --{name}stop, got {start} "
+                         f"and {stop}")
+    return np.linspace(start, stop, num)
+
+
+def _run(args) -> int:
+    from ..geometry import module
+
+    shown = _linspace("", args.start, args.stop, args.num)
+    comps = _linspace("compression-", args.compression_start, args.compression_stop,
+                      args.compression_num)
+    values = np.radians(shown) if args.param == "delta0" else shown
+    dtype = np.float32 if args.precision == "f32" else np.float64
+    base = module(n=args.n, R0=dtype(args.R0), delta0=dtype(math.radians(args.delta0)),
+                  r_k=dtype(args.rk))
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} exists and is not a directory")
+    bm = basin_map(args.param, values, comps, base=base, num_modules=args.modules,
+                   model=args.model, solver=args.solver, rtol=args.rtol, atol=args.atol,
+                   t1=args.t1, chunk_size=args.chunk_size, partition=args.partition,
+                   out_dir=out, progress=args.progress, dtype=dtype)
+    from ..plotting import plot_basin_map
+
+    unit = " deg" if args.param == "delta0" else ""
+    fig = plot_basin_map(bm, title=f"basin map: {args.modules} module(s), {bm.model} model, "
+                         f"{bm.solver} rtol={args.rtol:g}")
+    _io.save_figure(out / "basin.png", fig, dpi=120)
+    labels = bm.labels_2d()
+    if args.json:
+        print_json(dict(values=shown, compressions=comps, labels=labels,
+                        cells_per_second=bm.cells_per_second, model=bm.model,
+                        solver=bm.solver))
+    else:
+        counts = {int(k): int(v) for k, v in zip(*np.unique(labels, return_counts=True))}
+        print(f"basin map {args.param} {shown[0]:g}..{shown[-1]:g}{unit} ({args.num}) x "
+              f"compression {comps[0]:g}..{comps[-1]:g} ({args.compression_num}): "
+              f"{bm.num_cells} cells, labels {counts}")
+        print(f"{bm.cells_computed} cells computed in {bm.wall_time_s:.2f} s "
+              f"({bm.cells_per_second:.0f} decided cells/s; compilation and statics "
+              f"{bm.compile_time_s:.2f} s); model {bm.model}, solver {bm.solver}")
+        print(f"wrote basin.npz, basin.png to {out}")
+    if np.any(labels < 0):
+        print(f"kresling basin: warning: {int(np.sum(labels < 0))} cells undecided or failed "
+              "(label -1)", file=sys.stderr)
+    return 0

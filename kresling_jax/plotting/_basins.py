@@ -1,0 +1,65 @@
+"""Basin-of-attraction map figure (MODEL.md, scene 5)."""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.colors import BoundaryNorm, ListedColormap
+from matplotlib.figure import Figure
+
+_UNDECIDED = "#9e9e9e"
+_PALETTE = ("#1f4e79", "#f4a300", "#2e8b57", "#c0392b", "#8e44ad", "#17becf", "#7f6000")
+
+
+def plot_basin_map(bm, *, title: str | None = None, degrees: bool = True,
+                   index2: int = 0) -> Figure:
+    """Basin map in the style of the paper: categorical colour per final state over the design
+    parameter (x) × initial compression (y), with the stable-state and saddle heights of the
+    quasi-static analysis overlaid.
+
+    **Arguments:** `bm`, a `kresling_jax.basins.BasinMap`; `title`; `degrees` (default True)
+    draws ``delta0`` in degrees (radians otherwise); `index2` selects the slice of a second
+    design axis (default 0).
+    **Returns:** the Figure. Colours: grey = undecided or failed (label -1); one module: blue =
+    other stable state (0), amber = deployed (1); chains: one colour per number deployed.
+    """
+    labels = np.asarray(bm.labels)[:, index2, :]  # (K, M)
+    x = np.asarray(bm.values, float)
+    if bm.param == "delta0" and degrees:
+        x = np.degrees(x)
+    xlabel = {"delta0": "$\\delta_0$ (deg)" if degrees else "$\\delta_0$ (rad)",
+              "R0": "$R_0$", "r_k": "$r_k$", "damping": "damping scale"}[bm.param]
+    y = np.asarray(bm.compressions, float)
+    N = bm.num_modules
+    colors = [_UNDECIDED, *[_PALETTE[k % len(_PALETTE)] for k in range(N + 1)]]
+    cmap = ListedColormap(colors)
+    norm = BoundaryNorm(np.arange(-1.5, N + 1.5), cmap.N)
+
+    def edges(v):
+        if v.size == 1:
+            return np.array([v[0] - 0.5, v[0] + 0.5])
+        mid = 0.5 * (v[1:] + v[:-1])
+        return np.concatenate([[2 * v[0] - mid[0]], mid, [2 * v[-1] - mid[-1]]])
+
+    fig = Figure(figsize=(7, 4.5), layout="constrained")
+    ax = fig.subplots()
+    mesh = ax.pcolormesh(edges(x), edges(y), labels.T, cmap=cmap, norm=norm, shading="flat")
+    region = np.asarray(bm.region)[:, index2]
+    bistable = region > 1
+    if np.any(bistable):
+        other = np.where(bistable, np.asarray(bm.other_height)[:, index2], np.nan)
+        saddle = np.where(bistable, np.asarray(bm.saddle_height)[:, index2], np.nan)
+        ax.plot(x, other, color="k", lw=1.5, label="second stable state")
+        ax.plot(x, saddle, color="k", lw=1.0, ls="--", label="saddle")
+        ax.legend(loc="upper left", fontsize="small", framealpha=0.8)
+    ax.set_xlim(edges(x)[0], edges(x)[-1])
+    ax.set_ylim(edges(y)[0], edges(y)[-1])
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("initial compression $p_3(0)$")
+    ticks = np.arange(-1, N + 1)
+    cbar = fig.colorbar(mesh, ax=ax, ticks=ticks)
+    names = ["undecided"] + (["other state", "deployed"] if N == 1 else
+                             [f"{k} deployed" for k in range(N + 1)])
+    cbar.ax.set_yticklabels(names)
+    if title:
+        ax.set_title(title)
+    return fig

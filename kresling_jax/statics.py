@@ -407,32 +407,16 @@ class RegionBoundaries(eqx.Module):
     """Boundaries between regions along a one-parameter sweep (``K`` of them, concrete).
 
     **Fields:** `value` ``(K,)`` (design parameter at the boundary, radians for ``delta0``),
-    `from_region`, `to_region` ``(K,)`` (1..4 on the lower- and higher-value side), `width`
-    ``(K,)`` (final bisection bracket, an error bound on `value`).
+    `from_region`, `to_region` ``(K,)`` (1..4 of the sweep values below and above it), `width`
+    ``(K,)`` (final bracket, an error bound on `value`). `value` is where the region first
+    stops being `from_region` (at ``δ0 = π/2 - π/n`` the III/IV boundary passes through the
+    degenerate, single-state merger point).
     """
 
     value: Float[Array, " K"]
     from_region: Int[Array, " K"]
     to_region: Int[Array, " K"]
     width: Float[Array, " K"]
-
-
-@eqx.filter_jit
-def _bisect_regions(base, which, lo, hi, r_lo, num_steps, num_heights, num_grid):
-    region = jax.vmap(
-        lambda v: classify_region(_set_design(base, which, v), num_heights=num_heights,
-                                  num_grid=num_grid)
-    )
-
-    def body(_, bracket):
-        lo, hi = bracket
-        mid = 0.5 * (lo + hi)
-        same = region(mid) == r_lo
-        return jnp.where(same, mid, lo), jnp.where(same, hi, mid)
-
-    # A traced trip count: sweeps of other spacings reuse the compilation.
-    lo, hi = jax.lax.fori_loop(0, num_steps, body, (lo, hi))
-    return lo, hi, region(hi)
 
 
 def region_boundaries(
@@ -446,7 +430,12 @@ def region_boundaries(
     num_grid: int = DEFAULT_TWIST_GRID,
 ) -> RegionBoundaries:
     """Region boundaries along a sweep, each located by bisection on the design parameter
-    between the two neighbouring `values` whose regions differ (all brackets bisected at once).
+    between the two neighbouring `values` whose regions differ.
+
+    All brackets are refined together, and each step re-uses the sweep's own compiled batch:
+    with ``B`` values and ``K`` brackets, one step classifies ``B // K`` interior points per
+    bracket (multisection: bisection with ``B // K + 1`` sub-intervals), so a step shrinks every
+    bracket by that factor and nothing new is compiled.
 
     **Arguments:** as `stability_sweep`; `sweep` reuses its result; `tol` is the final bracket
     width (default ``0.01°`` in radians for ``delta0``, ``0.001`` for ``R0``).
@@ -462,29 +451,43 @@ def region_boundaries(
         tol = math.radians(0.01) if param == "delta0" else 1e-3
     if not tol > 0:
         raise ValueError(f"tol must be > 0, got {tol}")
+    which = jnp.asarray(DESIGN_PARAMS.index(param))
     if sweep is None:
-        sweep = stability_sweep(param, values, base, num_heights=num_heights, num_grid=num_grid)
+        sweep = _sweep(base, which, values, num_heights, num_grid)
     regions = np.asarray(sweep.region)
+    if regions.shape != values.shape:
+        raise ValueError(f"sweep holds {regions.shape} designs for values of shape "
+                         f"{values.shape}")
     vals = np.asarray(values)
     idx = np.nonzero(regions[:-1] != regions[1:])[0]
     if idx.size == 0:
         empty = jnp.zeros((0,), dtype)
         return RegionBoundaries(empty, empty.astype(jnp.int32), empty.astype(jnp.int32), empty)
-    # Pad to a power of two so that a few bracket counts share one compilation.
-    slots = max(4, 1 << int(idx.size - 1).bit_length())
-    pad = np.concatenate([idx, np.full(slots - idx.size, idx[0])])
-    lo, hi = vals[pad], vals[pad + 1]
-    num_steps = max(1, math.ceil(math.log2(float(np.max(np.abs(hi - lo))) / tol)))
-    which = jnp.asarray(DESIGN_PARAMS.index(param))
-    lo, hi, r_hi = _bisect_regions(base, which, jnp.asarray(lo, dtype), jnp.asarray(hi, dtype),
-                                   jnp.asarray(regions[pad]), jnp.asarray(num_steps), num_heights,
-                                   num_grid)
-    k = idx.size
+    B, K = vals.size, idx.size
+    per = B // K
+    frac = np.arange(1, per + 1) / (per + 1)
+    lo, hi = vals[idx].astype(float), vals[idx + 1].astype(float)
+    r_lo, r_hi = regions[idx], regions[idx + 1]
+    rows = np.arange(K)
+    for _ in range(64):
+        if np.max(np.abs(hi - lo)) <= tol:
+            break
+        pts = lo[:, None] + (hi - lo)[:, None] * frac[None, :]  # (K, per)
+        batch = np.concatenate([pts.ravel(), np.full(B - K * per, pts[-1, -1])])
+        reg = np.asarray(_sweep(base, which, jnp.asarray(batch, dtype), num_heights,
+                                num_grid).region)[: K * per].reshape(K, per)
+        changed = reg != r_lo[:, None]
+        j = np.argmax(changed, axis=1)
+        found = changed[rows, j]
+        new_hi = np.where(found, pts[rows, j], hi)
+        new_lo = np.where(found, np.where(j > 0, pts[rows, np.maximum(j - 1, 0)], lo),
+                          pts[:, -1])
+        lo, hi = new_lo, new_hi
     return RegionBoundaries(
-        value=(0.5 * (lo + hi))[:k],
-        from_region=jnp.asarray(regions[idx], jnp.int32),
-        to_region=r_hi[:k].astype(jnp.int32),
-        width=jnp.abs(hi - lo)[:k],
+        value=jnp.asarray(0.5 * (lo + hi), dtype),
+        from_region=jnp.asarray(r_lo, jnp.int32),
+        to_region=jnp.asarray(r_hi, jnp.int32),
+        width=jnp.asarray(np.abs(hi - lo), dtype),
     )
 
 

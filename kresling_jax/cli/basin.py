@@ -50,6 +50,8 @@ def register(sub) -> None:
     p.add_argument("--precision", choices=("f64", "f32"), default="f64",
                    help="floating-point precision (default f64)")
     p.add_argument("--chunk-size", type=int, default=65536, help="cells per chunk")
+    p.add_argument("--lanes", type=int, default=None,
+                   help="integrator lanes per device (default 4096 axial, 512 full)")
     p.add_argument("--partition", choices=("shard_map", "auto", "none"), default="shard_map",
                    help="how chunks are split over the JAX devices (default shard_map)")
     p.add_argument("--out", required=True, help="output directory (resumed if it holds chunks "
@@ -83,7 +85,7 @@ def _run(args) -> int:
         raise ValueError(f"--out {out} exists and is not a directory")
     bm = basin_map(args.param, values, comps, base=base, num_modules=args.modules,
                    model=args.model, solver=args.solver, rtol=args.rtol, atol=args.atol,
-                   t1=args.t1, chunk_size=args.chunk_size, partition=args.partition,
+                   t1=args.t1, chunk_size=args.chunk_size, lanes=args.lanes, partition=args.partition,
                    out_dir=out, progress=args.progress, dtype=dtype)
     from ..plotting import plot_basin_map
 

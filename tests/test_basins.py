@@ -1,0 +1,228 @@
+"""Basin maps (issue 4): the batched integrator against `simulate` and scipy, chunked and
+resumed runs, sharding, determinism, save/load, CLI.
+
+Every map here has the same small shape so that each xdist worker compiles the statics and the
+lane pool once (JIT compilation dominates: tiny grids, module-scoped fixtures).
+"""
+
+import json
+import math
+import os
+import subprocess
+import sys
+import textwrap
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import kresling_jax as kj
+from kresling_jax import basins, dynamics
+from kresling_jax.simulation import simulate
+from kresling_jax.statics import min_energy_twist
+
+DEG = np.array([50.0, 56.0, 59.0])
+VALUES = np.radians(DEG)
+COMPS = np.linspace(0.05, 0.95, 8)
+KW = dict(t1=600.0, rtol=1e-6, atol=1e-8, lanes=8, partition="none")
+
+
+def _boundary_free(labels):
+    """Cells whose neighbours along both axes share their label (not next to a boundary)."""
+    lab = np.asarray(labels)
+    ok = np.ones(lab.shape, bool)
+    for ax in range(lab.ndim):
+        for shift in (1, -1):
+            nb = np.roll(lab, shift, axis=ax)
+            edge = [slice(None)] * lab.ndim
+            edge[ax] = 0 if shift == 1 else -1
+            same = nb == lab
+            same[tuple(edge)] = True
+            ok &= same
+    return ok
+
+
+@pytest.fixture(scope="module")
+def bm():
+    return basins.basin_map("delta0", VALUES, COMPS, chunk_size=24, **KW)
+
+
+def test_closed_form_axial_rhs_matches_autodiff_dynamics():
+    mod = kj.module(delta0=math.radians(50), r_k=1.3, r_c=0.7)
+    ch = kj.chain(mod, num_modules=3, damping_scale=0.8)
+    y = jnp.array([[0.5, 0.6, 0.1, -0.2], [1.1, 1.3, 0.3, 0.2], [1.4, 2.0, -0.1, 0.5]])
+    a0, b0 = kj.rest_lengths(8, mod.R0, mod.delta0)
+    one = lambda x: jnp.asarray(x)[None]  # noqa: E731
+    p = basins._Cells(R0=one(mod.R0), delta0=one(mod.delta0), r_k=one(mod.r_k),
+                      r_c=one(mod.r_c), damping=one(0.8), a0=one(a0), b0=one(b0),
+                      zeta=ch.zeta[:1], h_s=None, e_s=None, e_o=None, ext_above=None, y0=None,
+                      ok=None)
+    yl = basins._axial_augment(jnp.transpose(y[None], (2, 1, 0)))
+    f = basins._axial_reduce(basins._axial_rhs(8, p, yl))[..., 0].T
+    np.testing.assert_allclose(f, jax.jit(dynamics.axial_vector_field)(0.0, y, ch), rtol=1e-12,
+                               atol=1e-12)
+    e, h = basins._axial_energy(8, p, yl)
+    np.testing.assert_allclose(e[0], jax.jit(dynamics.axial_total_energy)(ch, y), rtol=1e-12)
+    np.testing.assert_allclose(h[:, 0], np.diff(np.concatenate([[0.0], y[:, 0]])))
+    # The independent NumPy route of the benchmarks, too.
+    ys = np.array([0.6, 0.5, 0.3, -0.4])
+    ch1 = kj.chain(mod, damping_scale=0.8)
+    np.testing.assert_allclose(
+        basins.numpy_axial_rhs(0.0, ys, 8, 0.917, float(mod.delta0), 1.3, 0.7, 0.8),
+        jax.jit(dynamics.axial_vector_field)(0.0, jnp.asarray(ys)[None], ch1)[0], rtol=1e-10)
+
+
+def test_map_is_complete_and_rigorous(bm):
+    assert bm.labels.shape == (3, 1, 8) and bm.final_states.shape == (3, 1, 8, 1, 4)
+    assert np.all(bm.status == basins.DECIDED) and set(np.unique(bm.labels)) <= {0, 1}
+    # Decided means below the barrier, on the side of the saddle the label says.
+    assert np.all(bm.energy_final < bm.barrier[..., None])
+    h = np.abs(bm.final_states[..., 0, 0])
+    np.testing.assert_array_equal(bm.labels, (h > bm.saddle_height[..., None]).astype(int))
+    assert np.all(np.isfinite(bm.final_states)) and bm.cells_computed == 24
+
+
+def test_labels_agree_with_simulate(bm):
+    """Each sampled cell run by `simulate` (diffrax Tsit5) to the cell's decision time ends
+    in the same well, below the barrier."""
+    ok = _boundary_free(bm.labels[:, 0])
+    agree = []
+    for i, j in [(0, 2), (0, 7), (1, 1), (1, 4), (2, 3), (2, 6)]:
+        ch = kj.chain(kj.module(delta0=VALUES[i]))
+        phi, _ = min_energy_twist(ch.module(0), COMPS[j])
+        y0 = jnp.array([[COMPS[j], phi, 0.0, 0.0]])
+        t_end = max(float(bm.t_final[i, 0, j]), 1e-3)
+        sol = simulate(ch, y0, t_end, model="axial", rtol=1e-6, atol=1e-8)
+        h = float(sol.final_module_heights[0])
+        label = int(abs(h) > bm.saddle_height[i, 0])
+        agree.append(label == bm.labels[i, 0, j] or not ok[i, j])
+        np.testing.assert_allclose(float(sol.energy[-1]), bm.energy_final[i, 0, j], rtol=1e-3)
+    assert all(agree)
+
+
+def test_labels_agree_with_scipy_rk45(bm):
+    """The classical route (independent NumPy right-hand side, scipy RK45) on a tiny map."""
+    ok = _boundary_free(bm.labels[:, 0])
+    for i, j in [(0, 1), (1, 3), (2, 4), (2, 7)]:
+        phi, _ = min_energy_twist(kj.module(delta0=VALUES[i]), COMPS[j])
+        lab, _, _ = basins.scipy_cell([COMPS[j], float(phi), 0.0, 0.0], n=8, R0=0.917,
+                                      delta0=VALUES[i],
+                                      saddle_height=float(bm.saddle_height[i, 0]),
+                                      barrier=float(bm.barrier[i, 0]), t1=600.0)
+        assert lab == bm.labels[i, 0, j] or not ok[i, j]
+
+
+def test_chunked_interrupted_resumed_equals_one_go(bm, tmp_path):
+    class Interrupt(Exception):
+        pass
+
+    calls = []
+
+    def stop_after_two(done, total):
+        calls.append(done)
+        if len(calls) == 2:
+            raise Interrupt
+
+    with pytest.raises(Interrupt):
+        basins.basin_map("delta0", VALUES, COMPS, chunk_size=8, out_dir=tmp_path,
+                         progress=stop_after_two, **KW)
+    assert sorted(p.name for p in tmp_path.glob("chunk_*.npz")) == ["chunk_00000.npz",
+                                                                     "chunk_00001.npz"]
+    resumed = basins.basin_map("delta0", VALUES, COMPS, chunk_size=8, out_dir=tmp_path, **KW)
+    assert resumed.cells_computed == 8  # only the missing chunk
+    for f in ("labels", "status", "final_states", "t_final", "num_steps"):
+        np.testing.assert_array_equal(getattr(resumed, f), getattr(bm, f))
+    again = basins.basin_map("delta0", VALUES, COMPS, chunk_size=8, out_dir=tmp_path, **KW)
+    assert again.cells_computed == 0  # a finished map is never recomputed
+    loaded = basins.load(tmp_path / "basin.npz")
+    np.testing.assert_array_equal(loaded.labels, bm.labels)
+    assert loaded.param == "delta0" and loaded.model == "axial" and loaded.num_modules == 1
+    with pytest.raises(ValueError, match="different map"):
+        basins.basin_map("delta0", VALUES, COMPS[::-1], chunk_size=8, out_dir=tmp_path, **KW)
+
+
+def test_deterministic(bm):
+    again = basins.basin_map("delta0", VALUES, COMPS, chunk_size=24, **KW)
+    for f in ("labels", "final_states", "t_final", "energy_final", "num_steps"):
+        np.testing.assert_array_equal(getattr(again, f), getattr(bm, f))
+
+
+def test_save_load_roundtrip(bm, tmp_path):
+    path = basins.save(tmp_path / "m.npz", bm)
+    back = basins.load(path)
+    for f in basins._ARRAY_FIELDS:
+        np.testing.assert_array_equal(getattr(back, f), getattr(bm, f))
+    assert back.rtol == bm.rtol and back.solver == bm.solver
+
+
+def test_sharded_over_two_host_devices_equals_unsharded(bm, tmp_path):
+    script = textwrap.dedent(f"""
+        import jax, numpy as np
+        jax.config.update("jax_enable_x64", True)
+        from kresling_jax import basins
+        assert jax.device_count() == 2
+        kw = dict(t1=600.0, rtol=1e-6, atol=1e-8, lanes=8, chunk_size=24)
+        vals, comps = np.radians({DEG.tolist()}), np.linspace(0.05, 0.95, 8)
+        out = {{}}
+        for part in ("shard_map",):  # "auto" is measured in benchmarks/basin_throughput.py
+            out[part] = basins.basin_map("delta0", vals, comps, partition=part, **kw)
+        np.savez("{tmp_path}/sharded.npz", **{{p: m.labels for p, m in out.items()}},
+                 **{{p + "_y": m.final_states for p, m in out.items()}})
+    """)
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
+               JAX_PLATFORMS="cpu")
+    subprocess.run([sys.executable, "-c", script], check=True, env=env, timeout=300)
+    with np.load(tmp_path / "sharded.npz") as f:
+        for part in ("shard_map",):
+            np.testing.assert_array_equal(f[part], bm.labels)
+            np.testing.assert_allclose(f[part + "_y"], bm.final_states, rtol=1e-9, atol=1e-12)
+
+
+def test_cli_basin_json(bm, tmp_path, capsys):
+    from kresling_jax.cli import main
+
+    argv = ["basin", "--param", "delta0", "--start", "50", "--stop", "59", "--num", "3",
+            "--compression-start", "0.05", "--compression-stop", "0.95",
+            "--compression-num", "8", "--t1", "600", "--out", str(tmp_path), "--json",
+            "--partition", "none", "--chunk-size", "24", "--lanes", "8"]
+    # Same shapes as the fixture; --num 3 over 50..59 is 50, 54.5, 59 degrees.
+    assert main(argv) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert set(res) == {"values", "compressions", "labels", "cells_per_second", "model",
+                        "solver"}
+    assert res["model"] == "axial" and res["solver"] == "tsit5"
+    labels = np.asarray(res["labels"])
+    assert labels.shape == (3, 8)
+    np.testing.assert_array_equal(labels[[0, 2]], bm.labels[[0, 2], 0])
+    assert (tmp_path / "basin.npz").exists() and (tmp_path / "basin.png").exists()
+
+
+def test_plot_basin_map(bm):
+    from matplotlib.figure import Figure
+
+    from kresling_jax.plotting import plot_basin_map
+
+    assert isinstance(plot_basin_map(bm, title="t"), Figure)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(param="n"), "param must be one of"),
+        (dict(values=[]), "values must be a non-empty"),
+        (dict(compressions=[0.0, 0.5]), "compressions must be in"),
+        (dict(solver="kvaerno5"), "solver must be one of"),
+        (dict(rtol=2.0), "rtol must be"),
+        (dict(t1=-1.0), "t1 must be"),
+        (dict(param="R0", values=[-1.0]), "values for R0 must be > 0"),
+        (dict(param2="delta0", values2=[0.5]), "param2 must differ"),
+        (dict(partition="pmap"), "partition must be one of"),
+    ],
+)
+def test_validation_names_the_parameter(kwargs, match):
+    args = dict(param="delta0", values=VALUES, compressions=COMPS)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        basins.basin_map(args.pop("param"), args.pop("values"), args.pop("compressions"),
+                         **args)

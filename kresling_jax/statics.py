@@ -265,7 +265,9 @@ def stable_states(
     hs = jnp.where(jnp.abs(hs - 1.0) < 0.1 * dh, hs + 0.3 * dh, hs)  # never on the known root
     # Near δ0 ≈ π/2 - π/n the other state and the saddle merge into p3 = 1: refine
     # geometrically there so both stay bracketed down to |p3 - 1| ~ 1e-5.
-    near = jnp.logspace(-5.0, -1.5, NUM_NEAR_ONE, dtype=dtype)
+    # (Round-off in q limits how close to 1 a root can be told from the known one.)
+    closest = -5.0 if dtype == jnp.float64 else -2.5
+    near = jnp.logspace(closest, -1.5, NUM_NEAR_ONE, dtype=dtype)
     hs = jnp.sort(jnp.concatenate([hs, 1.0 - near, 1.0 + near]))
     q_grid, _, ok_grid = jax.vmap(lambda h: path_stiffness(const, h, **kw))(hs)
     g_grid = q_grid / (hs - 1.0)
@@ -300,7 +302,8 @@ def stable_states(
     flat_min = q0 > 0
 
     cand_h, cand_phi, cand_e = h_all[1:], phi_all[1:], e_all[1:]
-    cand = jnp.concatenate([used & is_min, flat_min[None]])
+    distinct = jnp.abs(roots - h_ext) > 0.5 * near[0]  # not the stress-free state again
+    cand = jnp.concatenate([used & is_min & distinct, flat_min[None]])
     has_other = jnp.any(cand)
     k = jnp.argmin(jnp.where(cand, cand_e, jnp.inf))
     h_o = jnp.where(has_other, cand_h[k], h_ext)

@@ -29,6 +29,9 @@ def register(sub) -> None:
                    help="auto (default: axial when the scene is axisymmetric), axial or full")
     p.add_argument("--t1", type=float, default=None, help="override the scene's duration")
     p.add_argument("--max-steps", type=int, default=65536, help="solver step budget")
+    p.add_argument("--animate", action="store_true",
+                   help="also write animation.gif, a 3D animation of the trajectory (at most "
+                   "about 100 frames; trusses coloured by strain)")
     add_solver_options(p)
     p.set_defaults(func=_run)
 
@@ -79,6 +82,11 @@ def _run(args) -> int:
 
     fig = plot_time_series(sol, title=f"{sc.name}: {res.model} model, {args.solver}")
     _io.save_figure(out / "trajectory.png", fig, dpi=120)
+    if args.animate:
+        from ..plotting import animate
+
+        animate(sol, res.scene.chain, out / "animation.gif",
+                every=max(1, len(sol.ts) // 100), title=sc.name)
     from ._common import to_jsonable
 
     _io.save_json(out / "summary.json", to_jsonable(summary))
@@ -111,4 +119,5 @@ def _print_summary(s: dict) -> None:
     for j, (h, g, d, inv) in enumerate(zip(s["final_heights"], s["final_twists"], s["deployed"],
                                            s["inverted"]), start=1):
         print(f"{j:>6}  {h:7.4f}  {g:10.3f}  {str(bool(d)):>8}  {str(bool(inv)):>8}")
-    print(f"wrote trajectory.npz, trajectory.png, summary.json to {s['out']}")
+    extra = ", animation.gif" if Path(s["out"], "animation.gif").is_file() else ""
+    print(f"wrote trajectory.npz, trajectory.png{extra}, summary.json to {s['out']}")

@@ -172,6 +172,19 @@ def test_gradients_vs_finite_differences(deg):
             np.testing.assert_allclose(float(tangent.other_height), dh, rtol=1e-7)
 
 
+def test_reverse_mode_over_a_batch_matches_forward_mode():
+    # grad∘vmap (what a design optimiser uses) against the finite-difference-checked jvp.
+    ds = jnp.radians(jnp.array([40.0, 55.0]))
+
+    def total(ds):
+        return jnp.sum(jax.vmap(lambda d: stable_states(module(delta0=d)).barrier_deploy)(ds))
+
+    g = jax.jit(jax.grad(total))(ds)
+    for d, gd in zip(ds, g):
+        _, t = _states_jvp(_f64(d), _f64(0.917), _f64(1.0), _f64(0.0))
+        np.testing.assert_allclose(float(gd), float(t.barrier_deploy), rtol=1e-8)
+
+
 def test_landscape(base):
     heights = jnp.linspace(0.0, 1.5, 7)
     twists = jnp.linspace(-math.pi, math.pi, 9)

@@ -1,4 +1,11 @@
-"""Quasi-static analysis: the minimum-energy deployment path (MODEL.md, "Quasi-static analysis").
+"""Quasi-static analysis (MODEL.md, "Quasi-static analysis").
+
+- the minimum-energy deployment path ``φ*(p3)``, ``E(p3)`` (`min_energy_twist`, `energy_path`)
+  and the energy landscape over ``(p3, φ)`` (`energy_landscape`, `energy_map` over designs);
+- the stable states of a design with barriers, region I-IV and compaction ratio
+  (`stable_states`, fixed-size results that `vmap` and differentiate);
+- one-parameter design sweeps (`stability_sweep`) and their region boundaries
+  (`region_boundaries`).
 
 Twists here are **radians**. ``φ`` is a module's relative twist (upper panel relative to lower,
 ``φ = χ δ0`` at rest); MODEL.md's ``γ`` is ``φ - χ δ0`` (zero at the stress-free state).

@@ -1,0 +1,350 @@
+"""Differentiable design quantities of one Kresling module (issue 5).
+
+Every quantity is a pure function ``f(mod, **options) -> Quantity`` of a `KreslingModule` whose
+``value`` `jax.grad` / `jax.jacfwd` go through (with respect to the module's array fields
+``delta0`` [radians], ``R0``, ``r_k``; ``n`` is static). Equilibria are differentiated
+implicitly (optimistix, inside `kresling_jax.statics`), the deployment through diffrax
+(forward mode, see `deployed_height`).
+
+A quantity that does not exist for a design (no second stable state, an unstable mode, a failed
+solve) is **flagged**: ``Quantity.defined`` is False and ``value`` is NaN, and
+`value_and_grad` (the front end the CLI uses) raises a `ValueError` naming the quantity and the
+reason instead of returning it. Nothing returns a silent NaN.
+
+Conventions: heights ``p3`` in stress-free heights (MODEL.md); `compression` is the initial
+height of a module as a fraction of its stress-free height (as in `kresling_jax.scenes`);
+frequencies in the nondimensional time unit of the dynamics; energies in units of
+``k_a h0²``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from ._types import Array, Bool, Float
+from .energy import module_energy
+from .geometry import KreslingModule, chain
+from .modes import lowest_frequencies, module_modes
+from .simulation import Status, simulate
+from .statics import StableStates, min_energy_twist, stable_states
+
+DESIGN_PARAMS = ("delta0", "R0", "r_k")
+DEFAULT_T1 = 30.0
+
+
+class Quantity(eqx.Module):
+    """A design quantity and whether it is defined for the design.
+
+    **Fields:** `value` (scalar; NaN exactly where `defined` is False), `defined` (bool scalar).
+    """
+
+    value: Float[Array, ""]
+    defined: Bool[Array, ""]
+
+
+def _flag(value, defined) -> Quantity:
+    defined = jnp.asarray(defined, bool) & jnp.isfinite(value)
+    # The `where` on both sides keeps NaN out of the gradient of the defined branch.
+    safe = jnp.where(defined, value, 0.0)
+    return Quantity(value=jnp.where(defined, safe, jnp.nan), defined=defined)
+
+
+# --------------------------------------------------------------------------------------------
+# Statics (stable states, barriers, compaction; MODEL.md "Quasi-static analysis")
+# --------------------------------------------------------------------------------------------
+
+
+def _bistable(s: StableStates):
+    return s.has_other & s.ok
+
+
+def compaction_ratio(mod: KreslingModule, *, states: StableStates | None = None) -> Quantity:
+    """``η = h_c / h_d`` (compressed over deployed stable height, MODEL.md). Defined where the
+    design is bistable (regions II-IV; 0 in region II, whose compressed state is flat)."""
+    s = stable_states(mod) if states is None else states
+    return _flag(s.compaction_ratio, _bistable(s))
+
+
+def _barriers(s: StableStates):
+    # (up, down): from the lower stable state over the saddle, and from the higher one.
+    low_is_other = s.other_height < s.extended_height
+    up = jnp.where(low_is_other, s.barrier_deploy, s.barrier_collapse)
+    down = jnp.where(low_is_other, s.barrier_collapse, s.barrier_deploy)
+    return up, down
+
+
+def energy_barrier_deploy(mod: KreslingModule, *, states: StableStates | None = None) -> Quantity:
+    """Energy barrier from the compressed (lower) to the deployed (higher) stable state,
+    ``E_saddle - E_compressed`` (in region IV the stress-free state is the lower one).
+    Defined where bistable."""
+    s = stable_states(mod) if states is None else states
+    return _flag(_barriers(s)[0], _bistable(s))
+
+
+def energy_barrier_collapse(mod: KreslingModule, *,
+                            states: StableStates | None = None) -> Quantity:
+    """Energy barrier from the deployed (higher) to the compressed (lower) stable state.
+    Defined where bistable."""
+    s = stable_states(mod) if states is None else states
+    return _flag(_barriers(s)[1], _bistable(s))
+
+
+def stable_height_compressed(mod: KreslingModule, *,
+                             states: StableStates | None = None) -> Quantity:
+    """Height of the lower of the two stable states (``p3``). Defined where bistable."""
+    s = stable_states(mod) if states is None else states
+    return _flag(jnp.minimum(s.other_height, s.extended_height), _bistable(s))
+
+
+def stable_height_deployed(mod: KreslingModule, *,
+                           states: StableStates | None = None) -> Quantity:
+    """Height of the higher stable state (1 in regions I-III). Defined where `stable_states`
+    converged."""
+    s = stable_states(mod) if states is None else states
+    h = jnp.where(s.has_other, jnp.maximum(s.other_height, s.extended_height),
+                  s.extended_height)
+    return _flag(h, s.ok)
+
+
+def stored_energy(mod: KreslingModule, *, compression=0.5) -> Quantity:
+    """Strain energy ``E(p3)`` on the minimum-energy path at height ``p3 = compression``
+    (fraction of the stress-free height, ``> 0``). Defined where the twist minimisation
+    converged."""
+    h = jnp.asarray(compression, jnp.result_type(mod.R0))
+    phi, ok = min_energy_twist(mod, h)
+    return _flag(module_energy(mod, h, phi), ok)
+
+
+# --------------------------------------------------------------------------------------------
+# Modal quantities (MODEL.md "Modal analysis")
+# --------------------------------------------------------------------------------------------
+
+
+def _frequency(mod, height, phi, which, valid):
+    modes = module_modes(mod, height, phi)
+    axial, off = lowest_frequencies(modes)
+    value = axial if which == "axial" else off
+    return _flag(value, valid & modes.stable & (value > 0))
+
+
+def axial_frequency(mod: KreslingModule) -> Quantity:
+    """Lowest axial natural frequency at the stress-free state (``p3 = 1``, ``φ = χ δ0``).
+    Undefined (flagged) where it vanishes: the zero-stiffness point ``δ0 = π/2 - π/n``."""
+    h = jnp.ones((), jnp.result_type(mod.R0))
+    return _frequency(mod, h, mod.chirality * mod.delta0, "axial", True)
+
+
+def off_axis_frequency(mod: KreslingModule) -> Quantity:
+    """Lowest off-axis natural frequency at the stress-free state."""
+    h = jnp.ones((), jnp.result_type(mod.R0))
+    return _frequency(mod, h, mod.chirality * mod.delta0, "off_axis", True)
+
+
+def axial_frequency_other(mod: KreslingModule, *,
+                          states: StableStates | None = None) -> Quantity:
+    """Lowest axial natural frequency at the other stable state. Undefined where the design is
+    monostable or the state is unstable to that mode (e.g. the tilt of region II's flat state)."""
+    s = stable_states(mod) if states is None else states
+    return _frequency(mod, s.other_height, s.other_phi, "axial", _bistable(s))
+
+
+def off_axis_frequency_other(mod: KreslingModule, *,
+                             states: StableStates | None = None) -> Quantity:
+    """Lowest off-axis natural frequency at the other stable state (see
+    `axial_frequency_other`)."""
+    s = stable_states(mod) if states is None else states
+    return _frequency(mod, s.other_height, s.other_phi, "off_axis", _bistable(s))
+
+
+# --------------------------------------------------------------------------------------------
+# Dynamics (MODEL.md "Rigid-panel dynamics"; axial model, one module or a uniform chain)
+# --------------------------------------------------------------------------------------------
+
+
+def chain_release_state(mod: KreslingModule, num_modules: int, compression):
+    """Axial-model initial state ``(N, 4)`` of ``N`` identical modules each compressed to height
+    `compression` at its minimum-energy twist, at rest (absolute heights and twists)."""
+    h = jnp.asarray(compression, jnp.result_type(mod.R0))
+    phi, _ = min_energy_twist(mod, h)
+    k = jnp.arange(1, num_modules + 1, dtype=h.dtype)
+    z = jnp.zeros_like(k)
+    return jnp.stack([k * h, k * phi, z, z], axis=-1)
+
+
+def release(mod: KreslingModule, compression, *, num_modules: int = 1, t1=DEFAULT_T1,
+            rtol: float = 1e-10, atol: float = 1e-12,
+            adjoint: diffrax.AbstractAdjoint | None = None):
+    """Simulate ``num_modules`` identical modules released from rest at height `compression`
+    each (axial model, base fixed) up to `t1`. `adjoint` defaults to ``diffrax.ForwardMode()``
+    (exact forward-mode gradients for `jax.jacfwd`; pass ``diffrax.RecursiveCheckpointAdjoint()``
+    to use `jax.grad`). **Returns:** a `kresling_jax.Solution`."""
+    ch = chain(mod, num_modules)
+    y0 = chain_release_state(mod, num_modules, compression)
+    adjoint = diffrax.ForwardMode() if adjoint is None else adjoint
+    return simulate(ch, y0, t1, model="axial", rtol=rtol, atol=atol, adjoint=adjoint,
+                    max_steps=8192)
+
+
+def deployed_height(mod: KreslingModule, *, compression=0.5, t1=DEFAULT_T1, rtol=1e-10,
+                    atol=1e-12, adjoint=None) -> Quantity:
+    """Height at time `t1` (default 30) of one module released from rest at height
+    `compression` (a smooth "how deployed" measure: near 1 deployed, near the compressed stable
+    height not). Defined where the integration completed without inverting the module. See
+    `release` for `adjoint`."""
+    sol = release(mod, compression, t1=t1, rtol=rtol, atol=atol, adjoint=adjoint)
+    ok = (sol.status == Status.completed) | (sol.status == Status.settled)
+    return _flag(sol.final_module_heights[0], ok & ~sol.inverted[0])
+
+
+# --------------------------------------------------------------------------------------------
+# Registry and gradient front end
+# --------------------------------------------------------------------------------------------
+
+QUANTITIES: dict[str, Callable[..., Quantity]] = {
+    "compaction_ratio": compaction_ratio,
+    "energy_barrier_deploy": energy_barrier_deploy,
+    "energy_barrier_collapse": energy_barrier_collapse,
+    "stable_height_compressed": stable_height_compressed,
+    "stable_height_deployed": stable_height_deployed,
+    "stored_energy": stored_energy,
+    "axial_frequency": axial_frequency,
+    "off_axis_frequency": off_axis_frequency,
+    "axial_frequency_other": axial_frequency_other,
+    "off_axis_frequency_other": off_axis_frequency_other,
+    "deployed_height": deployed_height,
+}
+# Quantities that take a `compression` option.
+USES_COMPRESSION = ("stored_energy", "deployed_height")
+
+
+STATIC_QUANTITIES = tuple(q for q in QUANTITIES if q != "deployed_height")
+
+
+def static_quantities(mod: KreslingModule, *, compression=0.5) -> dict[str, Quantity]:
+    """Every quantity of `QUANTITIES` but `deployed_height`, sharing one `stable_states`
+    (cheaper than calling them one by one; `jax.jacfwd` goes through it)."""
+    s = stable_states(mod)
+    out = {}
+    for name in STATIC_QUANTITIES:
+        fn = QUANTITIES[name]
+        if name == "stored_energy":
+            out[name] = fn(mod, compression=compression)
+        elif name in ("axial_frequency", "off_axis_frequency"):
+            out[name] = fn(mod)
+        else:
+            out[name] = fn(mod, states=s)
+    return out
+
+
+def with_params(base: KreslingModule, params: Sequence[str], x) -> KreslingModule:
+    """`base` with its design parameters `params` (names of ``DESIGN_PARAMS``; ``delta0`` in
+    radians) set to the entries of `x` ``(P,)`` (traced values allowed)."""
+    x = jnp.asarray(x)
+    leaves = tuple(x[i].astype(jnp.result_type(getattr(base, p))) for i, p in enumerate(params))
+    return eqx.tree_at(lambda m: tuple(getattr(m, p) for p in params), base, leaves)
+
+
+def check_params(params: Sequence[str]) -> tuple[str, ...]:
+    params = tuple(params)
+    bad = [p for p in params if p not in DESIGN_PARAMS]
+    if bad or not params or len(set(params)) != len(params):
+        raise ValueError(f"params must be distinct names from {DESIGN_PARAMS}, got {params}")
+    return params
+
+
+def _quantity_fn(name):
+    if name not in QUANTITIES:
+        raise ValueError(f"unknown quantity {name!r}; known: {', '.join(QUANTITIES)}")
+    return QUANTITIES[name]
+
+
+@eqx.filter_jit
+def _value_and_jac(name, params, base, x, opts):
+    fn = QUANTITIES[name]
+
+    def f(x):
+        q = fn(with_params(base, params, x), **opts)
+        return q.value, (q.value, q.defined)
+
+    jac, (value, defined) = jax.jacfwd(f, has_aux=True)(x)
+    return value, jac, defined
+
+
+class QuantityGrad(eqx.Module):
+    """Value and gradient of a design quantity.
+
+    **Fields:** `name` (static), `params` (static tuple of parameter names), `value` (scalar),
+    `grad` ``(P,)`` (per unit of each parameter: per **radian** for ``delta0``), `defined`.
+    """
+
+    name: str = eqx.field(static=True)
+    params: tuple[str, ...] = eqx.field(static=True)
+    value: Float[Array, ""]
+    grad: Float[Array, " P"]
+    defined: Bool[Array, ""]
+
+
+def value_and_grad(name: str, mod: KreslingModule, *, params: Sequence[str] = ("delta0", "R0"),
+                   throw: bool = True, **options) -> QuantityGrad:
+    """Value and gradient (forward mode, `jax.jacfwd`) of the quantity `name` of `QUANTITIES`
+    with respect to `params` of `mod` (``delta0`` radians).
+
+    **Arguments:** `name`; `mod` a `KreslingModule`; `params` (default ``("delta0", "R0")``);
+    `throw` (default True): raise a `ValueError` where the quantity is undefined; `options`: the
+    quantity's keyword options (e.g. ``compression``, ``t1``).
+
+    **Returns:** a `QuantityGrad`. One compilation per (quantity, params, options' structure).
+    """
+    _quantity_fn(name)
+    params = check_params(params)
+    for key in options:
+        if key not in ("compression", "t1", "rtol", "atol"):
+            raise ValueError(f"unknown option {key!r} for quantity {name!r}")
+    if "compression" in options and name not in USES_COMPRESSION:
+        raise ValueError(f"quantity {name!r} takes no compression")
+    if "compression" in options and not float(options["compression"]) > 0:
+        raise ValueError(f"compression must be > 0, got {options['compression']!r}")
+    dtype = jnp.result_type(mod.R0)
+    opts = {k: jnp.asarray(v, dtype) for k, v in options.items() if k in ("compression", "t1")}
+    opts.update({k: float(v) for k, v in options.items() if k in ("rtol", "atol")})
+    x = jnp.stack([jnp.asarray(getattr(mod, p), dtype) for p in params])
+    value, jac, defined = _value_and_jac(name, params, mod, x, opts)
+    if throw and not bool(defined):
+        raise ValueError(
+            f"quantity {name!r} is undefined at delta0 = {math.degrees(float(mod.delta0)):.6g} "
+            f"deg, R0 = {float(mod.R0):.6g}, r_k = {float(mod.r_k):.6g}: "
+            + _why_undefined(name))
+    return QuantityGrad(name=name, params=params, value=value, grad=jac, defined=defined)
+
+
+def _why_undefined(name: str) -> str:
+    if name in ("axial_frequency", "off_axis_frequency"):
+        return "the mode has no positive frequency (zero-stiffness point or unstable)"
+    if name == "stored_energy":
+        return "the twist minimisation did not converge"
+    if name == "deployed_height":
+        return "the simulation did not complete or the module inverted"
+    if name == "stable_height_deployed":
+        return "the stable-state search did not converge"
+    return ("the design is not bistable (no second stable state, region I), the state is "
+            "unstable, or the stable-state search did not converge")
+
+
+def quantity_names() -> list[str]:
+    """Names of `QUANTITIES`, in registry order."""
+    return list(QUANTITIES)
+
+
+__all__ = [
+    "DESIGN_PARAMS", "QUANTITIES", "Quantity", "QuantityGrad", "axial_frequency",
+    "axial_frequency_other", "chain_release_state", "check_params", "compaction_ratio",
+    "deployed_height", "energy_barrier_collapse", "energy_barrier_deploy", "off_axis_frequency",
+    "off_axis_frequency_other", "quantity_names", "release", "stable_height_compressed",
+    "stable_height_deployed", "stored_energy", "value_and_grad", "with_params",
+]

@@ -20,7 +20,9 @@ import jax.numpy as jnp
 
 jax.config.update("jax_enable_x64", True)
 
-RESULTS = Path(__file__).resolve().parent / "results"
+# Results folder; `gpu.sh` points it at results/gpu/ with KRESLING_BENCH_RESULTS.
+RESULTS = Path(os.environ.get("KRESLING_BENCH_RESULTS",
+                              Path(__file__).resolve().parent / "results")).resolve()
 
 # Stages per step of diffrax's explicit solvers with first-same-as-last reuse: a step (accepted
 # or rejected) costs this many right-hand-side evaluations, plus one at the start. Checked against
@@ -64,14 +66,26 @@ def device_line() -> str:
             f"{i['cpu_count']} cores), jax {i['jax']}, diffrax {i.get('diffrax', '?')}")
 
 
+def device_peak_mb():
+    """Peak device memory in use (MiB) where the backend reports it (GPU), else None."""
+    try:
+        st = jax.devices()[0].memory_stats()
+    except Exception:
+        return None
+    if not st or "peak_bytes_in_use" not in st:
+        return None
+    return st["peak_bytes_in_use"] / 2**20
+
+
 def block(x):
     return jax.block_until_ready(x)
 
 
-def time_call(fn, *, min_repeats: int = 3, max_repeats: int = 15, min_total: float = 0.3):
+def time_call(fn, *, min_repeats: int = 3, max_repeats: int = 15, min_total: float = 0.3,
+              max_total: float = 3.0):
     """Time ``fn()`` (which must block): the first call separately (compile + run), then repeats
-    until `min_repeats` and `min_total` seconds are reached. Returns
-    ``(first_s, median_s, min_s, repeats, result)``."""
+    until `min_repeats` and `min_total` seconds are reached (but stop after `max_total` seconds
+    of repeats: slow runs get fewer). Returns ``(first_s, median_s, min_s, repeats, result)``."""
     t = time.perf_counter()
     out = fn()
     first = time.perf_counter() - t
@@ -83,6 +97,8 @@ def time_call(fn, *, min_repeats: int = 3, max_repeats: int = 15, min_total: flo
         dt = time.perf_counter() - t
         times.append(dt)
         total += dt
+        if total > max_total:
+            break
     return first, statistics.median(times), min(times), len(times), out
 
 

@@ -50,6 +50,7 @@ DTYPES = {"f64": jnp.float64, "f32": jnp.float32}
 ATOL_RATIO = 1e-2
 MAX_STEPS = 100_000
 NOISE = 0.10
+SLOW_S = 10.0  # a run slower than this skips the tighter tolerances of its group
 
 
 def run_core(ch, y0, t1, ts, model, solver, rtol, atol, max_steps):
@@ -180,7 +181,7 @@ def main():
                     row = dict(scene=scene_name, model=model, solver=solver, precision=prec,
                                rtol=rtol, atol=atol)
                     if failed_looser:
-                        row.update(status="skipped", ok=False)
+                        row.update(status="skipped (looser rtol failed or > 10 s)", ok=False)
                         rows.append(row)
                         continue
 
@@ -201,13 +202,15 @@ def main():
                         compile_s = max(first - (med if ok else 0.0), 0.0)
                     steps = int(sol.num_steps)
                     counted = None
-                    if solver not in C.EXPLICIT_STAGES or args.check_fevals:
+                    if (solver not in C.EXPLICIT_STAGES and ok and med < 1.0) or \
+                            args.check_fevals:
                         counted, steps_c = count_fevals(ch, y0, t1, ts, model, solver, rtol,
                                                         atol, MAX_STEPS)
                         if solver in C.EXPLICIT_STAGES:
                             print(f"  check fevals {solver}: counted {counted}, formula "
                                   f"{C.fevals(solver, steps_c)}")
                     nfe = C.fevals(solver, steps, counted)
+                    nfe = None if nfe < 0 else nfe  # Kvaerno5 not counted (slow run)
                     if ok:
                         obs = observables(sol)
                         err = np.abs(obs - ref_obs)
@@ -223,6 +226,8 @@ def main():
                                steps=steps, rejected=int(sol.num_rejected_steps), fevals=nfe,
                                run_s=med, run_min_s=mn, repeats=nrep, err_final=err_final,
                                err_traj=err_traj, right_state=right)
+                    if ok and med > SLOW_S:
+                        failed_looser = True  # tighter tolerances would only be slower
                     rows.append(row)
                     print(f"  {scene_name:8s} {model:5s} {solver:8s} {prec} rtol={rtol:.0e}: "
                           f"{row['status'][:20]:20s} steps={steps:6d} run={med * 1e3:8.2f} ms "
@@ -234,7 +239,8 @@ def main():
     for key in refs:
         idx = [i for i, r in enumerate(rows) if (r["scene"], r["model"]) == key]
         pts_t = [(rows[i].get("run_s", math.nan), rows[i].get("err_traj", math.nan)) for i in idx]
-        pts_f = [(float(rows[i].get("fevals", math.nan)) if rows[i].get("ok") else math.nan,
+        pts_f = [(float(rows[i]["fevals"]) if rows[i].get("ok") and rows[i].get("fevals")
+                  else math.nan,
                   rows[i].get("err_traj", math.nan)) for i in idx]
         ft, ff = set(pareto(pts_t)), set(pareto(pts_f, noise=0.0))
         for k, i in enumerate(idx):
@@ -352,7 +358,8 @@ def plot(rows, refs):
             for solver in SOLVERS:
                 for prec, ls in (("f64", "-"), ("f32", "--")):
                     pts = [r for r in rows if (r["scene"], r["model"]) == key
-                           and r["solver"] == solver and r["precision"] == prec and r.get("ok")]
+                           and r["solver"] == solver and r["precision"] == prec and r.get("ok")
+                           and r.get(xkey) is not None]
                     if not pts:
                         continue
                     x = [r[xkey] for r in pts]
@@ -370,7 +377,7 @@ def plot(rows, refs):
                         where="post", color="k", lw=2, alpha=0.3)
             d = [r for r in rows if (r["scene"], r["model"]) == key and r.get("ok")
                  and (r["solver"], r["rtol"], r["precision"]) == DEFAULT]
-            if d:
+            if d and d[0].get(xkey) is not None:
                 ax.plot(d[0][xkey], max(d[0]["err_traj"], 1e-16), "*", ms=14, color="k",
                         mfc="gold", zorder=5)
             ax.set_xscale("log")

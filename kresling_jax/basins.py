@@ -54,6 +54,7 @@ import json
 import math
 import sys
 import time
+import zipfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -859,8 +860,8 @@ def basin_map(
                         done += stop - start
                         report(done, computed, wall)
                         continue
-            except (OSError, KeyError, ValueError):
-                pass  # unreadable chunk: recompute it
+            except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
+                pass  # unreadable chunk (truncated, empty, foreign): recompute it
         idx = np.minimum(np.arange(start, start + csize), total - 1)
         chunk = jax.tree_util.tree_map(lambda x: x[idx], cells)
         chunk = jax.device_put(chunk, in_sharding)

@@ -310,12 +310,23 @@ class Chain(eqx.Module):
             raise ValueError(f"module must be in [0, {N - 1}], got {module}")
         if family not in TRUSS_FAMILIES:
             raise ValueError(f"family must be one of {TRUSS_FAMILIES}, got {family!r}")
-        idx = [truss] if isinstance(truss, (int, np.integer)) else list(truss)
+        if isinstance(truss, (int, np.integer)):
+            idx = [truss]
+        elif isinstance(truss, (str, bytes)) or not isinstance(truss, (Sequence, np.ndarray)):
+            raise TypeError(f"truss must be an integer index or a sequence of them, got {truss!r}")
+        else:
+            idx = list(truss)
+        if not idx:
+            raise ValueError("truss must name at least one truss index, got an empty sequence")
         for i in idx:
             if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < self.n:
                 raise ValueError(f"truss index must be an integer in [0, {self.n - 1}], got {i!r}")
-        _check_real("stiffness", stiffness, low=0.0)
-        _check_real("damping", damping, low=0.0)
+        for name, factor in (("stiffness", stiffness), ("damping", damping)):
+            _check_real(name, factor, low=0.0)
+            if _is_concrete(factor) and np.ndim(factor) not in (0,) and np.shape(factor) != (
+                    len(idx),):
+                raise ValueError(f"{name} must be a scalar or have one entry per truss "
+                                 f"({len(idx)}), got shape {np.shape(factor)}")
         k_name, c_name = f"k_{family}", f"c_{family}"
         k = getattr(self, k_name).at[module, jnp.asarray(idx)].multiply(stiffness)
         c = getattr(self, c_name).at[module, jnp.asarray(idx)].multiply(damping)

@@ -43,6 +43,9 @@ else:  # pragma: no cover
 TWIST_RULES = ("min_energy", "stress_free")
 MODEL_CHOICES = ("auto", *MODELS)
 DEFAULT_SCENE = "fig10a"
+# Bounds that keep a scene's arrays in memory (a typo in a TOML file must not exhaust it).
+MAX_SAVES = 1_000_000
+MAX_SIDES = 1024
 
 
 class Scene(eqx.Module):
@@ -105,8 +108,8 @@ def scene(
     """
     N = ch.num_modules
     dtype = ch.R0.dtype
-    comp = np.broadcast_to(np.asarray(compression, dtype=float), (N,)) if np.ndim(
-        compression) == 0 else np.asarray(compression, dtype=float)
+    comp = _float_array("compression", compression)
+    comp = np.broadcast_to(comp, (N,)) if comp.ndim == 0 else comp
     if comp.shape != (N,):
         raise ValueError(f"compression must be a scalar or have {N} entries, got {comp.shape}")
     if not np.all(np.isfinite(comp)) or np.any(comp <= 0) or np.any(comp > 3):
@@ -115,10 +118,13 @@ def scene(
         raise ValueError(f"twist_rule must be one of {TWIST_RULES}, got {twist_rule!r}")
     if not (isinstance(t1, (int, float)) and math.isfinite(t1) and t1 > 0):
         raise ValueError(f"t1 must be a finite number > 0, got {t1!r}")
-    if isinstance(num_saves, bool) or not isinstance(num_saves, int) or num_saves < 2:
-        raise ValueError(f"num_saves must be an integer >= 2, got {num_saves!r}")
-    if settle_tol is not None and not (isinstance(settle_tol, (int, float)) and settle_tol > 0):
-        raise ValueError(f"settle_tol must be None or a number > 0, got {settle_tol!r}")
+    if (isinstance(num_saves, bool) or not isinstance(num_saves, int)
+            or not 2 <= num_saves <= MAX_SAVES):
+        raise ValueError(f"num_saves must be an integer in [2, {MAX_SAVES}], got {num_saves!r}")
+    if settle_tol is not None and not (isinstance(settle_tol, (int, float))
+                                       and not isinstance(settle_tol, bool)
+                                       and 0 < settle_tol < math.inf):
+        raise ValueError(f"settle_tol must be None or a finite number > 0, got {settle_tol!r}")
     vel = np.zeros((N, 3))
     om = np.zeros((N, 3))
     for k, kick in enumerate(kicks):
@@ -130,7 +136,7 @@ def scene(
         if isinstance(panel, bool) or not isinstance(panel, int) or not 1 <= panel <= N:
             raise ValueError(f"kicks[{k}].panel must be an integer in [1, {N}], got {panel!r}")
         for key, arr in (("velocity", vel), ("omega", om)):
-            v = np.asarray(kick.get(key, (0.0, 0.0, 0.0)), dtype=float)
+            v = _float_array(f"kicks[{k}].{key}", kick.get(key, (0.0, 0.0, 0.0)))
             if v.shape != (3,) or not np.all(np.isfinite(v)):
                 raise ValueError(f"kicks[{k}].{key} must be 3 finite numbers, got {v.tolist()}")
             arr[panel - 1] += v
@@ -139,6 +145,13 @@ def scene(
         twist_rule=twist_rule, velocities=jnp.asarray(vel, dtype), omegas=jnp.asarray(om, dtype),
         t1=jnp.asarray(t1, dtype), num_saves=num_saves, settle_tol=settle_tol,
     )
+
+
+def _float_array(name: str, value) -> np.ndarray:
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number or a list of numbers, got {value!r}") from None
 
 
 # --------------------------------------------------------------------------------------------
@@ -327,9 +340,17 @@ def scene_from_dict(data: dict, *, default_name: str = "custom") -> Scene:
         raise ValueError(f"unknown scene keys {sorted(unknown)}; allowed: {sorted(_TOML_KEYS)}")
     for key, value in data.items():
         _check_type(key, value, _TOML_KEYS[key])
+    name = data.get("name", default_name)
+    # `kresling run` makes a directory of the name: one plain path component only.
+    if not name or name in (".", "..") or any(c in name for c in "/\\\0"):
+        raise ValueError(f"scene key 'name' must be a non-empty name without '/', '\\' or "
+                         f"NUL (it names the output directory), got {name!r}")
     N = data.get("modules", 1)
     if N < 1 or N > 4096:
         raise ValueError(f"scene key 'modules' must be in [1, 4096], got {N}")
+    n = data.get("n", 8)
+    if not 3 <= n <= MAX_SIDES:
+        raise ValueError(f"scene key 'n' must be an integer in [3, {MAX_SIDES}], got {n}")
     deltas = _per_module("delta0_deg", data.get("delta0_deg", 55.0), N)
     rks = _per_module("r_k", data.get("r_k", 1.0), N)
     rcs = _per_module("r_c", data.get("r_c", 1.0), N)
@@ -338,7 +359,7 @@ def scene_from_dict(data: dict, *, default_name: str = "custom") -> Scene:
         for v in vals:
             _check_type(key, v, float)
     mods = [
-        module(n=data.get("n", 8), R0=float(data.get("R0", 0.917)), delta0=math.radians(d),
+        module(n=n, R0=float(data.get("R0", 0.917)), delta0=math.radians(d),
                r_k=float(rk), r_c=float(rc), chirality=chi)
         for d, rk, rc, chi in zip(deltas, rks, rcs, chis)
     ]
@@ -370,7 +391,7 @@ def scene_from_dict(data: dict, *, default_name: str = "custom") -> Scene:
         if not isinstance(kick, dict):
             raise ValueError(f"kicks[{k}] must be a table")
     return scene(
-        ch, data.get("compression", 0.225), name=data.get("name", default_name),
+        ch, data.get("compression", 0.225), name=name,
         description=data.get("description", ""), twist_rule=data.get("twist_rule", "min_energy"),
         kicks=kicks, t1=float(data.get("t1", 150.0)), num_saves=data.get("num_saves", 601),
         settle_tol=data.get("settle_tol"),

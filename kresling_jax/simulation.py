@@ -160,8 +160,10 @@ def _check_options(model, solver, rtol, atol, max_steps, settle_tol):
             raise ValueError(f"{name} must be a number in (0, 1), got {v!r}")
     if not isinstance(max_steps, int) or max_steps < 1:
         raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
-    if settle_tol is not None and (not isinstance(settle_tol, (int, float)) or settle_tol <= 0):
-        raise ValueError(f"settle_tol must be None or a positive number, got {settle_tol!r}")
+    if settle_tol is not None and (isinstance(settle_tol, bool)
+                                   or not isinstance(settle_tol, (int, float))
+                                   or not 0 < settle_tol < float("inf")):
+        raise ValueError(f"settle_tol must be None or a finite positive number, got {settle_tol!r}")
 
 
 def simulate(
@@ -279,7 +281,6 @@ def _simulate(ch, y0, t1, ts, rtol, atol, settle_tol, dt0, *, model, solver, max
         after = (ts_out > t_final)[:, None, None]
         ys = jnp.where(after, y_final[None], sol.ys[0])
 
-    finite = jnp.all(jnp.isfinite(y_final))
     res = sol.result
     status = Status.where(
         res == diffrax.RESULTS.successful, Status.completed,
@@ -287,11 +288,15 @@ def _simulate(ch, y0, t1, ts, rtol, atol, settle_tol, dt0, *, model, solver, max
                      Status.where(res == diffrax.RESULTS.max_steps_reached, Status.max_steps,
                                   Status.failed)),
     )
-    status = Status.where(finite, status, Status.nonfinite)
 
     positions, euler, velocities, omegas, heights, twists = _panel_quantities(model, ys)
     euler = euler.at[..., 0].set(jnp.unwrap(euler[..., 0], axis=0))
     energy = jax.vmap(lambda y: total_energy(model)(ch, y))(ys)
+    # Every returned number counts: a finite final state whose saved trajectory or energy
+    # overflowed (a huge kick) is no valid result either.
+    finite = jnp.all(jnp.isfinite(y_final)) & jnp.all(jnp.isfinite(ys)) & jnp.all(
+        jnp.isfinite(energy))
+    status = Status.where(finite, status, Status.nonfinite)
     _, _, _, _, h_final, tw_final = _panel_quantities(model, y_final[None])
     inverted = jnp.any(heights < 0, axis=0) | (h_final[0] < 0)
     stats = sol.stats

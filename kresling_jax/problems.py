@@ -85,3 +85,158 @@ def frequency_ratio(
     args = jnp.asarray(ratio_max, jnp.result_type(base.R0))
     return optimize(frequency_fn, x0=x0, bounds=(delta0_bounds, R0_bounds), base=base,
                     params=("delta0", "R0"), args=args, **options)
+
+
+# --------------------------------------------------------------------------------------------
+# 3. Deployment of a chain: threshold compression and the most robust design
+# --------------------------------------------------------------------------------------------
+
+DEPLOY_TOL = 0.1
+
+
+def chain_deployed(mod: KreslingModule, compression, *, num_modules: int = 4, t1=30.0,
+                   rtol: float = 1e-7, atol: float = 1e-9) -> Bool[Array, ""]:
+    """Whether ``num_modules`` identical modules, each released from rest at height
+    `compression`, have all deployed at `t1`: every module height within `DEPLOY_TOL` of 1
+    (still ringing inside the extended well counts)."""
+    sol = release(mod, compression, num_modules=num_modules, t1=t1, rtol=rtol, atol=atol)
+    h = sol.final_module_heights
+    return jnp.all(jnp.abs(h - 1.0) < DEPLOY_TOL) & sol.ok
+
+
+class DeployThreshold(eqx.Module):
+    """Smallest initial compression that deploys a chain, per design (``B`` designs).
+
+    `compression` here is the initial **height** fraction; the chain deploys from heights in
+    ``[threshold, 1)`` near the threshold, so "smallest compression that deploys" is the lowest
+    such height, ``threshold``. **Fields:** `delta0` ``(B,)`` (radians), `R0` ``(B,)``,
+    `threshold` ``(B,)``, `width` ``(B,)`` (final bracket), `bracketed` ``(B,)`` (the lower
+    end of the bracket failed and the upper end deployed, so the bisection is meaningful).
+    """
+
+    delta0: Float[Array, " B"]
+    R0: Float[Array, " B"]
+    threshold: Float[Array, " B"]
+    width: Float[Array, " B"]
+    bracketed: Bool[Array, " B"]
+
+
+@eqx.filter_jit
+def _bisect_deploy(base, delta0, R0, lo, hi, num_steps, num_modules, t1):
+    def one(d, r):
+        mod = eqx.tree_at(lambda m: (m.delta0, m.R0), base, (d, r))
+        dep = lambda c: chain_deployed(mod, c, num_modules=num_modules, t1=t1)  # noqa: E731
+        ok = ~dep(lo) & dep(hi)
+
+        def body(_, b):
+            a, c = b
+            mid = 0.5 * (a + c)
+            good = dep(mid)
+            return jnp.where(good, a, mid), jnp.where(good, mid, c)
+
+        a, c = jax.lax.fori_loop(0, num_steps, body, (lo, hi))
+        return c, c - a, ok
+
+    return jax.vmap(one)(delta0, R0)
+
+
+def deploy_threshold(delta0, R0=0.917, *, base: KreslingModule | None = None,
+                     num_modules: int = 4, bracket=(0.1, 0.6), tol: float = 1e-3,
+                     t1: float = 30.0) -> DeployThreshold:
+    """Smallest initial height fraction from which a chain of ``num_modules`` identical modules
+    (`base` with `delta0` [radians] and `R0`, scalars or ``(B,)`` arrays) deploys fully by
+    `t1`, by bisection on the compression with the simulation (all designs at once; the
+    deployed set is assumed to be an interval above the threshold inside `bracket`)."""
+    base = module() if base is None else base
+    lo, hi = map(float, bracket)
+    if not 0 < lo < hi:
+        raise ValueError(f"bracket must satisfy 0 < lo < hi, got {bracket!r}")
+    if not tol > 0:
+        raise ValueError(f"tol must be > 0, got {tol!r}")
+    dtype = jnp.result_type(base.R0)
+    d, r = jnp.broadcast_arrays(jnp.atleast_1d(jnp.asarray(delta0, dtype)),
+                                jnp.atleast_1d(jnp.asarray(R0, dtype)))
+    steps = max(1, math.ceil(math.log2((hi - lo) / tol)))
+    thr, width, ok = _bisect_deploy(base, d, r, jnp.asarray(lo, dtype), jnp.asarray(hi, dtype),
+                                    steps, num_modules, jnp.asarray(t1, dtype))
+    return DeployThreshold(delta0=d, R0=r, threshold=thr, width=width, bracketed=ok)
+
+
+class RobustDeployment(eqx.Module):
+    """Result of `most_robust_deployment`, one row per starting bracket (``S``).
+
+    **Fields:** `delta0` ``(S,)`` (radians, the optimum), `threshold` ``(S,)`` (its deployment
+    threshold height), `history_delta0` ``(K, S)``, `history_threshold` ``(K, S)``
+    (per golden-section iteration: the current best), `width` ``(S,)`` (final bracket,
+    radians), `converged` ``(S,)`` (bracket below `tol`), `message` (static).
+    """
+
+    delta0: Float[Array, " S"]
+    threshold: Float[Array, " S"]
+    history_delta0: Float[Array, "K S"]
+    history_threshold: Float[Array, "K S"]
+    width: Float[Array, " S"]
+    converged: Bool[Array, " S"]
+    message: str = eqx.field(static=True)
+
+
+_GOLD = (math.sqrt(5.0) - 1.0) / 2.0
+
+
+def most_robust_deployment(
+    brackets=((math.radians(63.0), math.radians(66.0)),
+              (math.radians(63.5), math.radians(65.5)),
+              (math.radians(64.0), math.radians(66.25))),
+    *,
+    R0: float = 0.917,
+    base: KreslingModule | None = None,
+    num_modules: int = 4,
+    tol: float = math.radians(0.02),
+    max_iter: int = 40,
+    **threshold_options,
+) -> RobustDeployment:
+    """The twist ``δ0`` (radians; `R0` fixed) whose chain deploys from the widest range of
+    initial compressions, i.e. the smallest `deploy_threshold`, by golden-section search from
+    every bracket at once.
+
+    The threshold is a basin boundary of the dynamics, discontinuous in the design, so this
+    search is derivative-free (it needs the threshold to be unimodal within each bracket);
+    gradients of the deployment itself are `kresling_jax.design.deployed_height`.
+    `threshold_options` go to `deploy_threshold` (``bracket``, ``tol``, ``t1``).
+    """
+    b = np.asarray(brackets, float)
+    if b.ndim != 2 or b.shape[1] != 2 or np.any(b[:, 0] >= b[:, 1]):
+        raise ValueError(f"brackets must be (S, 2) pairs with lo < hi, got {b.tolist()}")
+    if not tol > 0:
+        raise ValueError(f"tol must be > 0, got {tol!r}")
+
+    def thr(d):
+        return np.asarray(deploy_threshold(d, R0, base=base, num_modules=num_modules,
+                                           **threshold_options).threshold)
+
+    a, c = b[:, 0].copy(), b[:, 1].copy()
+    x1, x2 = c - _GOLD * (c - a), a + _GOLD * (c - a)
+    f = thr(np.concatenate([x1, x2]))
+    f1, f2 = f[: len(a)], f[len(a):]
+    hd, hf = [], []
+    for _ in range(max_iter):
+        if np.all(c - a <= tol):
+            break
+        left = f1 <= f2  # minimum in [a, x2]
+        a, c = np.where(left, a, x1), np.where(left, x2, c)
+        new = np.where(left, c - _GOLD * (c - a), a + _GOLD * (c - a))
+        fn = thr(new)
+        x1, x2, f1, f2 = (np.where(left, new, x2), np.where(left, x1, new),
+                          np.where(left, fn, f2), np.where(left, f1, fn))
+        best = np.where(f1 <= f2, x1, x2)
+        hd.append(best)
+        hf.append(np.minimum(f1, f2))
+    best = np.where(f1 <= f2, x1, x2)
+    conv = (c - a) <= tol
+    message = (f"all {len(a)} brackets converged" if np.all(conv) else
+               f"{int(np.sum(conv))} of {len(a)} brackets converged in {max_iter} iterations")
+    return RobustDeployment(
+        delta0=jnp.asarray(best), threshold=jnp.asarray(np.minimum(f1, f2)),
+        history_delta0=jnp.asarray(np.array(hd).reshape(-1, len(a))),
+        history_threshold=jnp.asarray(np.array(hf).reshape(-1, len(a))),
+        width=jnp.asarray(c - a), converged=jnp.asarray(conv), message=message)

@@ -15,7 +15,7 @@ import importlib
 import sys
 
 # Subcommand modules, in the order `kresling --help` lists them.
-_COMMANDS = ("run", "scenes", "stability", "modal", "basin")
+_COMMANDS = ("run", "scenes", "stability", "modal", "basin", "optimize", "grad")
 
 
 def _precision_from_argv(argv: list[str]) -> str:

@@ -1,0 +1,72 @@
+"""``kresling grad QUANTITY``: value and gradient of a differentiable design quantity."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..design import QUANTITIES, USES_COMPRESSION, value_and_grad
+from ..geometry import module
+from ._common import print_json
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "grad", help="value and gradient of a design quantity",
+        description="Value and gradient w.r.t. delta0 (per DEGREE) and R0 (and r_k with "
+        "--wrt-rk) of a design quantity of one module (implicit differentiation of equilibria, "
+        "forward mode through the deployment simulation). Undefined quantities (e.g. no "
+        "second stable state) are an error, exit code 2.")
+    p.add_argument("quantity", nargs="?", help="quantity name (see --list)")
+    p.add_argument("--list", action="store_true", help="print the quantity names and exit")
+    p.add_argument("--n", type=int, default=8, help="polygon sides (default 8)")
+    p.add_argument("--R0", type=float, default=0.917, help="panel radius (default 0.917)")
+    p.add_argument("--delta0", type=float, default=55.0, help="stress-free twist, degrees "
+                   "(default 55)")
+    p.add_argument("--rk", type=float, default=1.0, help="stiffness ratio r_k (default 1)")
+    p.add_argument("--wrt-rk", action="store_true", help="also differentiate w.r.t. r_k")
+    p.add_argument("--compression", type=float, default=None,
+                   help=f"initial/prescribed height fraction for {', '.join(USES_COMPRESSION)} "
+                   "(default 0.5)")
+    p.add_argument("--t1", type=float, default=None, help="deployed_height: final time "
+                   "(default 30)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--precision", choices=("f64", "f32"), default="f64",
+                   help="floating-point precision (default f64)")
+    p.set_defaults(func=_run)
+
+
+def _run(args) -> int:
+    if args.list:
+        names = list(QUANTITIES)
+        print_json(names) if args.json else print("\n".join(names))
+        return 0
+    if args.quantity is None:
+        raise ValueError("give a QUANTITY (or --list)")
+    if args.quantity not in QUANTITIES:
+        raise ValueError(f"unknown quantity {args.quantity!r}; known: {', '.join(QUANTITIES)}")
+    mod = module(n=args.n, R0=args.R0, delta0=math.radians(args.delta0), r_k=args.rk)
+    opts = {}
+    if args.quantity in USES_COMPRESSION:
+        opts["compression"] = 0.5 if args.compression is None else args.compression
+    elif args.compression is not None:
+        raise ValueError(f"quantity {args.quantity!r} takes no --compression")
+    if args.t1 is not None:
+        if args.quantity != "deployed_height":
+            raise ValueError("--t1 applies to deployed_height only")
+        if not args.t1 > 0:
+            raise ValueError(f"--t1 must be > 0, got {args.t1}")
+        opts["t1"] = args.t1
+    params = ("delta0", "R0", "r_k") if args.wrt_rk else ("delta0", "R0")
+    res = value_and_grad(args.quantity, mod, params=params, **opts)
+    grad = dict(zip(params, np.asarray(res.grad).tolist()))
+    grad["delta0"] *= math.pi / 180.0  # per degree at the CLI
+    out = {"value": float(res.value), "grad": grad}
+    if args.json:
+        print_json(out)
+    else:
+        print(f"{args.quantity} = {out['value']:.12g}")
+        for k, v in grad.items():
+            print(f"  d/d{k}{' (per deg)' if k == 'delta0' else ''} = {v:.12g}")
+    return 0

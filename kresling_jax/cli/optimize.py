@@ -1,0 +1,152 @@
+"""``kresling optimize PROBLEM.toml``: solve a declarative design problem (issue 5).
+
+TOML keys (angles in **degrees**; every key optional except ``problem``; any other key is an
+error naming it):
+
+- ``problem``: ``"max_compaction"``, ``"frequency_ratio"`` or ``"most_robust_deployment"``.
+- Base module: ``n`` (8), ``R0`` (0.917; the fixed ``R0`` of ``most_robust_deployment``),
+  ``r_k`` (1), ``r_c`` (1).
+- ``max_compaction``: ``barrier_max`` (2e-4), ``min_height`` (0.05).
+  ``frequency_ratio``: ``ratio_max`` (0.3).
+  Both: ``starts`` (list of ``[delta0_deg, R0]``), ``delta0_bounds_deg``, ``R0_bounds``
+  (``[lo, hi]``), and the optimiser's ``rtol``, ``atol``, ``ctol``, ``max_outer``.
+- ``most_robust_deployment``: ``brackets_deg`` (list of ``[lo, hi]``), ``num_modules`` (4),
+  ``tol_deg`` (0.02), ``compression_bracket`` (``[lo, hi]`` height fractions), ``t1`` (30).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+
+from .. import problems
+from ..geometry import module
+from ._common import print_json
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+_BASE = ("problem", "n", "R0", "r_k", "r_c")
+_OPT = ("starts", "delta0_bounds_deg", "R0_bounds", "rtol", "atol", "ctol", "max_outer")
+KEYS = {
+    "max_compaction": _BASE + _OPT + ("barrier_max", "min_height"),
+    "frequency_ratio": _BASE + _OPT + ("ratio_max",),
+    "most_robust_deployment": _BASE + ("brackets_deg", "num_modules", "tol_deg",
+                                       "compression_bracket", "t1"),
+}
+
+
+def register(sub) -> None:
+    p = sub.add_parser("optimize", help="solve a declarative design problem (TOML)",
+                       description=__doc__.split("\n\n", 1)[1],
+                       formatter_class=__import__("argparse").RawDescriptionHelpFormatter)
+    p.add_argument("problem", help="path to a problem .toml (see examples/)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--precision", choices=("f64", "f32"), default="f64",
+                   help="floating-point precision (default f64)")
+    p.set_defaults(func=_run)
+
+
+def load_problem(path) -> dict:
+    """Parse and validate a problem file; **returns** its dict (unknown keys raise)."""
+    from pathlib import Path
+
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"problem file {path} is not valid TOML: {err}") from None
+    name = data.get("problem")
+    if name not in KEYS:
+        raise ValueError(f"problem must be one of {sorted(KEYS)}, got {name!r}")
+    for key in data:
+        if key not in KEYS[name]:
+            raise ValueError(f"unknown key {key!r} for problem {name!r}; allowed: "
+                             f"{', '.join(KEYS[name])}")
+    return data
+
+
+def _pair(data, key, default, deg=False):
+    v = data.get(key, default)
+    if not (isinstance(v, list) and len(v) == 2 and all(isinstance(u, (int, float)) for u in v)):
+        raise ValueError(f"{key} must be a list [lo, hi] of two numbers, got {v!r}")
+    return tuple(math.radians(u) if deg else float(u) for u in v)
+
+
+def solve(data: dict) -> dict:
+    """Solve a validated problem dict; **returns** the JSON-ready summary."""
+    name = data["problem"]
+    base = module(n=data.get("n", 8), R0=data.get("R0", 0.917), r_k=data.get("r_k", 1.0),
+                  r_c=data.get("r_c", 1.0))
+    if name == "most_robust_deployment":
+        brackets = data.get("brackets_deg", [[63.0, 66.0], [63.5, 65.5], [64.0, 66.25]])
+        if not isinstance(brackets, list) or not brackets:
+            raise ValueError(f"brackets_deg must be a list of [lo, hi], got {brackets!r}")
+        br = [_pair({"brackets_deg": b}, "brackets_deg", None, deg=True) for b in brackets]
+        opts = dict(bracket=_pair(data, "compression_bracket", [0.05, 0.99]),
+                    t1=float(data.get("t1", 30.0)))
+        res = problems.most_robust_deployment(
+            br, R0=float(data.get("R0", 0.917)), base=base,
+            num_modules=int(data.get("num_modules", 4)),
+            tol=math.radians(float(data.get("tol_deg", 0.02))), **opts)
+        conv = np.asarray(res.converged)
+        k = int(np.argmin(np.asarray(res.threshold)))
+        return {
+            "problem": name,
+            "optimum": {"delta0": math.degrees(float(res.delta0[k])), "R0": data.get("R0", 0.917)},
+            "objective": float(res.threshold[k]),
+            "starts": [{"delta0": math.degrees(float(d)), "threshold": float(t)}
+                       for d, t in zip(np.asarray(res.delta0), np.asarray(res.threshold))],
+            "history_length": int(res.history_delta0.shape[0]),
+            "converged": bool(np.all(conv)),
+            "message": res.message,
+        }
+    opts = {k: data[k] for k in ("rtol", "atol", "ctol") if k in data}
+    if "max_outer" in data:
+        opts["max_outer"] = int(data["max_outer"])
+    d_default = [45.0, 66.0] if name == "max_compaction" else [40.0, 66.0]
+    r_default = [0.6, 1.2] if name == "max_compaction" else [0.6, 1.6]
+    opts["delta0_bounds"] = _pair(data, "delta0_bounds_deg", d_default, deg=True)
+    opts["R0_bounds"] = _pair(data, "R0_bounds", r_default)
+    if "starts" in data:
+        starts = np.asarray(data["starts"], float)
+        if starts.ndim != 2 or starts.shape[1] != 2:
+            raise ValueError(f"starts must be a list of [delta0_deg, R0], got {data['starts']!r}")
+        opts["x0"] = np.c_[np.radians(starts[:, 0]), starts[:, 1]]
+    if name == "max_compaction":
+        res = problems.max_compaction(barrier_max=float(data.get("barrier_max", 2e-4)),
+                                      min_height=float(data.get("min_height", 0.05)),
+                                      base=base, **opts)
+    else:
+        res = problems.frequency_ratio(ratio_max=float(data.get("ratio_max", 0.3)), base=base,
+                                       **opts)
+    x = np.asarray(res.x)
+    k = res.best if res.best >= 0 else 0
+    return {
+        "problem": name,
+        "optimum": {"delta0": math.degrees(x[k, 0]), "R0": float(x[k, 1])},
+        "objective": float(res.objective[k]),
+        "constraints": np.asarray(res.constraints[k]),
+        "starts": [{"delta0": math.degrees(a), "R0": float(b), "objective": float(f)}
+                   for (a, b), f in zip(x, np.asarray(res.objective))],
+        "history_length": res.num_iterations + 1,
+        "converged": bool(np.all(np.asarray(res.converged))),
+        "message": res.message,
+    }
+
+
+def _run(args) -> int:
+    out = solve(load_problem(args.problem))
+    if args.json:
+        print_json(out)
+    else:
+        o = out["optimum"]
+        print(f"{out['problem']}: delta0 = {o['delta0']:.6f} deg, R0 = {o['R0']:.6f}, "
+              f"objective = {out['objective']:.9g}")
+        print(f"converged: {out['converged']} ({out['message']}); "
+              f"history {out['history_length']} iterations")
+    return 0 if out["converged"] else 1

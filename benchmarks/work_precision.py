@@ -19,17 +19,24 @@ script checks that both give the same answer). Function evaluations: ``stages ×
 the explicit solvers (checked with a counting callback under ``--check-fevals``), counted with a
 callback for Kvaerno5 (its Jacobian, a batched jvp, counts as one evaluation).
 
+float32 runs stop at rtol 1e-7 (its eps is 1.2e-7; tighter tolerances only exhaust max_steps);
+a run slower than 5 s skips the tighter tolerances of its group (they would only be slower).
+
 Pareto front: per (scene, model), the settings not dominated in (wall time, trajectory error) by
 another setting at least 10 % faster (timing noise margin) with no larger error; the same in
 (function evaluations, trajectory error), which is free of timing noise.
 
     python benchmarks/work_precision.py [--quick] [--check-fevals]
+    # or in parallel parts, then merged:
+    python benchmarks/work_precision.py --configs fig10a/full --part-out /tmp/a.pkl
+    python benchmarks/work_precision.py --merge /tmp/a.pkl /tmp/b.pkl
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import pickle
 import time
 
 import _common as C  # noqa: I001  (sets jax_enable_x64 before the package is imported)
@@ -50,7 +57,8 @@ DTYPES = {"f64": jnp.float64, "f32": jnp.float32}
 ATOL_RATIO = 1e-2
 MAX_STEPS = 100_000
 NOISE = 0.10
-SLOW_S = 10.0  # a run slower than this skips the tighter tolerances of its group
+SLOW_S = 5.0  # a run slower than this skips the tighter tolerances of its group
+F32_MIN_RTOL = 1e-7  # float32 eps is 1.2e-7: tighter tolerances only exhaust max_steps
 
 
 def run_core(ch, y0, t1, ts, model, solver, rtol, atol, max_steps):
@@ -130,6 +138,12 @@ def main():
     ap.add_argument("--check-fevals", action="store_true",
                     help="verify the explicit-solver feval formula with a counting callback")
     ap.add_argument("--t1", type=float, default=None)
+    ap.add_argument("--configs", default=None,
+                    help="comma-separated scene/model subset, e.g. fig10a/full,fig12a/full")
+    ap.add_argument("--part-out", default=None,
+                    help="save the raw rows to this pickle (after every group) and stop")
+    ap.add_argument("--merge", nargs="+", default=None,
+                    help="build the report from --part-out pickles instead of running")
     args = ap.parse_args()
 
     if args.quick:
@@ -140,12 +154,30 @@ def main():
         configs, solvers, rtols, t1 = CONFIGS, SOLVERS, RTOLS, 150.0
         reps = dict(min_repeats=3, min_total=0.3)
     t1 = args.t1 or t1
-    ts = np.linspace(0.0, t1, 151)
+    if args.configs:
+        configs = [tuple(c.split("/")) for c in args.configs.split(",")]
     print(C.device_line(), flush=True)
     t_start = time.perf_counter()
 
     rows, groups, refs = [], [], {}
-    for scene_name, model in configs:
+    loop_configs = configs
+    if args.merge:
+        for f in args.merge:
+            with open(f, "rb") as fh:
+                d = pickle.load(fh)
+            rows += d["rows"]
+            groups += d["groups"]
+            refs.update(d["refs"])
+            t1 = d["t1"]
+        loop_configs = []
+    ts = np.linspace(0.0, t1, 151)
+
+    def save_part():
+        if args.part_out:
+            with open(args.part_out, "wb") as fh:
+                pickle.dump(dict(rows=rows, groups=groups, refs=refs, t1=t1), fh)
+
+    for scene_name, model in loop_configs:
         sc = scenes.get_scene(scene_name)
         hb = barrier_height(float(sc.chain.delta0[0]))
         y0_64 = scenes.initial_state(sc, model)
@@ -177,6 +209,8 @@ def main():
                 failed_looser = False
                 compile_s = None
                 for rtol in rtols:
+                    if prec == "f32" and rtol < F32_MIN_RTOL:
+                        continue  # below float32 resolution: hits max_steps (see --quick runs)
                     atol = rtol * ATOL_RATIO
                     row = dict(scene=scene_name, model=model, solver=solver, precision=prec,
                                rtol=rtol, atol=atol)
@@ -234,6 +268,10 @@ def main():
                           f"err_traj={err_traj:.2e} right={right}", flush=True)
                 groups.append(dict(scene=scene_name, model=model, solver=solver, precision=prec,
                                    compile_s=compile_s))
+                save_part()
+    if args.part_out:
+        print(f"saved {len(rows)} rows to {args.part_out}")
+        return
 
     # Pareto fronts per (scene, model).
     for key in refs:
@@ -337,7 +375,7 @@ def main():
     refs_out = {f"{k[0]}/{k[1]}": {kk: v for kk, v in d.items() if kk != "obs"}
                 for k, d in refs.items()}
     C.write_results("work_precision", "\n".join(md),
-                    dict(t1=t1, num_saves=len(ts), quick=args.quick, rows=rows, groups=groups,
+                    dict(t1=t1, num_saves=len(ts), quick=args.quick, f32_min_rtol=F32_MIN_RTOL, rows=rows, groups=groups,
                          references=refs_out, default=DEFAULT),
                     fig)
 

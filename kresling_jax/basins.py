@@ -31,7 +31,8 @@ Every lane holds one cell; a lane whose cell is decided (or fails, or reaches ``
 result and is refilled from the chunk's queue every few steps, so decided cells stop costing
 work and the loop runs until the queue is empty. Cells decided at ``t = 0`` never enter the
 pool. The axial model uses a closed-form right-hand side (all ``n`` trusses of a family alike);
-the full model vmaps `kresling_jax.dynamics.full_vector_field` over the lanes.
+the full model a closed-form truss right-hand side too (tested against the autodiff forces
+of `kresling_jax.dynamics`).
 
 **Scale.** Cells are processed in chunks (one compiled program per chunk shape); with `out_dir`
 every finished chunk is written atomically and a rerun resumes from the chunks on disk (a
@@ -66,9 +67,8 @@ import numpy as np
 
 from . import _io
 from ._types import Array, Bool, Float, Int
-from .dynamics import axial_to_full, full_total_energy, full_vector_field
-from .geometry import KreslingModule, chain, module, rest_lengths
-from .rotations import quat_to_matrix
+from .dynamics import axial_to_full
+from .geometry import KreslingModule, module, rest_lengths
 from .energy import module_energy
 from .statics import min_energy_twist, stable_states
 
@@ -290,29 +290,86 @@ def _axial_reduce(y):
     return jnp.stack([y[0], y[1], y[4], y[5]], 0)
 
 
-def _lane_chain(n, N, p):
-    return chain(module(n=n, R0=p.R0, delta0=p.delta0, r_k=p.r_k, r_c=p.r_c), num_modules=N,
-                 damping_scale=p.damping)
+def _cross(a, b):
+    return jnp.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                      a[0] * b[1] - a[1] * b[0]])
+
+
+def _full_parts(n, p, y):
+    """Panel rotations, node offsets and truss data of a full lane batch ``y (13, N, W)``
+    (MODEL.md's truss model, right-handed, uniform trusses, mass 1)."""
+    q = y[3:7] / jnp.sqrt(jnp.sum(y[3:7] ** 2, axis=0))
+    w, x, yy, z = q
+    R = jnp.stack([
+        jnp.stack([1 - 2 * (yy * yy + z * z), 2 * (x * yy - w * z), 2 * (x * z + w * yy)]),
+        jnp.stack([2 * (x * yy + w * z), 1 - 2 * (x * x + z * z), 2 * (yy * z - w * x)]),
+        jnp.stack([2 * (x * z - w * yy), 2 * (yy * z + w * x), 1 - 2 * (x * x + yy * yy)]),
+    ])  # (3, 3, N, W)
+    theta = 2.0 * np.pi * np.arange(n) / n
+    bx = jnp.asarray(np.cos(theta), y.dtype)[:, None, None] * p.R0  # (n, 1, W)
+    by = jnp.asarray(np.sin(theta), y.dtype)[:, None, None] * p.R0
+    r = R[:, 0, None] * bx + R[:, 1, None] * by  # node offsets (3, n, N, W)
+    omega = jnp.einsum("abjw,bjw->ajw", R, y[10:13])  # space-frame angular velocity
+    vel = y[7:10, None] + _cross(omega[:, None], r)
+    base = jnp.stack([bx[:, 0] + 0 * r[0, :, 0], by[:, 0] + 0 * r[0, :, 0],
+                      0 * r[0, :, 0]])[:, :, None]  # base nodes (3, n, 1, W)
+    r_low = jnp.concatenate([base, r[:, :, :-1]], 2)
+    X_low = jnp.concatenate([base, (y[0:3, None] + r)[:, :, :-1]], 2)
+    V_low = jnp.concatenate([0 * base, vel[:, :, :-1]], 2)
+    X_up = y[0:3, None] + r
+    return R, r, r_low, X_low, V_low, X_up, vel
 
 
 def _full_rhs(n, p, y):
-    N = y.shape[1]
-    yc = jnp.transpose(y, (2, 1, 0))
-    f = jax.vmap(lambda pi, yi: full_vector_field(0.0, yi, _lane_chain(n, N, pi)))(p, yc)
-    return jnp.transpose(f, (2, 1, 0))
+    """Closed-form ``dy/dt`` of the full 6-DOF model for a lane batch ``y (13, N, W)``
+    (`kresling_jax.dynamics` layout ``[p, q, v, ω_B]`` per panel): truss tension
+    ``T = k (L - L0) + 2ζ c L̇`` along each truss, Newton-Euler per panel."""
+    R, r, r_low, X_low, V_low, X_up, vel = _full_parts(n, p, y)
+    F_up = jnp.zeros_like(y[0:3])
+    T_up, F_lo, T_lo = F_up, F_up, F_up
+    fams = ((0, p.a0, 1.0, 1.0), (-1, p.b0, p.r_k, p.r_c))
+    for shift, L0, k, c in fams:
+        Xu, Vu, ru = (jnp.roll(a, shift, axis=1) for a in (X_up, vel, r))
+        d = Xu - X_low
+        L = jnp.sqrt(jnp.sum(d * d, axis=0))
+        e = d / jnp.where(L > 0, L, 1.0)
+        Ldot = jnp.sum((Vu - V_low) * e, axis=0)
+        T = k * (L - L0) + 2.0 * p.zeta * c * Ldot
+        f = -T * e  # on the upper node; minus that on the lower node
+        F_up = F_up + jnp.sum(f, axis=1)
+        T_up = T_up + jnp.sum(_cross(ru, f), axis=1)
+        F_lo = F_lo - jnp.sum(f, axis=1)
+        T_lo = T_lo - jnp.sum(_cross(r_low, f), axis=1)
+    pad = jnp.zeros_like(F_up[:, :1])
+    force = F_up + jnp.concatenate([F_lo[:, 1:], pad], 1)  # module j+1 pulls panel j
+    torque = T_up + jnp.concatenate([T_lo[:, 1:], pad], 1)
+    i0 = 0.25 * p.R0**2
+    inertia = jnp.stack([i0, i0, 2.0 * i0])[:, None]
+    wb = y[10:13]
+    tb = jnp.einsum("bajw,bjw->ajw", R, torque)
+    dwb = (tb - _cross(wb, inertia * wb)) / inertia
+    q = y[3:7]
+    dq = 0.5 * jnp.concatenate([-jnp.sum(q[1:] * wb, axis=0)[None],
+                                q[0] * wb + _cross(q[1:], wb)])
+    return jnp.concatenate([y[7:10], dq, force, dwb])
 
 
 def _full_energy(n, p, y):
-    N = y.shape[1]
-    yc = jnp.transpose(y, (2, 1, 0))  # (W, N, 13)
-    e = jax.vmap(lambda pi, yi: full_total_energy(_lane_chain(n, N, pi), yi))(p, yc)
-    R = quat_to_matrix(yc[..., 3:7])  # (W, N, 3, 3)
-    e3 = jnp.concatenate([jnp.broadcast_to(jnp.asarray([0.0, 0.0, 1.0], y.dtype),
-                                           (yc.shape[0], 1, 3)), R[:, :-1, :, 2]], 1)
-    pos = yc[..., 0:3]
-    lower = jnp.concatenate([jnp.zeros_like(pos[:, :1]), pos[:, :-1]], 1)
-    h = jnp.sum(e3 * (pos - lower), -1)
-    return e, h.T
+    """Total energy ``(W,)`` of a full lane batch and module heights ``(N, W)`` (along the
+    lower panel's axis)."""
+    R, r, r_low, X_low, V_low, X_up, vel = _full_parts(n, p, y)
+    U = 0.0
+    for shift, L0, k in ((0, p.a0, 1.0), (-1, p.b0, p.r_k)):
+        d = jnp.roll(X_up, shift, axis=1) - X_low
+        L = jnp.sqrt(jnp.sum(d * d, axis=0))
+        U = U + 0.5 * k * jnp.sum((L - L0) ** 2, axis=(0, 1))
+    i0 = 0.25 * p.R0**2
+    wb = y[10:13]
+    K = 0.5 * jnp.sum(y[7:10] ** 2, axis=(0, 1)) + 0.5 * i0 * jnp.sum(
+        wb[0] ** 2 + wb[1] ** 2 + 2.0 * wb[2] ** 2, axis=0)
+    e3 = jnp.concatenate([jnp.zeros_like(R[:, 2, :1]).at[2].set(1.0), R[:, 2, :-1]], 1)
+    lower = jnp.concatenate([jnp.zeros_like(y[0:3, :1]), y[0:3, :-1]], 1)
+    return U + K, jnp.sum(e3 * (y[0:3] - lower), axis=0)
 
 
 # --------------------------------------------------------------------------------------------
@@ -716,8 +773,8 @@ def basin_map(
     - `rtol`, `atol`: tolerances (defaults ``1e-6``, ``1e-8``). `t1`: horizon (default 1000).
       `max_steps`: step budget per cell.
     - `chunk_size`: cells per chunk (one compiled program; memory ``~ chunk_size × N × S``).
-      `lanes`: pool width per device (default ``min(chunk share, 4096)``; ``512`` for the full
-      model). `refill_every`: steps between refills of finished lanes.
+      `lanes`: pool width per device (default 512 for the axial model, 128 for the full one:
+      small enough that a step's stages stay in cache; capped at the chunk's share). `refill_every`: steps between refills of finished lanes.
     - `out_dir`: if given, chunks are written there as they finish (atomically) and a rerun
       with the same arguments resumes from them; the finished map is saved as ``basin.npz``.
     - `partition`: ``"shard_map"`` (each device runs its share, default), ``"auto"`` (XLA's
@@ -790,7 +847,7 @@ def basin_map(
         devices = devices[:1]
     S = 4 if model == "axial" else 13
     if lanes is None:
-        lanes = 4096 if model == "axial" else 512
+        lanes = 512 if model == "axial" else 128  # cache-sized; measured on CPU
     total = K * K2 * M
 
     # Statics and initial states of every cell (one compiled, vmapped computation).

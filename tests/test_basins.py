@@ -5,6 +5,7 @@ Every map here has the same small shape so that each xdist worker compiles the s
 lane pool once (JIT compilation dominates: tiny grids, module-scoped fixtures).
 """
 
+import dataclasses
 import json
 import math
 import os
@@ -71,6 +72,30 @@ def test_closed_form_axial_rhs_matches_autodiff_dynamics():
     np.testing.assert_allclose(
         basins.numpy_axial_rhs(0.0, ys, 8, 0.917, float(mod.delta0), 1.3, 0.7, 0.8),
         jax.jit(dynamics.axial_vector_field)(0.0, jnp.asarray(ys)[None], ch1)[0], rtol=1e-10)
+
+
+def test_closed_form_full_rhs_matches_autodiff_dynamics():
+    mod = kj.module(delta0=math.radians(50), r_k=1.3, r_c=0.7)
+    ch = kj.chain(mod, num_modules=3, damping_scale=0.8)
+    k1, k2, k3, k4 = jax.random.split(jax.random.PRNGKey(1), 4)
+    pos = jnp.stack([jnp.zeros(3), jnp.zeros(3), 0.7 * jnp.arange(1, 4)], -1)
+    pos = pos + 0.1 * jax.random.normal(k1, (3, 3))
+    eul = jnp.stack([jnp.cumsum(ch.signed_delta0), jnp.zeros(3), jnp.zeros(3)], -1)
+    eul = eul + 0.2 * jax.random.normal(k2, (3, 3))
+    y = dynamics.full_state(pos, eul, 0.2 * jax.random.normal(k3, (3, 3)),
+                            0.2 * jax.random.normal(k4, (3, 3)))
+    a0, b0 = kj.rest_lengths(8, mod.R0, mod.delta0)
+    one = lambda x: jnp.asarray(x)[None]  # noqa: E731
+    p = basins._Cells(R0=one(mod.R0), delta0=one(mod.delta0), r_k=one(mod.r_k),
+                      r_c=one(mod.r_c), damping=one(0.8), a0=one(a0), b0=one(b0),
+                      zeta=ch.zeta[:1], h_s=None, e_s=None, e_o=None, ext_above=None, y0=None,
+                      ok=None)
+    yl = jnp.transpose(y[None], (2, 1, 0))
+    f = jax.jit(basins._full_rhs, static_argnums=0)(8, p, yl)[..., 0].T
+    np.testing.assert_allclose(f, jax.jit(dynamics.full_vector_field)(0.0, y, ch), rtol=1e-12,
+                               atol=1e-12)
+    e, _ = jax.jit(basins._full_energy, static_argnums=0)(8, p, yl)
+    np.testing.assert_allclose(e[0], jax.jit(dynamics.full_total_energy)(ch, y), rtol=1e-12)
 
 
 def test_map_is_complete_and_rigorous(bm):
@@ -157,26 +182,32 @@ def test_save_load_roundtrip(bm, tmp_path):
 
 
 def test_sharded_over_two_host_devices_equals_unsharded(bm, tmp_path):
+    # The design statics do not depend on the partition: computed here once and handed to the
+    # subprocess, which then only compiles the sharded pool.
+    st, cells = basins._prepare(kj.module(), 1.0, VALUES[:, None], ("delta0",), COMPS, 1,
+                                np.float64)
+    np.savez(tmp_path / "prep.npz", **{f"st_{k}": v for k, v in st.items()},
+             **{f"c_{f.name}": getattr(cells, f.name) for f in dataclasses.fields(cells)})
     script = textwrap.dedent(f"""
-        import jax, numpy as np
+        import dataclasses, jax, numpy as np
         jax.config.update("jax_enable_x64", True)
         from kresling_jax import basins
         assert jax.device_count() == 2
-        kw = dict(t1=600.0, rtol=1e-6, atol=1e-8, lanes=8, chunk_size=24)
-        vals, comps = np.radians({DEG.tolist()}), np.linspace(0.05, 0.95, 8)
-        out = {{}}
-        for part in ("shard_map",):  # "auto" is measured in benchmarks/basin_throughput.py
-            out[part] = basins.basin_map("delta0", vals, comps, partition=part, **kw)
-        np.savez("{tmp_path}/sharded.npz", **{{p: m.labels for p, m in out.items()}},
-                 **{{p + "_y": m.final_states for p, m in out.items()}})
+        f = np.load("{tmp_path}/prep.npz")
+        st = {{k[3:]: f[k] for k in f.files if k.startswith("st_")}}
+        cells = basins._Cells(**{{k[2:]: f[k] for k in f.files if k.startswith("c_")}})
+        basins._prepare = lambda *args: (st, cells)
+        m = basins.basin_map("delta0", np.radians({DEG.tolist()}), np.linspace(0.05, 0.95, 8),
+                             partition="shard_map", t1=600.0, rtol=1e-6, atol=1e-8, lanes=8,
+                             chunk_size=24)
+        np.savez("{tmp_path}/sharded.npz", labels=m.labels, y=m.final_states)
     """)
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
                JAX_PLATFORMS="cpu")
     subprocess.run([sys.executable, "-c", script], check=True, env=env, timeout=300)
     with np.load(tmp_path / "sharded.npz") as f:
-        for part in ("shard_map",):
-            np.testing.assert_array_equal(f[part], bm.labels)
-            np.testing.assert_allclose(f[part + "_y"], bm.final_states, rtol=1e-9, atol=1e-12)
+        np.testing.assert_array_equal(f["labels"], bm.labels)
+        np.testing.assert_allclose(f["y"], bm.final_states, rtol=1e-9, atol=1e-12)
 
 
 def test_cli_basin_json(bm, tmp_path, capsys):

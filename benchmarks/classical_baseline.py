@@ -1,11 +1,11 @@
 """Classical baseline: `scipy.integrate.solve_ivp` (RK45, DOP853) on an independent NumPy
 right-hand side (`numpy_reference.py`) against `kresling_jax.simulate`, same scenes, same run.
 
-For single55, fig10a and fig12a (full 6-DOF model on both sides; for the axisymmetric scenes the
+For fig10a and fig12a (``--scenes`` adds others, e.g. single55; full 6-DOF model on both sides; for the axisymmetric scenes the
 JAX axial model, which `run_scene` picks, is shown too):
 
 1. **Agreement.** The NumPy right-hand side against `full_vector_field` at the initial state, and
-   the scipy DOP853 trajectory at rtol 1e-10 against the JAX Dopri8 rtol 1e-12 reference (both
+   the tightest scipy DOP853 trajectory against the JAX Dopri8 rtol 1e-12 reference (both
    float64): independent code, same physics.
 2. **Throughput and accuracy.** Wall time and error (max-abs deviation of panel centres and module
    twists from the JAX reference over 151 saved times) of scipy RK45 / DOP853 and of JAX Tsit5 /
@@ -13,7 +13,7 @@ JAX axial model, which `run_scene` picks, is shown too):
    repeats; scipy times median of up to 3 runs. Ratios at matched tolerance (JAX Dopri5 is the
    same Dormand-Prince 5(4) pair as scipy's RK45) and at matched error (the fastest JAX float64
    setting whose error is no larger than scipy's).
-3. **A small basin-style batch.** 12 initial compressions of one module (full model): a Python
+3. **A small basin-style batch.** 8 initial compressions of one module (full model): a Python
    loop of scipy RK45 against one `jax.vmap(simulate)` call; the final-state classifications
    compared.
 
@@ -83,6 +83,7 @@ def jax_point(ch, y0, t1, ts, model, solver, rtol):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--scenes", default=None, help="comma-separated scenes (default fig10a,fig12a)")
     args = ap.parse_args()
     if args.quick:
         scene_names, t1 = ["fig10a"], 50.0
@@ -91,11 +92,13 @@ def main():
         jx_solvers = ["tsit5", "dopri5"]
         ncells = 4
     else:
-        scene_names, t1 = ["single55", "fig10a", "fig12a"], 150.0
-        sp_rtols = {"RK45": [1e-4, 1e-6, 1e-8], "DOP853": [1e-6, 1e-8, 1e-10]}
-        jx_rtols = [1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10]
+        scene_names, t1 = ["fig10a", "fig12a"], 150.0
+        sp_rtols = {"RK45": [1e-6, 1e-8], "DOP853": [1e-8]}
+        jx_rtols = [1e-5, 1e-6, 1e-7, 1e-8, 1e-9]
         jx_solvers = ["tsit5", "dopri5", "dopri8"]
-        ncells = 12
+        ncells = 8
+    if args.scenes:
+        scene_names = args.scenes.split(",")
     ts = np.linspace(0.0, t1, 151)
     print(C.device_line(), flush=True)
     t_start = time.perf_counter()
@@ -124,11 +127,7 @@ def main():
 
         ref = run_core(ch, jnp.asarray(y0), t1, ts, "full", "dopri8", 1e-12, 1e-14, 1_000_000)
         ref_obs = np_observables(np.asarray(ref.ys), N)
-        d_t, d_ys, d_res = scipy_run(par, y0, t1, ts, "DOP853", 1e-10, 1e-12)
-        traj_diff = float(np.max(np.abs(np_observables(d_ys, N) - ref_obs)))
-        agree_rows.append([name, rhs_diff, traj_diff, rhs_us, d_res.nfev, d_t])
-        print(f"{name}: NumPy vs JAX RHS {rhs_diff:.1e}; DOP853 1e-10 vs JAX ref {traj_diff:.1e}; "
-              f"NumPy RHS {rhs_us:.0f} µs", flush=True)
+        print(f"{name}: NumPy vs JAX RHS {rhs_diff:.1e}; NumPy RHS {rhs_us:.0f} µs", flush=True)
 
         pts = []  # (engine, model, solver, rtol, seconds, err, nfev/steps, compile)
         for method, rtols in sp_rtols.items():
@@ -140,6 +139,10 @@ def main():
                                 seconds=sec, err=err, nfev=int(res.nfev), compile_s=None))
                 print(f"  scipy {method} rtol={rtol:.0e}: {sec:.2f} s, nfev={res.nfev}, "
                       f"err={err:.2e}", flush=True)
+        tight = min((p for p in pts if p["solver"] == "DOP853"), key=lambda p: p["rtol"])
+        agree_rows.append([name, rhs_diff, f"{tight['err']:.2g} (rtol {tight['rtol']:.0e})",
+                           rhs_us, tight["nfev"], tight["seconds"]])
+        traj_diff = tight["err"]
         models = ["full"] + (["axial"] if name != "fig12a" else [])
         for model in models:
             y0m = scenes.initial_state(sc, model)
@@ -188,7 +191,7 @@ def main():
                                     numpy_rhs_us=rhs_us)
 
     md.append("## Agreement of the independent NumPy physics with kresling_jax\n")
-    md.append(C.md_table(["scene", "max |f_np − f_jax| at y0", "DOP853 1e-10 vs JAX ref (traj)",
+    md.append(C.md_table(["scene", "max |f_np − f_jax| at y0", "scipy DOP853 vs JAX ref (traj)",
                           "NumPy RHS µs/eval", "DOP853 nfev", "DOP853 s"], agree_rows))
     md.append("\n## Speed-ups of JAX over scipy (scipy seconds / JAX seconds)\n")
     md.append("`×dopri5 same rtol`: same Dormand-Prince 5(4) pair as RK45 at the same tolerance; "

@@ -44,6 +44,16 @@ def _boundary_free(labels):
     return ok
 
 
+def _lane_params(mod, ch, damping):
+    """One lane's physics parameters (the integrator's `_Cells` without criterion fields)."""
+    a0, b0 = kj.rest_lengths(8, mod.R0, mod.delta0)
+    one = lambda x: jnp.asarray(x)[None]  # noqa: E731
+    return basins._Cells(R0=one(mod.R0), delta0=one(mod.delta0), r_k=one(mod.r_k),
+                         r_c=one(mod.r_c), damping=one(damping), a0=one(a0), b0=one(b0),
+                         zeta=ch.zeta[:1], h_s=None, e_s=None, e_o=None, ext_above=None,
+                         y0=None, ok=None)
+
+
 @pytest.fixture(scope="module")
 def bm():
     return basins.basin_map("delta0", VALUES, COMPS, chunk_size=24, **KW)
@@ -53,12 +63,7 @@ def test_closed_form_axial_rhs_matches_autodiff_dynamics():
     mod = kj.module(delta0=math.radians(50), r_k=1.3, r_c=0.7)
     ch = kj.chain(mod, num_modules=3, damping_scale=0.8)
     y = jnp.array([[0.5, 0.6, 0.1, -0.2], [1.1, 1.3, 0.3, 0.2], [1.4, 2.0, -0.1, 0.5]])
-    a0, b0 = kj.rest_lengths(8, mod.R0, mod.delta0)
-    one = lambda x: jnp.asarray(x)[None]  # noqa: E731
-    p = basins._Cells(R0=one(mod.R0), delta0=one(mod.delta0), r_k=one(mod.r_k),
-                      r_c=one(mod.r_c), damping=one(0.8), a0=one(a0), b0=one(b0),
-                      zeta=ch.zeta[:1], h_s=None, e_s=None, e_o=None, ext_above=None, y0=None,
-                      ok=None)
+    p = _lane_params(mod, ch, 0.8)
     yl = basins._axial_augment(jnp.transpose(y[None], (2, 1, 0)))
     f = basins._axial_reduce(basins._axial_rhs(8, p, yl))[..., 0].T
     np.testing.assert_allclose(f, jax.jit(dynamics.axial_vector_field)(0.0, y, ch), rtol=1e-12,
@@ -84,12 +89,7 @@ def test_closed_form_full_rhs_matches_autodiff_dynamics():
     eul = eul + 0.2 * jax.random.normal(k2, (3, 3))
     y = dynamics.full_state(pos, eul, 0.2 * jax.random.normal(k3, (3, 3)),
                             0.2 * jax.random.normal(k4, (3, 3)))
-    a0, b0 = kj.rest_lengths(8, mod.R0, mod.delta0)
-    one = lambda x: jnp.asarray(x)[None]  # noqa: E731
-    p = basins._Cells(R0=one(mod.R0), delta0=one(mod.delta0), r_k=one(mod.r_k),
-                      r_c=one(mod.r_c), damping=one(0.8), a0=one(a0), b0=one(b0),
-                      zeta=ch.zeta[:1], h_s=None, e_s=None, e_o=None, ext_above=None, y0=None,
-                      ok=None)
+    p = _lane_params(mod, ch, 0.8)
     yl = jnp.transpose(y[None], (2, 1, 0))
     f = jax.jit(basins._full_rhs, static_argnums=0)(8, p, yl)[..., 0].T
     np.testing.assert_allclose(f, jax.jit(dynamics.full_vector_field)(0.0, y, ch), rtol=1e-12,

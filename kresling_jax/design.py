@@ -28,9 +28,10 @@ import jax
 import jax.numpy as jnp
 
 from ._types import Array, Bool, Float
-from .energy import module_energy
-from .geometry import KreslingModule, chain
+from .energy import module_energy, safe_norm
+from .geometry import KreslingModule, chain, panel_nodes
 from .modes import lowest_frequencies, module_modes
+from .rotations import euler_to_matrix
 from .simulation import Status, simulate
 from .statics import StableStates, min_energy_twist, stable_states
 
@@ -126,32 +127,71 @@ def stored_energy(mod: KreslingModule, *, compression=0.5) -> Quantity:
 # --------------------------------------------------------------------------------------------
 
 
-def _frequency(mod, height, phi, which, valid):
-    modes = module_modes(mod, height, phi)
-    axial, off = lowest_frequencies(modes)
-    value = axial if which == "axial" else off
-    return _flag(value, valid & modes.stable & (value > 0))
+def stress_free_stiffness(mod: KreslingModule) -> Float[Array, "6 6"]:
+    """Stiffness matrix ``K`` ``(6, 6)`` of one module (base fixed) at its stress-free state in
+    the coordinates ``(p1, p2, p3, γ, β, α)`` of `kresling_jax.modes`. Every truss is unstrained
+    there, so the Hessian of ``U`` is exactly ``Jᵀ diag(k) J`` with ``J = ∂L/∂q`` (first
+    derivatives only: cheap to compile and to differentiate in the design)."""
+    dtype = jnp.result_type(mod.R0)
+    b = panel_nodes(mod.n, mod.R0).astype(dtype)
+
+    def lengths(q):
+        upper = q[:3] + b @ euler_to_matrix(q[3:]).T
+        diag = jnp.roll(upper, -mod.chirality, axis=0)  # lower i -> upper i + χ
+        return jnp.concatenate([safe_norm(upper - b), safe_norm(diag - b)])
+
+    zero = jnp.zeros((), dtype)
+    q0 = jnp.stack([zero, zero, zero + 1.0, mod.chirality * mod.delta0, zero, zero])
+    J = jax.jacfwd(lengths)(q0)
+    k = jnp.concatenate([jnp.ones(mod.n, dtype), jnp.broadcast_to(mod.r_k, (mod.n,))])
+    return J.T @ (k[:, None] * J)
+
+
+def stress_free_frequencies(mod: KreslingModule, *, mass=1.0):
+    """Lowest axial and off-axis natural frequencies ``(ω_axial, ω_off)`` at the stress-free
+    state (panel mass `mass`, default 1 as the paper's, thin-disk inertia ``m R0²/4 diag(1, 1,
+    2)``). The axial ``(p3, γ)`` and off-axis ``(p1, p2, β, α)`` blocks decouple there.
+    **Returns** also ``(λ_axial, λ_off)``, the eigenvalues ``ω²`` (``<= 0``: no frequency)."""
+    K = stress_free_stiffness(mod)
+    i0 = mass * mod.R0**2 / 4.0
+    minv = 1.0 / jnp.sqrt(jnp.stack([mass + 0 * i0, mass + 0 * i0, mass + 0 * i0, 2 * i0, i0,
+                                     i0]))
+    A = K * minv[:, None] * minv[None, :]
+    a, c, d = A[2, 2], A[2, 3], A[3, 3]
+    lam_ax = 0.5 * (a + d) - jnp.sqrt(0.25 * (a - d) ** 2 + c**2)
+    off = jnp.asarray([0, 1, 4, 5])
+    lam_off = jnp.linalg.eigvalsh(A[off][:, off])[0]
+    safe = lambda lam: jnp.sqrt(jnp.where(lam > 0, lam, 1.0))  # noqa: E731
+    return safe(lam_ax), safe(lam_off), lam_ax, lam_off
 
 
 def axial_frequency(mod: KreslingModule) -> Quantity:
     """Lowest axial natural frequency at the stress-free state (``p3 = 1``, ``φ = χ δ0``).
     Undefined (flagged) where it vanishes: the zero-stiffness point ``δ0 = π/2 - π/n``."""
-    h = jnp.ones((), jnp.result_type(mod.R0))
-    return _frequency(mod, h, mod.chirality * mod.delta0, "axial", True)
+    w, _, lam, _ = stress_free_frequencies(mod)
+    return _flag(w, lam > 1e-12)
 
 
 def off_axis_frequency(mod: KreslingModule) -> Quantity:
     """Lowest off-axis natural frequency at the stress-free state."""
-    h = jnp.ones((), jnp.result_type(mod.R0))
-    return _frequency(mod, h, mod.chirality * mod.delta0, "off_axis", True)
+    _, w, _, lam = stress_free_frequencies(mod)
+    return _flag(w, lam > 1e-12)
+
+
+def _other_frequencies(mod, s: StableStates):
+    modes = module_modes(mod, s.other_height, s.other_phi)
+    axial, off = lowest_frequencies(modes)
+    valid = _bistable(s) & modes.stable
+    return _flag(axial, valid & (axial > 0)), _flag(off, valid & (off > 0))
 
 
 def axial_frequency_other(mod: KreslingModule, *,
                           states: StableStates | None = None) -> Quantity:
-    """Lowest axial natural frequency at the other stable state. Undefined where the design is
-    monostable or the state is unstable to that mode (e.g. the tilt of region II's flat state)."""
+    """Lowest axial natural frequency at the other stable state (`kresling_jax.modes`).
+    Undefined where the design is monostable or the state is unstable (e.g. the tilt of region
+    II's flat state, which the bare truss model lets collapse)."""
     s = stable_states(mod) if states is None else states
-    return _frequency(mod, s.other_height, s.other_phi, "axial", _bistable(s))
+    return _other_frequencies(mod, s)[0]
 
 
 def off_axis_frequency_other(mod: KreslingModule, *,
@@ -159,7 +199,7 @@ def off_axis_frequency_other(mod: KreslingModule, *,
     """Lowest off-axis natural frequency at the other stable state (see
     `axial_frequency_other`)."""
     s = stable_states(mod) if states is None else states
-    return _frequency(mod, s.other_height, s.other_phi, "off_axis", _bistable(s))
+    return _other_frequencies(mod, s)[1]
 
 
 # --------------------------------------------------------------------------------------------
@@ -227,19 +267,84 @@ STATIC_QUANTITIES = tuple(q for q in QUANTITIES if q != "deployed_height")
 
 
 def static_quantities(mod: KreslingModule, *, compression=0.5) -> dict[str, Quantity]:
-    """Every quantity of `QUANTITIES` but `deployed_height`, sharing one `stable_states`
-    (cheaper than calling them one by one; `jax.jacfwd` goes through it)."""
+    """Every quantity of `QUANTITIES` but `deployed_height` (``STATIC_QUANTITIES`` order),
+    sharing one `stable_states` and one modal analysis per state."""
     s = stable_states(mod)
-    out = {}
-    for name in STATIC_QUANTITIES:
-        fn = QUANTITIES[name]
-        if name == "stored_energy":
-            out[name] = fn(mod, compression=compression)
-        elif name in ("axial_frequency", "off_axis_frequency"):
-            out[name] = fn(mod)
-        else:
-            out[name] = fn(mod, states=s)
-    return out
+    out = {name: QUANTITIES[name](mod, states=s) for name in (
+        "compaction_ratio", "energy_barrier_deploy", "energy_barrier_collapse",
+        "stable_height_compressed", "stable_height_deployed")}
+    out["stored_energy"] = stored_energy(mod, compression=compression)
+    out["axial_frequency"] = axial_frequency(mod)
+    out["off_axis_frequency"] = off_axis_frequency(mod)
+    out["axial_frequency_other"], out["off_axis_frequency_other"] = _other_frequencies(mod, s)
+    return {name: out[name] for name in STATIC_QUANTITIES}
+
+
+class DesignJacobian(eqx.Module):
+    """Values, flags and gradients of the ``Q`` quantities `names` w.r.t. ``(δ0 [rad], R0,
+    r_k)``. **Fields:** `names` (static), `value` ``(Q,)`` (NaN where undefined), `defined`
+    ``(Q,)``, `grad` ``(Q, 3)`` (0 where undefined)."""
+
+    names: tuple[str, ...] = eqx.field(static=True)
+    value: Float[Array, " Q"]
+    defined: Bool[Array, " Q"]
+    grad: Float[Array, "Q 3"]
+
+
+ALL_PARAMS = ("delta0", "R0", "r_k")
+
+
+def _canonical(mod: KreslingModule) -> KreslingModule:
+    # Strongly typed arrays of one dtype: Python floats and weak types would each compile anew.
+    dtype = jnp.result_type(float)
+    fields = ("R0", "delta0", "r_k", "r_c")
+    return eqx.tree_at(lambda m: tuple(getattr(m, f) for f in fields), mod,
+                       tuple(jnp.asarray(getattr(mod, f), dtype).astype(dtype) for f in fields))
+
+
+def design_jacobian(mod: KreslingModule, compression=0.5) -> DesignJacobian:
+    """Every static quantity and its gradient w.r.t. ``(δ0, R0, r_k)`` in one compiled
+    forward-mode pass (shared by `value_and_grad`, the CLI and the tests: one compilation per
+    ``n`` and chirality). `compression`: height fraction for `stored_energy`."""
+    mod = _canonical(mod)
+    return _design_jacobian(mod, jnp.asarray(compression, mod.R0.dtype))
+
+
+@eqx.filter_jit
+def _design_jacobian(mod, compression):
+    x = jnp.stack([jnp.asarray(getattr(mod, p), jnp.result_type(mod.R0)) for p in ALL_PARAMS])
+
+    def f(x):
+        q = static_quantities(with_params(mod, ALL_PARAMS, x), compression=compression)
+        v = jnp.stack([q[k].value for k in STATIC_QUANTITIES])
+        d = jnp.stack([q[k].defined for k in STATIC_QUANTITIES])
+        return jnp.where(d, v, 0.0), (v, d)
+
+    jac, (v, d) = jax.jacfwd(f, has_aux=True)(x)
+    return DesignJacobian(names=STATIC_QUANTITIES, value=v, defined=d, grad=jac)
+
+
+def deployed_height_jacobian(mod: KreslingModule, compression=0.5, t1=DEFAULT_T1,
+                             rtol: float = 1e-10, atol: float = 1e-12):
+    """`deployed_height` and its gradient w.r.t. ``(δ0, R0, r_k)`` (forward mode through the
+    simulation). **Returns** ``(value, grad (3,), defined)``."""
+    mod = _canonical(mod)
+    dtype = mod.R0.dtype
+    return _deployed_height_jacobian(mod, jnp.asarray(compression, dtype), jnp.asarray(t1, dtype),
+                                     jnp.asarray(rtol, dtype), jnp.asarray(atol, dtype))
+
+
+@eqx.filter_jit
+def _deployed_height_jacobian(mod, compression, t1, rtol, atol):
+    x = jnp.stack([jnp.asarray(getattr(mod, p), jnp.result_type(mod.R0)) for p in ALL_PARAMS])
+
+    def f(x):
+        q = deployed_height(with_params(mod, ALL_PARAMS, x), compression=compression, t1=t1,
+                            rtol=rtol, atol=atol)
+        return jnp.where(q.defined, q.value, 0.0), (q.value, q.defined)
+
+    jac, (v, d) = jax.jacfwd(f, has_aux=True)(x)
+    return v, jac, d
 
 
 def with_params(base: KreslingModule, params: Sequence[str], x) -> KreslingModule:
@@ -264,18 +369,6 @@ def _quantity_fn(name):
     return QUANTITIES[name]
 
 
-@eqx.filter_jit
-def _value_and_jac(name, params, base, x, opts):
-    fn = QUANTITIES[name]
-
-    def f(x):
-        q = fn(with_params(base, params, x), **opts)
-        return q.value, (q.value, q.defined)
-
-    jac, (value, defined) = jax.jacfwd(f, has_aux=True)(x)
-    return value, jac, defined
-
-
 class QuantityGrad(eqx.Module):
     """Value and gradient of a design quantity.
 
@@ -293,13 +386,14 @@ class QuantityGrad(eqx.Module):
 def value_and_grad(name: str, mod: KreslingModule, *, params: Sequence[str] = ("delta0", "R0"),
                    throw: bool = True, **options) -> QuantityGrad:
     """Value and gradient (forward mode, `jax.jacfwd`) of the quantity `name` of `QUANTITIES`
-    with respect to `params` of `mod` (``delta0`` radians).
+    with respect to `params` of `mod` (``delta0`` radians), through `design_jacobian` or
+    `deployed_height_jacobian`.
 
     **Arguments:** `name`; `mod` a `KreslingModule`; `params` (default ``("delta0", "R0")``);
     `throw` (default True): raise a `ValueError` where the quantity is undefined; `options`: the
     quantity's keyword options (e.g. ``compression``, ``t1``).
 
-    **Returns:** a `QuantityGrad`. One compilation per (quantity, params, options' structure).
+    **Returns:** a `QuantityGrad`.
     """
     _quantity_fn(name)
     params = check_params(params)
@@ -311,10 +405,19 @@ def value_and_grad(name: str, mod: KreslingModule, *, params: Sequence[str] = ("
     if "compression" in options and not float(options["compression"]) > 0:
         raise ValueError(f"compression must be > 0, got {options['compression']!r}")
     dtype = jnp.result_type(mod.R0)
-    opts = {k: jnp.asarray(v, dtype) for k, v in options.items() if k in ("compression", "t1")}
-    opts.update({k: float(v) for k, v in options.items() if k in ("rtol", "atol")})
-    x = jnp.stack([jnp.asarray(getattr(mod, p), dtype) for p in params])
-    value, jac, defined = _value_and_jac(name, params, mod, x, opts)
+    cols = [ALL_PARAMS.index(p) for p in params]
+    if name == "deployed_height":
+        value, jac, defined = deployed_height_jacobian(
+            mod, jnp.asarray(options.get("compression", 0.5), dtype),
+            jnp.asarray(options.get("t1", DEFAULT_T1), dtype),
+            rtol=options.get("rtol", 1e-10), atol=options.get("atol", 1e-12))
+        jac = jac[jnp.asarray(cols)]
+    else:
+        if "t1" in options or "rtol" in options or "atol" in options:
+            raise ValueError(f"quantity {name!r} takes no t1/rtol/atol")
+        dj = design_jacobian(mod, jnp.asarray(options.get("compression", 0.5), dtype))
+        k = STATIC_QUANTITIES.index(name)
+        value, jac, defined = dj.value[k], dj.grad[k][jnp.asarray(cols)], dj.defined[k]
     if throw and not bool(defined):
         raise ValueError(
             f"quantity {name!r} is undefined at delta0 = {math.degrees(float(mod.delta0)):.6g} "
@@ -342,7 +445,9 @@ def quantity_names() -> list[str]:
 
 
 __all__ = [
-    "DESIGN_PARAMS", "QUANTITIES", "Quantity", "QuantityGrad", "axial_frequency",
+    "ALL_PARAMS", "DESIGN_PARAMS", "DesignJacobian", "QUANTITIES", "STATIC_QUANTITIES",
+    "deployed_height_jacobian", "design_jacobian", "static_quantities", "stress_free_frequencies",
+    "stress_free_stiffness", "Quantity", "QuantityGrad", "axial_frequency",
     "axial_frequency_other", "chain_release_state", "check_params", "compaction_ratio",
     "deployed_height", "energy_barrier_collapse", "energy_barrier_deploy", "off_axis_frequency",
     "off_axis_frequency_other", "quantity_names", "release", "stable_height_compressed",

@@ -10,26 +10,58 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optimistix as optx
 
 from ._types import Array, Bool, Float
-from .design import release, stable_states
+from .design import release, stress_free_frequencies
+from .energy import module_energy
 from .geometry import KreslingModule, module
-from .modes import lowest_frequencies, module_modes
 from .optimize import OptimizeResult, optimize
+from .statics import min_energy_twist, path_stiffness, second_stress_free_state
 
 # --------------------------------------------------------------------------------------------
 # 1. Maximum compaction
 # --------------------------------------------------------------------------------------------
 
 
+def symmetric_bistable_states(mod: KreslingModule):
+    """Region III in closed form plus one saddle search, for optimisation: the compressed state
+    is the second stress-free state (MODEL.md), ``h2² = 1 + 2R0²(cos φ2 - cos δ0)``, and the
+    saddle is the root of ``dE/dp3`` between ``h2`` and 1 (bisection, optimistix). The barrier
+    ``E_saddle`` is differentiated by the envelope theorem (``∇_(h, φ) U = 0`` at the saddle,
+    so ``dE_s/dθ = ∂U/∂θ`` at the fixed saddle): exact, with no implicit solve.
+
+    **Returns** ``(h2_squared, barrier, ok)``; meaningful where ``0 < h2² < 1`` (region III),
+    where ``barrier`` is both the deploy and the collapse barrier; `ok`: the bisection
+    converged. Checked against `kresling_jax.statics.stable_states` in the tests."""
+    dtype = jnp.result_type(mod.R0)
+    _, h2sq = second_stress_free_state(mod)
+    const = jax.lax.stop_gradient(mod)
+    lo = jnp.sqrt(jnp.clip(jax.lax.stop_gradient(h2sq), 0.0, 1.0)) + 1e-6
+    hi = jnp.asarray(1.0 - 1e-6, dtype)
+    lo = jnp.minimum(lo, hi - 1e-6)
+
+    def q(h, _):
+        return -path_stiffness(const, h)[0]  # rises through 0 at the saddle
+
+    tol = 1e-12 if dtype == jnp.float64 else 1e-6
+    sol = optx.root_find(q, optx.Bisection(rtol=tol, atol=tol, flip=False), 0.5 * (lo + hi),
+                         options=dict(lower=lo, upper=hi), throw=False, max_steps=128)
+    h_s = jax.lax.stop_gradient(sol.value)
+    phi_s, ok = min_energy_twist(const, h_s)
+    barrier = module_energy(mod, h_s, jax.lax.stop_gradient(phi_s))
+    return h2sq, barrier, ok & (sol.result == optx.RESULTS.successful)
+
+
 def compaction_fn(mod: KreslingModule, args):
-    """Objective ``η`` and constraints of `max_compaction`: ``barrier_deploy / B_max - 1``,
-    ``1 - h_c / h_min`` (a symmetric-bistable compressed state of height at least ``h_min``,
-    which excludes region II's flat state and region I) with ``args = (B_max, h_min)``."""
+    """Objective ``η = h2`` and constraints of `max_compaction`: ``barrier / B_max - 1`` and
+    ``1 - h2² / h_min²`` (a symmetric-bistable compressed state at least ``h_min`` high, which
+    excludes region II's flat state and region I; smooth across the II/III boundary), with
+    ``args = (B_max, h_min)``."""
     b_max, h_min = args
-    s = stable_states(mod)
-    g = jnp.stack([s.barrier_deploy / b_max - 1.0, 1.0 - s.other_height / h_min])
-    return s.compaction_ratio, g
+    h2sq, barrier, _ = symmetric_bistable_states(mod)
+    eta = jnp.sqrt(jnp.maximum(h2sq, 1e-12))
+    return eta, jnp.stack([barrier / b_max - 1.0, 1.0 - h2sq / h_min**2])
 
 
 def max_compaction(
@@ -61,9 +93,9 @@ def max_compaction(
 
 def frequency_fn(mod: KreslingModule, args):
     """Objective ``-f_off`` (maximise the off-axis frequency) and constraint
-    ``(f_ax / f_off) / ratio_max - 1`` at the stress-free state, ``args = ratio_max``."""
-    h = jnp.ones((), jnp.result_type(mod.R0))
-    axial, off = lowest_frequencies(module_modes(mod, h, mod.chirality * mod.delta0))
+    ``(f_ax / f_off) / ratio_max - 1`` at the stress-free state, ``args = ratio_max``
+    (`kresling_jax.design.stress_free_frequencies`)."""
+    axial, off, _, _ = stress_free_frequencies(mod)
     return -off, jnp.stack([axial / off / args - 1.0])
 
 
@@ -141,7 +173,7 @@ def _bisect_deploy(base, delta0, R0, lo, hi, num_steps, num_modules, t1):
 
 
 def deploy_threshold(delta0, R0=0.917, *, base: KreslingModule | None = None,
-                     num_modules: int = 4, bracket=(0.1, 0.6), tol: float = 1e-3,
+                     num_modules: int = 4, bracket=(0.05, 0.99), tol: float = 1e-3,
                      t1: float = 30.0) -> DeployThreshold:
     """Smallest initial height fraction from which a chain of ``num_modules`` identical modules
     (`base` with `delta0` [radians] and `R0`, scalars or ``(B,)`` arrays) deploys fully by
@@ -191,7 +223,7 @@ def most_robust_deployment(
     R0: float = 0.917,
     base: KreslingModule | None = None,
     num_modules: int = 4,
-    tol: float = math.radians(0.02),
+    delta0_tol: float = math.radians(0.02),
     max_iter: int = 40,
     **threshold_options,
 ) -> RobustDeployment:
@@ -202,13 +234,14 @@ def most_robust_deployment(
     The threshold is a basin boundary of the dynamics, discontinuous in the design, so this
     search is derivative-free (it needs the threshold to be unimodal within each bracket);
     gradients of the deployment itself are `kresling_jax.design.deployed_height`.
-    `threshold_options` go to `deploy_threshold` (``bracket``, ``tol``, ``t1``).
+    `delta0_tol`: final bracket width (radians); `threshold_options` go to `deploy_threshold`
+    (``bracket``, ``tol``, ``t1``).
     """
     b = np.asarray(brackets, float)
     if b.ndim != 2 or b.shape[1] != 2 or np.any(b[:, 0] >= b[:, 1]):
         raise ValueError(f"brackets must be (S, 2) pairs with lo < hi, got {b.tolist()}")
-    if not tol > 0:
-        raise ValueError(f"tol must be > 0, got {tol!r}")
+    if not delta0_tol > 0:
+        raise ValueError(f"delta0_tol must be > 0, got {delta0_tol!r}")
 
     def thr(d):
         return np.asarray(deploy_threshold(d, R0, base=base, num_modules=num_modules,
@@ -220,7 +253,7 @@ def most_robust_deployment(
     f1, f2 = f[: len(a)], f[len(a):]
     hd, hf = [], []
     for _ in range(max_iter):
-        if np.all(c - a <= tol):
+        if np.all(c - a <= delta0_tol):
             break
         left = f1 <= f2  # minimum in [a, x2]
         a, c = np.where(left, a, x1), np.where(left, x2, c)
@@ -232,7 +265,7 @@ def most_robust_deployment(
         hd.append(best)
         hf.append(np.minimum(f1, f2))
     best = np.where(f1 <= f2, x1, x2)
-    conv = (c - a) <= tol
+    conv = (c - a) <= delta0_tol
     message = (f"all {len(a)} brackets converged" if np.all(conv) else
                f"{int(np.sum(conv))} of {len(a)} brackets converged in {max_iter} iterations")
     return RobustDeployment(

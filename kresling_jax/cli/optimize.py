@@ -92,7 +92,7 @@ def solve(data: dict) -> dict:
         res = problems.most_robust_deployment(
             br, R0=float(data.get("R0", 0.917)), base=base,
             num_modules=int(data.get("num_modules", 4)),
-            tol=math.radians(float(data.get("tol_deg", 0.02))), **opts)
+            delta0_tol=math.radians(float(data.get("tol_deg", 0.02))), **opts)
         conv = np.asarray(res.converged)
         k = int(np.argmin(np.asarray(res.threshold)))
         return {

@@ -104,6 +104,10 @@ def test_snapshots_and_gif(runs, model, tmp_path):
         assert im.format == "GIF"
         assert im.n_frames == 3
     assert not list(tmp_path.glob(".*partial*"))
+    if model == "axial":
+        path = plotting.animate(sol, ch, tmp_path / "b.gif", dpi=30, figsize=(2, 2), t_max=1.0)
+        with Image.open(path) as im:
+            assert im.n_frames == 2  # t = 0 and t = 1 only
 
 
 def test_animate_rejects_bad_arguments(runs, tmp_path):

@@ -250,7 +250,7 @@ def plot_snapshots(solution, chain, times, *, title: str | None = None, cmap=Non
 def animate(solution, chain, path, *, fps: int = 20, every: int = 1, dpi: int = 80,
             figsize=(4.0, 4.5), cmap=None, strain_limit: float | None = None,
             elev: float = 18.0, azim: float = -60.0, title: str | None = None,
-            writer: str = "auto") -> Path:
+            t_max: float | None = None, writer: str = "auto") -> Path:
     """Write an animation of a trajectory: every `every`-th saved time is one frame.
 
     **Arguments:**
@@ -261,6 +261,7 @@ def animate(solution, chain, path, *, fps: int = 20, every: int = 1, dpi: int = 
     - `fps`, `every`, `dpi`, `figsize`: frame rate, frame stride, resolution, size (inches).
     - `cmap`, `strain_limit`: strain colours (default scale: the largest ``|strain|`` over the
       frames); `elev`, `azim`: view (degrees); `title`: prefix of the per-frame title.
+    - `t_max`: only saved times up to `t_max` (default: all).
     - `writer`: ``"auto"`` (by suffix), ``"pillow"`` or ``"ffmpeg"``.
 
     **Returns:** the path written. The file is written to a temporary name next to `path` and
@@ -282,7 +283,8 @@ def animate(solution, chain, path, *, fps: int = 20, every: int = 1, dpi: int = 
     else:
         raise ValueError(f"writer must be 'auto', 'pillow' or 'ffmpeg', got {writer!r}")
     ts = np.asarray(solution.ts)
-    idx = list(range(0, len(ts), every))
+    last = len(ts) if t_max is None else max(1, int(np.searchsorted(ts, t_max, side="right")))
+    idx = list(range(0, last, every))
     lim, zmax = _trajectory_limits(solution, chain, idx)
     if strain_limit is not None:
         lim = strain_limit

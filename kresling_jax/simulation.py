@@ -14,6 +14,7 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import optimistix as optx
 
 from ._types import Array, Bool, Float, Int
 from .dynamics import (
@@ -246,8 +247,11 @@ def _simulate(ch, y0, t1, ts, rtol, atol, settle_tol, dt0, *, model, solver, max
     f = vector_field(model)
     term = diffrax.ODETerm(f)
     if solver in IMPLICIT_SOLVERS:
-        # Newton tolerances tied to the step controller's, as diffrax recommends.
-        slv = SOLVERS[solver](root_finder=diffrax.VeryChord(rtol=rtol, atol=atol))
+        # Newton tolerances tied to the step controller's, as diffrax recommends. Full Newton,
+        # not the chord method: with a Jacobian frozen per step the stiff diagonals (r_k = 100)
+        # make most steps' nonlinear solves fail (measured: 23k steps, 13k rejected, against
+        # 800 steps with Newton, over t = 20 at rtol 1e-8).
+        slv = SOLVERS[solver](root_finder=optx.Newton(rtol=rtol, atol=atol))
     else:
         slv = SOLVERS[solver]()
     controller = diffrax.PIDController(rtol=rtol, atol=atol)

@@ -337,3 +337,251 @@ def test_cli_unwritable_out_is_a_clean_error(tmp_path):
     blocker.write_text("x")
     code, _, err = _cli(["run", "single55", "--t1", "1", "--out", str(blocker / "sub")])
     assert code == 2 and "error:" in err and "Traceback" not in err
+
+
+def test_cli_single_run_that_blows_up_exits_1_with_message(tmp_path):
+    # A valid (finite, positive) but absurd radius: R0² overflows in the rest lengths.
+    path = tmp_path / "blowup.toml"
+    path.write_text(_to_toml(dict(_GOOD, R0=1e200)))
+    code, out, err = _cli(["run", str(path), "--out", str(tmp_path / "o"), "--json"])
+    assert code == 1 and "Traceback" not in err
+    summary = json.loads(out)
+    assert not summary["ok"] and summary["status"] in ("nonfinite", "max_steps", "failed")
+    assert f"error: {summary['status']}" in err
+    # The files of the failed run are still written (atomically), for inspection.
+    assert json.loads((tmp_path / "o" / "summary.json").read_text())["ok"] is False
+
+
+# ============================================================================================
+# 1. and 3. Dynamics at the extremes; failures flagged per batch element
+# ============================================================================================
+
+T_SAVES = 9  # saved times per run (one compiled shape)
+BATCH = 8
+
+
+def _make_runner(n=8, N=1, model="axial", solver="tsit5", max_steps=20000):
+    """A jitted, vmapped `simulate` over designs ``p = (R0, δ0, r_k, damping_scale)`` and
+    initial states, for one module (or `N` alike) with `n` sides."""
+    base = kj.chain(kj.module(n=n), N)
+
+    @eqx.filter_jit
+    def run(p, y0, t1, rtol):
+        def one(p, y0):
+            R0, d0, rk, damp = p[0], p[1], p[2], p[3]
+            ch = eqx.tree_at(lambda c: (c.R0, c.delta0, c.r_k, c.damping_scale), base,
+                             (R0, jnp.full((N,), d0), jnp.full((N,), rk), jnp.full((N,), damp)))
+            ts = jnp.linspace(0.0, 1.0, T_SAVES, dtype=y0.dtype) * t1
+            return kj.simulate(ch, y0, t1, model=model, ts=ts, solver=solver,
+                               max_steps=max_steps, rtol=rtol, atol=rtol * 1e-2)
+
+        return jax.vmap(one)(p.astype(y0.dtype), y0)
+
+    return run
+
+
+@pytest.fixture(scope="module")
+def axial8():
+    return _make_runner()
+
+
+def _axial_y0(comp, twist, zdot=0.0, gdot=0.0, dtype=jnp.float64):
+    return jnp.asarray([[comp, twist, zdot, gdot]], dtype)
+
+
+def _check_energy_balance(sol, damped, rtol=1e-5):
+    """Damped: the energy never rises (beyond the solver's error). Undamped: it is conserved."""
+    e = np.asarray(sol.energy)
+    scale = max(abs(e[0]), 1e-12)
+    if damped:
+        assert np.all(np.diff(e) <= rtol * scale), e
+    else:
+        np.testing.assert_allclose(e, e[0], rtol=rtol, atol=rtol * scale)
+
+
+def _elem(sol, i):
+    return jax.tree_util.tree_map(lambda x: x[i], sol)
+
+
+# (R0, δ0 [deg], r_k, damping scale, compression, twist [rad] or None = δ0)
+EXTREME_DESIGNS = [
+    (0.2, 1.0, 1.0, 1.0, 0.5, None),      # slender, nearly untwisted
+    (3.0, 89.0, 1.0, 1.0, 0.3, None),     # wide, near the top of the δ0 range
+    (0.917, 130.0, 1.0, 1.0, 0.5, None),  # beyond π - 2π/n (region IV side and past it)
+    (0.917, 55.0, 0.01, 1.0, 0.5, None),  # soft diagonals
+    (0.917, 55.0, 100.0, 1.0, 0.5, None),  # stiff diagonals (explicit solver copes)
+    (3.0, 1.0, 100.0, 0.0, 0.7, None),    # undamped, stiff
+    (0.2, 89.0, 0.01, 0.0, 1.3, None),    # undamped, soft, stretched
+    (0.917, 55.0, 1.0, 1.0, 0.0, None),   # flat (p3 = 0): E is even in p3, F_z = 0 there
+]
+
+
+def _batch(designs, dtype=jnp.float64):
+    p = jnp.asarray([(R0, math.radians(d), rk, dmp) for R0, d, rk, dmp, _, _ in designs],
+                    dtype)
+    y0 = jnp.stack([_axial_y0(c, math.radians(d) if tw is None else tw, dtype=dtype)
+                    for _, d, _, _, c, tw in designs])
+    return p, y0
+
+
+def test_axial_dynamics_at_the_design_extremes(axial8):
+    p, y0 = _batch(EXTREME_DESIGNS)
+    sol = axial8(p, y0, 30.0, 1e-10)
+    _assert_valid_or_flagged(sol)
+    status = [_elem(sol, i).status for i in range(BATCH)]
+    # Wide, stiff and undamped (R0 = 3, r_k = 100): fast undamped oscillations exhaust the
+    # explicit solver's 20000 steps before t = 30, and it says so.
+    assert status[5] == Status.max_steps and float(sol.t_final[5]) < 30.0
+    assert all(s == Status.completed for i, s in enumerate(status) if i != 5)
+    for i, design in enumerate(EXTREME_DESIGNS):
+        _check_energy_balance(_elem(sol, i), damped=design[3] > 0)
+    # The flat state is an equilibrium in p3 (E is even in p3): it stays flat, finite.
+    np.testing.assert_allclose(sol.module_heights[-1], 0.0, atol=1e-12)
+
+
+def test_coincident_nodes_give_finite_forces_and_an_honest_status(axial8):
+    """At p3 = 0 and zero relative twist the vertical trusses have zero length: their force
+    is finite (zero, by `safe_norm`) but its direction is undefined and jumps as soon as the
+    twist moves, so an explicit solver chatters there. Found: Tsit5 spends its whole step
+    budget before t = 1e-3. That is reported as ``max_steps`` with a finite partial
+    trajectory, never as NaN or as a completed run."""
+    p, y0 = _batch([(0.917, 5.0, 1.0, 1.0, 0.0, 0.0)] * BATCH)
+    y0 = y0.at[1:, 0, 1].set(jnp.linspace(0.05, 0.5, BATCH - 1))  # the same, but nodes apart
+    sol = axial8(p, y0, 5.0, 1e-10)
+    _assert_valid_or_flagged(sol)
+    first = _elem(sol, 0)
+    assert first.status in (Status.completed, Status.max_steps)
+    assert _leaves_finite(first.ys) and _leaves_finite(first.energy)
+    _check_energy_balance(first, damped=True)
+    assert np.all(np.asarray(sol.ok)[1:])
+
+
+@settings(max_examples=4, deadline=None, derandomize=True, database=None,
+          suppress_health_check=list(HealthCheck))
+@given(designs=st.lists(st.tuples(
+    st.floats(0.2, 3.0), st.floats(1.0, 179.0), st.floats(0.01, 100.0), st.floats(0.0, 4.0),
+    st.floats(0.0, 2.0), st.none() | st.floats(-3.2, 3.2)), min_size=BATCH, max_size=BATCH))
+def test_fuzz_axial_dynamics_energy_balance(axial8, designs):
+    p, y0 = _batch(designs)
+    sol = axial8(p, y0, 10.0, 1e-9)
+    _assert_valid_or_flagged(sol)
+    for i, design in enumerate(designs):
+        one = _elem(sol, i)
+        if bool(one.ok):
+            _check_energy_balance(one, damped=design[3] > 0, rtol=1e-4)
+        else:  # allowed only as the explicit solver's honest step limit
+            assert one.status == Status.max_steps
+
+
+def test_zero_damping_long_horizon_conserves_energy(axial8):
+    designs = [(0.917, 55.0, 1.0, 0.0, c, None) for c in (0.2, 0.4, 0.6, 0.8, 1.2, 1.5)]
+    designs += [(0.5, 30.0, 5.0, 0.0, 0.5, None), (2.0, 70.0, 0.1, 0.0, 0.5, None)]
+    p, y0 = _batch(designs)
+    sol = axial8(p, y0, 200.0, 1e-8)  # some 30 periods of the slowest of them
+    assert np.all(np.asarray(sol.status == Status.completed))
+    for i in range(BATCH):  # measured drift at most 2e-6
+        _check_energy_balance(_elem(sol, i), damped=False, rtol=1e-5)
+
+
+def test_failures_are_flagged_per_element_and_do_not_poison_the_batch(axial8):
+    good = [(0.917, 55.0, 1.0, 1.0, c, None) for c in (0.2, 0.3, 0.5, 0.7, 0.9)]
+    p, y0 = _batch(good + good[:3])
+    # Element 5: negative damping, a non-physical parameter that validation cannot see under
+    # vmap (traced) and that only bites later: the energy grows until it overflows. 6: a
+    # non-finite initial state. 7: so stiff (r_k = 1e6) that the explicit solver runs out of
+    # steps.
+    y0 = y0.at[6, 0, 0].set(jnp.nan)
+    p = p.at[7, 2].set(1e6).at[5, 3].set(-20.0)
+    sol = axial8(p, y0, 30.0, 1e-10)
+    ref = axial8(*_batch(good + good[:3]), 30.0, 1e-10)
+    status = [_elem(sol, i).status for i in range(BATCH)]
+    assert all(s == Status.completed for s in status[:5])
+    assert status[5] in (Status.nonfinite, Status.max_steps, Status.failed)
+    assert status[6] == Status.nonfinite
+    assert status[7] == Status.max_steps
+    assert not np.any(np.asarray(sol.ok)[5:])
+    _assert_valid_or_flagged(sol)
+    for i in range(5):  # the good elements are exactly those of a batch without the bad ones
+        for k, v in _solution_floats(_elem(sol, i)).items():
+            np.testing.assert_array_equal(v, _solution_floats(_elem(ref, i))[k], err_msg=k)
+    # ... and equal their unbatched runs.
+    ch = kj.chain(kj.module(), 1)
+    one = kj.simulate(ch, y0[2], 30.0, model="axial", ts=jnp.linspace(0, 30.0, T_SAVES),
+                      max_steps=20000, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(one.ys, sol.ys[2], rtol=1e-12, atol=1e-13)
+    # throw=True raises for the bad one instead of returning it.
+    with pytest.raises(Exception, match="did not complete"):
+        kj.simulate(ch, y0[6], 30.0, model="axial", throw=True)
+
+
+def test_huge_kick_overflow_is_nonfinite_not_completed(axial8):
+    """Found here: a kick whose kinetic energy overflows (v² > 1.8e308) left the trajectory
+    finite but the energy infinite, and `simulate` reported ``completed``."""
+    p, y0 = _batch([(0.917, 55.0, 1.0, 1.0, 0.5, None)] * BATCH)
+    y0 = y0.at[:, 0, 2].set(jnp.asarray([1e160, 1e100, 1e3, -1e3, 1e300, 0, 0, 0]))
+    sol = axial8(p, y0, 1.0, 1e-8)
+    _assert_valid_or_flagged(sol)
+    assert _elem(sol, 0).status == Status.nonfinite and _elem(sol, 4).status == Status.nonfinite
+    # Large but representable: valid, finite answers that balance their energy.
+    for i in (1, 2, 3, 5):
+        assert _elem(sol, i).status == Status.completed
+        _check_energy_balance(_elem(sol, i), damped=True)
+
+
+def test_stiff_chain_implicit_copes_explicit_reports_step_limit(axial8):
+    """r_k = 100: Kvaerno5 integrates it; Tsit5 with a small budget says it hit max_steps and
+    returns a finite, partial trajectory up to `t_final` < t1. Found here: with diffrax's chord
+    method (Jacobian frozen per step) Kvaerno5 needed more than 20000 steps for this, more than
+    half of them rejected; with full Newton it takes about 800."""
+    designs = [(0.917, 55.0, 100.0, 1.0, 0.5, None), (0.917, 55.0, 0.01, 1.0, 0.5, None),
+               (3.0, 80.0, 100.0, 1.0, 0.4, None)]
+    designs = designs + designs[:1] * (BATCH - len(designs))
+    p, y0 = _batch(designs)
+    implicit = _make_runner(solver="kvaerno5", max_steps=20000)(p, y0, 20.0, 1e-8)
+    explicit = axial8(p, y0, 20.0, 1e-10)
+    assert np.all(np.asarray(implicit.status == Status.completed))
+    assert int(np.max(implicit.num_steps)) < 5000
+    np.testing.assert_allclose(implicit.final_module_heights, explicit.final_module_heights,
+                               atol=1e-5)
+    # A short horizon's step budget is the explicit solver's honest limit (see also r_k = 1e6
+    # in the batch-failure test): finite, partial, flagged.
+    short = axial8(p.at[:, 2].set(1e5), y0, 20.0, 1e-10)
+    assert np.all(np.asarray(short.status == Status.max_steps))
+    assert np.all(np.asarray(short.t_final) < 20.0) and _leaves_finite(short.ys)
+
+
+def test_float32_agrees_with_float64_and_flags_its_own_overflow(axial8):
+    designs = EXTREME_DESIGNS[:5] + [(0.917, 55.0, 1.0, 1.0, c, None) for c in (0.2, 0.4, 0.8)]
+    p64, y64 = _batch(designs)
+    p32, y32 = _batch(designs, jnp.float32)
+    run32 = _make_runner()
+    r32 = run32(p32, y32, 10.0, 1e-5)
+    r64 = axial8(p64, y64, 10.0, 1e-10)
+    assert r32.ys.dtype == jnp.float32
+    assert np.all(np.asarray(r32.ok))
+    np.testing.assert_allclose(r32.module_heights, r64.module_heights, atol=2e-3)
+    # 1e20² overflows float32 but not float64.
+    r32 = run32(p32, y32.at[0, 0, 2].set(1e20), 10.0, 1e-5)
+    assert _elem(r32, 0).status == Status.nonfinite
+    assert np.all(np.asarray(r32.ok)[1:])
+
+
+def test_many_sides_and_a_32_module_chain():
+    p, y0 = _batch([(0.917, 40.0, 1.0, 1.0, 0.5, None)] * BATCH)
+    sol24 = _make_runner(n=24)(p.at[:, 3].set(jnp.linspace(0, 2, BATCH)), y0, 20.0, 1e-9)
+    assert np.all(np.asarray(sol24.ok)) and _leaves_finite(sol24.ys)
+    _check_energy_balance(_elem(sol24, 0), damped=False, rtol=1e-5)
+    _check_energy_balance(_elem(sol24, BATCH - 1), damped=True)
+
+    N = 32
+    ch = kj.chain(kj.module(delta0=math.radians(55)), N)
+    sc = scenes.scene(ch, np.linspace(0.3, 0.9, N), t1=20.0, num_saves=T_SAVES)
+    y0 = scenes.initial_state(sc, "axial")
+    sol = kj.simulate(ch, y0, 20.0, model="axial", ts=sc.ts, rtol=1e-9, atol=1e-11)
+    assert sol.ok and sol.ys.shape == (T_SAVES, N, 4) and _leaves_finite(sol)
+    _check_energy_balance(sol, damped=True)
+    # The undamped 32-module chain conserves energy.
+    ch0 = kj.chain(kj.module(delta0=math.radians(55)), N, damping_scale=0.0)
+    sol0 = kj.simulate(ch0, y0, 20.0, model="axial", ts=sc.ts, rtol=1e-9, atol=1e-11)
+    assert sol0.ok
+    _check_energy_balance(sol0, damped=False, rtol=1e-6)

@@ -84,6 +84,8 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--scenes", default=None, help="comma-separated scenes (default fig10a,fig12a)")
+    ap.add_argument("--t1", type=float, default=None, help="duration (default 150; quick 50)")
+    ap.add_argument("--cells", type=int, default=None, help="cells of the basin-style batch")
     args = ap.parse_args()
     if args.quick:
         scene_names, t1 = ["fig10a"], 50.0
@@ -94,11 +96,13 @@ def main():
     else:
         scene_names, t1 = ["fig10a", "fig12a"], 150.0
         sp_rtols = {"RK45": [1e-6, 1e-8], "DOP853": [1e-8]}
-        jx_rtols = [1e-5, 1e-6, 1e-7, 1e-8, 1e-9]
+        jx_rtols = [1e-6, 1e-7, 1e-8, 1e-9]
         jx_solvers = ["tsit5", "dopri5", "dopri8"]
         ncells = 8
     if args.scenes:
         scene_names = args.scenes.split(",")
+    t1 = args.t1 or t1
+    ncells = args.cells or ncells
     ts = np.linspace(0.0, t1, 151)
     print(C.device_line(), flush=True)
     t_start = time.perf_counter()

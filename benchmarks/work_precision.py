@@ -13,9 +13,9 @@ the energy barrier (height 0.817 for δ0 = 55°, from `energy_path`) as in the r
 
 Timing: wall time of one jitted call after compilation (median of repeats, `block_until_ready`);
 compile time of each (scene, model, solver, precision) group separately. The tolerances are passed
-as traced arrays to the jitted core `kresling_jax.simulation._simulate`, so one compilation serves
-every rtol (the public `simulate` treats rtol/atol as static and recompiles for each value; the
-script checks that both give the same answer). Function evaluations: ``stages × steps + 1`` for
+as traced arrays to the jitted core `kresling_jax.simulation._simulate` (as `simulate` itself now
+does), so one compilation serves every rtol; the script checks that `simulate` gives the same
+answer at the defaults. Function evaluations: ``stages × steps + 1`` for
 the explicit solvers (checked with a counting callback under ``--check-fevals``), counted with a
 callback for Kvaerno5 (its Jacobian, a batched jvp, counts as one evaluation).
 
@@ -140,6 +140,7 @@ def main():
     ap.add_argument("--t1", type=float, default=None)
     ap.add_argument("--configs", default=None,
                     help="comma-separated scene/model subset, e.g. fig10a/full,fig12a/full")
+    ap.add_argument("--solvers", default=None, help="comma-separated subset of solvers")
     ap.add_argument("--part-out", default=None,
                     help="save the raw rows to this pickle (after every group) and stop")
     ap.add_argument("--merge", nargs="+", default=None,
@@ -156,6 +157,8 @@ def main():
     t1 = args.t1 or t1
     if args.configs:
         configs = [tuple(c.split("/")) for c in args.configs.split(",")]
+    if args.solvers:
+        solvers = args.solvers.split(",")
     print(C.device_line(), flush=True)
     t_start = time.perf_counter()
 

@@ -330,8 +330,9 @@ def deployed_height_jacobian(mod: KreslingModule, compression=0.5, t1=DEFAULT_T1
     simulation). **Returns** ``(value, grad (3,), defined)``."""
     mod = _canonical(mod)
     dtype = mod.R0.dtype
+    # Tolerances are static (simulate validates them as Python numbers).
     return _deployed_height_jacobian(mod, jnp.asarray(compression, dtype), jnp.asarray(t1, dtype),
-                                     jnp.asarray(rtol, dtype), jnp.asarray(atol, dtype))
+                                     float(rtol), float(atol))
 
 
 @eqx.filter_jit

@@ -15,6 +15,7 @@ import io
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -585,3 +586,289 @@ def test_many_sides_and_a_32_module_chain():
     sol0 = kj.simulate(ch0, y0, 20.0, model="axial", ts=sc.ts, rtol=1e-9, atol=1e-11)
     assert sol0.ok
     _check_energy_balance(sol0, damped=False, rtol=1e-6)
+
+
+def test_simulate_is_bit_identical_run_to_run(axial8):
+    p, y0 = _batch(EXTREME_DESIGNS)
+    a = axial8(p, y0, 5.0, 1e-9)
+    b = axial8(p, y0, 5.0, 1e-9)
+    for k, v in _solution_floats(a).items():
+        np.testing.assert_array_equal(v, _solution_floats(b)[k], err_msg=k)
+    np.testing.assert_array_equal(a.num_steps, b.num_steps)
+
+
+# ============================================================================================
+# 4. and 5. Data safety and determinism
+# ============================================================================================
+
+
+def test_atomic_write_leaves_the_old_file_on_interruption(tmp_path, monkeypatch):
+    path = tmp_path / "result.npz"
+    _io.save_npz(path, x=np.arange(3))
+
+    def crash(*args):
+        raise KeyboardInterrupt  # e.g. Ctrl-C between writing and renaming
+
+    monkeypatch.setattr(os, "replace", crash)
+    with pytest.raises(KeyboardInterrupt):
+        _io.save_npz(path, x=np.arange(5))
+    monkeypatch.undo()
+    with np.load(path) as f:
+        np.testing.assert_array_equal(f["x"], np.arange(3))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["result.npz"]  # no temporary left
+
+
+def test_prepare_out_dir_refuses_to_overwrite(tmp_path):
+    (tmp_path / "old.json").write_text("{}")
+    with pytest.raises(ValueError, match="--force"):
+        _io.prepare_out_dir(tmp_path, force=False)
+    assert _io.prepare_out_dir(tmp_path, force=True) == tmp_path
+    assert (tmp_path / "old.json").exists()  # --force lets files be replaced, deletes nothing
+    with pytest.raises(ValueError, match="not a directory"):
+        _io.prepare_out_dir(tmp_path / "old.json", force=True)
+
+
+_BASIN_ARGS = ["basin", "--start", "50", "--stop", "58", "--num", "4", "--compression-start",
+               "0.05", "--compression-stop", "0.95", "--compression-num", "16", "--t1", "400",
+               "--rtol", "1e-9", "--atol", "1e-11", "--chunk-size", "4", "--partition", "none"]
+
+
+def _basin_cmd(out, *extra):
+    return [sys.executable, "-m", "kresling_jax", *_BASIN_ARGS, "--out", str(out), *extra]
+
+
+def _basin_env(cache):
+    # A shared persistent compilation cache keeps the three processes' compilations to one.
+    return dict(os.environ, JAX_PLATFORMS="cpu", JAX_COMPILATION_CACHE_DIR=str(cache),
+                JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
+                JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
+
+
+def _chunks_are_sound(out: Path, fingerprint: str) -> list[str]:
+    names = sorted(p.name for p in out.glob("chunk_*.npz"))
+    for name in names:
+        with np.load(out / name, allow_pickle=False) as f:
+            assert str(f["fingerprint"]) == fingerprint and f["label"].shape == (4,)
+    return names
+
+
+def test_killed_basin_run_resumes_to_the_same_map(tmp_path):
+    """SIGKILL a `kresling basin` run after its first chunks, plant a truncated and an empty
+    chunk file (as a crash of a non-atomic writer would leave), resume: every chunk on disk
+    was sound or is recomputed, and the map is bit-identical to an uninterrupted run's (in
+    another process: determinism run to run)."""
+    cache, ref, out = tmp_path / "cache", tmp_path / "ref", tmp_path / "out"
+    env = _basin_env(cache)
+    done = subprocess.run(_basin_cmd(ref), env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    fp = json.loads((ref / "manifest.json").read_text())["fingerprint"]
+    assert len(_chunks_are_sound(ref, fp)) == 16
+
+    proc = subprocess.Popen(_basin_cmd(out, "--progress"), env=env, stderr=subprocess.PIPE,
+                            stdout=subprocess.DEVNULL)
+    seen, deadline = b"", time.monotonic() + 240
+    while not re.search(rb"\] [1-9]\d*/64 cells", seen):  # a first chunk is done: kill
+        data = os.read(proc.stderr.fileno(), 256)
+        if not data or time.monotonic() > deadline:
+            break
+        seen += data
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=60)
+    proc.stderr.close()
+    survivors = _chunks_are_sound(out, fp)
+    assert not (out / "basin.npz").exists() or len(survivors) == 16
+    # What a crashed non-atomic writer would leave: a truncated chunk and an empty one.
+    whole = (ref / "chunk_00003.npz").read_bytes()
+    (out / "chunk_00003.npz").write_bytes(whole[: len(whole) // 2])
+    (out / "chunk_00004.npz").write_bytes(b"")
+
+    resumed = subprocess.run(_basin_cmd(out, "--json"), env=env, capture_output=True,
+                             text=True, timeout=300)
+    assert resumed.returncode == 0, resumed.stderr
+    assert "Traceback" not in resumed.stderr
+    _chunks_are_sound(out, fp)
+    with np.load(ref / "basin.npz") as a, np.load(out / "basin.npz") as b:
+        for key in ("labels", "status", "final_states", "t_final", "energy_final"):
+            np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+# ============================================================================================
+# 1. Full 6-DOF model: tumbling through β = ±90°, very large kicks, the flat state
+# ============================================================================================
+
+
+def test_full_model_tumbling_large_kicks_and_flat_state():
+    run = _make_runner(model="full")
+    rows = [  # (R0, δ0, r_k, damping), compression, space-frame ω, velocity
+        ((0.917, 55.0, 1.0, 0.0), 0.8, (0.0, 30.0, 0.0), (0, 0, 0)),  # tumbles, undamped
+        ((0.917, 55.0, 1.0, 0.0), 0.8, (0.0, 200.0, 0.0), (0, 0, 0)),
+        ((0.917, 55.0, 1.0, 1.0), 0.8, (0.0, 30.0, 0.0), (0, 0, 0)),  # tumbles, damped
+        ((3.0, 30.0, 1.0, 0.0), 0.5, (15.0, 15.0, 5.0), (0, 0, 0)),
+        ((0.917, 55.0, 1.0, 0.0), 0.5, (0.0, 0.0, 0.0), (1e3, -1e3, 1e3)),  # very large kick
+        ((0.917, 55.0, 1.0, 1.0), 0.5, (0.0, 0.0, 0.0), (1e6, 0.0, 0.0)),
+        ((0.917, 55.0, 1.0, 1.0), 0.0, (0.0, 0.0, 0.0), (0, 0, 0)),  # flat, at rest
+        ((0.2, 10.0, 1.0, 1.0), 0.0, (0.0, 0.3, 0.0), (0, 0, 0.1)),  # flat, kicked
+    ]
+    p = jnp.asarray([(R0, math.radians(d), rk, dmp) for (R0, d, rk, dmp), *_ in rows])
+    y0 = jnp.stack([
+        kj.dynamics.full_state(jnp.asarray([[0.0, 0.0, c]]),
+                               jnp.asarray([[math.radians(d), 0.0, 0.0]]),
+                               jnp.asarray([v], float), jnp.asarray([w], float))
+        for (_, d, _, _), c, w, v in rows])
+    sol = run(p, y0, 3.0, 1e-9)
+    _assert_valid_or_flagged(sol)
+    assert np.all(np.asarray(sol.ok)), sol.status
+    beta = np.asarray(sol.euler[..., 0, 1])
+    # The first two really pass through gimbal lock (|β| reaches 90° within saved times or
+    # the quaternion turned past it: the tilt of the panel normal exceeds 90°).
+    normal_z = 1 - 2 * (np.asarray(sol.ys[..., 0, 4]) ** 2 + np.asarray(sol.ys[..., 0, 5]) ** 2)
+    assert np.all(np.min(normal_z[:2], axis=1) < 0), normal_z[:2]
+    assert np.all(np.abs(beta) <= math.pi / 2 + 1e-12)
+    np.testing.assert_allclose(np.linalg.norm(np.asarray(sol.ys[..., 0, 3:7]), axis=-1), 1.0,
+                               atol=1e-7)
+    for i, (design, *_rest) in enumerate(rows):
+        _check_energy_balance(_elem(sol, i), damped=design[3] > 0, rtol=1e-5)
+
+
+# ============================================================================================
+# 1. and 3. Statics and modes at the extremes; convergence flags per batch element
+# ============================================================================================
+
+SWEEP_B = 8
+
+
+def _closed_form_second_state(n, R0, delta0):
+    phi = math.pi - 2 * math.pi / n - delta0
+    h2 = 1 + 2 * R0**2 * (math.cos(phi) - math.cos(delta0))
+    return phi, h2
+
+
+@pytest.fixture(scope="module")
+def sweeps():
+    deltas = np.radians([1.0, 10.0, 30.0, 55.0, 80.0, 89.0, 100.0, 130.0])
+    radii = np.array([0.2, 0.5, 0.917, 1.2, 1.8, 2.4, 3.0, 1e200])  # last: overflows
+    out = {}
+    for rk in (0.01, 1.0, 100.0):
+        base = kj.module(r_k=rk)
+        out["delta0", rk] = (deltas, statics.stability_sweep("delta0", deltas, base))
+    out["R0", 1.0] = (radii, statics.stability_sweep("R0", radii, kj.module()))
+    return out
+
+
+def test_stable_states_at_the_extremes_are_checked_or_flagged(sweeps):
+    for (param, rk), (values, st) in sweeps.items():
+        ok = np.asarray(st.ok)
+        for i, v in enumerate(values):
+            if not ok[i]:
+                continue
+            R0 = v if param == "R0" else 0.917
+            d0 = v if param == "delta0" else math.radians(55.0)
+            one = jax.tree_util.tree_map(lambda x: x[i], st)
+            assert _leaves_finite(one), (param, rk, v)
+            assert int(one.region) in (1, 2, 3, 4)
+            np.testing.assert_allclose(one.extended_height, 1.0, atol=1e-9)
+            assert abs(float(one.extended_energy)) < 1e-12
+            if int(one.region) in (3, 4):  # a second stress-free state: the closed form
+                phi, h2 = _closed_form_second_state(8, R0, d0)
+                assert h2 > 0
+                np.testing.assert_allclose(one.other_height, math.sqrt(h2), rtol=1e-6)
+                assert abs(float(one.other_energy)) < 1e-9
+            if int(one.region) == 4:
+                assert float(one.other_height) > 1.0
+            if int(one.region) == 3:
+                assert 0.0 < float(one.other_height) < 1.0
+    # The overflowing radius is flagged, not returned as valid.
+    values, st = sweeps["R0", 1.0]
+    assert not bool(st.ok[-1])
+
+
+def test_a_failed_design_does_not_poison_the_sweep(sweeps):
+    values, st = sweeps["R0", 1.0]
+    clean = statics.stability_sweep("R0", np.where(values > 1e100, 0.917, values), kj.module())
+    assert np.all(np.asarray(clean.ok)) and not bool(st.ok[-1])
+    for leaf, ref in zip(jax.tree_util.tree_leaves(st), jax.tree_util.tree_leaves(clean)):
+        np.testing.assert_array_equal(np.asarray(leaf)[:-1], np.asarray(ref)[:-1])
+
+
+_HEIGHTS = np.array([-1.2, -1.0, -0.5, 0.0, 0.5, 1.0, 1.2])
+
+
+@pytest.fixture(scope="module")
+def paths():
+    """One jitted, vmapped min-energy path per polygon size: n = 3 and n = 24."""
+    fns = {}
+    for n in (3, 24):
+        base = kj.module(n=n)
+
+        @eqx.filter_jit
+        def f(p, base=base):
+            def one(q):
+                mod = eqx.tree_at(lambda m: (m.R0, m.delta0, m.r_k), base, (q[0], q[1], q[2]))
+                return statics.energy_path(mod, jnp.asarray(_HEIGHTS))
+
+            return jax.vmap(one)(p)
+
+        fns[n] = f
+    return fns
+
+
+@settings(max_examples=10, deadline=None, derandomize=True, database=None,
+          suppress_health_check=list(HealthCheck))
+@given(n=st.sampled_from([3, 24]), designs=st.lists(st.tuples(
+    st.floats(0.2, 3.0), st.floats(1.0, 179.0), st.floats(0.01, 100.0)), min_size=4,
+    max_size=4))
+def test_fuzz_min_energy_paths(paths, n, designs):
+    p = jnp.asarray([(R0, math.radians(d), rk) for R0, d, rk in designs])
+    path = paths[n](p)
+    ok = np.asarray(path.ok)
+    E = np.asarray(path.energy)
+    for i, (R0, d, rk) in enumerate(designs):
+        if not ok[i].all():
+            continue  # flagged: the refinement did not converge (allowed, never hidden)
+        assert np.all(np.isfinite(E[i])) and np.all(E[i] >= -1e-12)
+        np.testing.assert_allclose(E[i], E[i][::-1], rtol=1e-9, atol=1e-12)  # even in p3
+        assert abs(E[i][5]) < 1e-10  # h = 1: the stress-free state is the global minimum
+        # The minimum over the twist is below the energy at the stress-free twist.
+        mod = kj.module(n=n, R0=R0, delta0=math.radians(d), r_k=rk)
+        e_rest = np.asarray(kj.energy.module_energy(mod, jnp.asarray(_HEIGHTS), mod.delta0))
+        assert np.all(E[i] <= e_rest + 1e-10)
+
+
+@pytest.fixture(scope="module")
+def modal():
+    @eqx.filter_jit
+    def f(p, heights, phis):
+        def one(q, h, phi):
+            mod = eqx.tree_at(lambda m: (m.R0, m.delta0, m.r_k), kj.module(), (q[0], q[1], q[2]))
+            return modes.module_modes(mod, h, phi)
+
+        return jax.vmap(one)(p, heights, phis)
+
+    return f
+
+
+def test_modes_at_the_extremes_are_symmetric_and_finite(modal):
+    designs = [(0.2, 1.0, 1.0), (3.0, 89.0, 1.0), (0.917, 130.0, 1.0), (0.917, 55.0, 0.01),
+               (0.917, 55.0, 100.0), (1.5, 40.0, 10.0), (0.917, 55.0, 1.0), (0.917, 5.0, 1.0)]
+    p = jnp.asarray([(R0, math.radians(d), rk) for R0, d, rk in designs])
+    heights = jnp.asarray([1.0] * 6 + [0.0, 0.0])  # extended stable state; the flat state
+    phis = jnp.asarray([math.radians(d) for _, d, _ in designs[:6]] + [math.radians(55), 0.0])
+    md = modal(p, heights, phis)
+    assert _leaves_finite(md.eigenvalues) and _leaves_finite(md.shapes)
+    lam = np.asarray(md.eigenvalues)
+    for i in range(6):  # the stress-free extended state: stable, 2 axial modes, the off-axis
+        one = jax.tree_util.tree_map(lambda x: x[i], md)  # ones in degenerate pairs (C_n)
+        assert bool(one.stable) and int(np.sum(np.asarray(one.is_axial))) == 2
+        off = np.sort(lam[i][~np.asarray(one.is_axial)])
+        scale = max(np.max(np.abs(lam[i])), 1e-300)
+        np.testing.assert_allclose(off[0::2], off[1::2], rtol=1e-6, atol=1e-9 * scale)
+        K, M, x = (np.asarray(a) for a in (one.stiffness, one.mass, one.shapes))
+        np.testing.assert_allclose(K @ x, M @ x * lam[i], atol=1e-8 * scale)
+        assert float(one.residual) < 1e-9
+    # The flat state (coincident nodes in the last design): finite eigenvalues; a frequency
+    # that does not exist (ω² < 0) is NaN by documentation, never a number.
+    f_ax, f_off = modes.lowest_frequencies(md)
+    for i in (6, 7):
+        for f, mask in ((f_ax, md.is_axial), (f_off, ~md.is_axial)):
+            lowest = np.min(np.where(np.asarray(mask[i]), lam[i], np.inf))
+            assert np.isnan(f[i]) == (lowest < -1e-9 * np.max(np.abs(lam[i])))

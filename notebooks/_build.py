@@ -503,15 +503,14 @@ A central finite difference of the same quantity, as a check of the implicit dif
 through the stable-state search:
 """),
     code("""
-import equinox as eqx
-
-eta = eqx.filter_jit(lambda m: statics.stable_states(m).compaction_ratio)
 eps = 1e-6
 fd = []
 for p in ("delta0", "R0"):
     hi = design.with_params(mod, (p,), np.array([float(getattr(mod, p)) + eps]))
     lo = design.with_params(mod, (p,), np.array([float(getattr(mod, p)) - eps]))
-    fd.append((float(eta(hi)) - float(eta(lo))) / (2 * eps))
+    # Same quantity, same structure: the compiled program of the cell above is reused.
+    fd.append((float(design.value_and_grad("compaction_ratio", hi).value)
+               - float(design.value_and_grad("compaction_ratio", lo).value)) / (2 * eps))
 print("finite differences:", np.round(fd, 6), " autodiff:", np.round(np.asarray(g.grad), 6))
 """),
     md("""

@@ -653,21 +653,18 @@ def _chunks_are_sound(out: Path, fingerprint: str) -> list[str]:
 
 
 def test_killed_basin_run_resumes_to_the_same_map(tmp_path):
-    """SIGKILL a `kresling basin` run after its first chunks, plant a truncated and an empty
-    chunk file (as a crash of a non-atomic writer would leave), resume: every chunk on disk
-    was sound or is recomputed, and the map is bit-identical to an uninterrupted run's (in
-    another process: determinism run to run)."""
-    cache, ref, out = tmp_path / "cache", tmp_path / "ref", tmp_path / "out"
-    env = _basin_env(cache)
-    done = subprocess.run(_basin_cmd(ref), env=env, capture_output=True, text=True, timeout=300)
-    assert done.returncode == 0, done.stderr
-    fp = json.loads((ref / "manifest.json").read_text())["fingerprint"]
-    assert len(_chunks_are_sound(ref, fp)) == 16
-
+    """SIGKILL a `kresling basin` run after its first chunks; truncate one of the chunks it
+    wrote and plant an empty one (what a crash of a non-atomic writer would leave); resume.
+    Every chunk on disk is sound or recomputed (found: a truncated or empty chunk made the
+    resume crash with `BadZipFile`/`EOFError`), sound ones are reused, and a chunk recomputed
+    by the resuming process is bit-identical to the one the killed process wrote
+    (determinism run to run, across processes)."""
+    out = tmp_path / "out"
+    env = _basin_env(tmp_path / "cache")
     proc = subprocess.Popen(_basin_cmd(out, "--progress"), env=env, stderr=subprocess.PIPE,
                             stdout=subprocess.DEVNULL)
     seen, deadline = b"", time.monotonic() + 240
-    while not re.search(rb"\] [1-9]\d*/64 cells", seen):  # a first chunk is done: kill
+    while not re.search(rb"\] ([89]|[1-9]\d)/64 cells", seen):  # two chunks done: kill
         data = os.read(proc.stderr.fileno(), 256)
         if not data or time.monotonic() > deadline:
             break
@@ -675,21 +672,30 @@ def test_killed_basin_run_resumes_to_the_same_map(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=60)
     proc.stderr.close()
+    fp = json.loads((out / "manifest.json").read_text())["fingerprint"]
     survivors = _chunks_are_sound(out, fp)
+    assert {"chunk_00000.npz", "chunk_00001.npz"} <= set(survivors), seen[-300:]
     assert not (out / "basin.npz").exists() or len(survivors) == 16
-    # What a crashed non-atomic writer would leave: a truncated chunk and an empty one.
-    whole = (ref / "chunk_00003.npz").read_bytes()
-    (out / "chunk_00003.npz").write_bytes(whole[: len(whole) // 2])
+    first = (out / "chunk_00000.npz").read_bytes()
+    with np.load(out / "chunk_00001.npz") as f:
+        kept = {k: f[k] for k in f.files}
+    (out / "chunk_00000.npz").write_bytes(first[: len(first) // 2])
     (out / "chunk_00004.npz").write_bytes(b"")
 
     resumed = subprocess.run(_basin_cmd(out, "--json"), env=env, capture_output=True,
                              text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr
     assert "Traceback" not in resumed.stderr
-    _chunks_are_sound(out, fp)
-    with np.load(ref / "basin.npz") as a, np.load(out / "basin.npz") as b:
-        for key in ("labels", "status", "final_states", "t_final", "energy_final"):
-            np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    assert len(_chunks_are_sound(out, fp)) == 16
+    with np.load(out / "chunk_00000.npz") as a, np.load(io.BytesIO(first)) as b:
+        for k in b.files:
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    with np.load(out / "chunk_00001.npz") as f:
+        for k in kept:
+            np.testing.assert_array_equal(f[k], kept[k], err_msg=k)
+    labels = np.asarray(json.loads(resumed.stdout)["labels"])
+    assert labels.shape == (4, 16) and set(np.unique(labels)) <= {-1, 0, 1}
+    np.testing.assert_array_equal(labels.reshape(-1)[4:8], kept["label"])
 
 
 # ============================================================================================

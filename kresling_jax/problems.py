@@ -189,8 +189,9 @@ def deploy_threshold(delta0, R0=0.917, *, base: KreslingModule | None = None,
     d, r = jnp.broadcast_arrays(jnp.atleast_1d(jnp.asarray(delta0, dtype)),
                                 jnp.atleast_1d(jnp.asarray(R0, dtype)))
     steps = max(1, math.ceil(math.log2((hi - lo) / tol)))
+    # A traced trip count: every tolerance shares one compilation.
     thr, width, ok = _bisect_deploy(base, d, r, jnp.asarray(lo, dtype), jnp.asarray(hi, dtype),
-                                    steps, num_modules, jnp.asarray(t1, dtype))
+                                    jnp.asarray(steps), num_modules, jnp.asarray(t1, dtype))
     return DeployThreshold(delta0=d, R0=r, threshold=thr, width=width, bracketed=ok)
 
 

@@ -255,13 +255,15 @@ def test_chain_deployment_threshold_and_most_robust_design():
     deg = np.degrees(np.asarray(res.delta0))
     assert np.ptp(deg) < 0.1 and abs(np.mean(deg) - 64.5) < 0.1, deg
     thr = float(np.min(np.asarray(res.threshold)))
-    grid = np.radians(np.arange(64.0, 65.01, 0.25))
+    # Six designs: the batch size of the search's first evaluation (no new compilation).
+    grid = np.radians(np.arange(64.0, 65.01, 0.2))
     g = problems.deploy_threshold(grid, 0.917, **opts)
     assert bool(np.all(np.asarray(g.bracketed)))
     assert thr <= float(np.min(np.asarray(g.threshold))) + 2e-3
-    mod = kj.module(delta0=float(res.delta0[0]))
-    assert bool(problems.chain_deployed(mod, thr + 0.02))
-    assert not bool(problems.chain_deployed(mod, thr - 0.02))
+    # At the optimum the chain fails 0.02 below the threshold and deploys 0.02 above.
+    d = np.full(3, float(res.delta0[int(np.argmin(np.asarray(res.threshold)))]))
+    near = problems.deploy_threshold(d, 0.917, bracket=(thr - 0.02, thr + 0.02), tol=0.04)
+    assert bool(np.all(np.asarray(near.bracketed)))
 
 
 # --------------------------------------------------------------------------------------------

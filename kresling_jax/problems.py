@@ -189,10 +189,15 @@ def deploy_threshold(delta0, R0=0.917, *, base: KreslingModule | None = None,
     d, r = jnp.broadcast_arrays(jnp.atleast_1d(jnp.asarray(delta0, dtype)),
                                 jnp.atleast_1d(jnp.asarray(R0, dtype)))
     steps = max(1, math.ceil(math.log2((hi - lo) / tol)))
-    # A traced trip count: every tolerance shares one compilation.
-    thr, width, ok = _bisect_deploy(base, d, r, jnp.asarray(lo, dtype), jnp.asarray(hi, dtype),
+    # Pad the batch to a power of two (>= 4) and trace the trip count: a few batch sizes and
+    # every tolerance share one compilation.
+    B = d.shape[0]
+    slots = max(4, 1 << (B - 1).bit_length())
+    dp = jnp.concatenate([d, jnp.broadcast_to(d[:1], (slots - B,))])
+    rp = jnp.concatenate([r, jnp.broadcast_to(r[:1], (slots - B,))])
+    thr, width, ok = _bisect_deploy(base, dp, rp, jnp.asarray(lo, dtype), jnp.asarray(hi, dtype),
                                     jnp.asarray(steps), num_modules, jnp.asarray(t1, dtype))
-    return DeployThreshold(delta0=d, R0=r, threshold=thr, width=width, bracketed=ok)
+    return DeployThreshold(delta0=d, R0=r, threshold=thr[:B], width=width[:B], bracketed=ok[:B])
 
 
 class RobustDeployment(eqx.Module):
@@ -250,8 +255,7 @@ def most_robust_deployment(
 
     a, c = b[:, 0].copy(), b[:, 1].copy()
     x1, x2 = c - _GOLD * (c - a), a + _GOLD * (c - a)
-    f = thr(np.concatenate([x1, x2]))
-    f1, f2 = f[: len(a)], f[len(a):]
+    f1, f2 = thr(x1), thr(x2)  # two calls of the iterations' batch size: one compilation
     hd, hf = [], []
     for _ in range(max_iter):
         if np.all(c - a <= delta0_tol):

@@ -255,8 +255,8 @@ def test_chain_deployment_threshold_and_most_robust_design():
     deg = np.degrees(np.asarray(res.delta0))
     assert np.ptp(deg) < 0.1 and abs(np.mean(deg) - 64.5) < 0.1, deg
     thr = float(np.min(np.asarray(res.threshold)))
-    # Six designs: the batch size of the search's first evaluation (no new compilation).
-    grid = np.radians(np.arange(64.0, 65.01, 0.2))
+    # Four designs: the padded batch size of the search (no new compilation).
+    grid = np.radians([64.0, 64.25, 64.5, 64.75])
     g = problems.deploy_threshold(grid, 0.917, **opts)
     assert bool(np.all(np.asarray(g.bracketed)))
     assert thr <= float(np.min(np.asarray(g.threshold))) + 2e-3

@@ -168,9 +168,14 @@ def main():
         for f in args.merge:
             with open(f, "rb") as fh:
                 d = pickle.load(fh)
-            rows += d["rows"]
-            groups += d["groups"]
-            refs.update(d["refs"])
+            seen = {(r["scene"], r["model"], r["solver"], r["precision"], r["rtol"]) for r in rows}
+            rows += [r for r in d["rows"] if (r["scene"], r["model"], r["solver"],
+                                              r["precision"], r["rtol"]) not in seen]
+            gseen = {(g["scene"], g["model"], g["solver"], g["precision"]) for g in groups}
+            groups += [g for g in d["groups"]
+                       if (g["scene"], g["model"], g["solver"], g["precision"]) not in gseen]
+            for k, v in d["refs"].items():
+                refs.setdefault(k, v)
             t1 = d["t1"]
         loop_configs = []
     ts = np.linspace(0.0, t1, 151)
@@ -317,7 +322,8 @@ def main():
                           "fastest setting that dominates it"], verdict_rows))
 
     # Cheapest setting per error target (the table to choose from).
-    md.append("\n## Cheapest setting reaching a trajectory error target (every module right)\n")
+    md.append("\n## Cheapest setting reaching a trajectory error target (every module right; "
+              "by function evaluations, which timing noise does not affect)\n")
     targets = [1e-2, 1e-4, 1e-6, 1e-8]
     trows = []
     for key in refs:
@@ -326,9 +332,10 @@ def main():
             ok = [r for r in rows if (r["scene"], r["model"]) == key and r.get("ok")
                   and r["right_state"] and r["err_traj"] <= tgt]
             if ok:
-                b = min(ok, key=lambda r: r["run_s"])
+                # By function evaluations (noise-free); wall time shown.
+                b = min(ok, key=lambda r: (r["fevals"] or math.inf, r["run_s"]))
                 line.append(f"{b['solver']} {b['precision']} {b['rtol']:.0e} "
-                            f"({b['run_s'] * 1e3:.3g} ms)")
+                            f"({(b['fevals'] or 0) / 1e3:.1f}k evals, {b['run_s'] * 1e3:.3g} ms)")
             else:
                 line.append("none")
         trows.append(line)

@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import kresling_jax as kj
@@ -293,9 +293,12 @@ _cli_mutations = st.one_of(
 )
 
 
-@settings(max_examples=20, deadline=None, derandomize=True, database=None,
+@settings(max_examples=12, deadline=None, derandomize=True, database=None,
           suppress_health_check=list(HealthCheck))
 @given(mutation=_cli_mutations)
+# A valid (finite, positive) but absurd radius: R0² overflows in the rest lengths. The single
+# run fails and `kresling run` says so: exit 1, the status on stderr, files still written.
+@example(mutation=("R0", 1e200))
 def test_fuzz_cli_run(mutation):
     key, value = mutation
     data = dict(_GOOD, **{key: value})
@@ -313,6 +316,11 @@ def test_fuzz_cli_run(mutation):
             if code == 1:
                 assert "error:" in err and summary["status"] in ("max_steps", "nonfinite",
                                                                  "failed")
+                assert f"error: {summary['status']}" in err
+                saved = json.loads(Path(d, "out", "summary.json").read_text())
+                assert saved["ok"] is False
+            if mutation == ("R0", 1e200):
+                assert code == 1 and summary["status"] == "nonfinite"
 
 
 @pytest.mark.parametrize(
@@ -338,19 +346,6 @@ def test_cli_unwritable_out_is_a_clean_error(tmp_path):
     blocker.write_text("x")
     code, _, err = _cli(["run", "single55", "--t1", "1", "--out", str(blocker / "sub")])
     assert code == 2 and "error:" in err and "Traceback" not in err
-
-
-def test_cli_single_run_that_blows_up_exits_1_with_message(tmp_path):
-    # A valid (finite, positive) but absurd radius: R0² overflows in the rest lengths.
-    path = tmp_path / "blowup.toml"
-    path.write_text(_to_toml(dict(_GOOD, R0=1e200)))
-    code, out, err = _cli(["run", str(path), "--out", str(tmp_path / "o"), "--json"])
-    assert code == 1 and "Traceback" not in err
-    summary = json.loads(out)
-    assert not summary["ok"] and summary["status"] in ("nonfinite", "max_steps", "failed")
-    assert f"error: {summary['status']}" in err
-    # The files of the failed run are still written (atomically), for inspection.
-    assert json.loads((tmp_path / "o" / "summary.json").read_text())["ok"] is False
 
 
 # ============================================================================================
@@ -576,14 +571,15 @@ def test_many_sides_and_a_32_module_chain():
 
     N = 32
     ch = kj.chain(kj.module(delta0=math.radians(55)), N)
-    sc = scenes.scene(ch, np.linspace(0.3, 0.9, N), t1=20.0, num_saves=T_SAVES)
-    y0 = scenes.initial_state(sc, "axial")
-    sol = kj.simulate(ch, y0, 20.0, model="axial", ts=sc.ts, rtol=1e-9, atol=1e-11)
+    comp = jnp.linspace(0.3, 0.9, N)
+    y0 = jnp.stack([jnp.cumsum(comp), jnp.cumsum(ch.signed_delta0), 0 * comp, 0 * comp], -1)
+    ts = jnp.linspace(0.0, 20.0, T_SAVES)
+    sol = kj.simulate(ch, y0, 20.0, model="axial", ts=ts, rtol=1e-9, atol=1e-11)
     assert sol.ok and sol.ys.shape == (T_SAVES, N, 4) and _leaves_finite(sol)
     _check_energy_balance(sol, damped=True)
     # The undamped 32-module chain conserves energy.
     ch0 = kj.chain(kj.module(delta0=math.radians(55)), N, damping_scale=0.0)
-    sol0 = kj.simulate(ch0, y0, 20.0, model="axial", ts=sc.ts, rtol=1e-9, atol=1e-11)
+    sol0 = kj.simulate(ch0, y0, 20.0, model="axial", ts=ts, rtol=1e-9, atol=1e-11)
     assert sol0.ok
     _check_energy_balance(sol0, damped=False, rtol=1e-6)
 

@@ -4,9 +4,10 @@
     python docs/make_figures.py landscape modes   # only those
 
 Figures: ``landscape.png`` (scene 1), ``stability_delta0.png`` (scene 2), ``fig10a_snapshots.png``
-and ``fig10a.gif`` (scene 4), ``basin_delta0.png`` (scene 5), ``fig12c_tilt.png`` (scene 6),
-``modes.png`` and ``modes_vs_delta0.png`` (scene 7). The basin map here is coarser than the paper's (0.25° x 0.01); the
-notebook ``notebooks/04_basins.ipynb`` computes the full resolution.
+and ``fig10a.gif`` (scene 4), ``basin_delta0.png`` and ``basin_R0.png`` (scene 5), ``fig12c_tilt.png`` (scene 6),
+``modes.png`` and ``modes_vs_delta0.png`` (scene 7). The basin maps are those of ``notebooks/04_basins.ipynb`` at full
+resolution (0.02° in δ0, 0.01 in R0) when that notebook has been run outside QUICK mode (it
+saves them under ``runs/notebooks/``); otherwise a coarser δ0 map (0.25°) is computed here.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from kresling_jax import _io, basins, modes, plotting, statics  # noqa: E402
 from kresling_jax.scenes import get_scene, run_scene  # noqa: E402
 
 DOCS = Path(__file__).resolve().parent
+ROOT = DOCS.parent
 DPI = 110
 
 
@@ -67,10 +69,20 @@ def fig10a() -> None:
     print(f"wrote docs/fig10a.gif ({(DOCS / 'fig10a.gif').stat().st_size / 1e6:.2f} MB)")
 
 
-def basin_delta0() -> None:
-    bm = basins.basin_map("delta0", np.radians(np.arange(40.0, 70.0 + 1e-9, 0.25)),
-                          np.linspace(0.02, 0.7, 69))
-    _save(plotting.plot_basin_map(bm, title="one module, n = 8, R0 = 0.917"), "basin_delta0.png")
+def basin_maps() -> None:
+    # The full-resolution maps of notebooks/04_basins.ipynb when it has been run (its results
+    # are saved under runs/notebooks/), else a coarser δ0 map computed here.
+    for name, title in (("delta0", "one module, n = 8, R0 = 0.917"),
+                        ("R0", "one module, n = 8, δ0 = 55°")):
+        saved = ROOT / "runs" / "notebooks" / f"basin_{name}" / "basin.npz"
+        if saved.is_file():
+            bm = basins.load(saved)
+        elif name == "delta0":
+            bm = basins.basin_map("delta0", np.radians(np.arange(40.0, 70.0 + 1e-9, 0.25)),
+                                  np.linspace(0.02, 0.7, 69))
+        else:
+            continue
+        _save(plotting.plot_basin_map(bm, title=title), f"basin_{name}.png")
 
 
 def fig12c_tilt() -> None:
@@ -123,7 +135,7 @@ FIGURES = {
     "landscape": landscape,
     "stability": stability_delta0,
     "fig10a": fig10a,
-    "basin": basin_delta0,
+    "basin": basin_maps,
     "fig12c": fig12c_tilt,
     "modes": modes_figure,
 }

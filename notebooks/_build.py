@@ -317,8 +317,9 @@ print(f"compile {bm_d.compile_time_s:.1f} s, solve {bm_d.wall_time_s:.1f} s, "
 show(plotting.plot_basin_map(bm_d, title="one module, n = 8, R0 = 0.917"))
 """),
     md("""
-The map over `R0` at `δ0 = 55°`. Cells a model can not decide by the horizon `t1` (lightly
-damped designs that ring for a long time near a zero-stiffness point) stay grey.
+Grey cells are not decided by the horizon `t1` (default 1000): designs near the zero-stiffness
+point `δ0 = 67.5°` ring for a long time with an energy barrier close to zero. A larger `t1` (an
+argument of `basin_map`) decides more of them, at a cost. Next, the map over `R0` at `δ0 = 55°`.
 """),
     code("""
 base55 = kj.module(delta0=math.radians(55.0))
@@ -568,8 +569,8 @@ show(fig)
 
 Problem 2: maximise the lowest off-axis frequency of the deployed state subject to
 `f_axial / f_off_axis ≤ 0.3` (soft to deploy, stiff off-axis). Problem 3: the smallest initial
-compression from which a chain of four modules deploys fully, by bisection on simulations, over a
-few designs. They compile their own programs (a minute or two on a laptop CPU), so QUICK mode
+compression from which a chain of four modules has deployed fully by a time `t1`, by bisection on
+simulations, over a few designs (the answer depends on `t1`). They compile their own programs (a minute or two on a laptop CPU), so QUICK mode
 skips them.
 """),
     code("""
@@ -581,8 +582,10 @@ if not QUICK:
         print(f"start {k}: δ0 = {np.degrees(x[0]):8.4f}°, R0 = {x[1]:.4f}, f_off = {-f:.5f}")
     t0 = time.perf_counter()
     d = np.radians(np.array([52.0, 55.0, 58.0, 61.0]))
-    thr = problems.deploy_threshold(d, 0.917)
-    print(f"deployment thresholds ({time.perf_counter() - t0:.1f} s):")
+    # "Deployed" means every module within problems.DEPLOY_TOL of height 1 at t1: with a short
+    # t1 only chains that start almost deployed qualify, so give the snap-through time.
+    thr = problems.deploy_threshold(d, 0.917, t1=150.0)
+    print(f"deployment thresholds by t1 = 150 ({time.perf_counter() - t0:.1f} s):")
     for dd, th, w, okb in zip(np.degrees(d), np.asarray(thr.threshold), np.asarray(thr.width),
                               np.asarray(thr.bracketed)):
         print(f"  δ0 = {dd:.1f}°: deploys from p3(0) >= {th:.4f} (± {w / 2:.4f}); "

@@ -570,8 +570,11 @@ show(fig)
 Problem 2: maximise the lowest off-axis frequency of the deployed state subject to
 `f_axial / f_off_axis ≤ 0.3` (soft to deploy, stiff off-axis). Problem 3: the smallest initial
 compression from which a chain of four modules has deployed fully by a time `t1`, by bisection on
-simulations, over a few designs (the answer depends on `t1`). They compile their own programs (a minute or two on a laptop CPU), so QUICK mode
-skips them.
+simulations, over a few designs (the answer depends on `t1`). Read it with the basin maps of
+notebook 04 at hand: the bisection assumes that the deploying compressions form one interval,
+but for bistable designs the basins interleave in stripes, and the bisection then returns one
+of their edges. These problems compile their own programs (a minute or two on a laptop CPU),
+so QUICK mode skips them.
 """),
     code("""
 if not QUICK:

@@ -212,7 +212,7 @@ def modal_sweep(
     """
     if param not in DESIGN_PARAMS:
         raise ValueError(f"param must be one of {DESIGN_PARAMS}, got {param!r}")
-    values = _check_values(values, jnp.result_type(getattr(base, param)))
+    values = _check_values(values, jnp.result_type(getattr(base, param)), param)
     if states.region.shape != values.shape:
         raise ValueError(
             f"states must hold one design per value: got {states.region.shape} for "

@@ -371,10 +371,16 @@ def with_design(base: KreslingModule, param: str, value) -> KreslingModule:
     return eqx.tree_at(lambda m: getattr(m, param), base, value)
 
 
-def _check_values(values, dtype) -> Float[Array, " B"]:
+def _check_values(values, dtype, param: str | None = None) -> Float[Array, " B"]:
     values = jnp.asarray(values, dtype=dtype)
     if values.ndim != 1 or values.shape[0] < 1:
         raise ValueError(f"values must be a non-empty 1-D array, got shape {values.shape}")
+    if not isinstance(values, jax.core.Tracer):
+        if not bool(jnp.all(jnp.isfinite(values))):
+            raise ValueError(f"values must be finite, got {values}")
+        # A radius <= 0 is no design (the energy is even in R0, so it would pass for one).
+        if param == "R0" and not bool(jnp.all(values > 0)):
+            raise ValueError(f"values for R0 must be > 0, got {values}")
     return values
 
 
@@ -409,7 +415,7 @@ def stability_sweep(
     """
     if param not in DESIGN_PARAMS:
         raise ValueError(f"param must be one of {DESIGN_PARAMS}, got {param!r}")
-    values = _check_values(values, jnp.result_type(getattr(base, param)))
+    values = _check_values(values, jnp.result_type(getattr(base, param)), param)
     return _sweep(base, jnp.asarray(DESIGN_PARAMS.index(param)), values, num_heights, num_grid)
 
 
@@ -456,7 +462,7 @@ def region_boundaries(
     if param not in DESIGN_PARAMS:
         raise ValueError(f"param must be one of {DESIGN_PARAMS}, got {param!r}")
     dtype = jnp.result_type(getattr(base, param))
-    values = _check_values(values, dtype)
+    values = _check_values(values, dtype, param)
     if tol is None:
         tol = math.radians(0.01) if param == "delta0" else 1e-3
     if not tol > 0:
@@ -520,6 +526,6 @@ def energy_map(
     (``"delta0"`` radians, or ``"R0"``) at the given heights: ``(B, H)`` (MODEL.md scene 2)."""
     if param not in DESIGN_PARAMS:
         raise ValueError(f"param must be one of {DESIGN_PARAMS}, got {param!r}")
-    values = _check_values(values, jnp.result_type(getattr(base, param)))
+    values = _check_values(values, jnp.result_type(getattr(base, param)), param)
     heights = _check_values(heights, values.dtype)
     return _energy_map(base, jnp.asarray(DESIGN_PARAMS.index(param)), values, heights, num_grid)

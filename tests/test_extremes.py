@@ -154,6 +154,10 @@ def test_simulate_rejects_bad_options_before_compiling(kwargs, match):
         (lambda: kj.chain(kj.module(), damping_rule="viscous"), "damping_rule"),
         (lambda: statics.stability_sweep("n", [3.0], kj.module()), "param"),
         (lambda: statics.stability_sweep("delta0", [[0.5]], kj.module()), "values"),
+        # Found here: negative and zero radii were swept and classified (R0 enters as R0²).
+        (lambda: statics.stability_sweep("R0", [-1.0, 0.5], kj.module()), "R0 must be > 0"),
+        (lambda: statics.energy_map("R0", [0.0], kj.module(), [0.5]), "R0 must be > 0"),
+        (lambda: statics.stability_sweep("delta0", [math.nan], kj.module()), "finite"),
         (lambda: modes.chain_modes(kj.chain(kj.module(), 2), jnp.zeros((1, 6))), "coords"),
     ],
 )
@@ -339,6 +343,31 @@ def test_cli_run_bad_options_exit_2_with_message(tmp_path, extra, match):
                         if match else ["run", "nope-scene", *extra])
     assert code == 2 and "Traceback" not in err
     assert "error" in err and (match is None or match in err)
+
+
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["stability", "--param", "R0", "--start", "-1", "--stop", "2", "--num", "3",
+          "--json"], "R0 must be > 0"),
+        (["stability", "--start", "nan", "--json"], "--start"),
+        (["stability", "--n", "2", "--json"], "n (number of polygon sides)"),
+        (["modal", "--R0", "0", "--json"], "R0 must be > 0"),
+        (["modal", "--num", "-5", "--json"], "--num"),
+        (["basin", "--start", "50", "--stop", "40", "--num", "3"], "--start"),
+        (["basin", "--start", "50", "--stop", "60", "--num", "3", "--modules", "0"],
+         "num_modules"),
+        (["basin", "--param", "R0", "--start", "-1", "--stop", "1", "--num", "3"], "R0"),
+        (["basin", "--start", "50", "--stop", "60", "--num", "3", "--rtol", "5"], "rtol"),
+        (["basin", "--start", "50", "--stop", "60", "--num", "3", "--compression-start", "0"],
+         "compressions must be in"),
+    ],
+)
+def test_cli_other_commands_reject_bad_input(tmp_path, argv, match):
+    if argv[0] == "basin":
+        argv = [*argv, "--out", str(tmp_path / "b")]
+    code, _, err = _cli(argv)
+    assert code == 2 and match in err and "Traceback" not in err
 
 
 def test_cli_unwritable_out_is_a_clean_error(tmp_path):

@@ -257,6 +257,28 @@ def test_fuzz_load_scene_garbage_bytes(blob):
         _check_loaded_or_clean(path)
 
 
+@FUZZ
+@given(blob=_garbage | _scene_dicts.map(lambda d: _to_toml(d).encode("utf-8", "surrogatepass"))
+       | st.builds(lambda name, extra: _to_toml({"problem": name, **extra}).encode(
+           "utf-8", "surrogatepass"), st.sampled_from(["max_compaction", "frequency_ratio",
+                                                      "nope"]),
+                   st.dictionaries(_keys, _values, max_size=3)))
+def test_fuzz_load_problem(blob):
+    """The `kresling optimize` problem loader (parsing and key checks): a dict or a clean
+    error naming the key."""
+    from kresling_jax.cli.optimize import load_problem
+
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d, "p.toml")
+        path.write_bytes(blob)
+        try:
+            data = load_problem(path)
+        except ValueError as err:
+            assert str(err) and _raised_by_us(err)
+        else:
+            assert isinstance(data, dict) and "problem" in data
+
+
 def test_load_scene_missing_file_and_directory(tmp_path):
     with pytest.raises(FileNotFoundError, match="not found"):
         scenes.load_scene(tmp_path / "nope.toml")

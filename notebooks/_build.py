@@ -735,6 +735,8 @@ def build(names=None) -> list[Path]:
         if names and name not in names:
             continue
         nb = new_notebook(cells=cells)
+        for k, cell in enumerate(nb.cells):
+            cell.id = f"cell-{k:02d}"  # deterministic ids: a rebuild changes only what changed
         nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
                                      "language": "python"}
         nb.metadata["language_info"] = {"name": "python"}

@@ -97,6 +97,7 @@ def generalized_modes(K: Float[Array, "D D"], M: Float[Array, "D D"]):
     return lam, x
 
 
+@eqx.filter_jit
 def chain_modes(ch: Chain, coords: Float[Array, "N 6"]) -> Modes:
     """Linear modes of a chain about the free panels' coordinates `coords` ``(N, 6)``
     (``(p1, p2, p3, γ, β, α)``, radians; ``γ`` is the absolute twist of each panel)."""
@@ -133,6 +134,7 @@ def axisymmetric_coords(heights: Float[Array, " N"], twists: Float[Array, " N"])
     return jnp.stack([z, z, heights, twists, z, z], axis=-1)
 
 
+@eqx.filter_jit
 def module_modes(mod: KreslingModule, height, phi, *, mass=None) -> Modes:
     """Linear modes of one module (base fixed) about the axisymmetric state at `height` and
     relative twist `phi` (radians), e.g. a stable state of `kresling_jax.statics.stable_states`.

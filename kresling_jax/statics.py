@@ -225,6 +225,7 @@ def _bracketed(h, args):
     return sign * q / jnp.where(deflate, h - 1.0, 1.0)
 
 
+@eqx.filter_jit
 def stable_states(
     mod: KreslingModule,
     *,

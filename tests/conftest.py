@@ -1,5 +1,20 @@
-"""Test configuration: float64 by default (float32 cases are explicit), as in diffrax."""
+"""Test configuration: float64 by default (float32 cases are explicit), as in diffrax.
+
+JIT compilation dominates the suite's time, and the same programs (statics sweeps, basin
+integrators, simulations of one shape) are compiled by several test files in several xdist
+workers and notebook kernels. A persistent compilation cache shared by all of them (a folder in
+the checkout, ignored by git; override with ``JAX_COMPILATION_CACHE_DIR``) turns every compile
+after the first into a disk read. It changes no result: the cache key is the compiled program.
+"""
+
+import os
+from pathlib import Path
 
 import jax
 
+_CACHE = os.environ.setdefault(
+    "JAX_COMPILATION_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".jax_cache")
+)
+jax.config.update("jax_compilation_cache_dir", _CACHE)
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 jax.config.update("jax_enable_x64", True)

@@ -30,9 +30,9 @@ diffrax's Tsit5, Dopri5, Bosh3, Dopri8; the same error norm and I-controller as
 Every lane holds one cell; a lane whose cell is decided (or fails, or reaches ``t1``) writes its
 result and is refilled from the chunk's queue every few steps, so decided cells stop costing
 work and the loop runs until the queue is empty. Cells decided at ``t = 0`` never enter the
-pool. The axial model uses a closed-form right-hand side (all ``n`` trusses of a family alike);
-the full model a closed-form truss right-hand side too (tested against the autodiff forces
-of `kresling_jax.dynamics`).
+pool. Both right-hand sides take their forces from `jax.grad` of a lane-wise potential energy and
+Rayleigh function (the axial one with all ``n`` trusses of a family alike and ``cos φ``, ``sin φ``
+carried as states; tested against the dynamics of `kresling_jax.dynamics`).
 
 **Scale.** Cells are processed in chunks (one compiled program per chunk shape); with `out_dir`
 every finished chunk is written atomically and a rerun resumes from the chunks on disk (a
@@ -206,7 +206,7 @@ def load(path: str | Path) -> BasinMap:
 
 
 # --------------------------------------------------------------------------------------------
-# Per-lane physics (closed-form axial model; full model by vmap)
+# Per-lane physics (lanes-last; forces by autodiff of lane-wise energies)
 # --------------------------------------------------------------------------------------------
 
 
@@ -232,57 +232,97 @@ class _Cells(eqx.Module):
 # Inside the integrator, lane batches are **lanes-last**: states ``(S, N, W)`` and parameters
 # ``(W,)``, so that every elementwise operation and every reduction over a cell's entries runs
 # contiguously over the lanes (about twice as fast on CPU as ``(W, N, S)``).
+#
+# Both right-hand sides take their generalised forces from `jax.grad` of a lane-wise potential
+# energy and Rayleigh function (pure functions returning ``(W,)``): lanes are independent, so
+# the gradient of the sum over lanes is every lane's own gradient. No force is written by hand.
 
 
-def _axial_parts(n, p, y):
-    """Module heights, rates, sines and truss lengths of an augmented axial lane batch
-    ``y (6, N, W)`` = ``[z, γ, cos φ, sin φ, ż, γ̇]`` (``φ`` the module's relative twist)."""
-    zero = jnp.zeros_like(y[0, :1])
-    h = jnp.diff(jnp.concatenate([zero, y[0]], 0), axis=0)
-    hd = jnp.diff(jnp.concatenate([zero, y[4]], 0), axis=0)
-    phid = jnp.diff(jnp.concatenate([zero, y[5]], 0), axis=0)
-    ca, sa = y[2], y[3]
+def _pad_first(x):
+    """``x (N, ...)`` with a zero row in front (the fixed base panel)."""
+    return jnp.concatenate([jnp.zeros_like(x[:1]), x], 0)
+
+
+@jax.custom_jvp
+def _lane_sqrt(x):
+    """``√max(x, 0)`` whose derivative ``1/(2√x)`` is 0 (not inf) at ``x = 0``: one guarded
+    reciprocal of the primal, shared by every derivative of a stage. (Through `jnp.sqrt`'s own
+    rule XLA rewrites ``0.5 / √x`` as ``rsqrt``, and the sharded map then no longer reproduced
+    the unsharded one to 1e-9.)"""
+    return jnp.sqrt(jnp.maximum(x, 0.0))
+
+
+@_lane_sqrt.defjvp
+def _lane_sqrt_jvp(primals, tangents):
+    (x,), (dx,) = primals, tangents
+    L = _lane_sqrt(x)
+    return L, dx * (0.5 / jnp.where(L > 0, L, 1.0))
+
+
+def _axial_lengths(n, p, h, c, s):
+    """Truss lengths ``(L_a, L_b)`` of modules at relative height ``h`` and relative twist with
+    cosine ``c``, sine ``s`` (`kresling_jax.energy.axial_lengths`, right-handed, without the
+    transcendental functions): ``L² = h² + 2R0²(1 - cos φ)`` with ``φ`` and ``φ + 2π/n``."""
     R2 = p.R0**2
     c_n, s_n = math.cos(2 * math.pi / n), math.sin(2 * math.pi / n)
-    cb, sb = ca * c_n - sa * s_n, sa * c_n + ca * s_n  # cos, sin of φ + 2π/n
-    La = jnp.sqrt(jnp.maximum(h * h + 2.0 * R2 * (1.0 - ca), 0.0))
-    Lb = jnp.sqrt(jnp.maximum(h * h + 2.0 * R2 * (1.0 - cb), 0.0))
-    return h, hd, phid, R2, ca, sa, sb, La, Lb
+    cb = c * c_n - s * s_n  # cos(φ + 2π/n)
+    return (_lane_sqrt(h * h + 2.0 * R2 * (1.0 - c)),
+            _lane_sqrt(h * h + 2.0 * R2 * (1.0 - cb)))
+
+
+def _axial_potential(n, p, h, c, s):
+    """Strain energy ``(W,)`` of uniform modules ``(N, W)``: ``½ n Σ (L_a - a0)² + r_k (L_b - b0)²``
+    (`kresling_jax.energy.module_energy`)."""
+    La, Lb = _axial_lengths(n, p, h, c, s)
+    return 0.5 * n * jnp.sum((La - p.a0) ** 2 + p.r_k * (Lb - p.b0) ** 2, axis=0)
+
+
+def _axial_coords(y, z, dg):
+    """Module heights, cosines and sines of an augmented axial batch ``y (6, N, W)`` =
+    ``[z, γ, cos φ, sin φ, ż, γ̇]`` at panel heights ``z`` and small panel twists ``dg`` added
+    to its own (first order in ``dg``: exact for first derivatives at ``dg = 0``)."""
+    h = jnp.diff(_pad_first(z), axis=0)
+    dphi = jnp.diff(_pad_first(dg), axis=0)
+    c, s = y[2], y[3]
+    return h, c - s * dphi, s + c * dphi
 
 
 def _axial_rhs(n, p, y):
-    """Closed-form ``dy/dt`` of the augmented axial model ``y (6, N, W)`` of uniform chains
-    (mass 1, ``I_zz = R0²/2``): the gradient of MODEL.md's ``U`` and ``D`` by hand. Carrying
+    """``dy/dt`` of the augmented axial model ``y (6, N, W)`` of uniform chains (mass 1,
+    ``I_zz = R0²/2``): force and torque on every panel are ``-∂(U + D)/∂(z, γ)`` by autodiff of
+    `_axial_potential` and the Rayleigh function ``D = ζ n Σ (L̇_a² + r_c L̇_b²)``. Carrying
     ``cos φ``, ``sin φ`` as states (``d cos φ/dt = -sin φ φ̇``) keeps transcendental functions
     out of the stages: they dominate the cost of a float64 evaluation on CPU."""
-    h, hd, phid, R2, ca, sa, sb, La, Lb = _axial_parts(n, p, y)
-    iLa = 1.0 / jnp.where(La > 0, La, 1.0)
-    iLb = 1.0 / jnp.where(Lb > 0, Lb, 1.0)
-    rate_a = (h * hd + R2 * sa * phid) * iLa
-    rate_b = (h * hd + R2 * sb * phid) * iLb
-    two_zeta = 2.0 * p.zeta
-    ga = n * ((La - p.a0) + two_zeta * rate_a) * iLa
-    gb = n * (p.r_k * (Lb - p.b0) + two_zeta * p.r_c * rate_b) * iLb
-    qh = -h * (ga + gb)  # generalised force on each module's height
-    qp = -R2 * (sa * ga + sb * gb)  # and on its twist
-    pad = jnp.zeros_like(qh[:1])
-    fz = qh - jnp.concatenate([qh[1:], pad], 0)  # module j pushes panel j, pulls panel j-1
-    tz = qp - jnp.concatenate([qp[1:], pad], 0)
-    return jnp.stack([y[4], y[5], -sa * phid, ca * phid, fz, tz / (0.5 * R2)], 0)
+    z0, dg0 = y[0], jnp.zeros_like(y[1])
+
+    def lengths(z, dg):
+        return _axial_lengths(n, p, *_axial_coords(y, z, dg))
+
+    def potential(z, dg):
+        return jnp.sum(_axial_potential(n, p, *_axial_coords(y, z, dg)))
+
+    def dissipation(zd, gd):
+        _, (rate_a, rate_b) = jax.jvp(lengths, (z0, dg0), (zd, gd))
+        return jnp.sum(p.zeta * n * (rate_a**2 + p.r_c * rate_b**2))
+
+    uz, ug = jax.grad(potential, argnums=(0, 1))(z0, dg0)
+    dz, dg = jax.grad(dissipation, argnums=(0, 1))(y[4], y[5])
+    phid = jnp.diff(_pad_first(y[5]), axis=0)
+    izz = 0.5 * p.R0**2
+    return jnp.stack([y[4], y[5], -y[3] * phid, y[2] * phid, -(uz + dz), -(ug + dg) / izz], 0)
 
 
 def _axial_energy(n, p, y):
     """Total energy ``(W,)`` of an augmented axial lane batch, and module heights ``(N, W)``."""
-    h, _, _, R2, _, _, _, La, Lb = _axial_parts(n, p, y)
-    U = 0.5 * n * jnp.sum((La - p.a0) ** 2 + p.r_k * (Lb - p.b0) ** 2, axis=0)
-    K = 0.5 * jnp.sum(y[4] ** 2 + 0.5 * R2 * y[5] ** 2, axis=0)
+    h = jnp.diff(_pad_first(y[0]), axis=0)
+    U = _axial_potential(n, p, h, y[2], y[3])
+    K = 0.5 * jnp.sum(y[4] ** 2 + 0.5 * p.R0**2 * y[5] ** 2, axis=0)
     return U + K, h
 
 
 def _axial_augment(y):
     """Lanes-last axial states ``(4, N, W)`` to the augmented ``(6, N, W)`` (exact sines)."""
-    zero = jnp.zeros_like(y[1, :1])
-    phi = jnp.diff(jnp.concatenate([zero, y[1]], 0), axis=0)
+    phi = jnp.diff(_pad_first(y[1]), axis=0)
     return jnp.stack([y[0], y[1], jnp.cos(phi), jnp.sin(phi), y[2], y[3]], 0)
 
 
@@ -295,9 +335,9 @@ def _cross(a, b):
                       a[0] * b[1] - a[1] * b[0]])
 
 
-def _full_parts(n, p, y):
-    """Panel rotations, node offsets and truss data of a full lane batch ``y (13, N, W)``
-    (MODEL.md's truss model, right-handed, uniform trusses, mass 1)."""
+def _full_frame(n, p, y):
+    """Panel rotations ``(3, 3, N, W)``, node offsets ``r = R b (3, n, N, W)`` and base nodes
+    ``(3, n, 1, W)`` of a full lane batch ``y (13, N, W)`` (MODEL.md's truss model)."""
     q = y[3:7] / jnp.sqrt(jnp.sum(y[3:7] ** 2, axis=0))
     w, x, yy, z = q
     R = jnp.stack([
@@ -309,43 +349,60 @@ def _full_parts(n, p, y):
     bx = jnp.asarray(np.cos(theta), y.dtype)[:, None, None] * p.R0  # (n, 1, W)
     by = jnp.asarray(np.sin(theta), y.dtype)[:, None, None] * p.R0
     r = R[:, 0, None] * bx + R[:, 1, None] * by  # node offsets (3, n, N, W)
-    omega = jnp.einsum("abjw,bjw->ajw", R, y[10:13])  # space-frame angular velocity
-    vel = y[7:10, None] + _cross(omega[:, None], r)
-    base = jnp.stack([bx[:, 0] + 0 * r[0, :, 0], by[:, 0] + 0 * r[0, :, 0],
-                      0 * r[0, :, 0]])[:, :, None]  # base nodes (3, n, 1, W)
-    r_low = jnp.concatenate([base, r[:, :, :-1]], 2)
-    X_low = jnp.concatenate([base, (y[0:3, None] + r)[:, :, :-1]], 2)
-    V_low = jnp.concatenate([0 * base, vel[:, :, :-1]], 2)
-    X_up = y[0:3, None] + r
-    return R, r, r_low, X_low, V_low, X_up, vel
+    base = jnp.stack([bx + 0 * r[0, :, :1], by + 0 * r[0, :, :1], 0 * r[0, :, :1]])
+    return R, r, base
+
+
+def _full_truss_vectors(base, X_up):
+    """Lower-to-upper vectors ``(3, n, N, W)`` of the vertical and the diagonal trusses
+    (right-handed: diagonal ``i`` joins lower node ``i`` to upper node ``i + 1``) from the
+    upper nodes ``X_up (3, n, N, W)`` of every module (panel ``j``'s nodes)."""
+    X_low = jnp.concatenate([base, X_up[:, :, :-1]], 2)
+    return X_up - X_low, jnp.roll(X_up, -1, axis=1) - X_low
+
+
+def _full_lengths(base, X_up):
+    da, db = _full_truss_vectors(base, X_up)
+    return _lane_sqrt(jnp.sum(da * da, axis=0)), _lane_sqrt(jnp.sum(db * db, axis=0))
+
+
+def _full_potential(n, p, base, X_up):
+    """Strain energy ``(W,)`` of uniform trusses at node positions ``X_up (3, n, N, W)``
+    (`kresling_jax.energy.strain_energy_nodes`)."""
+    del n
+    La, Lb = _full_lengths(base, X_up)
+    return 0.5 * jnp.sum((La - p.a0) ** 2 + p.r_k * (Lb - p.b0) ** 2, axis=(0, 1))
 
 
 def _full_rhs(n, p, y):
-    """Closed-form ``dy/dt`` of the full 6-DOF model for a lane batch ``y (13, N, W)``
-    (`kresling_jax.dynamics` layout ``[p, q, v, ω_B]`` per panel): truss tension
-    ``T = k (L - L0) + 2ζ c L̇`` along each truss, Newton-Euler per panel."""
-    R, r, r_low, X_low, V_low, X_up, vel = _full_parts(n, p, y)
-    F_up = jnp.zeros_like(y[0:3])
-    T_up, F_lo, T_lo = F_up, F_up, F_up
-    fams = ((0, p.a0, 1.0, 1.0), (-1, p.b0, p.r_k, p.r_c))
-    for shift, L0, k, c in fams:
-        Xu, Vu, ru = (jnp.roll(a, shift, axis=1) for a in (X_up, vel, r))
-        d = Xu - X_low
-        L = jnp.sqrt(jnp.sum(d * d, axis=0))
-        e = d / jnp.where(L > 0, L, 1.0)
-        Ldot = jnp.sum((Vu - V_low) * e, axis=0)
-        T = k * (L - L0) + 2.0 * p.zeta * c * Ldot
-        f = -T * e  # on the upper node; minus that on the lower node
-        F_up = F_up + jnp.sum(f, axis=1)
-        T_up = T_up + jnp.sum(_cross(ru, f), axis=1)
-        F_lo = F_lo - jnp.sum(f, axis=1)
-        T_lo = T_lo - jnp.sum(_cross(r_low, f), axis=1)
-    pad = jnp.zeros_like(F_up[:, :1])
-    force = F_up + jnp.concatenate([F_lo[:, 1:], pad], 1)  # module j+1 pulls panel j
-    torque = T_up + jnp.concatenate([T_lo[:, 1:], pad], 1)
+    """``dy/dt`` of the full 6-DOF model for a lane batch ``y (13, N, W)``
+    (`kresling_jax.dynamics` layout ``[p, q, v, ω_B]`` per panel, mass 1): force and
+    space-frame torque on every panel are ``-∂(U + D)/∂(position, small rotation)`` by
+    autodiff of `_full_potential` and the Rayleigh function ``D = ζ Σ (L̇_a² + r_c L̇_b²)``
+    (`kresling_jax.energy.dissipation`); Newton-Euler per panel."""
+    R, r, base = _full_frame(n, p, y)
+    wb = y[10:13]
+    omega = jnp.einsum("abjw,bjw->ajw", R, wb)  # space-frame angular velocity
+    zeros = jnp.zeros_like(y[0:3])
+
+    def nodes(dp, dth):
+        # First-order perturbation R -> (I + hat(dθ)) R of every panel, p -> p + dp.
+        return (y[0:3] + dp)[:, None] + r + _cross(dth[:, None], r)
+
+    def potential(dp, dth):
+        return jnp.sum(_full_potential(n, p, base, nodes(dp, dth)))
+
+    def dissipation(v, om):
+        vel = v[:, None] + _cross(om[:, None], r)
+        _, (rate_a, rate_b) = jax.jvp(lambda X: _full_lengths(base, X), (nodes(zeros, zeros),),
+                                      (vel,))
+        return jnp.sum(p.zeta * (rate_a**2 + p.r_c * rate_b**2))
+
+    gp, gth = jax.grad(potential, argnums=(0, 1))(zeros, zeros)
+    dv, dw = jax.grad(dissipation, argnums=(0, 1))(y[7:10], omega)
+    force, torque = -(gp + dv), -(gth + dw)
     i0 = 0.25 * p.R0**2
     inertia = jnp.stack([i0, i0, 2.0 * i0])[:, None]
-    wb = y[10:13]
     tb = jnp.einsum("bajw,bjw->ajw", R, torque)
     dwb = (tb - _cross(wb, inertia * wb)) / inertia
     q = y[3:7]
@@ -357,12 +414,8 @@ def _full_rhs(n, p, y):
 def _full_energy(n, p, y):
     """Total energy ``(W,)`` of a full lane batch and module heights ``(N, W)`` (along the
     lower panel's axis)."""
-    R, r, r_low, X_low, V_low, X_up, vel = _full_parts(n, p, y)
-    U = 0.0
-    for shift, L0, k in ((0, p.a0, 1.0), (-1, p.b0, p.r_k)):
-        d = jnp.roll(X_up, shift, axis=1) - X_low
-        L = jnp.sqrt(jnp.sum(d * d, axis=0))
-        U = U + 0.5 * k * jnp.sum((L - L0) ** 2, axis=(0, 1))
+    R, r, base = _full_frame(n, p, y)
+    U = _full_potential(n, p, base, y[0:3, None] + r)
     i0 = 0.25 * p.R0**2
     wb = y[10:13]
     K = 0.5 * jnp.sum(y[7:10] ** 2, axis=(0, 1)) + 0.5 * i0 * jnp.sum(

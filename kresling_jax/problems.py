@@ -178,7 +178,14 @@ def deploy_threshold(delta0, R0=0.917, *, base: KreslingModule | None = None,
     """Smallest initial height fraction from which a chain of ``num_modules`` identical modules
     (`base` with `delta0` [radians] and `R0`, scalars or ``(B,)`` arrays) deploys fully by
     `t1`, by bisection on the compression with the simulation (all designs at once; the
-    deployed set is assumed to be an interval above the threshold inside `bracket`)."""
+    deployed set is assumed to be an interval above the threshold inside `bracket`).
+
+    **Caveat.** The basin maps show that for bistable designs the deploying compressions form
+    alternating stripes, not one interval (`kresling_jax.basins`, notebook 04): the result is a
+    deploy/not-deploy boundary inside `bracket` that bisection lands on, not necessarily the
+    smallest deploying compression, and it depends on `bracket`. `t1` makes it a "deploys
+    within `t1`" criterion (default 30: fast deployment); lightly damped chains can deploy much
+    later. Check a threshold against a basin map before relying on it."""
     base = module() if base is None else base
     lo, hi = map(float, bracket)
     if not 0 < lo < hi:

@@ -366,41 +366,52 @@ def _full_lengths(base, X_up):
     return _lane_sqrt(jnp.sum(da * da, axis=0)), _lane_sqrt(jnp.sum(db * db, axis=0))
 
 
+def _full_strain(p, La, Lb):
+    """Strain energy ``(W,)`` of uniform trusses of lengths ``La, Lb (n, N, W)``."""
+    return 0.5 * jnp.sum((La - p.a0) ** 2 + p.r_k * (Lb - p.b0) ** 2, axis=(0, 1))
+
+
+def _full_rayleigh(p, rate_a, rate_b):
+    """Rayleigh function ``(W,)`` ``D = ζ Σ (L̇_a² + r_c L̇_b²)`` of truss length rates
+    ``(n, N, W)`` (`kresling_jax.energy.dissipation`)."""
+    return jnp.sum(p.zeta * (rate_a**2 + p.r_c * rate_b**2), axis=(0, 1))
+
+
 def _full_potential(n, p, base, X_up):
     """Strain energy ``(W,)`` of uniform trusses at node positions ``X_up (3, n, N, W)``
     (`kresling_jax.energy.strain_energy_nodes`)."""
     del n
-    La, Lb = _full_lengths(base, X_up)
-    return 0.5 * jnp.sum((La - p.a0) ** 2 + p.r_k * (Lb - p.b0) ** 2, axis=(0, 1))
+    return _full_strain(p, *_full_lengths(base, X_up))
 
 
 def _full_rhs(n, p, y):
     """``dy/dt`` of the full 6-DOF model for a lane batch ``y (13, N, W)``
     (`kresling_jax.dynamics` layout ``[p, q, v, ω_B]`` per panel, mass 1): force and
     space-frame torque on every panel are ``-∂(U + D)/∂(position, small rotation)`` by
-    autodiff of `_full_potential` and the Rayleigh function ``D = ζ Σ (L̇_a² + r_c L̇_b²)``
-    (`kresling_jax.energy.dissipation`); Newton-Euler per panel."""
+    autodiff of the strain energy `_full_strain` and the Rayleigh function `_full_rayleigh`
+    (`kresling_jax.energy.dissipation`); Newton-Euler per panel.
+
+    The node positions ``X`` and velocities ``V = v + ω × r`` are built once; the generalised
+    force on the nodes is ``G = ∂U/∂X + ∂D/∂V = Jᵀ (∂U/∂L + ∂D/∂L̇)`` with ``J = ∂L/∂X``
+    (``L̇ = J V``): one transposed linearisation of the truss lengths for both terms (each
+    ``∂/∂L`` by `jax.grad` of the lane-wise energies). Panel force and torque are the chain rule through
+    ``X = p + r + dθ × r``: ``Σ_i G_i`` and ``Σ_i r_i × G_i``."""
+    # Barriers keep XLA from re-fusing a stage's input and the frame into every consumer.
+    y = jax.lax.optimization_barrier(y)
     R, r, base = _full_frame(n, p, y)
     wb = y[10:13]
     omega = jnp.einsum("abjw,bjw->ajw", R, wb)  # space-frame angular velocity
-    zeros = jnp.zeros_like(y[0:3])
-
-    def nodes(dp, dth):
-        # First-order perturbation R -> (I + hat(dθ)) R of every panel, p -> p + dp.
-        return (y[0:3] + dp)[:, None] + r + _cross(dth[:, None], r)
-
-    def potential(dp, dth):
-        return jnp.sum(_full_potential(n, p, base, nodes(dp, dth)))
-
-    def dissipation(v, om):
-        vel = v[:, None] + _cross(om[:, None], r)
-        _, (rate_a, rate_b) = jax.jvp(lambda X: _full_lengths(base, X), (nodes(zeros, zeros),),
-                                      (vel,))
-        return jnp.sum(p.zeta * (rate_a**2 + p.r_c * rate_b**2))
-
-    gp, gth = jax.grad(potential, argnums=(0, 1))(zeros, zeros)
-    dv, dw = jax.grad(dissipation, argnums=(0, 1))(y[7:10], omega)
-    force, torque = -(gp + dv), -(gth + dw)
+    X = y[0:3, None] + r  # node positions (3, n, N, W)
+    V = y[7:10, None] + _cross(omega[:, None], r)  # node velocities
+    R, r, X, V = jax.lax.optimization_barrier((R, r, X, V))
+    (La, Lb), J = jax.linearize(lambda X: _full_lengths(base, X), X)
+    rate_a, rate_b = J(V)
+    gLa, gLb = jax.grad(lambda a, b: jnp.sum(_full_strain(p, a, b)), argnums=(0, 1))(La, Lb)
+    gRa, gRb = jax.grad(lambda a, b: jnp.sum(_full_rayleigh(p, a, b)), argnums=(0, 1))(
+        rate_a, rate_b)
+    (G,) = jax.linear_transpose(J, X)((gLa + gRa, gLb + gRb))
+    force = -jnp.sum(G, axis=1)
+    torque = -jnp.sum(_cross(r, G), axis=1)
     i0 = 0.25 * p.R0**2
     inertia = jnp.stack([i0, i0, 2.0 * i0])[:, None]
     tb = jnp.einsum("bajw,bjw->ajw", R, torque)
@@ -505,17 +516,19 @@ def _rk_step(tab, rhs, p, y0, f0, dt):
     return y1, f1, err
 
 
-def _pool_widths(W: int, min_width: int = 64) -> list[int]:
+def _pool_widths(W: int, min_width: int = 8) -> list[int]:
+    # Halving down to a few lanes: a step's cost is about linear in the width on CPU, so the
+    # slow tail of a chunk (a few long transients) runs on a narrow pool.
     widths = [W]
-    while widths[-1] // 4 >= min_width:
-        widths.append(widths[-1] // 4)
+    while widths[-1] // 2 >= min_width:
+        widths.append(widths[-1] // 2)
     return widths
 
 
 def _pool(cfg: _Config, cells: _Cells):
     """Integrate every cell of ``cells`` (leading axis ``C``) in a pool of ``cfg.lanes`` lanes.
 
-    Once the queue is empty the pool shrinks by 4× whenever that many lanes are idle (the
+    Once the queue is empty the pool shrinks by 2× whenever half of its lanes are idle (the
     running lanes are compacted), so that the slow tail of a chunk does not pay for idle lanes.
 
     Returns per-cell ``(label, status, inverted, y_final, t_final, e_final, steps, rejected)``.

@@ -23,7 +23,7 @@ import jax.numpy as jnp
 from ._types import Array, Float
 from .energy import axial_dissipation, axial_potential_energy, dissipation, potential_energy
 from .geometry import Chain
-from .rotations import euler_to_quat, hat, quat_derivative, quat_to_euler, quat_to_matrix
+from .rotations import euler_to_quat, hat, quat_derivative, quat_to_matrix
 
 FULL_STATE_SIZE = 13
 AXIAL_STATE_SIZE = 4
@@ -155,14 +155,3 @@ def axial_to_full(y: Float[Array, "N 4"]) -> Float[Array, "N 13"]:
     vel = jnp.stack([z, z, y[:, 2]], -1)
     om = jnp.stack([z, z, y[:, 3]], -1)
     return full_state(positions, euler, vel, om)
-
-
-def full_to_axial(y: Float[Array, "N 13"]) -> Float[Array, "N 4"]:
-    """Project a full state on the axial coordinates (exact for axisymmetric states).
-
-    The twist is unwrapped along the chain so that consecutive panels differ by less than π."""
-    euler = quat_to_euler(y[:, 3:7])
-    R = quat_to_matrix(y[:, 3:7])
-    omega = jnp.einsum("jab,jb->ja", R, y[:, 10:13])
-    twist = jnp.unwrap(jnp.concatenate([jnp.zeros(1, y.dtype), euler[:, 0]]))[1:]
-    return jnp.stack([y[:, 2], twist, y[:, 9], omega[:, 2]], axis=-1)

@@ -102,6 +102,14 @@ class Solution(eqx.Module):
     def ok(self) -> Bool[Array, ""]:
         return (self.status == Status.completed) | (self.status == Status.settled)
 
+    @property
+    def status_name(self) -> str:
+        """The `Status` item's name (``"completed"``, ``"settled"``, ...) of one run."""
+        for name in ("completed", "settled", "max_steps", "nonfinite", "failed"):
+            if bool(self.status == getattr(Status, name)):
+                return name
+        raise ValueError("status_name needs the Solution of one run, not a batch")
+
 
 
 def vector_field(model: str):

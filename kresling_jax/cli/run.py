@@ -54,7 +54,7 @@ def _run(args) -> int:
         "description": sc.description,
         "model": res.model,
         "model_reason": res.model_reason,
-        "status": sol.status.value if hasattr(sol.status, "value") else str(sol.status),
+        "status": sol.status_name,
         "ok": bool(sol.ok),
         "final_heights": np.asarray(sol.final_module_heights),
         "final_twists": np.degrees(np.asarray(sol.final_module_twists)),
@@ -71,7 +71,6 @@ def _run(args) -> int:
         "wall_time_s": wall,
         "out": str(out),
     }
-    summary["status"] = _status_text(sol)
     _io.save_npz(
         out / "trajectory.npz", ts=sol.ts, positions=sol.positions, euler_rad=sol.euler,
         velocities=sol.velocities, omegas=sol.omegas, module_heights=sol.module_heights,
@@ -98,15 +97,6 @@ def _run(args) -> int:
         print(f"kresling run: error: {summary['status']}", file=sys.stderr)
         return 1
     return 0
-
-
-def _status_text(sol) -> str:
-    from ..simulation import Status
-
-    for name in ("completed", "settled", "max_steps", "nonfinite", "failed"):
-        if bool(sol.status == getattr(Status, name)):
-            return name
-    return "unknown"  # pragma: no cover
 
 
 def _print_summary(s: dict) -> None:

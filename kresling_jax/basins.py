@@ -287,12 +287,15 @@ def _axial_coords(y, z, dg):
     return h, c - s * dphi, s + c * dphi
 
 
-def _axial_rhs(n, p, y):
+def _axial_rhs(n, p, y, with_energy=False):
     """``dy/dt`` of the augmented axial model ``y (6, N, W)`` of uniform chains (mass 1,
     ``I_zz = R0²/2``): force and torque on every panel are ``-∂(U + D)/∂(z, γ)`` by autodiff of
     `_axial_potential` and the Rayleigh function ``D = ζ n Σ (L̇_a² + r_c L̇_b²)``. Carrying
     ``cos φ``, ``sin φ`` as states (``d cos φ/dt = -sin φ φ̇``) keeps transcendental functions
-    out of the stages: they dominate the cost of a float64 evaluation on CPU."""
+    out of the stages: they dominate the cost of a float64 evaluation on CPU.
+
+    With `with_energy`, returns ``(dy/dt, E, h)`` with `_axial_energy` of ``y`` from the same
+    evaluation (the integrator's last stage is its new state)."""
     z0, dg0 = y[0], jnp.zeros_like(y[1])
 
     def lengths(z, dg):
@@ -309,7 +312,8 @@ def _axial_rhs(n, p, y):
     dz, dg = jax.grad(dissipation, argnums=(0, 1))(y[4], y[5])
     phid = jnp.diff(_pad_first(y[5]), axis=0)
     izz = 0.5 * p.R0**2
-    return jnp.stack([y[4], y[5], -y[3] * phid, y[2] * phid, -(uz + dz), -(ug + dg) / izz], 0)
+    dy = jnp.stack([y[4], y[5], -y[3] * phid, y[2] * phid, -(uz + dz), -(ug + dg) / izz], 0)
+    return (dy, *_axial_energy(n, p, y)) if with_energy else dy
 
 
 def _axial_energy(n, p, y):
@@ -333,6 +337,14 @@ def _axial_reduce(y):
 def _cross(a, b):
     return jnp.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
                       a[0] * b[1] - a[1] * b[0]])
+
+
+def _rotate(R, v, transpose=False):
+    """``R v`` (or ``Rᵀ v``) of rotations ``R (3, 3, N, W)`` and vectors ``v (3, N, W)``, written
+    out elementwise: an ``einsum`` here lowers to a batched 3×3 ``dot`` with lanes-first copies
+    around it, which made the right-hand side twice as slow on CPU."""
+    M = (lambda a, b: R[b, a]) if transpose else (lambda a, b: R[a, b])
+    return jnp.stack([M(a, 0) * v[0] + M(a, 1) * v[1] + M(a, 2) * v[2] for a in range(3)])
 
 
 def _full_frame(n, p, y):
@@ -384,7 +396,7 @@ def _full_potential(n, p, base, X_up):
     return _full_strain(p, *_full_lengths(base, X_up))
 
 
-def _full_rhs(n, p, y):
+def _full_rhs(n, p, y, with_energy=False):
     """``dy/dt`` of the full 6-DOF model for a lane batch ``y (13, N, W)``
     (`kresling_jax.dynamics` layout ``[p, q, v, ω_B]`` per panel, mass 1): force and
     space-frame torque on every panel are ``-∂(U + D)/∂(position, small rotation)`` by
@@ -395,12 +407,15 @@ def _full_rhs(n, p, y):
     force on the nodes is ``G = ∂U/∂X + ∂D/∂V = Jᵀ (∂U/∂L + ∂D/∂L̇)`` with ``J = ∂L/∂X``
     (``L̇ = J V``): one transposed linearisation of the truss lengths for both terms (each
     ``∂/∂L`` by `jax.grad` of the lane-wise energies). Panel force and torque are the chain rule through
-    ``X = p + r + dθ × r``: ``Σ_i G_i`` and ``Σ_i r_i × G_i``."""
+    ``X = p + r + dθ × r``: ``Σ_i G_i`` and ``Σ_i r_i × G_i``.
+
+    With `with_energy`, returns ``(dy/dt, E, h)`` with `_full_energy` of ``y`` from the same
+    frame and truss lengths (the integrator's last stage is its new state)."""
     # Barriers keep XLA from re-fusing a stage's input and the frame into every consumer.
     y = jax.lax.optimization_barrier(y)
     R, r, base = _full_frame(n, p, y)
     wb = y[10:13]
-    omega = jnp.einsum("abjw,bjw->ajw", R, wb)  # space-frame angular velocity
+    omega = _rotate(R, wb)  # space-frame angular velocity
     X = y[0:3, None] + r  # node positions (3, n, N, W)
     V = y[7:10, None] + _cross(omega[:, None], r)  # node velocities
     R, r, X, V = jax.lax.optimization_barrier((R, r, X, V))
@@ -414,19 +429,20 @@ def _full_rhs(n, p, y):
     torque = -jnp.sum(_cross(r, G), axis=1)
     i0 = 0.25 * p.R0**2
     inertia = jnp.stack([i0, i0, 2.0 * i0])[:, None]
-    tb = jnp.einsum("bajw,bjw->ajw", R, torque)
+    tb = _rotate(R, torque, transpose=True)
     dwb = (tb - _cross(wb, inertia * wb)) / inertia
     q = y[3:7]
     dq = 0.5 * jnp.concatenate([-jnp.sum(q[1:] * wb, axis=0)[None],
                                 q[0] * wb + _cross(q[1:], wb)])
-    return jnp.concatenate([y[7:10], dq, force, dwb])
+    dy = jnp.concatenate([y[7:10], dq, force, dwb])
+    if not with_energy:
+        return dy
+    return (dy, *_full_energy_of(p, y, R, _full_strain(p, La, Lb)))
 
 
-def _full_energy(n, p, y):
-    """Total energy ``(W,)`` of a full lane batch and module heights ``(N, W)`` (along the
-    lower panel's axis)."""
-    R, r, base = _full_frame(n, p, y)
-    U = _full_potential(n, p, base, y[0:3, None] + r)
+def _full_energy_of(p, y, R, U):
+    """Total energy ``(W,)`` and module heights ``(N, W)`` (along the lower panel's axis) of a
+    full lane batch with rotations ``R`` and strain energy ``U``."""
     i0 = 0.25 * p.R0**2
     wb = y[10:13]
     K = 0.5 * jnp.sum(y[7:10] ** 2, axis=(0, 1)) + 0.5 * i0 * jnp.sum(
@@ -434,6 +450,12 @@ def _full_energy(n, p, y):
     e3 = jnp.concatenate([jnp.zeros_like(R[:, 2, :1]).at[2].set(1.0), R[:, 2, :-1]], 1)
     lower = jnp.concatenate([jnp.zeros_like(y[0:3, :1]), y[0:3, :-1]], 1)
     return U + K, jnp.sum(e3 * (y[0:3] - lower), axis=0)
+
+
+def _full_energy(n, p, y):
+    """Total energy ``(W,)`` of a full lane batch and module heights ``(N, W)``."""
+    R, r, base = _full_frame(n, p, y)
+    return _full_energy_of(p, y, R, _full_potential(n, p, base, y[0:3, None] + r))
 
 
 # --------------------------------------------------------------------------------------------
@@ -506,14 +528,23 @@ def _initial_dt(cfg, md, y0, f0):
 
 
 def _rk_step(tab, rhs, p, y0, f0, dt):
+    """One explicit Runge-Kutta step of a lane batch: ``(y1, f1, err, E1, h1)``, with the total
+    energy and module heights of ``y1`` from the evaluation of ``f1 = rhs(p, y1)``.
+
+    ``rhs(p, y, with_energy)``; every tableau of `_TABLEAUX` is FSAL with its last stage at
+    ``y1`` (last row of ``a`` = ``b_sol``), so that stage gives ``f1``, ``E1`` and ``h1``."""
+    if not (tab.fsal and np.array_equal(tab.a_lower[-1], tab.b_sol[:-1]) and tab.b_sol[-1] == 0):
+        raise NotImplementedError("the batched integrator needs an FSAL tableau")
     ks = [f0]
-    for a in tab.a_lower:
-        yi = y0 + dt * sum(float(aij) * k for aij, k in zip(a, ks) if aij != 0)
-        ks.append(rhs(p, yi))
-    y1 = y0 + dt * sum(float(b) * k for b, k in zip(tab.b_sol, ks) if b != 0)
+    comb = lambda coeffs: y0 + dt * sum(  # noqa: E731
+        float(c) * k for c, k in zip(coeffs, ks) if c != 0)
+    for a in tab.a_lower[:-1]:
+        ks.append(rhs(p, comb(a)))
+    y1 = comb(tab.b_sol)
+    f1, e1, h1 = rhs(p, y1, with_energy=True)
+    ks.append(f1)
     err = dt * sum(float(b) * k for b, k in zip(tab.b_error, ks) if b != 0)
-    f1 = ks[-1] if tab.fsal else rhs(p, y1)
-    return y1, f1, err
+    return y1, f1, err, e1, h1
 
 
 def _pool_widths(W: int, min_width: int = 8) -> list[int]:
@@ -574,13 +605,14 @@ def _pool(cfg: _Config, cells: _Cells):
         zi = jnp.zeros_like(lane["steps"])
         new = dict(active=jnp.ones_like(fill), cell=cell, p=p, y=y, f=f,
                    t=jnp.zeros_like(lane["t"]), dt=_initial_dt(cfg, md, y, f), steps=zi,
-                   rej=zi, status=zi - 1, label=zi - 1, inv=jnp.zeros_like(fill), e=lane["e"])
+                   rej=zi, status=zi - 1, label=zi - 1, inv=jnp.zeros_like(fill),
+                   e=e0[cell])
         return where_lanes(fill, new, lane), ptr + jnp.sum(free, dtype=jnp.int32)
 
     def step(_, lane):
         act = lane["active"]
         t, dt = lane["t"], jnp.minimum(lane["dt"], t1 - lane["t"])
-        y1, f1, err = _rk_step(tab, md.rhs, lane["p"], lane["y"], lane["f"], dt)
+        y1, f1, err, e1, h1 = _rk_step(tab, md.rhs, lane["p"], lane["y"], lane["f"], dt)
         scale = cfg.atol + cfg.rtol * jnp.maximum(jnp.abs(lane["y"]), jnp.abs(y1))
         en = _rms(err / scale, md.weights)
         finite = jnp.isfinite(en) & jnp.all(jnp.isfinite(y1), axis=(0, 1))
@@ -593,8 +625,8 @@ def _pool(cfg: _Config, cells: _Cells):
         tn = jnp.where(accept, t + dt, t)
         yn = jnp.where(accept, y1, lane["y"])
         fn = jnp.where(accept, f1, lane["f"])
-        e, h = md.energy(lane["p"], yn)
-        decided, label, inv = _classify(cfg, lane["p"], e, h)
+        # Only an accepted step can decide; `e` keeps the energy of the lane's current state.
+        decided, label, inv = _classify(cfg, lane["p"], e1, h1)
         steps = lane["steps"] + act
         status = jnp.where(
             decided & accept, DECIDED,
@@ -609,7 +641,7 @@ def _pool(cfg: _Config, cells: _Cells):
             status=jnp.where(done, status, lane["status"]),
             label=jnp.where(done, jnp.where(status == DECIDED, label, -1), lane["label"]),
             inv=jnp.where(done, inv & (status == DECIDED), lane["inv"]),
-            e=jnp.where(act, e, lane["e"]),
+            e=jnp.where(accept, e1, lane["e"]),
         )
 
     def flush(lane, out):
@@ -946,6 +978,11 @@ def basin_map(
     csize = int(min(chunk_size, total))
     csize = ndev * math.ceil(csize / ndev)
     share = csize // ndev
+    # Device d gets cells d, d + ndev, ... of a chunk: neighbouring cells cost about the same,
+    # so every device's pool gets an even share of the long transients (contiguous shares of a
+    # map left one device idle for a third of the solve).
+    interleave = np.arange(csize).reshape(share, ndev).T.reshape(-1)
+    deinterleave = np.argsort(interleave)
     cfg = _Config(model=model, solver=solver, n=base.n, rtol=float(rtol), atol=float(atol),
                   t1=float(t1), max_steps=int(max_steps), lanes=int(min(lanes, share)),
                   refill_every=int(refill_every))
@@ -985,7 +1022,7 @@ def basin_map(
                         continue
             except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
                 pass  # unreadable chunk (truncated, empty, foreign): recompute it
-        idx = np.minimum(np.arange(start, start + csize), total - 1)
+        idx = np.minimum(start + interleave, total - 1)
         chunk = jax.tree_util.tree_map(lambda x: x[idx], cells)
         chunk = jax.device_put(chunk, in_sharding)
         if compiled is None:
@@ -995,7 +1032,7 @@ def basin_map(
         t0 = time.perf_counter()
         res = jax.block_until_ready(compiled(chunk))
         wall += time.perf_counter() - t0
-        res = [np.asarray(r)[: stop - start] for r in res]
+        res = [np.asarray(r)[deinterleave][: stop - start] for r in res]
         for k, r in zip(keys, res):
             outs[k][start:stop] = r
         if path is not None:

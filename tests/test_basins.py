@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 import kresling_jax as kj
-from kresling_jax import basins, dynamics
+from kresling_jax import basins, dynamics, rotations
 from kresling_jax.simulation import simulate
 from kresling_jax.statics import min_energy_twist
 
@@ -71,6 +71,11 @@ def test_closed_form_axial_rhs_matches_autodiff_dynamics():
     e, h = basins._axial_energy(8, p, yl)
     np.testing.assert_allclose(e[0], jax.jit(dynamics.axial_total_energy)(ch, y), rtol=1e-12)
     np.testing.assert_allclose(h[:, 0], np.diff(np.concatenate([[0.0], y[:, 0]])))
+    # The integrator's last stage returns the same energy and heights with the derivative.
+    f2, e2, h2 = basins._axial_rhs(8, p, yl, with_energy=True)
+    np.testing.assert_allclose(basins._axial_reduce(f2)[..., 0].T, f, rtol=1e-14, atol=1e-15)
+    np.testing.assert_allclose(e2, e, rtol=1e-14)
+    np.testing.assert_allclose(h2, h, rtol=1e-14)
     # The independent NumPy route of the benchmarks, too.
     ys = np.array([0.6, 0.5, 0.3, -0.4])
     ch1 = kj.chain(mod, damping_scale=0.8)
@@ -94,8 +99,17 @@ def test_closed_form_full_rhs_matches_autodiff_dynamics():
     f = jax.jit(basins._full_rhs, static_argnums=0)(8, p, yl)[..., 0].T
     np.testing.assert_allclose(f, jax.jit(dynamics.full_vector_field)(0.0, y, ch), rtol=1e-12,
                                atol=1e-12)
-    e, _ = jax.jit(basins._full_energy, static_argnums=0)(8, p, yl)
+    e, h = jax.jit(basins._full_energy, static_argnums=0)(8, p, yl)
     np.testing.assert_allclose(e[0], jax.jit(dynamics.full_total_energy)(ch, y), rtol=1e-12)
+    # Module heights along the lower panel's axis (the base panel's axis is e_z).
+    Rs = jnp.concatenate([jnp.eye(3)[None], rotations.quat_to_matrix(y[:, 3:7])])
+    pos0 = jnp.concatenate([jnp.zeros((1, 3)), y[:, 0:3]])
+    np.testing.assert_allclose(h[:, 0], jnp.sum(Rs[:-1, :, 2] * jnp.diff(pos0, axis=0), -1),
+                               rtol=1e-12)
+    f2, e2, h2 = jax.jit(basins._full_rhs, static_argnums=(0, 3))(8, p, yl, True)
+    np.testing.assert_allclose(f2[..., 0].T, f, rtol=1e-14, atol=1e-15)
+    np.testing.assert_allclose(e2, e, rtol=1e-14)
+    np.testing.assert_allclose(h2, h, rtol=1e-14)
 
 
 def test_map_is_complete_and_rigorous(bm):

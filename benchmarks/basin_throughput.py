@@ -156,7 +156,7 @@ def main():
 
     # 3. Full model on 1,000 cells.
     fk = np.linspace(0, K - 1, max(1, 1000 // M)).astype(int)
-    bmf, w, c, _, _ = timed_map(values[fk], comps, model="full", repeats=1, **KW)
+    bmf, w, c, _, _ = timed_map(values[fk], comps, model="full", repeats=3, **KW)
     agree = float(np.mean(bmf.labels == bm.labels[fk]))
     data["full"] = dict(cells=bmf.num_cells, solve_s=w, compile_s=c,
                         cells_per_second=decided_rate(bmf, w), label_agreement_axial=agree)
@@ -266,6 +266,8 @@ def main():
           f"{100 * data['map']['integrated_fraction']:.0f} % of cells integrated (the rest "
           "are decided at t = 0), mean steps per cell "
           f"{data['map']['mean_steps']:.0f}.",
+          "- `basin_map` rows: solve time is the best of 2 warm calls (3 for the full model); "
+          "their compile time includes the design statics and initial states of the cells.",
           f"- Speed-up: {speed_vs_scipy:,.0f}× scipy RK45, {rate / loop_rate:,.0f}× the "
           f"unbatched diffrax loop, {rate / vm_rate:,.1f}× plain vmap(diffrax).",
           f"- Label agreement: scipy {agree_sc}/{n_scipy}, diffrax loop {agree_loop}/{n_loop}, "

@@ -871,8 +871,9 @@ def basin_map(
     - `rtol`, `atol`: tolerances (defaults ``1e-6``, ``1e-8``). `t1`: horizon (default 1000).
       `max_steps`: step budget per cell.
     - `chunk_size`: cells per chunk (one compiled program; memory ``~ chunk_size × N × S``).
-      `lanes`: pool width per device (default 512 for the axial model, 128 for the full one:
-      small enough that a step's stages stay in cache; capped at the chunk's share). `refill_every`: steps between refills of finished lanes.
+      `lanes`: pool width per device (default 512 for the axial model, 64 for the full one:
+      small enough that a step's stages stay in cache, measured on CPU in
+      ``benchmarks/basin_throughput.py``; capped at the chunk's share). `refill_every`: steps between refills of finished lanes.
     - `out_dir`: if given, chunks are written there as they finish (atomically) and a rerun
       with the same arguments resumes from them; the finished map is saved as ``basin.npz``.
     - `partition`: ``"shard_map"`` (each device runs its share, default), ``"auto"`` (XLA's
@@ -945,7 +946,7 @@ def basin_map(
         devices = devices[:1]
     S = 4 if model == "axial" else 13
     if lanes is None:
-        lanes = 512 if model == "axial" else 128  # cache-sized; measured on CPU
+        lanes = 512 if model == "axial" else 64  # cache-sized; measured on CPU
     total = K * K2 * M
 
     # Statics and initial states of every cell (one compiled, vmapped computation).

@@ -46,12 +46,12 @@ def full_generalized_forces(ch: Chain, y: Float[Array, "N 13"]):
     positions, rotations = full_poses(y)
     R = rotations[1:]
     v = y[:, 7:10]
-    omega = jnp.einsum("jab,jb->ja", R, y[:, 10:13])
+    omega = jnp.sum(R * y[:, None, 10:13], axis=-1)
 
     def pot(dp, dth):
         # First-order perturbation R -> (I + hat(dθ)) R: its gradient at 0 is minus the torque.
         P = positions.at[1:].add(dp)
-        Rs = rotations.at[1:].set(R + hat(dth) @ R)
+        Rs = rotations.at[1:].set(R + jnp.sum(hat(dth)[..., None] * R[:, None], axis=2))
         return potential_energy(ch, P, Rs)
 
     def diss(vel, om):
@@ -71,7 +71,7 @@ def full_vector_field(t, y: Float[Array, "N 13"], ch: Chain) -> Float[Array, "N 
     q, v, wb = y[:, 3:7], y[:, 7:10], y[:, 10:13]
     R = quat_to_matrix(q)
     Ib = ch.inertia_body
-    torque_b = jnp.einsum("jba,jb->ja", R, torque)
+    torque_b = jnp.sum(R * torque[:, :, None], axis=-2)
     dwb = (torque_b - jnp.cross(wb, Ib * wb)) / Ib
     dq = quat_derivative(q, wb)
     return jnp.concatenate([v, dq, force / ch.mass, dwb], axis=-1)

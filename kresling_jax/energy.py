@@ -43,7 +43,7 @@ def node_positions(
 ) -> Float[Array, "N+1 n 3"]:
     """Space positions ``p_j + R_j b_i`` of every node of every panel."""
     b = panel_nodes(ch.n, ch.R0).astype(positions.dtype)
-    return positions[:, None, :] + jnp.einsum("jab,ib->jia", rotations, b)
+    return positions[:, None, :] + jnp.sum(rotations[:, None] * b[None, :, None, :], axis=-1)
 
 
 def _diagonal_upper(ch: Chain, upper: Float[Array, "N n 3"]) -> Float[Array, "N n 3"]:
@@ -97,8 +97,8 @@ def contact_distances(
     lower nodes below its upper panel's plane (both equal the height at axisymmetric states)."""
     nodes = node_positions(ch, positions, rotations)
     e3 = rotations[..., :, 2]
-    d_up = jnp.einsum("ja,jia->ji", e3[:-1], nodes[1:] - positions[:-1, None, :])
-    d_low = -jnp.einsum("ja,jia->ji", e3[1:], nodes[:-1] - positions[1:, None, :])
+    d_up = jnp.sum(e3[:-1, None] * (nodes[1:] - positions[:-1, None, :]), axis=-1)
+    d_low = -jnp.sum(e3[1:, None] * (nodes[:-1] - positions[1:, None, :]), axis=-1)
     return d_up, d_low
 
 

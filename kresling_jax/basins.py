@@ -69,6 +69,7 @@ from . import _io
 from ._types import Array, Bool, Float, Int
 from .dynamics import axial_to_full
 from .geometry import KreslingModule, module, rest_lengths
+from .rotations import quat_matrix_rows
 from .energy import module_energy
 from .statics import min_energy_twist, stable_states
 
@@ -351,12 +352,7 @@ def _full_frame(n, p, y):
     """Panel rotations ``(3, 3, N, W)``, node offsets ``r = R b (3, n, N, W)`` and base nodes
     ``(3, n, 1, W)`` of a full lane batch ``y (13, N, W)`` (MODEL.md's truss model)."""
     q = y[3:7] / jnp.sqrt(jnp.sum(y[3:7] ** 2, axis=0))
-    w, x, yy, z = q
-    R = jnp.stack([
-        jnp.stack([1 - 2 * (yy * yy + z * z), 2 * (x * yy - w * z), 2 * (x * z + w * yy)]),
-        jnp.stack([2 * (x * yy + w * z), 1 - 2 * (x * x + z * z), 2 * (yy * z - w * x)]),
-        jnp.stack([2 * (x * z - w * yy), 2 * (yy * z + w * x), 1 - 2 * (x * x + yy * yy)]),
-    ])  # (3, 3, N, W)
+    R = jnp.stack([jnp.stack(row) for row in quat_matrix_rows(*q)])  # (3, 3, N, W)
     theta = 2.0 * np.pi * np.arange(n) / n
     bx = jnp.asarray(np.cos(theta), y.dtype)[:, None, None] * p.R0  # (n, 1, W)
     by = jnp.asarray(np.sin(theta), y.dtype)[:, None, None] * p.R0
@@ -389,13 +385,6 @@ def _full_rayleigh(p, rate_a, rate_b):
     return jnp.sum(p.zeta * (rate_a**2 + p.r_c * rate_b**2), axis=(0, 1))
 
 
-def _full_potential(n, p, base, X_up):
-    """Strain energy ``(W,)`` of uniform trusses at node positions ``X_up (3, n, N, W)``
-    (`kresling_jax.energy.strain_energy_nodes`)."""
-    del n
-    return _full_strain(p, *_full_lengths(base, X_up))
-
-
 def _full_rhs(n, p, y, with_energy=False):
     """``dy/dt`` of the full 6-DOF model for a lane batch ``y (13, N, W)``
     (`kresling_jax.dynamics` layout ``[p, q, v, ω_B]`` per panel, mass 1): force and
@@ -406,8 +395,8 @@ def _full_rhs(n, p, y, with_energy=False):
     The node positions ``X`` and velocities ``V = v + ω × r`` are built once; the generalised
     force on the nodes is ``G = ∂U/∂X + ∂D/∂V = Jᵀ (∂U/∂L + ∂D/∂L̇)`` with ``J = ∂L/∂X``
     (``L̇ = J V``): one transposed linearisation of the truss lengths for both terms (each
-    ``∂/∂L`` by `jax.grad` of the lane-wise energies). Panel force and torque are the chain rule through
-    ``X = p + r + dθ × r``: ``Σ_i G_i`` and ``Σ_i r_i × G_i``.
+    ``∂/∂L`` by `jax.grad` of the lane-wise energies). Panel force and torque are the chain
+    rule through ``X = p + r + dθ × r``: ``Σ_i G_i`` and ``Σ_i r_i × G_i``.
 
     With `with_energy`, returns ``(dy/dt, E, h)`` with `_full_energy` of ``y`` from the same
     frame and truss lengths (the integrator's last stage is its new state)."""
@@ -455,7 +444,7 @@ def _full_energy_of(p, y, R, U):
 def _full_energy(n, p, y):
     """Total energy ``(W,)`` of a full lane batch and module heights ``(N, W)``."""
     R, r, base = _full_frame(n, p, y)
-    return _full_energy_of(p, y, R, _full_potential(n, p, base, y[0:3, None] + r))
+    return _full_energy_of(p, y, R, _full_strain(p, *_full_lengths(base, y[0:3, None] + r)))
 
 
 # --------------------------------------------------------------------------------------------
@@ -873,7 +862,8 @@ def basin_map(
     - `chunk_size`: cells per chunk (one compiled program; memory ``~ chunk_size × N × S``).
       `lanes`: pool width per device (default 512 for the axial model, 64 for the full one:
       small enough that a step's stages stay in cache, measured on CPU in
-      ``benchmarks/basin_throughput.py``; capped at the chunk's share). `refill_every`: steps between refills of finished lanes.
+      ``benchmarks/basin_throughput.py``; capped at the chunk's share). `refill_every`: steps
+      between refills of finished lanes.
     - `out_dir`: if given, chunks are written there as they finish (atomically) and a rerun
       with the same arguments resumes from them; the finished map is saved as ``basin.npz``.
     - `partition`: ``"shard_map"`` (each device runs its share, default), ``"auto"`` (XLA's

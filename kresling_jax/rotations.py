@@ -85,18 +85,20 @@ def hat(w: Float[Array, "... 3"]) -> Float[Array, "... 3 3"]:
     )
 
 
+def quat_matrix_rows(w, x, y, z):
+    """Entries ``((R00, R01, R02), (R10, ...), ...)`` of the rotation matrix of the unit
+    quaternion ``(w, x, y, z)`` (scalar first; arrays of any common shape), for callers that
+    lay the matrix out themselves."""
+    return ((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+            (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+            (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
+
+
 def quat_to_matrix(q: Float[Array, "... 4"]) -> Float[Array, "... 3 3"]:
     """Rotation matrix of the quaternion ``q / |q|`` (scalar first)."""
     q = q / jnp.linalg.norm(q, axis=-1, keepdims=True)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return jnp.stack(
-        [
-            jnp.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-            jnp.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-            jnp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        -2,
-    )
+    rows = quat_matrix_rows(q[..., 0], q[..., 1], q[..., 2], q[..., 3])
+    return jnp.stack([jnp.stack(row, -1) for row in rows], -2)
 
 
 def quat_multiply(p: Float[Array, "... 4"], q: Float[Array, "... 4"]) -> Float[Array, "... 4"]:

@@ -51,7 +51,7 @@ def register(sub) -> None:
                    help="floating-point precision (default f64)")
     p.add_argument("--chunk-size", type=int, default=65536, help="cells per chunk")
     p.add_argument("--lanes", type=int, default=None,
-                   help="integrator lanes per device (default 512 axial, 128 full)")
+                   help="integrator lanes per device (default 512 axial, 64 full)")
     p.add_argument("--partition", choices=("shard_map", "auto", "none"), default="shard_map",
                    help="how chunks are split over the JAX devices (default shard_map)")
     p.add_argument("--out", required=True, help="output directory (resumed if it holds chunks "

@@ -1,4 +1,4 @@
-"""Basin-map throughput (issue 4): decided cells per second of `kresling_jax.basins.basin_map`
+"""Basin-map throughput: decided cells per second of `kresling_jax.basins.basin_map`
 against the classical route and the unbatched JAX solve, in one run.
 
 Map: one module (n = 8, R0 = 0.917, r_k = r_c = 1, critical damping), δ0 over 50° … 60° at

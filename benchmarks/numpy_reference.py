@@ -1,8 +1,8 @@
-"""An independent NumPy right-hand side of the full 6-DOF truss model (MODEL.md), for the classical
+"""An independent NumPy right-hand side of the full 6-DOF truss model (docs/model.md), for the classical
 baseline (`classical_baseline.py`) and as a physics cross-check of `kresling_jax` (the smoke
 test `tests/test_benchmarks_smoke.py`).
 
-Written from MODEL.md with explicit truss forces and torques; it does not call the package's
+Written from docs/model.md with explicit truss forces and torques; it does not call the package's
 physics (only plain parameters are read from a `Chain`, by `params_from_chain`). Same state layout
 as `kresling_jax.dynamics`: per free panel ``[p (3), q (4, scalar first), v (3), ω_B (3)]``, with
 the node ``i`` of every panel at ``p + R b_i``, ``b_i = R0 (cos 2πi/n, sin 2πi/n, 0)`` (so the
@@ -49,7 +49,7 @@ class Params:
 def make_params(n, R0, delta0, num_modules, *, r_k=1.0, r_c=1.0, chirality=1,
                 damping_scale=1.0, mass=1.0, kc=0.0, t0=0.02, kv=None, kd=None, cv=None,
                 cd=None) -> Params:
-    """Parameters from the design (closed forms of MODEL.md); arrays broadcast to ``(N,)`` /
+    """Parameters from the design (closed forms of docs/model.md); arrays broadcast to ``(N,)`` /
     ``(N, n)``. ``kv, kd, cv, cd`` are the per-truss factors (default 1)."""
     N = num_modules
     d0 = np.broadcast_to(np.asarray(delta0, float), (N,))

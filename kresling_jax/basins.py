@@ -1,9 +1,9 @@
-"""Basin-of-attraction maps (MODEL.md, scene 5): where does a released module settle?
+"""Basin-of-attraction maps (docs/model.md, "The paper's scenes", scene 5): where does a released module settle?
 
 A map is a grid of **designs** (one or two design parameters: ``delta0``, ``R0``, ``r_k`` or the
 damping scale) × **initial compressions**. Every cell is one module (or a chain of ``N``
 identical modules) released from rest at height ``p3_0 = compression`` (every module), at its
-minimum-energy twist, with the chain's default damping (MODEL.md, "Defaults").
+minimum-energy twist, with the chain's default damping (docs/model.md, "Defaults").
 
 **Classification (rigorous energy criterion).** Let ``h_s`` be the saddle height of the design's
 minimum-energy path ``E(p3)`` and ``E_s = E(h_s)`` its energy (from
@@ -39,7 +39,7 @@ every finished chunk is written atomically and a rerun resumes from the chunks o
 finished map is never recomputed). Each chunk is split over all `jax.devices()`: with
 ``partition="shard_map"`` (default) every device runs its own pool on its share (no
 communication inside the solve); ``"auto"`` instead hands one global pool to XLA's automatic
-partitioner (reported far slower for adaptive while-loops, diffrax issue 407; measured in
+partitioner (reported far slower for adaptive while-loops, https://github.com/patrick-kidger/diffrax/issues/407; measured in
 ``benchmarks/basin_throughput.py``). Several hosts: call `jax.distributed.initialize()` on
 every host first; `jax.devices()` then lists every host's devices and the same call shards over
 all of them (every host runs the same program and writes the same chunk files, so give each host
@@ -350,7 +350,7 @@ def _rotate(R, v, transpose=False):
 
 def _full_frame(n, p, y):
     """Panel rotations ``(3, 3, N, W)``, node offsets ``r = R b (3, n, N, W)`` and base nodes
-    ``(3, n, 1, W)`` of a full lane batch ``y (13, N, W)`` (MODEL.md's truss model)."""
+    ``(3, n, 1, W)`` of a full lane batch ``y (13, N, W)`` (docs/model.md's truss model)."""
     q = y[3:7] / jnp.sqrt(jnp.sum(y[3:7] ** 2, axis=0))
     R = jnp.stack([jnp.stack(row) for row in quat_matrix_rows(*q)])  # (3, 3, N, W)
     theta = 2.0 * np.pi * np.arange(n) / n
@@ -1061,7 +1061,7 @@ def basin_map(
 
 def numpy_axial_rhs(t, y, n, R0, delta0, r_k=1.0, r_c=1.0, damping=1.0):
     """``dy/dt`` of one module's axial motion, ``y = [h, φ, ḣ, φ̇]`` (radians), written from
-    MODEL.md's truss forces on explicit node positions in NumPy (independent of the JAX code;
+    docs/model.md's truss forces on explicit node positions in NumPy (independent of the JAX code;
     mass 1, critical damping times `damping`)."""
     del t
     h, phi, hd, phid = y

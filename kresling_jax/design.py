@@ -1,4 +1,4 @@
-"""Differentiable design quantities of one Kresling module (issue 5).
+"""Differentiable design quantities of one Kresling module.
 
 Every quantity is a pure function ``f(mod, **options) -> Quantity`` of a `KreslingModule` whose
 ``value`` `jax.grad` / `jax.jacfwd` go through (with respect to the module's array fields
@@ -11,7 +11,7 @@ solve) is **flagged**: ``Quantity.defined`` is False and ``value`` is NaN, and
 `value_and_grad` (the front end the CLI uses) raises a `ValueError` naming the quantity and the
 reason instead of returning it. Nothing returns a silent NaN.
 
-Conventions: heights ``p3`` in stress-free heights (MODEL.md); `compression` is the initial
+Conventions: heights ``p3`` in stress-free heights (docs/model.md); `compression` is the initial
 height of a module as a fraction of its stress-free height (as in `kresling_jax.scenes`);
 frequencies in the nondimensional time unit of the dynamics; energies in units of
 ``k_a h0²``.
@@ -57,7 +57,7 @@ def _flag(value, defined) -> Quantity:
 
 
 # --------------------------------------------------------------------------------------------
-# Statics (stable states, barriers, compaction; MODEL.md "Quasi-static analysis")
+# Statics (stable states, barriers, compaction; docs/model.md "Quasi-static analysis")
 # --------------------------------------------------------------------------------------------
 
 
@@ -66,7 +66,7 @@ def _bistable(s: StableStates):
 
 
 def compaction_ratio(mod: KreslingModule, *, states: StableStates | None = None) -> Quantity:
-    """``η = h_c / h_d`` (compressed over deployed stable height, MODEL.md). Defined where the
+    """``η = h_c / h_d`` (compressed over deployed stable height, docs/model.md). Defined where the
     design is bistable (regions II-IV; 0 in region II, whose compressed state is flat)."""
     s = stable_states(mod) if states is None else states
     return _flag(s.compaction_ratio, _bistable(s))
@@ -123,7 +123,7 @@ def stored_energy(mod: KreslingModule, *, compression=0.5) -> Quantity:
 
 
 # --------------------------------------------------------------------------------------------
-# Modal quantities (MODEL.md "Modal analysis")
+# Modal quantities (docs/model.md "Modal analysis")
 # --------------------------------------------------------------------------------------------
 
 
@@ -203,7 +203,7 @@ def off_axis_frequency_other(mod: KreslingModule, *,
 
 
 # --------------------------------------------------------------------------------------------
-# Dynamics (MODEL.md "Rigid-panel dynamics"; axial model, one module or a uniform chain)
+# Dynamics (docs/model.md "Rigid-panel dynamics"; axial model, one module or a uniform chain)
 # --------------------------------------------------------------------------------------------
 
 

@@ -1,4 +1,4 @@
-"""Equations of motion of a chain (MODEL.md, "Rigid-panel dynamics", "Chains").
+"""Equations of motion of a chain (docs/model.md, "Rigid-panel dynamics", "Chains of modules").
 
 Two models, one physics:
 

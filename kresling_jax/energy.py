@@ -1,4 +1,4 @@
-"""Strain energy, panel contact and Rayleigh dissipation of a chain (MODEL.md, "Energy and forces").
+"""Strain energy, panel contact and Rayleigh dissipation of a chain (docs/model.md, "Energy and forces").
 
 All forces and torques of the simulator are gradients of the two scalar functions here
 (`potential_energy` and `dissipation`); none is written by hand.
@@ -132,7 +132,7 @@ def dissipation(
     """Rayleigh function ``D = Σ_j ζ_j [Σ_i c_a,i L̇_a,i² + r_c Σ_i c_b,i L̇_b,i²]``.
 
     ``omegas`` are space-frame angular velocities. Its velocity gradient gives the truss damping
-    force ``-2ζ (ṙ·ê) ê`` on an end node (MODEL.md).
+    force ``-2ζ (ṙ·ê) ê`` on an end node (docs/model.md).
     """
     nodes = node_positions(ch, positions, rotations)
     node_vel = velocities[:, None, :] + jnp.cross(omegas[:, None, :], nodes - positions[:, None, :])

@@ -1,4 +1,4 @@
-"""Geometry of Kresling modules and chains (MODEL.md, "Geometry of one module", "Chains").
+"""Geometry of Kresling modules and chains (docs/model.md, "Geometry of one module", "Chains of modules").
 
 Everything is nondimensional: the stress-free module height is ``h0 = 1``, the vertical truss
 stiffness ``k_a = 1`` and, by default, the panel mass ``m = 1``. **Angles are in radians** in the
@@ -8,15 +8,15 @@ Conventions (each one is a parameter; the default is stated):
 
 - Node ``i`` (``i = 0 .. n-1``) of every panel sits, in that panel's body frame, at
   ``R0 (cos 2πi/n, sin 2πi/n, 0)``. A panel's pose is its centre ``p`` and rotation ``R``.
-  (MODEL.md writes the upper panel's nodes with the twist ``δ0`` built in and ``R = I`` at rest;
+  (docs/model.md writes the upper panel's nodes with the twist ``δ0`` built in and ``R = I`` at rest;
   here the twist lives in the pose instead, so that one body frame serves both modules a panel
-  belongs to. MODEL.md's twist ``γ`` of one module is our ``twist - δ0``.)
+  belongs to. docs/model.md's twist ``γ`` of one module is our ``twist - δ0``.)
 - **Chirality** ``χ = +1`` (default): the upper panel of a module is twisted by ``+δ0`` at rest and
   the diagonal truss joins lower node ``i`` to upper node ``i + 1``. ``χ = -1`` is the mirror image
   (twist ``-δ0``, diagonal to node ``i - 1``). A chain may alternate chiralities.
 - **Damping rule** ``"critical"`` (default): ``ζ = damping_scale · a0 / √n``, the value that makes a
   module held by its ``n`` vertical trusses critically damped in linearised axial motion
-  (MODEL.md, "Defaults"; derived in ``tests/test_geometry.py``). ``"absolute"``:
+  (docs/model.md, "Defaults"; derived in ``tests/test_geometry.py``). ``"absolute"``:
   ``ζ = damping_scale``.
 - **Mass** ``m = (ρ/ρ0) π R0²``; the default ``ρ/ρ0 = 1/(π R0²)`` gives ``m = 1`` (the paper's).
   Inertia of a thin disk: ``I_B = m R0²/4 · diag(1, 1, 2)``.
@@ -248,7 +248,7 @@ class Chain(eqx.Module):
 
     @property
     def zeta(self) -> Float[Array, " N"]:
-        """Damping coefficient ``ζ`` of each module (MODEL.md, "Energy and forces")."""
+        """Damping coefficient ``ζ`` of each module (docs/model.md, "Energy and forces")."""
         if self.damping_rule == "critical":
             return self.damping_scale * self.rest_lengths[0] / math.sqrt(self.n)
         return self.damping_scale

@@ -1,4 +1,4 @@
-"""Linear modes about equilibria (MODEL.md, "Modal analysis").
+"""Linear modes about equilibria (docs/model.md, "Modal analysis").
 
 Generalized coordinates of every free panel ``j = 1..N``, in this order:
 ``(p1, p2, p3, γ, β, α)`` (centre, then 3-2-1 Euler angles in **radians**,
@@ -207,7 +207,7 @@ def modal_sweep(
     param: str, values: Float[Array, " B"], base: KreslingModule, states: StableStates
 ) -> ModalSweep:
     """Lowest axial and off-axis frequencies over a sweep of `param` (``"delta0"`` radians, or
-    ``"R0"``) on both stable branches (MODEL.md scene 7), one vmapped computation.
+    ``"R0"``) on both stable branches (docs/model.md, "The paper's scenes", scene 7), one vmapped computation.
 
     `states` is `kresling_jax.statics.stability_sweep(param, values, base)` (passed in so that a
     caller computing both pays for the stable states once).

@@ -1,4 +1,4 @@
-"""Gradient-based design optimisation with box bounds and inequality constraints (issue 5).
+"""Gradient-based design optimisation with box bounds and inequality constraints.
 
 Problem: minimise ``f(x)`` subject to ``g(x) <= 0`` (``M`` constraints) and
 ``lo <= x <= hi``, where ``x`` are design parameters of a `KreslingModule` (``delta0`` in

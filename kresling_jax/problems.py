@@ -1,4 +1,4 @@
-"""Worked design problems (issue 5), each a function returning an `OptimizeResult` (or, for the
+"""Worked design problems, each a function returning an `OptimizeResult` (or, for the
 deployment threshold, a `DeployThreshold`). Angles in **radians**; see `kresling_jax.optimize`.
 """
 
@@ -26,7 +26,7 @@ from .statics import min_energy_twist, path_stiffness, second_stress_free_state
 
 def symmetric_bistable_states(mod: KreslingModule):
     """Region III in closed form plus one saddle search, for optimisation: the compressed state
-    is the second stress-free state (MODEL.md), ``h2² = 1 + 2R0²(cos φ2 - cos δ0)``, and the
+    is the second stress-free state (docs/model.md), ``h2² = 1 + 2R0²(cos φ2 - cos δ0)``, and the
     saddle is the root of ``dE/dp3`` between ``h2`` and 1 (bisection, optimistix). The barrier
     ``E_saddle`` is differentiated by the envelope theorem (``∇_(h, φ) U = 0`` at the saddle,
     so ``dE_s/dθ = ∂U/∂θ`` at the fixed saddle): exact, with no implicit solve.
@@ -111,7 +111,7 @@ def frequency_ratio(
     """Soft to deploy, stiff off-axis: maximise the lowest off-axis frequency of the deployed
     (stress-free) state subject to ``f_axial / f_off_axis <= ratio_max`` and box bounds
     (``δ0`` radians). The zero-stiffness point itself (``f_axial → 0``) sits at
-    ``δ0 = π/2 - π/n`` for every ``R0`` (MODEL.md), so it is not an optimisation problem;
+    ``δ0 = π/2 - π/n`` for every ``R0`` (docs/model.md), so it is not an optimisation problem;
     a target ratio is."""
     base = module() if base is None else base
     args = jnp.asarray(ratio_max, jnp.result_type(base.R0))

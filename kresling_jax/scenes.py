@@ -422,7 +422,7 @@ def load_scene(path: str | Path) -> Scene:
 
 
 # --------------------------------------------------------------------------------------------
-# Presets: the paper's dynamic scenes (MODEL.md scenes 3, 4, 6) and a few of our own
+# Presets: the paper's dynamic scenes (docs/model.md, "The paper's scenes") and a few of our own
 # --------------------------------------------------------------------------------------------
 
 # Physical panels cannot interpenetrate: every paper preset carries the panel-contact term
@@ -432,28 +432,28 @@ _PAPER = dict(modules=4, n=8, R0=0.917, t1=400.0, settle_tol=1e-6, **_CONTACT)
 PRESETS: dict[str, dict] = {
     "fig9": dict(_PAPER, delta0_deg=22.0, compression=0.4, description=(
         "4 modules, δ0 = 22° (monostable), each compressed to 40 % at its min-energy twist, "
-        "released from rest; critical damping (MODEL.md scene 3)")),
+        "released from rest; critical damping (the paper's Fig. 9)")),
     "fig10a": dict(_PAPER, delta0_deg=55.0, compression=0.225, description=(
         "4 modules, δ0 = 55° (bistable), compressed to 22.5 %, released from rest "
-        "(MODEL.md scene 4)")),
+        "(the paper's Fig. 10)")),
     "fig10b": dict(_PAPER, delta0_deg=55.0, compression=0.25, description=(
-        "4 modules, δ0 = 55°, compressed to 25 %, released from rest (MODEL.md scene 4)")),
+        "4 modules, δ0 = 55°, compressed to 25 %, released from rest (the paper's Fig. 10)")),
     "fig10c": dict(_PAPER, delta0_deg=55.0, compression=0.225, damping_scale=0.5,
                    description=("4 modules, δ0 = 55°, compressed to 22.5 %, damping halved "
-                                "(ζ = a0/(2√n)) (MODEL.md scene 4)")),
+                                "(ζ = a0/(2√n)) (the paper's Fig. 10)")),
     "fig12a": dict(_PAPER, delta0_deg=55.0, compression=0.225,
                    kicks=[dict(panel=4, velocity=[0.0, 0.0, 0.1], omega=[0.0, 0.3, 0.0])],
                    description=("fig10a with an off-axis kick of the top panel: "
-                                "ṗ3 = 0.1, ω2 = 0.3 (MODEL.md scene 6)")),
+                                "ṗ3 = 0.1, ω2 = 0.3 (the paper's Fig. 12)")),
     "fig12b": dict(_PAPER, delta0_deg=55.0, compression=0.225,
                    kicks=[dict(panel=4, velocity=[0.0, 0.0, 0.1], omega=[0.0, 0.4, 0.0])],
                    description=("fig10a with a larger kick of the top panel: "
-                                "ṗ3 = 0.1, ω2 = 0.4 (MODEL.md scene 6)")),
+                                "ṗ3 = 0.1, ω2 = 0.4 (the paper's Fig. 12)")),
     "fig12c": dict(_PAPER, delta0_deg=55.0, compression=0.225,
                    defects=[dict(module=m, family="vertical", trusses=[0, 1], stiffness=0.5,
                                  damping=0.5) for m in range(1, 5)],
                    description=("fig10a, no kick, vertical trusses 0 and 1 (one side) of every "
-                                "module at 50 % stiffness and damping (MODEL.md scene 6; the "
+                                "module at 50 % stiffness and damping (the paper's Fig. 12; the "
                                 "damaged side runs the height of the tube: our choice)")),
     "single55": dict(_PAPER, modules=1, delta0_deg=55.0, compression=0.225,
                      description="one module, δ0 = 55°, compressed to 22.5 %, released"),

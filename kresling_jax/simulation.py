@@ -1,4 +1,4 @@
-"""Time integration of a chain with diffrax (MODEL.md, "Rigid-panel dynamics").
+"""Time integration of a chain with diffrax (docs/model.md, "Rigid-panel dynamics").
 
 `simulate` is the one entry point: it integrates the full 6-DOF or the reduced axial model with
 an adaptive Runge-Kutta method (Tsit5 by default; Dopri5, Dopri8, Bosh3 explicit; Kvaerno5
@@ -216,7 +216,7 @@ def simulate(
       ``diffrax.ForwardMode()`` with `jax.jacfwd`: it is cheaper and exact to the solver's
       accuracy, whereas reverse mode through the adaptive step controller drifts at very tight
       tolerances (measured with Tsit5 on one module: 6e-10 relative error at ``rtol = 1e-8``,
-      4e-5 at ``rtol = 1e-12``; cf. diffrax issue 499).
+      4e-5 at ``rtol = 1e-12``; cf. https://github.com/patrick-kidger/diffrax/issues/499).
     - `throw`: raise a runtime error if the run did not complete or settle (default ``False``:
       the failure is reported in ``Solution.status``, also per element under `vmap`).
 

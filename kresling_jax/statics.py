@@ -1,4 +1,4 @@
-"""Quasi-static analysis (MODEL.md, "Quasi-static analysis").
+"""Quasi-static analysis (docs/model.md, "Quasi-static analysis").
 
 - the minimum-energy deployment path ``φ*(p3)``, ``E(p3)`` (`min_energy_twist`, `energy_path`)
   and the energy landscape over ``(p3, φ)`` (`energy_landscape`, `energy_map` over designs);
@@ -8,7 +8,7 @@
   (`region_boundaries`).
 
 Twists here are **radians**. ``φ`` is a module's relative twist (upper panel relative to lower,
-``φ = χ δ0`` at rest); MODEL.md's ``γ`` is ``φ - χ δ0`` (zero at the stress-free state).
+``φ = χ δ0`` at rest); docs/model.md's ``γ`` is ``φ - χ δ0`` (zero at the stress-free state).
 """
 
 from __future__ import annotations
@@ -78,7 +78,7 @@ class PathPoint(eqx.Module):
 
     - `height`: prescribed height ``p3``.
     - `phi`: minimising relative twist ``φ*`` (radians).
-    - `gamma`: ``φ* - χ δ0`` (radians; MODEL.md's ``γ``, 0 at the stress-free state).
+    - `gamma`: ``φ* - χ δ0`` (radians; docs/model.md's ``γ``, 0 at the stress-free state).
     - `energy`: strain energy ``E(p3)``.
     - `strain_vertical`, `strain_diagonal`: ``Δa/a0`` and ``Δb/b0``.
     - `ok`: the minimisation converged.
@@ -113,7 +113,7 @@ def energy_path(mod: KreslingModule, heights: Float[Array, "..."], **kwargs) -> 
 
 
 # --------------------------------------------------------------------------------------------
-# Energy landscape, stable states, regions (MODEL.md, "Quasi-static analysis")
+# Energy landscape, stable states, regions (docs/model.md, "Quasi-static analysis")
 # --------------------------------------------------------------------------------------------
 
 DEFAULT_HEIGHT_GRID = 96
@@ -127,7 +127,7 @@ def energy_landscape(
     mod: KreslingModule, heights: Float[Array, " H"], twists: Float[Array, " T"]
 ) -> Float[Array, "H T"]:
     """Strain energy of a module on the grid ``heights × twists`` (relative twists ``φ``,
-    radians; MODEL.md scene 1). ``result[i, j] = E(heights[i], twists[j])``."""
+    radians; docs/model.md, "The paper's scenes", scene 1). ``result[i, j] = E(heights[i], twists[j])``."""
     heights, twists = jnp.asarray(heights), jnp.asarray(twists)
     if heights.ndim != 1 or twists.ndim != 1:
         raise ValueError(
@@ -137,7 +137,7 @@ def energy_landscape(
 
 
 def second_stress_free_state(mod: KreslingModule) -> tuple[Float[Array, ""], Float[Array, ""]]:
-    """Closed form of the second stress-free state (MODEL.md): relative twist
+    """Closed form of the second stress-free state (docs/model.md): relative twist
     ``φ2 = χ (π - 2π/n - δ0)`` (radians) and ``h2² = 1 + 2R0²(cos φ2 - cos δ0)``.
 
     **Returns:** ``(phi2, h2_squared)``; the state exists where ``h2_squared > 0``.
@@ -182,7 +182,7 @@ class StableStates(eqx.Module):
       minimum of ``E(p3)`` other than the extended one, the flat state ``p3 = 0`` included).
       Placeholder: the extended state.
     - `has_other`: whether a second stable state exists (bool).
-    - `region`: 1..4 for MODEL.md's regions I..IV (int). I: monostable; II: the other state has
+    - `region`: 1..4 for docs/model.md's regions I..IV (int). I: monostable; II: the other state has
       positive energy (the flat state); III: zero-energy other state below 1; IV: above 1.
     - `saddle_height`, `saddle_phi`, `saddle_energy`: highest maximum of ``E(p3)`` between the
       two stable states (placeholder: the extended state).
@@ -358,7 +358,7 @@ def stable_states(
 
 
 def classify_region(mod: KreslingModule, **kwargs) -> Int[Array, ""]:
-    """MODEL.md region of a design, 1..4 for I..IV (see `StableStates.region`). Keyword
+    """docs/model.md region of a design, 1..4 for I..IV (see `StableStates.region`). Keyword
     arguments go to `stable_states`."""
     return stable_states(mod, **kwargs).region
 
@@ -524,7 +524,7 @@ def energy_map(
     num_grid: int = DEFAULT_TWIST_GRID,
 ) -> Float[Array, "B H"]:
     """Energy ``E(p3)`` along the minimum-energy path for every design of a sweep of `param`
-    (``"delta0"`` radians, or ``"R0"``) at the given heights: ``(B, H)`` (MODEL.md scene 2)."""
+    (``"delta0"`` radians, or ``"R0"``) at the given heights: ``(B, H)`` (docs/model.md, "The paper's scenes", scene 2)."""
     if param not in DESIGN_PARAMS:
         raise ValueError(f"param must be one of {DESIGN_PARAMS}, got {param!r}")
     values = _check_values(values, jnp.result_type(getattr(base, param)), param)

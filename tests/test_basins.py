@@ -1,4 +1,4 @@
-"""Basin maps (issue 4): the batched integrator against `simulate` and scipy, chunked and
+"""Basin maps: the batched integrator against `simulate` and scipy, chunked and
 resumed runs, sharding, determinism, save/load, CLI.
 
 Every map here has the same small shape so that each xdist worker compiles the statics and the

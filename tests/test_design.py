@@ -1,4 +1,4 @@
-"""Design quantities, their gradients, the optimiser and the worked problems (issue 5).
+"""Design quantities, their gradients, the optimiser and the worked problems.
 
 Cost is compilation: every jitted function below is built once at module level and shared;
 finite differences reuse the compiled function that gives the gradient (its `aux` values).

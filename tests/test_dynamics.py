@@ -1,4 +1,4 @@
-"""Forces from autodiff, conservation laws, symmetry and the two models (MODEL.md)."""
+"""Forces from autodiff, conservation laws, symmetry and the two models (docs/model.md)."""
 
 import math
 
@@ -39,7 +39,7 @@ def _random_state(key, ch, spread=0.15):
 
 
 def _explicit_forces(ch, y, vel, om):
-    """Truss forces and torques written out from MODEL.md, independently of the energy."""
+    """Truss forces and torques written out from docs/model.md, independently of the energy."""
     P, R = (np.asarray(a) for a in dynamics.full_poses(y))
     b = np.asarray(kj.geometry.panel_nodes(ch.n, ch.R0))
     X = P[:, None, :] + np.einsum("jab,ib->jia", R, b)

@@ -1,4 +1,4 @@
-"""Robustness (issue 8): numerical extremes, bad input, failures reported and not hidden, data
+"""Robustness: numerical extremes, bad input, failures reported and not hidden, data
 safety and determinism, across statics, dynamics, modes, scenes, the CLI and basin maps.
 
 Every case either returns a finite, physically checked answer (energy balance, symmetry,

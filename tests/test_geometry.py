@@ -1,4 +1,4 @@
-"""Geometry, rotations and validation (MODEL.md "Geometry", "Rigid-panel dynamics")."""
+"""Geometry, rotations and validation (docs/model.md "Geometry", "Rigid-panel dynamics")."""
 
 import math
 
@@ -22,7 +22,7 @@ def test_rest_lengths_match_node_geometry(n, R0, d):
     La, Lb = energy.truss_lengths(ch, energy.node_positions(ch, pos, R))
     np.testing.assert_allclose(La, mod.a0, rtol=1e-14)
     np.testing.assert_allclose(Lb, mod.b0, rtol=1e-14)
-    # closed forms of MODEL.md
+    # closed forms of docs/model.md
     np.testing.assert_allclose(mod.a0**2, 1 + 2 * R0**2 * (1 - math.cos(math.radians(d))))
     np.testing.assert_allclose(
         mod.b0**2, 1 + 2 * R0**2 * (1 - math.cos(math.radians(d) + 2 * math.pi / n)))
@@ -70,7 +70,7 @@ def test_euler_rate_matrix_matches_rotation_derivative():
     W = Rdot @ R(0.0).T
     omega = jnp.array([W[2, 1], W[0, 2], W[1, 0]])
     np.testing.assert_allclose(rotations.euler_rate_matrix(th) @ thd, omega, atol=1e-13)
-    # The (3,3) entry is -sin β (MODEL.md corrects the paper's +sin β).
+    # The (3,3) entry is -sin β (docs/model.md corrects the paper's +sin β).
     np.testing.assert_allclose(rotations.euler_rate_matrix(th)[2, 2], -jnp.sin(th[1]))
 
 

@@ -1,4 +1,4 @@
-"""Linear modes (MODEL.md, "Modal analysis")."""
+"""Linear modes (docs/model.md, "Modal analysis")."""
 
 import math
 

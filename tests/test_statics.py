@@ -1,4 +1,4 @@
-"""Statics: stable states, regions and their boundaries (MODEL.md, "Quasi-static analysis")."""
+"""Statics: stable states, regions and their boundaries (docs/model.md, "Quasi-static analysis")."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""``kresling optimize PROBLEM.toml``: solve a declarative design problem (issue 5).
+"""``kresling optimize PROBLEM.toml``: solve a declarative design problem.
 
 TOML keys (angles in **degrees**; every key optional except ``problem``; any other key is an
 error naming it):

@@ -15,7 +15,7 @@ from ._sweep import add_sweep_parser, out_dir, region_names, shown_value, sweep_
 
 def register(sub) -> None:
     add_sweep_parser(sub, "stability", "stable states and regions over delta0 or R0",
-                     "Stable states, barriers, compaction ratio and regions I-IV (MODEL.md) "
+                     "Stable states, barriers, compaction ratio and regions I-IV (docs/model.md) "
                      "over a sweep of delta0 (degrees) or R0; region boundaries by bisection.",
                      _run)
 

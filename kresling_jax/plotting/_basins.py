@@ -1,4 +1,4 @@
-"""Basin-of-attraction map figure (MODEL.md, scene 5)."""
+"""Basin-of-attraction map figure (docs/model.md, "The paper's scenes", scene 5)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Figures of the quasi-static and modal analysis (MODEL.md scenes 1, 2 and 7).
+"""Figures of the quasi-static and modal analysis (docs/model.md, "The paper's scenes", scenes 1, 2 and 7).
 
 Every function returns a `matplotlib.figure.Figure` (no pyplot state). Twists and ``δ0`` are
 drawn in degrees.
@@ -133,7 +133,7 @@ def plot_compaction(values, states, param: str = "delta0") -> Figure:
 
 def plot_modal(sweep, param: str = "delta0", states=None) -> Figure:
     """Lowest axial and off-axis frequencies over a design sweep on both stable branches
-    (a `kresling_jax.modes.ModalSweep`; MODEL.md scene 7). Regions shaded if `states`."""
+    (a `kresling_jax.modes.ModalSweep`; docs/model.md, "The paper's scenes", scene 7). Regions shaded if `states`."""
     x, label = _design_axis(sweep.values, param)
     fig = Figure(figsize=(7, 4.5), layout="constrained")
     ax = fig.subplots()

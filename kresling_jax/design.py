@@ -48,6 +48,11 @@ class Quantity(eqx.Module):
     value: Float[Array, ""]
     defined: Bool[Array, ""]
 
+    def __repr__(self) -> str:
+        from ._pretty import repr_quantity
+
+        return repr_quantity(self)
+
 
 def _flag(value, defined) -> Quantity:
     defined = jnp.asarray(defined, bool) & jnp.isfinite(value)
@@ -290,6 +295,11 @@ class DesignJacobian(eqx.Module):
     defined: Bool[Array, " Q"]
     grad: Float[Array, "Q 3"]
 
+    def __repr__(self) -> str:
+        from ._pretty import repr_design_jacobian
+
+        return repr_design_jacobian(self)
+
 
 ALL_PARAMS = ("delta0", "R0", "r_k")
 
@@ -382,6 +392,11 @@ class QuantityGrad(eqx.Module):
     value: Float[Array, ""]
     grad: Float[Array, " P"]
     defined: Bool[Array, ""]
+
+    def __repr__(self) -> str:
+        from ._pretty import repr_quantity_grad
+
+        return repr_quantity_grad(self)
 
 
 def value_and_grad(name: str, mod: KreslingModule, *, params: Sequence[str] = ("delta0", "R0"),

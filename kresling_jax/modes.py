@@ -85,6 +85,11 @@ class Modes(eqx.Module):
     residual: Float[Array, "..."]
     stable: Bool[Array, "..."]
 
+    def __repr__(self) -> str:
+        from ._pretty import repr_modes
+
+        return repr_modes(self)
+
 
 def generalized_modes(K: Float[Array, "D D"], M: Float[Array, "D D"]):
     """Solve ``K x = λ M x`` for symmetric ``K`` and s.p.d. ``M``: ``M = L Lᵀ``,
@@ -184,6 +189,11 @@ class ModalSweep(eqx.Module):
     valid_B: Bool[Array, " B"]
     stable_B: Bool[Array, " B"]
     height_B: Float[Array, " B"]
+
+    def __repr__(self) -> str:
+        from ._pretty import repr_modal_sweep
+
+        return repr_modal_sweep(self)
 
 
 @eqx.filter_jit

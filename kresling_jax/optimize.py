@@ -71,6 +71,11 @@ class OptimizeResult(eqx.Module):
     def num_iterations(self) -> int:
         return int(self.history_x.shape[0] - 1)
 
+    def __repr__(self) -> str:
+        from ._pretty import repr_optimize_result
+
+        return repr_optimize_result(self)
+
 
 def _to_x(z, lo, hi):
     return lo + (hi - lo) * 0.5 * (1.0 + jnp.sin(z))

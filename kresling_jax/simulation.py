@@ -110,6 +110,11 @@ class Solution(eqx.Module):
                 return name
         raise ValueError("status_name needs the Solution of one run, not a batch")
 
+    def __repr__(self) -> str:
+        from ._pretty import repr_solution
+
+        return repr_solution(self)
+
 
 
 def vector_field(model: str):

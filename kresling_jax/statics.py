@@ -92,6 +92,11 @@ class PathPoint(eqx.Module):
     strain_diagonal: Float[Array, "..."]
     ok: Bool[Array, "..."]
 
+    def __repr__(self) -> str:
+        from ._pretty import repr_path_point
+
+        return repr_path_point(self)
+
 
 def energy_path(mod: KreslingModule, heights: Float[Array, "..."], **kwargs) -> PathPoint:
     """The minimum-energy path ``φ*(p3)``, ``E(p3)`` and truss strains at the given heights
@@ -214,6 +219,11 @@ class StableStates(eqx.Module):
     flat_stiffness: Float[Array, "..."]
     num_stationary: Int[Array, "..."]
     ok: Bool[Array, "..."]
+
+    def __repr__(self) -> str:
+        from ._pretty import repr_stable_states
+
+        return repr_stable_states(self)
 
 
 def _bracketed(h, args):
@@ -357,6 +367,53 @@ def stable_states(
     )
 
 
+class WellCriterion(eqx.Module):
+    """What separates a module's extended well from its other well (docs/model.md, "Outcome and
+    basin criterion"); batched designs give leading axes.
+
+    **Fields:**
+
+    - `saddle_height`: ``h_s``; for a monostable design the flat state ``p3 = 0`` (which
+      separates the stress-free state from its mirror image).
+    - `barrier`: ``E_s = E(h_s)``, the least strain energy of any axisymmetric state at ``|p3| =
+      h_s``.
+    - `other_energy`: ``E_o``, strain energy of the other stable state (0 when monostable).
+    - `extended_above`: whether the extended well lies at ``|p3| > h_s`` (false in region IV,
+      whose other state is taller than the stress-free one).
+    - `ok`: the statics behind it converged.
+    """
+
+    saddle_height: Float[Array, "..."]
+    barrier: Float[Array, "..."]
+    other_energy: Float[Array, "..."]
+    extended_above: Bool[Array, "..."]
+    ok: Bool[Array, "..."]
+
+    def __repr__(self) -> str:
+        from ._pretty import repr_well_criterion
+
+        return repr_well_criterion(self)
+
+
+def well_criterion(mod: KreslingModule, **kwargs) -> WellCriterion:
+    """The energy criterion's inputs for one design (`vmap` for many). Keyword arguments go to
+    `stable_states`. Chirality plays no part (energies and heights are mirror-symmetric)."""
+    st = stable_states(mod, **kwargs)
+    zero = jnp.zeros_like(jnp.asarray(mod.R0))
+    phi0, ok0 = min_energy_twist(mod, zero)
+    e_flat = module_energy(mod, zero, phi0)
+    bi = st.has_other
+    h_s = jnp.where(bi, st.saddle_height, 0.0)
+    e_s = jnp.where(bi, st.saddle_energy, e_flat)
+    return WellCriterion(
+        saddle_height=h_s,
+        barrier=e_s,
+        other_energy=jnp.where(bi, st.other_energy, 0.0),
+        extended_above=jnp.where(bi, st.extended_height > st.saddle_height, True),
+        ok=st.ok & ok0 & jnp.isfinite(e_s) & jnp.isfinite(h_s),
+    )
+
+
 def classify_region(mod: KreslingModule, **kwargs) -> Int[Array, ""]:
     """docs/model.md region of a design, 1..4 for I..IV (see `StableStates.region`). Keyword
     arguments go to `stable_states`."""
@@ -435,6 +492,35 @@ class RegionBoundaries(eqx.Module):
     to_region: Int[Array, " K"]
     width: Float[Array, " K"]
 
+    def __repr__(self) -> str:
+        from ._pretty import repr_region_boundaries
+
+        return repr_region_boundaries(self)
+
+
+def _merge_at_merger(lo, hi, r_lo, r_hi, n: int):
+    """One III/IV boundary at the merger point ``δ* = π/2 - π/n`` instead of two around it.
+
+    At ``δ*`` the closed-form second stress-free state reaches ``p3 = 1`` for every ``R0`` and
+    ``r_k``: regions III and IV meet there, with one degenerate (zero-stiffness) state at the
+    point itself. Within a few thousandths of a degree of it the second state is closer to
+    ``p3 = 1`` than the height grid resolves, so the sweep sees region I in a sliver around
+    ``δ*``; a III→I→IV (or IV→I→III) pair of boundaries around ``δ*`` is that sliver, and it is
+    replaced by one boundary at ``δ*`` exactly (width 0)."""
+    merger = math.pi / 2 - math.pi / n
+    keep = np.ones(lo.size, bool)
+    lo, hi, r_lo, r_hi = lo.copy(), hi.copy(), r_lo.copy(), r_hi.copy()
+    for k in range(lo.size - 1):
+        pair = {int(r_lo[k]), int(r_hi[k + 1])}
+        sliver = (int(r_hi[k]) == 1 and int(r_lo[k + 1]) == 1 and pair == {3, 4}
+                  and min(lo[k], hi[k]) - 1e-3 <= merger <= max(lo[k + 1], hi[k + 1]) + 1e-3
+                  and abs(0.5 * (lo[k + 1] + hi[k + 1] - lo[k] - hi[k])) < math.radians(0.1))
+        if keep[k] and sliver:
+            lo[k] = hi[k] = merger
+            r_hi[k] = r_hi[k + 1]
+            keep[k + 1] = False
+    return lo[keep], hi[keep], r_lo[keep], r_hi[keep]
+
 
 def region_boundaries(
     param: str,
@@ -500,6 +586,8 @@ def region_boundaries(
         new_lo = np.where(found, np.where(j > 0, pts[rows, np.maximum(j - 1, 0)], lo),
                           pts[:, -1])
         lo, hi = new_lo, new_hi
+    if param == "delta0":
+        lo, hi, r_lo, r_hi = _merge_at_merger(lo, hi, r_lo, r_hi, base.n)
     return RegionBoundaries(
         value=jnp.asarray(0.5 * (lo + hi), dtype),
         from_region=jnp.asarray(r_lo, jnp.int32),

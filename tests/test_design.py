@@ -273,7 +273,9 @@ def test_chain_deployment_threshold_and_most_robust_design():
 
 def test_cli_grad(capsys):
     assert main(["grad", "--list"]) == 0
-    assert capsys.readouterr().out.split() == list(kd.QUANTITIES)
+    lines = capsys.readouterr().out.splitlines()  # name, description, [unit]
+    assert [line.split()[0] for line in lines] == list(kd.QUANTITIES)
+    assert all(line.rstrip().endswith("]") for line in lines)
     assert main(["grad", "compaction_ratio", "--n", "8", "--R0", "0.917", "--delta0", "55",
                  "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
@@ -283,6 +285,8 @@ def test_cli_grad(capsys):
     np.testing.assert_allclose(out["grad"]["delta0"], float(jac[k, 0]) * math.pi / 180,
                                rtol=1e-9)  # per degree
     np.testing.assert_allclose(out["grad"]["R0"], float(jac[k, 1]), rtol=1e-9)
+    assert out["unit"] == "dimensionless"
+    assert out["grad_units"] == {"delta0": "per_degree", "R0": "per_unit_R0"}
     # Undefined: a monostable design has no compaction ratio.
     assert main(["grad", "compaction_ratio", "--delta0", "30", "--R0", "1.5", "--json"]) == 2
     assert "undefined" in capsys.readouterr().err
@@ -297,6 +301,13 @@ def test_cli_optimize(tmp_path, capsys, frequency):
     assert main(["optimize", str(path), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["converged"] and out["history_length"] >= 2
+    (c,) = out["constraints"]  # the frequency ratio, in its own terms
+    assert c["name"] == "frequency_ratio" and c["relation"] == "<=" and c["bound"] == 0.3
+    np.testing.assert_allclose(c["value"], (c["g"] + 1.0) * 0.3, rtol=1e-12)
+    assert c["satisfied"] and c["value"] <= 0.3 + 1e-6
+    for p, b in out["bounds"].items():
+        assert b["lower"] <= out["optimum"][p] <= b["upper"]
+        assert (b["at_bound"] is not None) == (p in out["on_bound"])
     np.testing.assert_allclose(out["optimum"]["delta0"], math.degrees(frequency.optimum[0]),
                                atol=1e-6)
     path.write_text(src + "\nratio_maxx = 0.2\n")

@@ -232,3 +232,14 @@ def test_figures(sweep, boundaries):
     fig = plot_energy_vs_design(values, heights, energies, sw, "delta0", boundaries)
     assert isinstance(fig, Figure)
     assert isinstance(plot_compaction(values, sw, "delta0"), Figure)
+
+
+def test_zero_stiffness_point_is_one_boundary(base):
+    # A sweep whose grid hits δ* = π/2 - π/n exactly (67.5° for n = 8): one III→IV boundary at
+    # δ*, not a sliver of region I between two boundaries 0.003° apart.
+    values = jnp.radians(67.5 + 0.25 * (jnp.arange(N_SWEEP) - N_SWEEP // 2))  # one compile
+    assert np.any(np.isclose(np.degrees(np.asarray(values)), 67.5))
+    b = region_boundaries("delta0", values, base)
+    assert np.asarray(b.from_region).tolist() == [3]
+    assert np.asarray(b.to_region).tolist() == [4]
+    np.testing.assert_allclose(float(b.value[0]), math.pi / 2 - math.pi / 8, atol=1e-12)

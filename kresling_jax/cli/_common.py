@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 
 import numpy as np
@@ -49,3 +50,37 @@ def _nan_to_none(v):
 def print_json(obj) -> None:
     json.dump(to_jsonable(obj), sys.stdout, allow_nan=False)
     sys.stdout.write("\n")
+
+
+# --------------------------------------------------------------------------------------------
+# Warnings: probable mistakes, one line each on stderr (the exit status is unchanged)
+# --------------------------------------------------------------------------------------------
+
+RADIAN_LOOKALIKE_DEG = 3.0  # every angle below this many degrees looks like radians
+
+
+def warn(command: str, parameter: str, message: str) -> None:
+    """Print ``kresling COMMAND: warning: PARAMETER: MESSAGE`` on one line of stderr."""
+    text = f"kresling {command}: warning: {parameter}: {message}"
+    print(" ".join(text.split()), file=sys.stderr)
+
+
+def warn_if_radians(command: str, parameter: str, degrees) -> bool:
+    """Warn when every angle of `degrees` (a CLI or TOML value, meant in degrees) is below
+    3 degrees in magnitude, as a value in radians would be. **Returns** whether it warned."""
+    v = np.atleast_1d(np.asarray(degrees, float)).ravel()
+    v = v[np.isfinite(v)]
+    if not v.size or not np.all(np.abs(v) < RADIAN_LOOKALIKE_DEG):
+        return False
+    one = bool(np.all(v == v[0]))
+    shown = f"{v[0]:g} deg looks" if one else f"{v.min():g}..{v.max():g} deg look"
+    every = "" if one else "every value "
+    big = float(v[np.argmax(np.abs(v))])
+    warn(command, parameter, f"{shown} like radians ({every}below {RADIAN_LOOKALIKE_DEG:g} "
+         f"deg); angles are in degrees here ({big:g} rad = {math.degrees(big):.4g} deg)")
+    return True
+
+
+def plain(text: str) -> str:
+    """Help text from a Markdown docstring: code marks and emphasis removed."""
+    return text.replace("``", "").replace("`", "").replace("**", "")

@@ -17,6 +17,7 @@ import numpy as np
 from .. import _io
 from ..geometry import module
 from ..statics import REGION_NAMES
+from ._common import warn, warn_if_radians
 
 DEFAULT_RANGES = {"delta0": (10.0, 85.0), "R0": (0.6, 1.8)}
 
@@ -30,14 +31,16 @@ def add_sweep_parser(sub, name: str, help: str, description: str, func) -> None:
 
 def add_sweep_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--param", choices=("delta0", "R0"), default="delta0",
-                   help="design parameter swept (default delta0, in degrees)")
+                   help="design parameter swept: delta0 (degrees, the default) or R0 "
+                   "(stress-free heights)")
     p.add_argument("--start", type=float, default=None,
                    help="first value (default 10 deg for delta0, 0.6 for R0)")
     p.add_argument("--stop", type=float, default=None,
                    help="last value (default 85 deg for delta0, 1.8 for R0)")
     p.add_argument("--num", type=int, default=300, help="number of designs (default 300)")
     p.add_argument("--n", type=int, default=8, help="polygon sides (default 8)")
-    p.add_argument("--R0", type=float, default=0.917, help="panel radius (default 0.917)")
+    p.add_argument("--R0", type=float, default=0.917,
+                   help="panel radius in stress-free heights (default 0.917)")
     p.add_argument("--delta0", type=float, default=53.0,
                    help="stress-free twist in degrees when sweeping R0 (default 53)")
     p.add_argument("--rk", type=float, default=1.0, help="stiffness ratio k_b/k_a (default 1)")
@@ -46,6 +49,10 @@ def add_sweep_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--force", action="store_true", help="overwrite results already in --out")
     p.add_argument("--precision", choices=("f64", "f32"), default="f64",
                    help="floating-point precision (default f64)")
+
+
+def _command(args) -> str:
+    return getattr(args, "command", None) or "sweep"
 
 
 def sweep_setup(args):
@@ -57,11 +64,15 @@ def sweep_setup(args):
     stop = stop if args.stop is None else args.stop
     if not (math.isfinite(start) and math.isfinite(stop)) or not start < stop:
         raise ValueError(f"--start must be finite and below --stop, got {start} and {stop}")
+    shown = np.linspace(start, stop, args.num)
+    if args.param == "delta0":
+        warn_if_radians(_command(args), "--start/--stop (delta0)", shown)
+    else:
+        warn_if_radians(_command(args), "--delta0", args.delta0)
     dtype = jnp.float32 if args.precision == "f32" else jnp.float64
     base = module(n=args.n, R0=args.R0, delta0=math.radians(args.delta0), r_k=args.rk)
     if dtype == jnp.float32:
         base = jax.tree_util.tree_map(lambda x: x.astype(dtype), base)
-    shown = np.linspace(start, stop, args.num)
     values = np.radians(shown) if args.param == "delta0" else shown
     return base, jnp.asarray(values, dtype), shown
 
@@ -72,6 +83,17 @@ def shown_value(x, param: str) -> float:
 
 def region_names(region) -> list[str]:
     return [REGION_NAMES[int(r) - 1] for r in np.asarray(region)]
+
+
+def warn_if_undefined(args, ok, what: str = "stable-state search") -> bool:
+    """Warn when no design of the sweep is defined (`ok` false everywhere)."""
+    if np.any(np.asarray(ok)):
+        return False
+    warn(_command(args), f"--param {args.param}",
+         f"every point of the sweep is undefined (the {what} failed at all {len(np.asarray(ok))}"
+         f" designs); check --start/--stop ({'degrees' if args.param == 'delta0' else 'h0'}) "
+         "and the fixed design options")
+    return True
 
 
 def out_dir(args, command: str) -> Path:

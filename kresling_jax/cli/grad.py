@@ -6,9 +6,24 @@ import math
 
 import numpy as np
 
+from .._pretty import QUANTITY_INFO, gradient_unit
 from ..design import QUANTITIES, USES_COMPRESSION, value_and_grad
 from ..geometry import module
-from ._common import print_json
+from ._common import print_json, warn_if_radians
+
+# Gradient units at the CLI (which speaks degrees): d(value)/d(param) per unit of the parameter.
+GRAD_UNITS = {"delta0": "per_degree", "R0": "per_unit_R0", "r_k": "per_unit_r_k"}
+
+
+def quantity_table() -> list[dict]:
+    """``{"name", "description", "unit"}`` of every quantity, in registry order."""
+    return [{"name": q, "description": QUANTITY_INFO[q][0], "unit": _unit(q)}
+            for q in QUANTITIES]
+
+
+def _unit(quantity: str) -> str:
+    u = QUANTITY_INFO[quantity][1]
+    return u[1:-1] if u.startswith("(") and u.endswith(")") else u.split(" (", 1)[0]
 
 
 def register(sub) -> None:
@@ -19,7 +34,8 @@ def register(sub) -> None:
         "forward mode through the deployment simulation). Undefined quantities (e.g. no "
         "second stable state) are an error, exit code 2.")
     p.add_argument("quantity", nargs="?", help="quantity name (see --list)")
-    p.add_argument("--list", action="store_true", help="print the quantity names and exit")
+    p.add_argument("--list", action="store_true",
+                   help="print one line per quantity (name, description, unit) and exit")
     p.add_argument("--n", type=int, default=8, help="polygon sides (default 8)")
     p.add_argument("--R0", type=float, default=0.917, help="panel radius (default 0.917)")
     p.add_argument("--delta0", type=float, default=55.0, help="stress-free twist, degrees "
@@ -39,13 +55,19 @@ def register(sub) -> None:
 
 def _run(args) -> int:
     if args.list:
-        names = list(QUANTITIES)
-        print_json(names) if args.json else print("\n".join(names))
+        table = quantity_table()
+        if args.json:
+            print_json(table)
+        else:
+            width = max(len(q["name"]) for q in table)
+            for q in table:
+                print(f"{q['name']:<{width}}  {q['description']}  [{q['unit']}]")
         return 0
     if args.quantity is None:
         raise ValueError("give a QUANTITY (or --list)")
     if args.quantity not in QUANTITIES:
         raise ValueError(f"unknown quantity {args.quantity!r}; known: {', '.join(QUANTITIES)}")
+    warn_if_radians(args.command, "--delta0", args.delta0)
     mod = module(n=args.n, R0=args.R0, delta0=math.radians(args.delta0), r_k=args.rk)
     opts = {}
     if args.quantity in USES_COMPRESSION:
@@ -62,11 +84,16 @@ def _run(args) -> int:
     res = value_and_grad(args.quantity, mod, params=params, **opts)
     grad = dict(zip(params, np.asarray(res.grad).tolist()))
     grad["delta0"] *= math.pi / 180.0  # per degree at the CLI
-    out = {"value": float(res.value), "grad": grad}
+    desc, unit = QUANTITY_INFO[args.quantity][0], _unit(args.quantity)
+    out = {"quantity": args.quantity, "description": desc, "value": float(res.value),
+           "unit": unit, "grad": grad, "grad_units": {k: GRAD_UNITS[k] for k in grad},
+           "design": {"n": args.n, "R0": args.R0, "delta0_deg": args.delta0, "r_k": args.rk},
+           **({"options": opts} if opts else {})}
     if args.json:
         print_json(out)
     else:
-        print(f"{args.quantity} = {out['value']:.12g}")
+        print(f"{args.quantity} = {out['value']:.12g} {unit}  ({desc})")
         for k, v in grad.items():
-            print(f"  d/d{k}{' (per deg)' if k == 'delta0' else ''} = {v:.12g}")
+            per = gradient_unit(QUANTITY_INFO[args.quantity][1], k, degrees=True)
+            print(f"  d/d({k}) = {v:.12g} {per}")
     return 0

@@ -1,4 +1,8 @@
-"""``kresling modal``: lowest axial and off-axis frequencies over a design sweep, both branches."""
+"""``kresling modal``: lowest axial and off-axis frequencies over a design sweep, both branches.
+
+Frequencies are **angular** natural frequencies ``ω`` (``K x = ω² M x``, radians per time unit)
+in units of ``sqrt(k_a/m)`` (nondimensional); cycles per time unit are ``ω / 2π``.
+"""
 
 from __future__ import annotations
 
@@ -8,14 +12,20 @@ from .. import _io
 from ..modes import modal_sweep
 from ..statics import stability_sweep
 from ._common import print_json, to_jsonable
-from ._sweep import add_sweep_parser, out_dir, region_names, sweep_setup
+from ._sweep import add_sweep_parser, out_dir, region_names, sweep_setup, warn_if_undefined
+
+FREQUENCY_UNIT = ("angular frequency omega (rad per time unit) in units of sqrt(k_a/m), "
+                  "nondimensional; cycles per time unit = omega / (2 pi)")
+MAX_ROWS = 40  # the text table shows every row up to this many designs
 
 
 def register(sub) -> None:
     add_sweep_parser(sub, "modal", "modal frequencies over delta0 or R0 on both branches",
                      "Lowest axial and off-axis natural frequencies about the stress-free state "
                      "(branch A) and the other stable state (branch B) over a sweep of delta0 "
-                     "(degrees) or R0. Unstable or missing: null.", _run)
+                     "(degrees) or R0. Frequencies are angular (rad per time unit) in units of "
+                     "sqrt(k_a/m), nondimensional; divide by 2 pi for cycles. Unstable or "
+                     "missing: null.", _run)
 
 
 def _branch(freq, valid):
@@ -27,9 +37,12 @@ def _run(args) -> int:
     states = stability_sweep(args.param, values, base)
     ms = modal_sweep(args.param, values, base, states)
     va, vb = np.asarray(ms.valid_A), np.asarray(ms.valid_B)
+    warn_if_undefined(args, va, "stable-state search or modal analysis")
     data = {
         "param": args.param,
         "units": "deg" if args.param == "delta0" else "1",
+        "frequency_unit": FREQUENCY_UNIT,
+        "height_unit": "h0 (stress-free heights)",
         "values": shown,
         "region": region_names(states.region),
         "A": {"axial": _branch(np.asarray(ms.axial_A), va),
@@ -46,14 +59,29 @@ def _run(args) -> int:
 
     out = out_dir(args, "modal")
     _io.save_json(out / "modal.json", to_jsonable(data))
-    _io.save_npz(out / "modal.npz", **{k: getattr(ms, k) for k in ms.__dataclass_fields__})
+    arrays = {k: getattr(ms, k) for k in ms.__dataclass_fields__}
+    units = {k: ("bool" if k.startswith(("valid", "stable")) else
+                 "h0" if k == "height_B" else FREQUENCY_UNIT) for k in arrays}
+    units["values"] = "rad" if args.param == "delta0" else "h0"
+    _io.save_described_npz(
+        out / "modal.npz", arrays, units=units,
+        description=f"lowest axial and off-axis frequencies over a sweep of {args.param}: "
+        "branch A the stress-free state, branch B the other stable state (NaN: none or "
+        "unstable)", param=args.param, base=_io.module_metadata(base))
     _io.save_figure(out / "modal.png", plot_modal(ms, args.param, states))
     print(f"{len(shown)} designs -> {out}")
-    print(f"{args.param:>10} {'A axial':>9} {'A off':>9} {'B axial':>9} {'B off':>9}")
-    step = max(1, len(shown) // 10)
-    for i in range(0, len(shown), step):
+    print(f"frequencies: {FREQUENCY_UNIT}; A = stress-free state, B = other stable state, "
+          "- = none or unstable")
+    name = f"{args.param} ({'deg' if args.param == 'delta0' else 'h0'})"
+    print(f"{name:>12} {'A axial':>9} {'A off':>9} {'B axial':>9} {'B off':>9}")
+    step = 1 if len(shown) <= MAX_ROWS else -(-len(shown) // MAX_ROWS)
+    rows = range(0, len(shown), step)
+    for i in rows:
         row = [data["A"]["axial"][i], data["A"]["off_axis"][i], data["B"]["axial"][i],
                data["B"]["off_axis"][i]]
         cells = " ".join(f"{x:>9.4f}" if x is not None else f"{'-':>9}" for x in row)
-        print(f"{shown[i]:>10.3f} {cells}")
+        print(f"{shown[i]:>12.4f} {cells}")
+    if len(rows) < len(shown):
+        print(f"(showed {len(rows)} of {len(shown)} rows, one every {step} designs; "
+              f"{len(shown) - len(rows)} left out: every row is in modal.json)")
     return 0

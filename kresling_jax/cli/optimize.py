@@ -23,7 +23,7 @@ import numpy as np
 
 from .. import problems
 from ..geometry import module
-from ._common import print_json
+from ._common import plain, print_json, warn
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -42,7 +42,7 @@ KEYS = {
 
 def register(sub) -> None:
     p = sub.add_parser("optimize", help="solve a declarative design problem (TOML)",
-                       description=__doc__.split("\n\n", 1)[1],
+                       description=plain(__doc__.split("\n\n", 1)[1]),
                        formatter_class=__import__("argparse").RawDescriptionHelpFormatter)
     p.add_argument("problem", help="path to a problem .toml (see examples/)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -95,10 +95,21 @@ def solve(data: dict) -> dict:
             delta0_tol=math.radians(float(data.get("tol_deg", 0.02))), **opts)
         conv = np.asarray(res.converged)
         k = int(np.argmin(np.asarray(res.threshold)))
+        d_opt = math.degrees(float(res.delta0[k]))
+        lo, hi = (math.degrees(v) for v in br[k])
+        at_edge = min(d_opt - lo, hi - d_opt) <= 2 * math.degrees(float(res.width[k]))
         return {
             "problem": name,
-            "optimum": {"delta0": math.degrees(float(res.delta0[k])), "R0": data.get("R0", 0.917)},
+            "optimum": {"delta0": d_opt, "R0": data.get("R0", 0.917)},
+            "units": {"delta0": "deg", "R0": "h0", "objective": "fraction of the stress-free "
+                      "height (deployment threshold)"},
             "objective": float(res.threshold[k]),
+            "objective_name": "deploy_threshold (lowest initial height fraction that deploys)",
+            "constraints": [],
+            "bounds": {"delta0": {"lower": lo, "upper": hi, "at_bound": (
+                "lower" if at_edge and d_opt - lo < hi - d_opt else
+                "upper" if at_edge else None)}},
+            "on_bound": ["delta0"] if at_edge else [],
             "starts": [{"delta0": math.degrees(float(d)), "threshold": float(t)}
                        for d, t in zip(np.asarray(res.delta0), np.asarray(res.threshold))],
             "history_length": int(res.history_delta0.shape[0]),
@@ -126,17 +137,62 @@ def solve(data: dict) -> dict:
                                        **opts)
     x = np.asarray(res.x)
     k = res.best if res.best >= 0 else 0
+    ctol = float(opts.get("ctol", 1e-6))
+    bounds = {"delta0": [math.degrees(v) for v in opts["delta0_bounds"]],
+              "R0": list(opts["R0_bounds"])}
+    optimum = {"delta0": math.degrees(x[k, 0]), "R0": float(x[k, 1])}
+    bound_info = {p: _bound_info(optimum[p], *bounds[p]) for p in optimum}
     return {
         "problem": name,
-        "optimum": {"delta0": math.degrees(x[k, 0]), "R0": float(x[k, 1])},
+        "optimum": optimum,
+        "units": {"delta0": "deg", "R0": "h0", "objective": OBJECTIVES[name][1]},
         "objective": float(res.objective[k]),
-        "constraints": np.asarray(res.constraints[k]),
+        "objective_name": OBJECTIVES[name][0],
+        "constraints": _constraints(name, data, np.asarray(res.constraints[k]), ctol),
+        "bounds": bound_info,
+        "on_bound": [p for p, b in bound_info.items() if b["at_bound"]],
         "starts": [{"delta0": math.degrees(a), "R0": float(b), "objective": float(f)}
                    for (a, b), f in zip(x, np.asarray(res.objective))],
         "history_length": res.num_iterations + 1,
         "converged": bool(np.all(np.asarray(res.converged))),
         "message": res.message,
     }
+
+
+# Objective of each optimisation problem: (name, unit).
+OBJECTIVES = {
+    "max_compaction": ("compaction_ratio (minimised)", "dimensionless"),
+    "frequency_ratio": ("minus off_axis_frequency (minimised, i.e. the off-axis frequency "
+                        "maximised)", "sqrt(k_a/m), angular frequency"),
+}
+BOUND_RTOL = 1e-4  # a parameter within this fraction of its bound width ends on the bound
+
+
+def _bound_info(value: float, lo: float, hi: float) -> dict:
+    tol = BOUND_RTOL * (hi - lo)
+    at = "lower" if value - lo <= tol else "upper" if hi - value <= tol else None
+    return {"lower": lo, "upper": hi, "at_bound": at}
+
+
+def _constraints(name: str, data: dict, g: np.ndarray, ctol: float) -> list[dict]:
+    """Every constraint of the problem in its own terms, from the scaled ``g <= 0`` values:
+    name, value, relation and bound (in the constraint's unit), ``g`` and whether it holds
+    (``g <= tolerance``, the optimiser's feasibility tolerance ``ctol``)."""
+    if name == "max_compaction":
+        b_max = float(data.get("barrier_max", 2e-4))
+        h_min = float(data.get("min_height", 0.05))
+        specs = [("energy_barrier_deploy", "<=", b_max, (g[0] + 1.0) * b_max, "k_a h0^2",
+                  "barrier from the compressed to the deployed state <= barrier_max"),
+                 ("stable_height_compressed", ">=", h_min,
+                  h_min * math.sqrt(max(1.0 - g[1], 0.0)), "h0",
+                  "compressed stable height >= min_height")]
+    else:
+        r_max = float(data.get("ratio_max", 0.3))
+        specs = [("frequency_ratio", "<=", r_max, (g[0] + 1.0) * r_max, "dimensionless",
+                  "axial / off-axis frequency at the stress-free state <= ratio_max")]
+    return [{"name": n, "description": d, "value": v, "relation": rel, "bound": b, "unit": u,
+             "g": float(gi), "tolerance": ctol, "satisfied": bool(gi <= ctol)}
+            for (n, rel, b, v, u, d), gi in zip(specs, g)]
 
 
 def _run(args) -> int:
@@ -149,4 +205,15 @@ def _run(args) -> int:
               f"objective = {out['objective']:.9g}")
         print(f"converged: {out['converged']} ({out['message']}); "
               f"history {out['history_length']} iterations")
+        for c in out["constraints"]:
+            print(f"constraint {c['name']}: {c['value']:.6g} {c['relation']} {c['bound']:.6g} "
+                  f"{c['unit']}: {'satisfied' if c['satisfied'] else 'VIOLATED'}")
+    for p in out["on_bound"]:
+        b = out["bounds"][p]
+        key = {"delta0": "delta0_bounds_deg", "R0": "R0_bounds"}.get(p, p)
+        if out["problem"] == "most_robust_deployment":
+            key = "brackets_deg"
+        warn("optimize", key, f"{p} ends on its {b['at_bound']} bound ({b[b['at_bound']]:g}"
+             f"{' deg' if p == 'delta0' else ''}): the optimum may lie outside the box; "
+             "widen it to check")
     return 0 if out["converged"] else 1

@@ -11,7 +11,7 @@ import numpy as np
 
 from .. import _io
 from ..scenes import DEFAULT_SCENE, MODEL_CHOICES, get_scene, run_scene
-from ._common import add_solver_options, print_json
+from ._common import add_solver_options, print_json, warn, warn_if_radians
 
 
 def register(sub) -> None:
@@ -19,7 +19,7 @@ def register(sub) -> None:
                        description="Simulate a preset scene or a TOML scene file. Angles are "
                        "printed in degrees.")
     p.add_argument("scene", nargs="?", default=DEFAULT_SCENE,
-                   help=f"preset name (see `kresling scenes`) or path to a .toml scene "
+                   help=f"preset name (see: kresling scenes) or path to a .toml scene "
                    f"(default {DEFAULT_SCENE})")
     p.add_argument("--out", default=None,
                    help="output directory (default: a new runs/SCENE/TIMESTAMP directory)")
@@ -27,8 +27,14 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--model", choices=MODEL_CHOICES, default="auto",
                    help="auto (default: axial when the scene is axisymmetric), axial or full")
-    p.add_argument("--t1", type=float, default=None, help="override the scene's duration")
+    p.add_argument("--t1", type=float, default=None,
+                   help="override the scene's duration (time units sqrt(m/k_a))")
     p.add_argument("--max-steps", type=int, default=65536, help="solver step budget")
+    p.add_argument("--until-decided", action="store_true",
+                   help="if the outcome is still undecided at t1, run again with the duration "
+                   "doubled until it is decided or the duration would pass --t-max")
+    p.add_argument("--t-max", type=float, default=1e4,
+                   help="cap on the duration with --until-decided (default 10000)")
     p.add_argument("--animate", action="store_true",
                    help="also write animation.gif, a 3D animation of the trajectory (at most "
                    "about 100 frames; trusses coloured by strain)")
@@ -38,6 +44,7 @@ def register(sub) -> None:
 
 def _run(args) -> int:
     sc = get_scene(args.scene)
+    _warn_scene(args, sc)
     if args.out is None:
         out = Path("runs") / sc.name / time.strftime("%Y%m%d-%H%M%S")
     else:
@@ -45,7 +52,8 @@ def _run(args) -> int:
     out = _io.prepare_out_dir(out, args.force)
     t0 = time.perf_counter()
     res = run_scene(sc, model=args.model, solver=args.solver, rtol=args.rtol, atol=args.atol,
-                    precision=args.precision, max_steps=args.max_steps, t1=args.t1)
+                    precision=args.precision, max_steps=args.max_steps, t1=args.t1,
+                    until_decided=args.until_decided, t_max=args.t_max)
     jax.block_until_ready(res)
     wall = time.perf_counter() - t0
     sol = res.solution
@@ -58,6 +66,8 @@ def _run(args) -> int:
         "ok": bool(sol.ok),
         "final_heights": np.asarray(sol.final_module_heights),
         "final_twists": np.degrees(np.asarray(sol.final_module_twists)),
+        "outcome": list(res.outcome),
+        "decided_at": float(res.decided_at) if res.decided else None,
         "deployed": np.asarray(res.deployed),
         "inverted": np.asarray(sol.inverted),
         "t_final": float(sol.t_final),
@@ -71,12 +81,15 @@ def _run(args) -> int:
         "wall_time_s": wall,
         "out": str(out),
     }
-    _io.save_npz(
-        out / "trajectory.npz", ts=sol.ts, positions=sol.positions, euler_rad=sol.euler,
-        velocities=sol.velocities, omegas=sol.omegas, module_heights=sol.module_heights,
-        module_twists_rad=sol.module_twists, energy=sol.energy, states=sol.ys,
-        model=np.asarray(res.model),
-    )
+    rate = _final_rate(res)
+    summary["final_max_rate"] = rate
+    arrays = dict(ts=sol.ts, positions=sol.positions, euler_rad=sol.euler,
+                  velocities=sol.velocities, omegas=sol.omegas,
+                  module_heights=sol.module_heights, module_twists_rad=sol.module_twists,
+                  energy=sol.energy, states=sol.ys, model=np.asarray(res.model))
+    _io.save_described_npz(out / "trajectory.npz", arrays, units=TRAJECTORY_UNITS,
+                           description=f"trajectory of scene {sc.name!r} ({res.model} model)",
+                           **_trajectory_metadata(args, res, summary))
     from ..plotting import plot_time_series
 
     fig = plot_time_series(sol, title=f"{sc.name}: {res.model} model, {args.solver}")
@@ -93,6 +106,7 @@ def _run(args) -> int:
         print_json(summary)
     else:
         _print_summary(summary)
+    _warn_unsettled(args, res, rate)
     if not summary["ok"]:
         print(f"kresling run: error: {summary['status']}", file=sys.stderr)
         return 1
@@ -105,9 +119,105 @@ def _print_summary(s: dict) -> None:
           f"atol={s['atol']:g} {s['precision']}")
     print(f"status {s['status']} at t = {s['t_final']:.2f} after {s['num_steps']} steps "
           f"({s['wall_time_s']:.2f} s incl. compilation)")
-    print("module  height   twist(deg)  deployed  inverted")
-    for j, (h, g, d, inv) in enumerate(zip(s["final_heights"], s["final_twists"], s["deployed"],
-                                           s["inverted"]), start=1):
-        print(f"{j:>6}  {h:7.4f}  {g:10.3f}  {str(bool(d)):>8}  {str(bool(inv)):>8}")
+    when = (f"final from t = {s['decided_at']:.2f}" if s["decided_at"] is not None
+            else "undecided: the energy criterion has not decided it yet (try --until-decided)")
+    print(f"outcome {when}")
+    print("module  height   twist(deg)  outcome")
+    for j, (h, g, o) in enumerate(zip(s["final_heights"], s["final_twists"], s["outcome"]),
+                                  start=1):
+        print(f"{j:>6}  {h:7.4f}  {g:10.3f}  {o}")
     extra = ", animation.gif" if Path(s["out"], "animation.gif").is_file() else ""
     print(f"wrote trajectory.npz, trajectory.png{extra}, summary.json to {s['out']}")
+
+
+# --------------------------------------------------------------------------------------------
+# trajectory.npz description and warnings
+# --------------------------------------------------------------------------------------------
+
+TRAJECTORY_UNITS = {
+    "ts": "time units sqrt(m/k_a), shape (T,): saved times",
+    "positions": "h0, shape (T, N, 3): centres of the free panels 1..N, space frame",
+    "euler_rad": "rad, shape (T, N, 3): Euler angles (gamma, beta, alpha) of the free panels, "
+                 "3-2-1 order, R = Rz(gamma) Ry(beta) Rx(alpha); gamma unwrapped along time",
+    "velocities": "h0 per time unit, shape (T, N, 3): velocities of the panel centres",
+    "omegas": "rad per time unit, shape (T, N, 3): space-frame angular velocities",
+    "module_heights": "h0, shape (T, N): height of each module (upper centre above the lower "
+                      "panel's plane)",
+    "module_twists_rad": "rad, shape (T, N): relative twist phi of each module",
+    "energy": "k_a h0^2, shape (T,): total energy (kinetic + strain + contact)",
+    "states": "raw solver states, shape (T, N, S): see states_layout",
+    "model": "string: 'axial' or 'full'",
+}
+# The final state still moves if max |dy/dt| exceeds this (when the scene has no steady-state
+# stop of its own).
+UNSETTLED_RATE = 1e-3
+
+
+def _final_rate(res) -> float:
+    """``max |dy/dt|`` at the end of the run (velocities and accelerations)."""
+    from ..simulation import vector_field
+
+    sol = res.solution
+    f = jax.jit(vector_field(res.model))(sol.t_final, sol.y_final, res.scene.chain)
+    return float(np.max(np.abs(np.asarray(f))))
+
+
+def _trajectory_metadata(args, res, summary: dict) -> dict:
+    from ..simulation import Status
+
+    sol = res.solution
+    layout = _io.AXIAL_STATE_LAYOUT if res.model == "axial" else _io.FULL_STATE_LAYOUT
+    return dict(
+        scene=_io.scene_metadata(res.scene),
+        model=res.model, model_reason=res.model_reason,
+        states_layout=layout,
+        euler_angles=_io.CONVENTIONS["euler_angles"],
+        conventions=_io.CONVENTIONS,
+        solver=dict(name=args.solver, rtol=args.rtol, atol=args.atol,
+                    precision=args.precision, max_steps=args.max_steps,
+                    settle_tol=res.scene.settle_tol),
+        status=summary["status"], status_message=Status[sol.status],
+        t_final=float(sol.t_final), final_max_rate=summary["final_max_rate"],
+        num_steps=int(sol.num_steps),
+    )
+
+
+def _is_toml(name: str) -> bool:
+    return name.endswith(".toml") or Path(name).is_file()
+
+
+def _warn_scene(args, sc) -> None:
+    """Probable mistakes in the scene itself (before it runs)."""
+    key = "delta0_deg" if _is_toml(args.scene) else "delta0"
+    warn_if_radians("run", f"scene key {key}", np.degrees(np.asarray(sc.chain.delta0)))
+    comp = np.asarray(sc.compression)
+    ext = np.nonzero(comp > 1.0)[0]
+    if ext.size:
+        mods = ", ".join(str(int(j) + 1) for j in ext)
+        vals = ", ".join(f"{comp[j]:g}" for j in ext)
+        warn("run", "scene key compression",
+             f"module(s) {mods} start at {vals} of the stress-free height (> 1): an extension, "
+             "not a compression (allowed)")
+
+
+def _warn_unsettled(args, res, rate: float) -> None:
+    """Warn when a run that completed is still moving at its end with its outcome undecided."""
+    sol = res.solution
+    if sol.status_name != "completed":
+        return  # settled, or failed (reported as an error)
+    t = float(sol.t_final)
+    tol = res.scene.settle_tol
+    if tol is not None:
+        why = (f"the scene's steady-state stop (max |dy/dt| < {tol:g}) was not reached; "
+               f"max |dy/dt| = {rate:.3g} at the end")
+    elif rate > UNSETTLED_RATE:
+        why = f"max |dy/dt| = {rate:.3g} at the end (above {UNSETTLED_RATE:g})"
+    else:
+        return
+    if res.decided:
+        # The outcome is final (energy criterion); the state still rings inside its wells,
+        # which `final_max_rate` in the summary reports. Nothing for the user to fix.
+        return
+    decided = ", and the outcome is still undecided"
+    warn("run", "--t1", f"the run did not settle: still moving at t1 = {t:g} ({why}){decided}; "
+         f"try --until-decided or a longer --t1 (e.g. --t1 {4 * t:g})")

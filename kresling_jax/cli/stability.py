@@ -9,8 +9,9 @@ import numpy as np
 
 from .. import _io
 from ..statics import energy_map, region_boundaries, stability_sweep
-from ._common import print_json, to_jsonable
-from ._sweep import add_sweep_parser, out_dir, region_names, shown_value, sweep_setup
+from ._common import print_json, to_jsonable, warn
+from ._sweep import (add_sweep_parser, out_dir, region_names, shown_value, sweep_setup,
+                     warn_if_undefined)
 
 
 def register(sub) -> None:
@@ -49,12 +50,29 @@ def summary(args):
                                np.asarray(bounds.to_region))
         ],
         "sweep_seconds": wall,
+        "field_units": {"values": "deg" if args.param == "delta0" else "h0",
+                        "stable_heights": "h0 (stress-free heights)",
+                        "energies": "k_a h0^2", "compaction_ratio": "dimensionless",
+                        "barrier_deploy": "k_a h0^2",
+                        "boundaries.value": "deg" if args.param == "delta0" else "h0"},
     }
     return base, values, states, bounds, data
 
 
+def _warnings(args, states, data) -> None:
+    if warn_if_undefined(args, states.ok):
+        return
+    if not data["boundaries"]:
+        regions = sorted(set(data["region"]))
+        warn(args.command, f"--param {args.param}",
+             f"no region boundary between --start {data['values'][0]:g} and --stop "
+             f"{data['values'][-1]:g}: the sweep stays in region {', '.join(regions)} (the "
+             "boundary table is empty); widen the range to find one")
+
+
 def _run(args) -> int:
     base, values, states, bounds, data = summary(args)
+    _warnings(args, states, data)
     if args.json:
         print_json(data)
         return 0
@@ -65,8 +83,22 @@ def _run(args) -> int:
     heights = np.linspace(0.0, hmax, 81)
     energies = energy_map(args.param, values, base, heights)
     _io.save_json(out / "stability.json", to_jsonable(data))
-    _io.save_npz(out / "stability.npz", values=values, heights=heights, energies=energies,
-                 **{k: getattr(states, k) for k in states.__dataclass_fields__})
+    arrays = dict(values=values, heights=heights, energies=energies,
+                  **{k: getattr(states, k) for k in states.__dataclass_fields__})
+    units = {k: ("h0" if k.endswith("height") or k == "heights" else
+                 "rad" if k.endswith("phi") else
+                 "k_a h0^2" if k.endswith("energy") or k.startswith("barrier") else
+                 "k_a (d2E/dp3^2)" if k == "flat_stiffness" else
+                 "dimensionless" if k == "compaction_ratio" else "count or flag")
+             for k in arrays}
+    units.update(values="rad" if args.param == "delta0" else "h0",
+                 energies="k_a h0^2, shape (designs, heights): E on the minimum-energy path",
+                 region="1..4 for regions I..IV")
+    _io.save_described_npz(
+        out / "stability.npz", arrays, units=units,
+        description=f"stable states and regions over a sweep of {args.param} "
+        "(kresling_jax.statics.StableStates fields, one entry per design)",
+        param=args.param, base=_io.module_metadata(base))
     _io.save_figure(out / "energy_vs_design.png",
                     plot_energy_vs_design(values, heights, energies, states, args.param, bounds))
     _io.save_figure(out / "compaction.png", plot_compaction(values, states, args.param))

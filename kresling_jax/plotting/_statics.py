@@ -66,17 +66,25 @@ def plot_strains(path) -> Figure:
     return fig
 
 
-def _shade_regions(ax, x, region):
+def _region_spans(x, region):
+    """``(start, stop, region)`` index spans of equal region along a sweep, and whether each is
+    wide enough (2 % of the axis) to carry a label: a sliver such as the single degenerate
+    design at the III/IV merger point is shaded but not named."""
     region = np.asarray(region)
+    edges = np.concatenate([[0], np.nonzero(np.diff(region))[0] + 1, [len(x)]])
+    mids = np.concatenate([[x[0]], 0.5 * (x[1:] + x[:-1]), [x[-1]]])
+    span = abs(x[-1] - x[0]) or 1.0
+    return [(a, b, int(region[a]), abs(mids[b] - mids[a]) >= 0.02 * span)
+            for a, b in zip(edges[:-1], edges[1:])]
+
+
+def _shade_regions(ax, x, region):
     edges = np.concatenate([[x[0]], 0.5 * (x[1:] + x[:-1]), [x[-1]]])
-    start = 0
-    for k in range(1, len(x) + 1):
-        if k == len(x) or region[k] != region[start]:
-            r = int(region[start])
-            ax.axvspan(edges[start], edges[k], color=_REGION_COLOURS[r - 1], alpha=0.5, lw=0)
-            ax.text(0.5 * (edges[start] + edges[k]), 0.98, REGION_NAMES[r - 1],
+    for a, b, r, wide in _region_spans(x, region):
+        ax.axvspan(edges[a], edges[b], color=_REGION_COLOURS[r - 1], alpha=0.5, lw=0)
+        if wide:
+            ax.text(0.5 * (edges[a] + edges[b]), 0.98, REGION_NAMES[r - 1],
                     transform=ax.get_xaxis_transform(), ha="center", va="top")
-            start = k
 
 
 def plot_energy_vs_design(values, heights, energies, states, param: str = "delta0",
@@ -104,10 +112,10 @@ def plot_energy_vs_design(values, heights, energies, states, param: str = "delta
         bx, _ = _design_axis(boundaries.value, param)
         for b in np.atleast_1d(bx):
             ax.axvline(b, color="k", ls=":", lw=1)
-    region = np.asarray(states.region)
-    edges = np.concatenate([[0], np.nonzero(np.diff(region))[0] + 1, [len(x)]])
-    for a, b in zip(edges[:-1], edges[1:]):
-        ax.text(0.5 * (x[a] + x[b - 1]), 0.97, REGION_NAMES[int(region[a]) - 1],
+    for a, b, r, wide in _region_spans(x, states.region):
+        if not wide:
+            continue
+        ax.text(0.5 * (x[a] + x[b - 1]), 0.97, REGION_NAMES[r - 1],
                 transform=ax.get_xaxis_transform(), ha="center", va="top", weight="bold",
                 bbox=dict(boxstyle="round", fc="white", alpha=0.8, lw=0))
     ax.set_xlabel(label)

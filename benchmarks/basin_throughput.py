@@ -52,7 +52,7 @@ import numpy as np  # noqa: E402
 import kresling_jax as kj  # noqa: E402
 from kresling_jax import basins, dynamics  # noqa: E402
 
-KW = dict(solver="tsit5", rtol=1e-6, atol=1e-8, t1=1000.0)
+KW = dict(solver="tsit5", rtol=1e-6, atol=1e-8, t1=1000.0, t_max=1000.0)  # fixed horizon
 
 
 CPU = {}  # process CPU seconds of the last warm call of `timed_map` (contention-free measure)
@@ -239,12 +239,12 @@ def main():
     # 7. Speed-accuracy on the subset.
     if not args.no_rtol:
         ref = basins.basin_map("delta0", sub_values, comps, solver="dopri8", rtol=1e-10,
-                               atol=1e-12, t1=1000.0).labels
+                               atol=1e-12, t1=1000.0, t_max=1000.0).labels
         adj = boundary_adjacent(ref[:, 0])[:, None]
         trade = []
         for rtol in (1e-4, 1e-5, 1e-6, 1e-8):
             m, w, c, _, _ = timed_map(sub_values, comps, repeats=1, solver="tsit5", rtol=rtol,
-                                      atol=rtol * 1e-2, t1=1000.0)
+                                      atol=rtol * 1e-2, t1=1000.0, t_max=1000.0)
             wrong = (m.labels != ref) & (m.labels >= 0) & (ref >= 0)
             trade.append(dict(rtol=rtol, misclassified=int(wrong.sum()),
                               misclassified_off_boundary=int((wrong & ~adj).sum()),

@@ -5,9 +5,9 @@
 
 Figures: ``landscape.png`` (scene 1), ``stability_delta0.png`` (scene 2), ``fig10a_snapshots.png``
 and ``fig10a.gif`` (scene 4), ``basin_delta0.png`` and ``basin_R0.png`` (scene 5), ``fig12c_tilt.png`` (scene 6),
-``modes.png`` and ``modes_vs_delta0.png`` (scene 7). The basin maps are those of ``notebooks/04_basins.ipynb`` at full
-resolution (0.02° in δ0, 0.01 in R0) when that notebook has been run outside QUICK mode (it
-saves them under ``runs/notebooks/``); otherwise a coarser δ0 map (0.25°) is computed here.
+``modes.png`` and ``modes_vs_delta0.png`` (scene 7); scenes as in docs/model.md, "The paper's
+scenes". The basin maps come from ``docs/basin_maps.py`` (full resolution: 0.02° in δ0, 0.01
+in R0, adaptive horizon).
 """
 
 from __future__ import annotations
@@ -70,19 +70,11 @@ def fig10a() -> None:
 
 
 def basin_maps() -> None:
-    # The full-resolution maps of notebooks/04_basins.ipynb when it has been run (its results
-    # are saved under runs/notebooks/), else a coarser δ0 map computed here.
-    for name, title in (("delta0", "one module, n = 8, R0 = 0.917"),
-                        ("R0", "one module, n = 8, δ0 = 55°")):
-        saved = ROOT / "runs" / "notebooks" / f"basin_{name}" / "basin.npz"
-        if saved.is_file():
-            bm = basins.load(saved)
-        elif name == "delta0":
-            bm = basins.basin_map("delta0", np.radians(np.arange(40.0, 70.0 + 1e-9, 0.25)),
-                                  np.linspace(0.02, 0.7, 69))
-        else:
-            continue
-        _save(plotting.plot_basin_map(bm, title=title), f"basin_{name}.png")
+    # The full-resolution maps (the paper's Fig. 11) are docs/basin_maps.py's; it resumes from
+    # its chunks under runs/basin_maps/, so a second call only redraws.
+    import subprocess
+
+    subprocess.run([sys.executable, str(Path(__file__).with_name("basin_maps.py"))], check=True)
 
 
 def fig12c_tilt() -> None:

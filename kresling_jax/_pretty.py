@@ -434,9 +434,8 @@ def repr_basin_map(bm) -> str:
         return get
 
     def unit(param):
-        return "deg" if param == "delta0" else (
-            "(scale of the critical damping)" if param == "damping" else
-            (LENGTH if param == "R0" else DIMENSIONLESS))
+        return {"delta0": "deg", "damping": "(scale of the critical damping)", "R0": LENGTH,
+                "omega2": "rad per time unit"}.get(param, DIMENSIONLESS)
 
     N = bm.num_modules
     label_names = {-1: "-1 (undecided/failed)"}

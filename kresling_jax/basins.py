@@ -1,9 +1,15 @@
 """Basin-of-attraction maps (docs/model.md, "The paper's scenes", scene 5): where does a released module settle?
 
-A map is a grid of **designs** (one or two design parameters: ``delta0``, ``R0``, ``r_k`` or the
-damping scale) × **initial compressions**. Every cell is one module (or a chain of ``N``
-identical modules) released from rest at height ``p3_0 = compression`` (every module), at its
-minimum-energy twist, with the chain's default damping (docs/model.md, "Defaults").
+A map is a grid of **designs** (one or two parameters: ``delta0``, ``R0``, ``r_k``, the damping
+scale, or the top panel's initial angular velocity ``omega2``) × **initial compressions**. Every
+cell is one module (or a chain of ``N`` identical modules) released from rest at height
+``p3_0 = compression`` (every module), at its minimum-energy twist, with the chain's default
+damping (docs/model.md, "Defaults"), optionally with panel contact (``contact_stiffness``,
+``thickness``: as `kresling_jax.chain`; the paper presets use ``k_c = 100``, ``t0 = 0.02``) and a
+kick of the top panel (``kick_velocity``, ``kick_omega``, space frame, as a
+`kresling_jax.scenes` kick; ``omega2`` sweeps its E2 component). A chain map with contact and
+``damping_scale = 1`` is the physics of the paper presets (same initial state, same forces:
+tested against `kresling_jax.dynamics` and `kresling_jax.scenes.initial_state`).
 
 **Classification (rigorous energy criterion).** Let ``h_s`` be the saddle height of the design's
 minimum-energy path ``E(p3)`` and ``E_s = E(h_s)`` its energy (from
@@ -18,8 +24,30 @@ module on that side holds at least the other state's energy ``E_o``), which is t
 used. A cell is **decided** at the first accepted step below the threshold and its run stops
 there; its label is the number of modules on the stress-free side of ``h_s`` (one module:
 ``1`` = deployed, the well of the stress-free state ``p3 = 1``; ``0`` = the other stable state).
-Cells not decided by the horizon `t1`, or whose solve failed, are labelled ``-1`` and get a
-per-cell `status` code (`CELL_STATUS`): never a guess.
+Cells not decided by the horizon, or whose solve failed, are labelled ``-1`` and get a
+per-cell `status` code (`CELL_STATUS`): never a guess. With panel contact the barrier includes
+the contact energy at the saddle height (a monostable design's flat state: ``½ k_c n t0²``).
+
+**Adaptive horizon.** Each lane's horizon is `t1` first; a cell still undecided there carries on
+in its lane up to `t_max` (default 3e5), while decided cells have already left the pool, so only
+the slow cells pay. The steps up to `t1` are the same, so cells decided by `t1` are bit-identical
+to a map with ``t_max = t1``. **Why cells are slow:** near ``δ0 = 67.5°`` (``n = 8``,
+``R0 = 0.917``) the second stable state merges with the stress-free one (the zero-stiffness
+point). There the minimum-energy path is an almost-mechanism: the truss lengths are stationary
+along it to first order, so the strain energy grows only as the fourth power of the distance
+``s`` along the path, and the Rayleigh damping, which acts on truss length rates
+``L̇ = (dL/ds) ṡ ∝ s ṡ``, vanishes to the same order. A released cell first loses its energy
+fast, then keeps swinging along the path over both wells and the saddle between them (at
+``t = 1000`` and ``δ0 = 67°``: ``p3`` between 0.92 and 1.04 around wells at 0.986 and 1, rates
+``ṗ3 ≈ 2e-3``): a quartic oscillator with damping ``∝ s² ṡ²`` whose energy decays only
+algebraically, ``dE/dt ∝ -E^{3/2}``, ``E ∝ t^-2`` (measured: exponent 2.2), while the barrier
+vanishes as ``E_s ∝ d⁴`` with ``d = 67.5° - δ0`` (4.5e-10 at 67°, 3.7e-8 at 66°). The decision
+time is then ``∝ d^-2``: measured ``t ≈ 1.9e4 / d²`` (``d`` in degrees: 1.7e3 at 64°, 8.7e3 at
+66°, 7.7e4 at 67°; the same for every compression of a design, so it is the design, not cells
+starting near the saddle). The default cap decides every cell with ``d ≳ 0.26°`` (the region-IV
+side, ``δ0 > 67.5°``, is the mirror image); closer to 67.5° a rigorous label needs
+``t ≈ 1.9e4 / d²``, which `t_max` may be raised to. Exactly at the merge the design is
+monostable and every cell is decided at once.
 
 The criterion bounds ``U`` on axisymmetric states; with the full 6-DOF model a path through
 off-axis states could in principle pass lower, so there it is the axisymmetric barrier.
@@ -27,8 +55,8 @@ off-axis states could in principle pass lower, so there it is the axisymmetric b
 **Integration.** A purpose-built batched explicit Runge-Kutta integrator (the Butcher tableaux of
 diffrax's Tsit5, Dopri5, Bosh3, Dopri8; the same error norm and I-controller as
 `diffrax.PIDController`) advances a fixed pool of ``W`` lanes inside one `lax.while_loop`.
-Every lane holds one cell; a lane whose cell is decided (or fails, or reaches ``t1``) writes its
-result and is refilled from the chunk's queue every few steps, so decided cells stop costing
+Every lane holds one cell; a lane whose cell is decided (or fails, or reaches ``t_max``) writes
+its result and is refilled from the chunk's queue every few steps, so decided cells stop costing
 work and the loop runs until the queue is empty. Cells decided at ``t = 0`` never enter the
 pool. Both right-hand sides take their forces from `jax.grad` of a lane-wise potential energy and
 Rayleigh function (the axial one with all ``n`` trusses of a family alike and ``cos φ``, ``sin φ``
@@ -69,11 +97,10 @@ from . import _io
 from ._types import Array, Bool, Float, Int
 from .dynamics import axial_to_full
 from .geometry import KreslingModule, module, rest_lengths
-from .rotations import quat_matrix_rows
-from .energy import module_energy
-from .statics import min_energy_twist, stable_states
+from .rotations import quat_matrix_rows, quat_to_matrix
+from .statics import min_energy_twist, stable_states, well_criterion
 
-BASIN_PARAMS = ("delta0", "R0", "r_k", "damping")
+BASIN_PARAMS = ("delta0", "R0", "r_k", "damping", "omega2")
 BASIN_MODELS = ("auto", "axial", "full")
 PARTITIONS = ("shard_map", "auto", "none")
 # Explicit solvers of the batched integrator: diffrax tableau and the controller's exponent.
@@ -87,7 +114,8 @@ BASIN_SOLVERS = tuple(_TABLEAUX)
 
 # Per-cell status codes (`BasinMap.status`).
 DECIDED, UNDECIDED, MAX_STEPS, NONFINITE, STATICS_FAILED = 0, 1, 2, 3, 4
-CELL_STATUS = ("decided", "undecided_by_t1", "max_steps", "nonfinite", "statics_failed")
+CELL_STATUS = ("decided", "undecided_by_t_max", "max_steps", "nonfinite", "statics_failed")
+DEFAULT_T_MAX = 3.0e5  # default cap of the adaptive horizon (see `basin_map`)
 
 _SAFETY, _FACTOR_MIN, _FACTOR_MAX = 0.9, 0.2, 10.0
 
@@ -121,8 +149,15 @@ class BasinMap(eqx.Module):
       monostable, region 1: the stress-free height, as `StableStates`), the barrier energy
       ``E_s`` and other-state energy used by the criterion, and whether `stable_states`
       succeeded.
-    - `model`, `solver` (static strings), `num_modules` (static), `rtol`, `atol`, `t1`
-      (static floats).
+    - `model`, `solver` (static strings), `num_modules` (static), `rtol`, `atol`, `t1`,
+      `t_max` (static floats: the first horizon and the cap to which undecided cells carry on).
+    - `contact_stiffness`, `thickness` (static floats: the panel contact, ``k_c = 0`` off),
+      `kick_velocity`, `kick_omega` (static 3-tuples: the top panel's initial velocity and
+      space-frame angular velocity; with ``param`` or ``param2`` ``"omega2"`` the E2 component
+      of every cell is its ``omega2`` value instead).
+    - `base_design` (static ``(n, R0, delta0, r_k, r_c)``, radians; None in files written
+      before it was recorded): the design the parameters vary around; `damping_scale` (static):
+      the damping scale where ``damping`` is not a parameter.
     - `wall_time_s`: solve time of the chunks computed by this call (seconds, compilation
       excluded); `compile_time_s`: compilation time; `cells_computed`: cells solved by this
       call (the rest came from disk).
@@ -156,10 +191,32 @@ class BasinMap(eqx.Module):
     wall_time_s: float = eqx.field(static=True)
     compile_time_s: float = eqx.field(static=True)
     cells_computed: int = eqx.field(static=True)
+    t_max: float | None = eqx.field(static=True, default=None)
+    contact_stiffness: float = eqx.field(static=True, default=0.0)
+    thickness: float = eqx.field(static=True, default=0.02)
+    kick_velocity: tuple = eqx.field(static=True, default=(0.0, 0.0, 0.0))
+    kick_omega: tuple = eqx.field(static=True, default=(0.0, 0.0, 0.0))
+    base_design: tuple | None = eqx.field(static=True, default=None)
+    damping_scale: float = eqx.field(static=True, default=1.0)
+
+    def __repr__(self) -> str:
+        from ._pretty import repr_basin_map
+
+        return repr_basin_map(self)
 
     @property
     def num_cells(self) -> int:
         return int(np.prod(np.shape(self.labels)))
+
+    @property
+    def num_undecided(self) -> int:
+        """Cells without a label (status other than decided: undecided by `t_max` or failed)."""
+        return int(np.sum(~self.decided))
+
+    @property
+    def decided_after_t1(self) -> Bool[Array, "K K2 M"]:
+        """Cells the adaptive horizon decided: still undecided at `t1`, decided by `t_max`."""
+        return self.decided & (np.asarray(self.t_final) > self.t1)
 
     @property
     def decided(self) -> Bool[Array, "K K2 M"]:
@@ -185,14 +242,70 @@ _ARRAY_FIELDS = ("values", "values2", "compressions", "labels", "status", "inver
                  "final_states", "t_final", "energy_final", "num_steps", "num_rejected_steps",
                  "region", "saddle_height", "other_height", "barrier", "other_energy", "ok_statics")
 _META_FIELDS = ("param", "param2", "model", "solver", "num_modules", "rtol", "atol", "t1",
-                "wall_time_s", "compile_time_s", "cells_computed")
+                "wall_time_s", "compile_time_s", "cells_computed", "t_max", "contact_stiffness",
+                "thickness", "kick_velocity", "kick_omega", "base_design", "damping_scale")
+_PARAM_UNITS = {"delta0": "rad", "R0": "h0", "r_k": "dimensionless (k_b/k_a)",
+                "damping": "dimensionless (scale of the critical damping a0/sqrt(n))",
+                "omega2": "rad per time unit (initial space-frame angular velocity of the top "
+                          "panel about E2)"}
+
+
+def _file_units(bm: BasinMap) -> dict:
+    """Unit (or meaning) of every array `save` writes."""
+    return {
+        "values": _PARAM_UNITS[bm.param],
+        "values2": _PARAM_UNITS[bm.param2] if bm.param2 else "unused (single placeholder 0)",
+        "compressions": "fraction of the stress-free height",
+        "labels": "count: modules on the stress-free side of the saddle when decided (one "
+                  "module: 1 deployed, 0 other stable state); -1 undecided by t_max or failed",
+        "status": "code, see status_codes",
+        "inverted": "bool: some module ended on the mirror side (p3 < 0)",
+        "final_states": "see final_states_layout",
+        "t_final": "time units (when the cell was decided or stopped)",
+        "energy_final": "k_a h0^2 (total energy: strain + contact + kinetic, at t_final)",
+        "num_steps": "count (attempted solver steps)", "num_rejected_steps": "count",
+        "region": "1..4 (I monostable, II asymmetric bistable, III symmetric bistable, IV "
+                  "extended)",
+        "saddle_height": "h0 (0 for a monostable design: the flat state)",
+        "other_height": "h0 (second stable state; the stress-free height where monostable)",
+        "barrier": "k_a h0^2 (saddle energy E_s of the criterion, plus contact at the saddle "
+                   "height)",
+        "other_energy": "k_a h0^2 (energy of the other stable state)",
+        "ok_statics": "bool: the design's stable-state analysis succeeded",
+        "meta": "JSON string of the map's static fields (read by kresling_jax.basins.load)",
+    }
 
 
 def save(path: str | Path, bm: BasinMap) -> Path:
-    """Write a `BasinMap` to an ``.npz`` file (atomically); `load` reads it back."""
+    """Write a `BasinMap` to an ``.npz`` file (atomically); `load` reads it back. Besides the
+    arrays it holds ``meta`` (the static fields, JSON, for `load`) and ``metadata`` (a JSON
+    string, `kresling_jax._io.load_metadata`, that describes the file to a reader without this
+    package: the map's parameters, the unit of every array, the layout of ``final_states``,
+    the package version)."""
     meta = {k: getattr(bm, k) for k in _META_FIELDS}
     arrays = {k: np.asarray(getattr(bm, k)) for k in _ARRAY_FIELDS}
-    return _io.save_npz(path, meta=np.asarray(json.dumps(meta)), **arrays)
+    arrays["meta"] = np.asarray(json.dumps(meta))
+    S = np.shape(bm.final_states)[-1]
+    return _io.save_described_npz(
+        path, arrays, units=_file_units(bm),
+        description="basin-of-attraction map: cells (values, values2, compressions), each "
+                    "released and labelled by the rigorous energy criterion of "
+                    "kresling_jax.basins",
+        axes=["values (param)", "values2 (param2)", "compressions"],
+        param=bm.param, param2=bm.param2,
+        final_states_layout=("shape (K, K2, M, N, S): values, values2, compressions, modules; "
+                             + (_io.AXIAL_STATE_LAYOUT if S == 4 else _io.FULL_STATE_LAYOUT)),
+        status_codes={str(k): v for k, v in enumerate(CELL_STATUS)},
+        map={**{k: meta[k] for k in ("model", "solver", "num_modules", "rtol", "atol", "t1",
+                                     "t_max", "contact_stiffness", "thickness",
+                                     "kick_velocity", "kick_omega", "damping_scale")},
+             "base_design": None if bm.base_design is None else dict(
+                 zip(("n", "R0", "delta0", "r_k", "r_c"), bm.base_design),
+                 delta0_deg=math.degrees(bm.base_design[2]))},
+        kick_note="kick_velocity (h0 per time unit) and kick_omega (rad per time unit, space "
+                  "frame) of the top panel, added to the rest state of every cell",
+        conventions=_io.CONVENTIONS,
+    )
 
 
 def load(path: str | Path) -> BasinMap:
@@ -203,6 +316,9 @@ def load(path: str | Path) -> BasinMap:
     with np.load(path, allow_pickle=False) as f:
         meta = json.loads(str(f["meta"]))
         arrays = {k: f[k] for k in _ARRAY_FIELDS}
+    for k in ("kick_velocity", "kick_omega", "base_design"):
+        if meta.get(k) is not None:
+            meta[k] = tuple(meta[k])
     return BasinMap(**arrays, **meta)
 
 
@@ -271,11 +387,16 @@ def _axial_lengths(n, p, h, c, s):
             _lane_sqrt(h * h + 2.0 * R2 * (1.0 - cb)))
 
 
-def _axial_potential(n, p, h, c, s):
+def _axial_potential(n, p, h, c, s, contact=None):
     """Strain energy ``(W,)`` of uniform modules ``(N, W)``: ``½ n Σ (L_a - a0)² + r_k (L_b - b0)²``
-    (`kresling_jax.energy.module_energy`)."""
+    (`kresling_jax.energy.module_energy`), plus the panel contact ``½ k_c n Σ max(t0 - h, 0)²``
+    (`kresling_jax.energy.axial_potential_energy`) when ``contact = (k_c, t0)`` is given."""
     La, Lb = _axial_lengths(n, p, h, c, s)
-    return 0.5 * n * jnp.sum((La - p.a0) ** 2 + p.r_k * (Lb - p.b0) ** 2, axis=0)
+    U = 0.5 * n * jnp.sum((La - p.a0) ** 2 + p.r_k * (Lb - p.b0) ** 2, axis=0)
+    if contact is not None:
+        kc, t0 = contact
+        U = U + 0.5 * kc * n * jnp.sum(jnp.maximum(t0 - h, 0.0) ** 2, axis=0)
+    return U
 
 
 def _axial_coords(y, z, dg):
@@ -288,7 +409,7 @@ def _axial_coords(y, z, dg):
     return h, c - s * dphi, s + c * dphi
 
 
-def _axial_rhs(n, p, y, with_energy=False):
+def _axial_rhs(n, p, y, with_energy=False, contact=None):
     """``dy/dt`` of the augmented axial model ``y (6, N, W)`` of uniform chains (mass 1,
     ``I_zz = R0²/2``): force and torque on every panel are ``-∂(U + D)/∂(z, γ)`` by autodiff of
     `_axial_potential` and the Rayleigh function ``D = ζ n Σ (L̇_a² + r_c L̇_b²)``. Carrying
@@ -296,14 +417,15 @@ def _axial_rhs(n, p, y, with_energy=False):
     out of the stages: they dominate the cost of a float64 evaluation on CPU.
 
     With `with_energy`, returns ``(dy/dt, E, h)`` with `_axial_energy` of ``y`` from the same
-    evaluation (the integrator's last stage is its new state)."""
+    evaluation (the integrator's last stage is its new state). `contact`: ``(k_c, t0)`` of the
+    panel contact, or None (off)."""
     z0, dg0 = y[0], jnp.zeros_like(y[1])
 
     def lengths(z, dg):
         return _axial_lengths(n, p, *_axial_coords(y, z, dg))
 
     def potential(z, dg):
-        return jnp.sum(_axial_potential(n, p, *_axial_coords(y, z, dg)))
+        return jnp.sum(_axial_potential(n, p, *_axial_coords(y, z, dg), contact))
 
     def dissipation(zd, gd):
         _, (rate_a, rate_b) = jax.jvp(lengths, (z0, dg0), (zd, gd))
@@ -314,13 +436,13 @@ def _axial_rhs(n, p, y, with_energy=False):
     phid = jnp.diff(_pad_first(y[5]), axis=0)
     izz = 0.5 * p.R0**2
     dy = jnp.stack([y[4], y[5], -y[3] * phid, y[2] * phid, -(uz + dz), -(ug + dg) / izz], 0)
-    return (dy, *_axial_energy(n, p, y)) if with_energy else dy
+    return (dy, *_axial_energy(n, p, y, contact)) if with_energy else dy
 
 
-def _axial_energy(n, p, y):
+def _axial_energy(n, p, y, contact=None):
     """Total energy ``(W,)`` of an augmented axial lane batch, and module heights ``(N, W)``."""
     h = jnp.diff(_pad_first(y[0]), axis=0)
-    U = _axial_potential(n, p, h, y[2], y[3])
+    U = _axial_potential(n, p, h, y[2], y[3], contact)
     K = 0.5 * jnp.sum(y[4] ** 2 + 0.5 * p.R0**2 * y[5] ** 2, axis=0)
     return U + K, h
 
@@ -379,13 +501,37 @@ def _full_strain(p, La, Lb):
     return 0.5 * jnp.sum((La - p.a0) ** 2 + p.r_k * (Lb - p.b0) ** 2, axis=(0, 1))
 
 
+def _full_contact(contact, y, R, r, base, dx=None, dth=None):
+    """Panel-contact energy ``(W,)`` ``¼ k_c Σ [max(t0 - d_up, 0)² + max(t0 - d_low, 0)²]``
+    (`kresling_jax.energy.contact_energy`) of a full lane batch with rotations ``R``, node
+    offsets ``r`` and base nodes ``base`` (`_full_frame`): ``d_up`` are the distances of a
+    module's upper nodes above its lower panel's plane, ``d_low`` those of its lower nodes below
+    its upper panel's plane. ``dx``, ``dth`` ``(3, N, W)``: small displacements and rotations
+    of the free panels (the gradients at 0 are minus the contact force and space-frame
+    torque)."""
+    kc, t0 = contact
+    pos, e3 = y[0:3], R[:, 2]
+    if dx is not None:
+        pos, r, e3 = pos + dx, r + _cross(dth[:, None], r), e3 + _cross(dth, e3)
+    X_up = pos[:, None] + r  # (3, n, N, W)
+    z1 = jnp.zeros_like(pos[:, :1])
+    ez = jnp.concatenate([z1[:2], z1[:1] + 1.0])
+    pos_low = jnp.concatenate([z1, pos[:, :-1]], 1)
+    e3_low = jnp.concatenate([ez, e3[:, :-1]], 1)
+    X_low = jnp.concatenate([base, X_up[:, :, :-1]], 2)
+    d_up = jnp.sum(e3_low[:, None] * (X_up - pos_low[:, None]), axis=0)
+    d_low = -jnp.sum(e3[:, None] * (X_low - pos[:, None]), axis=0)
+    pen = jnp.maximum(t0 - d_up, 0.0) ** 2 + jnp.maximum(t0 - d_low, 0.0) ** 2
+    return 0.25 * kc * jnp.sum(pen, axis=(0, 1))
+
+
 def _full_rayleigh(p, rate_a, rate_b):
     """Rayleigh function ``(W,)`` ``D = ζ Σ (L̇_a² + r_c L̇_b²)`` of truss length rates
     ``(n, N, W)`` (`kresling_jax.energy.dissipation`)."""
     return jnp.sum(p.zeta * (rate_a**2 + p.r_c * rate_b**2), axis=(0, 1))
 
 
-def _full_rhs(n, p, y, with_energy=False):
+def _full_rhs(n, p, y, with_energy=False, contact=None):
     """``dy/dt`` of the full 6-DOF model for a lane batch ``y (13, N, W)``
     (`kresling_jax.dynamics` layout ``[p, q, v, ω_B]`` per panel, mass 1): force and
     space-frame torque on every panel are ``-∂(U + D)/∂(position, small rotation)`` by
@@ -399,7 +545,9 @@ def _full_rhs(n, p, y, with_energy=False):
     rule through ``X = p + r + dθ × r``: ``Σ_i G_i`` and ``Σ_i r_i × G_i``.
 
     With `with_energy`, returns ``(dy/dt, E, h)`` with `_full_energy` of ``y`` from the same
-    frame and truss lengths (the integrator's last stage is its new state)."""
+    frame and truss lengths (the integrator's last stage is its new state). `contact`:
+    ``(k_c, t0)`` of the panel contact `_full_contact` (its force and torque by `jax.grad`
+    with respect to small panel displacements and rotations), or None (off)."""
     # Barriers keep XLA from re-fusing a stage's input and the frame into every consumer.
     y = jax.lax.optimization_barrier(y)
     R, r, base = _full_frame(n, p, y)
@@ -416,6 +564,13 @@ def _full_rhs(n, p, y, with_energy=False):
     (G,) = jax.linear_transpose(J, X)((gLa + gRa, gLb + gRb))
     force = -jnp.sum(G, axis=1)
     torque = -jnp.sum(_cross(r, G), axis=1)
+    U = _full_strain(p, La, Lb)
+    if contact is not None:
+        z3 = jnp.zeros_like(y[0:3])
+        cf, ct = jax.grad(lambda a, b: jnp.sum(_full_contact(contact, y, R, r, base, a, b)),
+                          argnums=(0, 1))(z3, z3)
+        force, torque = force - cf, torque - ct
+        U = U + _full_contact(contact, y, R, r, base)
     i0 = 0.25 * p.R0**2
     inertia = jnp.stack([i0, i0, 2.0 * i0])[:, None]
     tb = _rotate(R, torque, transpose=True)
@@ -426,7 +581,7 @@ def _full_rhs(n, p, y, with_energy=False):
     dy = jnp.concatenate([y[7:10], dq, force, dwb])
     if not with_energy:
         return dy
-    return (dy, *_full_energy_of(p, y, R, _full_strain(p, La, Lb)))
+    return (dy, *_full_energy_of(p, y, R, U))
 
 
 def _full_energy_of(p, y, R, U):
@@ -441,10 +596,13 @@ def _full_energy_of(p, y, R, U):
     return U + K, jnp.sum(e3 * (y[0:3] - lower), axis=0)
 
 
-def _full_energy(n, p, y):
+def _full_energy(n, p, y, contact=None):
     """Total energy ``(W,)`` of a full lane batch and module heights ``(N, W)``."""
     R, r, base = _full_frame(n, p, y)
-    return _full_energy_of(p, y, R, _full_strain(p, *_full_lengths(base, y[0:3, None] + r)))
+    U = _full_strain(p, *_full_lengths(base, y[0:3, None] + r))
+    if contact is not None:
+        U = U + _full_contact(contact, y, R, r, base)
+    return _full_energy_of(p, y, R, U)
 
 
 # --------------------------------------------------------------------------------------------
@@ -461,9 +619,12 @@ class _Config(eqx.Module):
     rtol: float = eqx.field(static=True)
     atol: float = eqx.field(static=True)
     t1: float = eqx.field(static=True)
+    t_max: float = eqx.field(static=True)
     max_steps: int = eqx.field(static=True)
     lanes: int = eqx.field(static=True)
     refill_every: int = eqx.field(static=True)
+    contact_stiffness: float = eqx.field(static=True, default=0.0)
+    thickness: float = eqx.field(static=True, default=0.02)
 
 
 def _classify(cfg, p, e, h):
@@ -497,14 +658,15 @@ class _Model(eqx.Module):
 
 
 def _functions(cfg) -> _Model:
+    contact = (cfg.contact_stiffness, cfg.thickness) if cfg.contact_stiffness > 0 else None
     if cfg.model == "axial":
-        return _Model(rhs=functools.partial(_axial_rhs, cfg.n),
-                      energy=functools.partial(_axial_energy, cfg.n), augment=_axial_augment,
-                      reduce=_axial_reduce, weights=(1, 1, 0, 0, 1, 1))
+        return _Model(rhs=functools.partial(_axial_rhs, cfg.n, contact=contact),
+                      energy=functools.partial(_axial_energy, cfg.n, contact=contact),
+                      augment=_axial_augment, reduce=_axial_reduce, weights=(1, 1, 0, 0, 1, 1))
     ident = lambda y: y  # noqa: E731
-    return _Model(rhs=functools.partial(_full_rhs, cfg.n),
-                  energy=functools.partial(_full_energy, cfg.n), augment=ident, reduce=ident,
-                  weights=(1,) * 13)
+    return _Model(rhs=functools.partial(_full_rhs, cfg.n, contact=contact),
+                  energy=functools.partial(_full_energy, cfg.n, contact=contact), augment=ident,
+                  reduce=ident, weights=(1,) * 13)
 
 
 def _initial_dt(cfg, md, y0, f0):
@@ -560,6 +722,7 @@ def _pool(cfg: _Config, cells: _Cells):
     W = min(cfg.lanes, C)
     dtype = cells.y0.dtype
     t1 = jnp.asarray(cfg.t1, dtype)
+    t_max = jnp.asarray(cfg.t_max, dtype)
     params = dataclasses.replace(cells, y0=None)
     y0_all = md.augment(jnp.transpose(cells.y0, (2, 1, 0)))  # (S, N, C)
 
@@ -593,14 +756,18 @@ def _pool(cfg: _Config, cells: _Cells):
         f = md.rhs(p, y)
         zi = jnp.zeros_like(lane["steps"])
         new = dict(active=jnp.ones_like(fill), cell=cell, p=p, y=y, f=f,
-                   t=jnp.zeros_like(lane["t"]), dt=_initial_dt(cfg, md, y, f), steps=zi,
+                   t=jnp.zeros_like(lane["t"]), t_end=jnp.full_like(lane["t"], t1),
+                   dt=_initial_dt(cfg, md, y, f), steps=zi,
                    rej=zi, status=zi - 1, label=zi - 1, inv=jnp.zeros_like(fill),
                    e=e0[cell])
         return where_lanes(fill, new, lane), ptr + jnp.sum(free, dtype=jnp.int32)
 
     def step(_, lane):
         act = lane["active"]
-        t, dt = lane["t"], jnp.minimum(lane["dt"], t1 - lane["t"])
+        # Each lane's horizon is `t1` first; a cell still undecided there carries on to
+        # `t_max` (same steps up to `t1`: cells decided by then are unchanged).
+        t, t_end = lane["t"], lane["t_end"]
+        dt = jnp.minimum(lane["dt"], t_end - t)
         y1, f1, err, e1, h1 = _rk_step(tab, md.rhs, lane["p"], lane["y"], lane["f"], dt)
         scale = cfg.atol + cfg.rtol * jnp.maximum(jnp.abs(lane["y"]), jnp.abs(y1))
         en = _rms(err / scale, md.weights)
@@ -617,14 +784,16 @@ def _pool(cfg: _Config, cells: _Cells):
         # Only an accepted step can decide; `e` keeps the energy of the lane's current state.
         decided, label, inv = _classify(cfg, lane["p"], e1, h1)
         steps = lane["steps"] + act
+        at_end = tn >= t_end
         status = jnp.where(
             decided & accept, DECIDED,
             jnp.where(~finite, NONFINITE,
-                      jnp.where(tn >= t1, UNDECIDED,
+                      jnp.where(at_end & (t_end >= t_max), UNDECIDED,
                                 jnp.where(steps >= cfg.max_steps, MAX_STEPS, -1))))
         done = act & (status >= 0)
         return dict(
             lane, active=act & ~done, t=tn, y=yn, f=fn,
+            t_end=jnp.where(act & at_end & ~done, t_max, t_end),
             dt=jnp.where(act, dt * factor, lane["dt"]), steps=steps,
             rej=lane["rej"] + (act & ~accept),
             status=jnp.where(done, status, lane["status"]),
@@ -657,7 +826,8 @@ def _pool(cfg: _Config, cells: _Cells):
     p0, yi = take(params, first), y0_all[..., first]
     zi = jnp.zeros(W, jnp.int32)
     lane = dict(active=jnp.zeros(W, bool), cell=zi - 1, p=p0, y=yi, f=jnp.zeros_like(yi),
-                t=jnp.zeros(W, dtype), dt=jnp.ones(W, dtype), steps=zi, rej=zi,
+                t=jnp.zeros(W, dtype), t_end=jnp.full(W, t1), dt=jnp.ones(W, dtype), steps=zi,
+                rej=zi,
                 status=zi - 1, label=zi - 1, inv=jnp.zeros(W, bool), e=jnp.zeros(W, dtype))
     ptr = jnp.zeros((), jnp.int32)
     widths = _pool_widths(W)
@@ -713,24 +883,16 @@ def _batched(fn, n_rows: int, batch: int, *arrays):
 
 @functools.partial(jax.jit, static_argnames=("n",))
 def _design_statics(designs, *, n):
-    """Criterion inputs of designs ``(D, 5)`` = ``(R0, delta0, r_k, r_c, damping)`` rows."""
+    """Criterion inputs of designs ``(D, 6)`` = ``(R0, delta0, r_k, r_c, damping, omega2)``
+    rows (the last two do not enter the statics)."""
 
     def one(d):
         mod = KreslingModule(n=n, R0=d[0], delta0=d[1], r_k=d[2], r_c=d[3])
         st = stable_states(mod)
-        zero = jnp.zeros_like(d[0])
-        phi0, ok0 = min_energy_twist(mod, zero)
-        e_flat = module_energy(mod, zero, phi0)
-        # Bistable: the saddle separates the two wells. Monostable: the flat state separates
-        # the stress-free state from its mirror image.
-        bi = st.has_other
-        h_s = jnp.where(bi, st.saddle_height, 0.0)
-        e_s = jnp.where(bi, st.saddle_energy, e_flat)
-        ok = st.ok & ok0 & jnp.isfinite(e_s) & jnp.isfinite(h_s)
+        wc = well_criterion(mod, st)
         a0, b0 = rest_lengths(n, d[0], d[1])
-        return dict(h_s=h_s, e_s=e_s, e_o=jnp.where(bi, st.other_energy, 0.0),
-                    ext_above=jnp.where(bi, st.extended_height > st.saddle_height, True),
-                    ok=ok, region=st.region, a0=a0, b0=b0,
+        return dict(h_s=wc.saddle_height, e_s=wc.barrier, e_o=wc.other_energy,
+                    ext_above=wc.extended_above, ok=wc.ok, region=st.region, a0=a0, b0=b0,
                     other_height=st.other_height)
 
     return jax.vmap(one)(designs)
@@ -738,7 +900,7 @@ def _design_statics(designs, *, n):
 
 @functools.partial(jax.jit, static_argnames=("n",))
 def _initial_twists(designs, comps, *, n):
-    """Minimum-energy twist (radians) and its flag of cells ``(C, 5)`` design rows at
+    """Minimum-energy twist (radians) and its flag of cells ``(C, 6)`` design rows at
     heights ``(C,)``."""
 
     def one(d, c):
@@ -747,24 +909,45 @@ def _initial_twists(designs, comps, *, n):
     return jax.vmap(one)(designs, comps)
 
 
-def _prepare(base: KreslingModule, damping0, grid, params, comps, N: int, dtype):
+def _prepare(base: KreslingModule, damping0, grid, params, comps, N: int, dtype, *,
+             model: str = "axial", kick_velocity=(0.0, 0.0, 0.0), kick_omega=(0.0, 0.0, 0.0),
+             contact=None):
     """Design statics ``(D,)`` (dict of NumPy arrays) and the `_Cells` ``(D*M,)`` of the map
-    (cells design-major, compression-minor). `grid` ``(D, P)`` holds the values of `params`."""
-    cols = dict(R0=0, delta0=1, r_k=2, r_c=3, damping=4)
+    (cells design-major, compression-minor). `grid` ``(D, P)`` holds the values of `params`.
+
+    The top panel's initial velocity `kick_velocity` and space-frame angular velocity
+    `kick_omega` (its E2 component replaced by the cell's ``omega2`` when that is a parameter)
+    are added to the rest state; ``model="full"`` gives 13-entry states. `contact`
+    ``(k_c, t0)`` raises the barrier by the contact energy at the saddle height (every state
+    at that height holds at least ``E_s`` plus it)."""
+    cols = dict(R0=0, delta0=1, r_k=2, r_c=3, damping=4, omega2=5)
     D, M = grid.shape[0], comps.shape[0]
-    designs = np.empty((D, 5), dtype)
+    designs = np.empty((D, 6), dtype)
     designs[:] = [float(base.R0), float(base.delta0), float(base.r_k), float(base.r_c),
-                  float(damping0)]
+                  float(damping0), float(kick_omega[1])]
     for k, name in enumerate(params):
         designs[:, cols[name]] = grid[:, k]
     st = _batched(functools.partial(_design_statics, n=base.n), D, _STATICS_BATCH, designs)
+    if contact is not None:
+        kc, t0 = contact
+        st = dict(st, e_s=st["e_s"] + 0.5 * kc * base.n * np.maximum(t0 - st["h_s"], 0.0) ** 2)
     rows = np.repeat(designs, M, axis=0)
     hs = np.tile(comps, D)
     phi, okp = _batched(functools.partial(_initial_twists, n=base.n), D * M, _INIT_BATCH, rows,
                         hs)
     k = np.arange(1, N + 1, dtype=dtype)
     z, g = hs[:, None] * k, phi[:, None] * k
-    y0 = np.stack([z, g, np.zeros_like(z), np.zeros_like(z)], -1).astype(dtype)
+    zd, gd = np.zeros_like(z), np.zeros_like(z)
+    zd[:, -1], gd[:, -1] = kick_velocity[2], kick_omega[2]
+    y0 = np.stack([z, g, zd, gd], -1).astype(dtype)
+    if model == "full":
+        y0 = np.array(jax.vmap(axial_to_full)(y0))
+        om = np.stack([np.full(D * M, kick_omega[0]), rows[:, 5], np.full(D * M, kick_omega[2])],
+                      -1)
+        R = np.asarray(quat_to_matrix(jnp.asarray(y0[:, -1, 3:7])))
+        y0[:, -1, 7:9] = kick_velocity[:2]
+        y0[:, -1, 10:13] = np.einsum("cba,cb->ca", R, om)  # body frame: Rᵀ ω
+        y0 = y0.astype(dtype)
     rep = lambda x: np.repeat(np.asarray(x), M)  # noqa: E731
     cells = _Cells(
         R0=rows[:, 0], delta0=rows[:, 1], r_k=rows[:, 2], r_c=rows[:, 3], damping=rows[:, 4],
@@ -783,6 +966,13 @@ def _check_values(name, values, dtype):
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite, got {arr}")
     return arr.astype(dtype)
+
+
+def _check_vector(name, v):
+    arr = np.asarray(v, dtype=float)
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be 3 finite numbers (E1, E2, E3 components), got {v!r}")
+    return tuple(float(x) for x in arr)
 
 
 def _check_param_values(name, param, arr):
@@ -831,7 +1021,12 @@ def basin_map(
     rtol: float = 1e-6,
     atol: float = 1e-8,
     t1: float = 1000.0,
-    max_steps: int = 100_000,
+    t_max: float | None = None,
+    max_steps: int | None = None,
+    contact_stiffness: float = 0.0,
+    thickness: float = 0.02,
+    kick_velocity: Sequence[float] = (0.0, 0.0, 0.0),
+    kick_omega: Sequence[float] = (0.0, 0.0, 0.0),
     chunk_size: int = 65536,
     lanes: int | None = None,
     refill_every: int = 8,
@@ -845,8 +1040,10 @@ def basin_map(
 
     **Arguments:**
 
-    - `param`: design parameter of the first axis, ``"delta0"`` (**radians**), ``"R0"``,
-      ``"r_k"`` or ``"damping"`` (scale of the critical damping ``ζ = s a0/√n``).
+    - `param`: parameter of the first axis, ``"delta0"`` (**radians**), ``"R0"``, ``"r_k"``,
+      ``"damping"`` (scale of the critical damping ``ζ = s a0/√n``) or ``"omega2"`` (initial
+      space-frame angular velocity of the top panel about E2, rad per unit time: an off-axis
+      kick, full model; it replaces the E2 component of `kick_omega`).
     - `values`: ``(K,)`` its values. `compressions`: ``(M,)`` initial heights, fractions of the
       stress-free height, in ``(0, 3]``.
     - `base`: the design the parameters vary around (default `kresling_jax.module()`: ``n = 8``,
@@ -854,11 +1051,24 @@ def basin_map(
       map is computed right-handed). `param2`, `values2`: optional second design axis.
     - `num_modules`: modules ``N`` of the chain (all alike, all at the same compression).
     - `damping_scale`: default damping scale (1 = the paper's critical value).
-    - `model`: ``"auto"`` (= ``"axial"``: basin cells are axisymmetric), ``"axial"`` or
-      ``"full"`` (6-DOF, same initial state; slower).
+    - `model`: ``"auto"`` (``"axial"`` for axisymmetric cells, ``"full"`` with an off-axis
+      kick), ``"axial"`` or ``"full"`` (6-DOF, same initial state; slower).
     - `solver`: ``"tsit5"`` (default), ``"dopri5"``, ``"bosh3"`` or ``"dopri8"``.
-    - `rtol`, `atol`: tolerances (defaults ``1e-6``, ``1e-8``). `t1`: horizon (default 1000).
-      `max_steps`: step budget per cell.
+    - `rtol`, `atol`: tolerances (defaults ``1e-6``, ``1e-8``).
+    - `t1`: first horizon (default 1000). `t_max`: cap of the **adaptive horizon** (default
+      ``max(DEFAULT_T_MAX, t1)`` = 3e5): a cell still undecided at `t1` carries on in its lane,
+      up to `t_max`, while decided cells have already left the pool (only slow cells pay; cells
+      decided by `t1` are bit-identical to a run with ``t_max = t1``). ``t_max = t1`` turns
+      it off. Slow cells are those near ``δ0 ≈ 67.5°`` (see the module docstring).
+    - `max_steps`: step budget per cell (default ``max(100 000, 10 t_max)``: the explicit
+      solvers' steps are capped near 0.2 by the damped system's fastest mode).
+    - `contact_stiffness`, `thickness`: panel contact ``k_c >= 0`` (default 0: off, the bare
+      truss model of `kresling_jax.chain`; the paper presets use 100) and ``t0 > 0``
+      (default 0.02), as `kresling_jax.chain`.
+    - `kick_velocity`, `kick_omega`: ``(3,)`` initial velocity and space-frame angular velocity
+      (rad per unit time) of the top panel, added to the rest state of every cell (as a
+      `kresling_jax.scenes` kick of panel ``N``; default zero). Off-axis components need the
+      full model.
     - `chunk_size`: cells per chunk (one compiled program; memory ``~ chunk_size × N × S``).
       `lanes`: pool width per device (default 512 for the axial model, 64 for the full one:
       small enough that a step's stages stay in cache, measured on CPU in
@@ -886,7 +1096,14 @@ def basin_map(
             raise ValueError(f"param2 must differ from param, both are {param!r}")
     if model not in BASIN_MODELS:
         raise ValueError(f"model must be one of {BASIN_MODELS}, got {model!r}")
-    model = "axial" if model == "auto" else model
+    kick_velocity = _check_vector("kick_velocity", kick_velocity)
+    kick_omega = _check_vector("kick_omega", kick_omega)
+    off_axis = ("omega2" in (param, param2) or any(kick_velocity[:2]) or any(kick_omega[:2]))
+    if model == "auto":
+        model = "full" if off_axis else "axial"
+    elif model == "axial" and off_axis:
+        raise ValueError("model 'axial' cannot take an off-axis kick (param 'omega2' or "
+                         "nonzero E1/E2 components of kick_velocity/kick_omega); use 'full'")
     if solver not in _TABLEAUX:
         raise ValueError(f"solver must be one of {BASIN_SOLVERS} (explicit solvers of the "
                          f"batched integrator), got {solver!r}")
@@ -896,6 +1113,19 @@ def basin_map(
     if isinstance(t1, bool) or not isinstance(t1, (int, float)) or not (
             math.isfinite(t1) and t1 > 0):
         raise ValueError(f"t1 must be a finite number > 0, got {t1!r}")
+    if t_max is None:
+        t_max = max(DEFAULT_T_MAX, float(t1))
+    if isinstance(t_max, bool) or not isinstance(t_max, (int, float)) or not (
+            math.isfinite(t_max) and t_max >= t1):
+        raise ValueError(f"t_max must be a finite number >= t1 ({t1!r}), got {t_max!r}")
+    if max_steps is None:
+        max_steps = max(100_000, int(math.ceil(10 * t_max)))
+    for name, v, strict in (("contact_stiffness", contact_stiffness, False),
+                            ("thickness", thickness, True)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or (
+                v <= 0 if strict else v < 0):
+            raise ValueError(f"{name} must be a finite number {'> 0' if strict else '>= 0'}, "
+                             f"got {v!r}")
     for name, v in (("num_modules", num_modules), ("max_steps", max_steps),
                     ("chunk_size", chunk_size), ("refill_every", refill_every)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
@@ -941,9 +1171,9 @@ def basin_map(
 
     # Statics and initial states of every cell (one compiled, vmapped computation).
     t_prep = time.perf_counter()
-    st, cells = _prepare(base, damping_scale, grid, params, comps, N, dtype)
-    if model == "full":
-        cells = dataclasses.replace(cells, y0=np.asarray(jax.vmap(axial_to_full)(cells.y0)))
+    contact = (float(contact_stiffness), float(thickness)) if contact_stiffness > 0 else None
+    st, cells = _prepare(base, damping_scale, grid, params, comps, N, dtype, model=model,
+                         kick_velocity=kick_velocity, kick_omega=kick_omega, contact=contact)
     prep_time = time.perf_counter() - t_prep
 
     config = dict(param=param, param2=param2, values=vals.tolist(), values2=vals2.tolist(),
@@ -952,6 +1182,13 @@ def basin_map(
                   base=[float(base.R0), float(base.delta0), float(base.r_k),
                         float(base.r_c)], n=base.n,
                   damping_scale=float(damping_scale), chunk_size=int(chunk_size))
+    # Entries that a map without them never had: its fingerprint (and chunks on disk) stay valid.
+    extra = dict(t_max=float(t_max), contact_stiffness=float(contact_stiffness),
+                 thickness=float(thickness), kick_velocity=list(kick_velocity),
+                 kick_omega=list(kick_omega))
+    config.update({k: v for k, v in extra.items() if v != dict(
+        t_max=float(t1), contact_stiffness=0.0, thickness=0.02, kick_velocity=[0.0] * 3,
+        kick_omega=[0.0] * 3)[k]})
     fp = _fingerprint(config)
     if out_dir is not None:
         out_dir = Path(out_dir)
@@ -975,8 +1212,9 @@ def basin_map(
     interleave = np.arange(csize).reshape(share, ndev).T.reshape(-1)
     deinterleave = np.argsort(interleave)
     cfg = _Config(model=model, solver=solver, n=base.n, rtol=float(rtol), atol=float(atol),
-                  t1=float(t1), max_steps=int(max_steps), lanes=int(min(lanes, share)),
-                  refill_every=int(refill_every))
+                  t1=float(t1), t_max=float(t_max), max_steps=int(max_steps),
+                  lanes=int(min(lanes, share)), refill_every=int(refill_every),
+                  contact_stiffness=float(contact_stiffness), thickness=float(thickness))
     runner = _compiled_runner(cfg, partition, devices)
     if ndev > 1:
         mesh = jax.sharding.Mesh(np.asarray(devices), ("cells",))
@@ -1047,7 +1285,12 @@ def basin_map(
         ok_statics=np.asarray(st["ok"]).reshape(K, K2),
         model=model, solver=solver, num_modules=N, rtol=float(rtol), atol=float(atol),
         t1=float(t1), wall_time_s=float(wall), compile_time_s=float(compile_time + prep_time),
-        cells_computed=int(computed),
+        cells_computed=int(computed), t_max=float(t_max),
+        contact_stiffness=float(contact_stiffness), thickness=float(thickness),
+        kick_velocity=kick_velocity, kick_omega=kick_omega,
+        base_design=(int(base.n), float(base.R0), float(base.delta0), float(base.r_k),
+                     float(base.r_c)),
+        damping_scale=float(damping_scale),
     )
     if out_dir is not None:
         save(out_dir / "basin.npz", bm)

@@ -395,10 +395,12 @@ class WellCriterion(eqx.Module):
         return repr_well_criterion(self)
 
 
-def well_criterion(mod: KreslingModule, **kwargs) -> WellCriterion:
-    """The energy criterion's inputs for one design (`vmap` for many). Keyword arguments go to
-    `stable_states`. Chirality plays no part (energies and heights are mirror-symmetric)."""
-    st = stable_states(mod, **kwargs)
+def well_criterion(mod: KreslingModule, states: StableStates | None = None,
+                   **kwargs) -> WellCriterion:
+    """The energy criterion's inputs for one design (`vmap` for many), from its `states` (default:
+    `stable_states` of `mod`, keyword arguments passed on). Chirality plays no part (energies and
+    heights are mirror-symmetric)."""
+    st = stable_states(mod, **kwargs) if states is None else states
     zero = jnp.zeros_like(jnp.asarray(mod.R0))
     phi0, ok0 = min_energy_twist(mod, zero)
     e_flat = module_energy(mod, zero, phi0)

@@ -1,11 +1,13 @@
-"""Basin maps: the batched integrator against `simulate` and scipy, chunked and
-resumed runs, sharding, determinism, save/load, CLI.
+"""Basin maps: the batched integrator against `simulate` and scipy (panel contact included),
+the adaptive horizon, chunked and resumed runs, sharding, determinism, save/load (self-describing
+files), CLI, figure.
 
 Every map here has the same small shape so that each xdist worker compiles the statics and the
 lane pool once (JIT compilation dominates: tiny grids, module-scoped fixtures).
 """
 
 import dataclasses
+import functools
 import json
 import math
 import os
@@ -112,6 +114,42 @@ def test_closed_form_full_rhs_matches_autodiff_dynamics():
     np.testing.assert_allclose(h2, h, rtol=1e-14)
 
 
+def test_contact_forces_match_autodiff_dynamics():
+    """The panel contact of both lane right-hand sides against `kresling_jax.dynamics` (whose
+    forces are `jax.grad` of `kresling_jax.energy.potential_energy`), with the contact active:
+    thickness 0.9 above module heights near 0.7, tilted panels in the full model."""
+    mod = kj.module(delta0=math.radians(50), r_k=1.3, r_c=0.7)
+    ch = kj.chain(mod, num_modules=3, damping_scale=0.8, contact_stiffness=100.0,
+                  thickness=0.9)
+    contact = (100.0, 0.9)
+    p = _lane_params(mod, ch, 0.8)
+    ya = jnp.array([[0.5, 0.6, 0.1, -0.2], [1.1, 1.3, 0.3, 0.2], [1.9, 2.0, -0.1, 0.5]])
+    yl = basins._axial_augment(jnp.transpose(ya[None], (2, 1, 0)))
+    f = basins._axial_reduce(basins._axial_rhs(8, p, yl, contact=contact))[..., 0].T
+    np.testing.assert_allclose(f, jax.jit(dynamics.axial_vector_field)(0.0, ya, ch),
+                               rtol=1e-12, atol=1e-12)
+    e, _ = basins._axial_energy(8, p, yl, contact=contact)
+    np.testing.assert_allclose(e[0], jax.jit(dynamics.axial_total_energy)(ch, ya), rtol=1e-12)
+    k1, k2, k3, k4 = jax.random.split(jax.random.PRNGKey(2), 4)
+    pos = jnp.stack([jnp.zeros(3), jnp.zeros(3), 0.7 * jnp.arange(1, 4)], -1)
+    pos = pos + 0.05 * jax.random.normal(k1, (3, 3))
+    eul = jnp.stack([jnp.cumsum(ch.signed_delta0), jnp.zeros(3), jnp.zeros(3)], -1)
+    eul = eul + 0.1 * jax.random.normal(k2, (3, 3))
+    y = dynamics.full_state(pos, eul, 0.2 * jax.random.normal(k3, (3, 3)),
+                            0.2 * jax.random.normal(k4, (3, 3)))
+    yl = jnp.transpose(y[None], (2, 1, 0))
+    rhs = jax.jit(functools.partial(basins._full_rhs, 8, contact=contact))
+    f = rhs(p, yl)[..., 0].T
+    ref = jax.jit(dynamics.full_vector_field)(0.0, y, ch)
+    np.testing.assert_allclose(f, ref, rtol=1e-11, atol=1e-11)
+    # The contact is active: without it the accelerations differ.
+    bare = jax.jit(dynamics.full_vector_field)(0.0, y, dataclasses.replace(
+        ch, contact_stiffness=jnp.zeros(())))
+    assert np.max(np.abs(np.asarray(ref - bare))) > 1.0
+    e, _ = jax.jit(functools.partial(basins._full_energy, 8, contact=contact))(p, yl)
+    np.testing.assert_allclose(e[0], jax.jit(dynamics.full_total_energy)(ch, y), rtol=1e-12)
+
+
 def test_map_is_complete_and_rigorous(bm):
     assert bm.labels.shape == (3, 1, 8) and bm.final_states.shape == (3, 1, 8, 1, 4)
     assert np.all(bm.status == basins.DECIDED) and set(np.unique(bm.labels)) <= {0, 1}
@@ -210,7 +248,7 @@ def test_sharded_over_two_host_devices_equals_unsharded(bm, tmp_path):
         f = np.load("{tmp_path}/prep.npz")
         st = {{k[3:]: f[k] for k in f.files if k.startswith("st_")}}
         cells = basins._Cells(**{{k[2:]: f[k] for k in f.files if k.startswith("c_")}})
-        basins._prepare = lambda *args: (st, cells)
+        basins._prepare = lambda *args, **kw: (st, cells)
         m = basins.basin_map("delta0", np.radians({DEG.tolist()}), np.linspace(0.05, 0.95, 8),
                              partition="shard_map", t1=600.0, rtol=1e-6, atol=1e-8, lanes=8,
                              chunk_size=24)
@@ -235,7 +273,8 @@ def test_cli_basin_json(bm, tmp_path, capsys):
     assert main(argv) == 0
     res = json.loads(capsys.readouterr().out)
     assert set(res) == {"values", "compressions", "labels", "cells_per_second", "model",
-                        "solver"}
+                        "solver", "t1", "t_max", "undecided", "decided_after_t1"}
+    assert res["undecided"] == 0 and res["t_max"] == basins.DEFAULT_T_MAX
     assert res["model"] == "axial" and res["solver"] == "tsit5"
     labels = np.asarray(res["labels"])
     assert labels.shape == (3, 8)
@@ -243,12 +282,96 @@ def test_cli_basin_json(bm, tmp_path, capsys):
     assert (tmp_path / "basin.npz").exists() and (tmp_path / "basin.png").exists()
 
 
-def test_plot_basin_map(bm):
+# Adaptive horizon: near δ0 = 67.5° the barrier vanishes (module docstring); at 62° and 64°
+# cells take 700-1700 time units to decide, so t1 = 200 leaves most of them undecided.
+H_DEG = np.array([62.0, 64.0])
+H_COMPS = np.array([0.1, 0.35, 0.6, 0.85])
+H_KW = dict(t1=200.0, rtol=1e-6, atol=1e-8, lanes=8, partition="none")
+
+
+@pytest.fixture(scope="module")
+def horizon_maps():
+    short = basins.basin_map("delta0", np.radians(H_DEG), H_COMPS, t_max=200.0, **H_KW)
+    adaptive = basins.basin_map("delta0", np.radians(H_DEG), H_COMPS, t_max=2500.0, **H_KW)
+    return short, adaptive
+
+
+def test_adaptive_horizon_decides_slow_cells(horizon_maps):
+    short, adaptive = horizon_maps
+    undecided = short.status == basins.UNDECIDED
+    assert 2 <= np.sum(undecided) < undecided.size and np.all(short.labels[undecided] == -1)
+    assert np.all(adaptive.decided) and np.all(adaptive.decided_after_t1 == undecided)
+    assert np.all(adaptive.t_final[undecided] > 200.0)
+    # Decided before t1: bit-identical whatever the cap.
+    d = short.decided
+    for f in ("labels", "t_final", "energy_final", "final_states", "num_steps"):
+        np.testing.assert_array_equal(np.asarray(getattr(adaptive, f))[d],
+                                      np.asarray(getattr(short, f))[d])
+    # Still rigorous: below the barrier, on the side of the saddle the label says.
+    assert np.all(adaptive.energy_final < adaptive.barrier[..., None])
+
+
+def test_adaptive_horizon_labels_agree_with_long_simulate(horizon_maps):
+    """Cells decided after t1 keep their well in a long `simulate` run (to 1.3× the decision
+    time): once below the barrier, no module can cross the saddle."""
+    _, adaptive = horizon_maps
+    checked = 0
+    for i, j in zip(*np.nonzero(adaptive.decided_after_t1[:, 0])):
+        if checked == 3:
+            break
+        ch = kj.chain(kj.module(delta0=math.radians(H_DEG[i])))
+        phi, _ = min_energy_twist(ch.module(0), H_COMPS[j])
+        y0 = jnp.array([[H_COMPS[j], phi, 0.0, 0.0]])
+        t_dec = float(adaptive.t_final[i, 0, j])
+        sol = simulate(ch, y0, 1.3 * t_dec, model="axial", rtol=1e-8, atol=1e-10,
+                       ts=jnp.array([t_dec, 1.3 * t_dec]), max_steps=200_000)
+        h = np.abs(np.asarray(sol.module_heights)[:, 0])
+        assert np.all((h > adaptive.saddle_height[i, 0]) == bool(adaptive.labels[i, 0, j]))
+        assert float(sol.energy[0]) < float(adaptive.barrier[i, 0])
+        checked += 1
+    assert checked == 3
+
+
+def test_cli_reports_undecided(horizon_maps, tmp_path, capsys):
+    from kresling_jax.cli import main
+
+    short, _ = horizon_maps
+    argv = ["basin", "--param", "delta0", "--start", "62", "--stop", "64", "--num", "2",
+            "--compression-start", "0.1", "--compression-stop", "0.85",
+            "--compression-num", "4", "--t1", "200", "--t-max", "200", "--out", str(tmp_path),
+            "--json", "--partition", "none", "--lanes", "8"]
+    assert main(argv) == 0
+    cap = capsys.readouterr()
+    res = json.loads(cap.out)
+    assert res["undecided"] == short.num_undecided > 0 and res["t_max"] == 200.0
+    assert f"{short.num_undecided} of 8 cells remain undecided" in cap.err
+    np.testing.assert_array_equal(res["labels"], short.labels[:, 0])
+    from kresling_jax._io import load_metadata
+
+    meta = load_metadata(tmp_path / "basin.npz")  # self-describing: units of every array
+    assert meta["param"] == "delta0" and meta["units"]["values"] == "rad"
+    with np.load(tmp_path / "basin.npz") as f:
+        assert set(meta["units"]) == set(f.files) - {"metadata"}
+    assert "[z, twist, z rate, twist rate]" in meta["final_states_layout"]
+    assert meta["map"]["t_max"] == 200.0 and meta["version"] == kj.__version__
+
+
+def test_plot_basin_map(bm, horizon_maps):
     from matplotlib.figure import Figure
 
     from kresling_jax.plotting import plot_basin_map
 
     assert isinstance(plot_basin_map(bm, title="t"), Figure)
+    # Grey (and its colour-bar entry) only where the map has undecided cells.
+    for m, grey in ((horizon_maps[0], True), (horizon_maps[1], False)):
+        fig = plot_basin_map(m)
+        names = [t.get_text() for t in fig.axes[1].get_yticklabels()]
+        assert names == ["undecided"] * grey + ["other state", "deployed"]
+        mesh = fig.axes[0].collections[0]
+        assert (mesh.cmap.colors[0] == "#9e9e9e") == grey
+    # The second stable height is drawn red dashed where it lies in the compression range.
+    lines = {ln.get_label(): ln for ln in plot_basin_map(bm).axes[0].get_lines()}
+    assert lines["second stable state"].get_linestyle() == "--"
 
 
 @pytest.mark.parametrize(
@@ -263,6 +386,10 @@ def test_plot_basin_map(bm):
         (dict(param="R0", values=[-1.0]), "values for R0 must be > 0"),
         (dict(param2="delta0", values2=[0.5]), "param2 must differ"),
         (dict(partition="pmap"), "partition must be one of"),
+        (dict(t1=100.0, t_max=50.0), "t_max must be a finite number >= t1"),
+        (dict(contact_stiffness=-1.0), "contact_stiffness must be"),
+        (dict(kick_omega=(0.0, 0.3)), "kick_omega must be 3 finite numbers"),
+        (dict(param="omega2", values=[0.3], model="axial"), "model 'axial' cannot take"),
     ],
 )
 def test_validation_names_the_parameter(kwargs, match):

@@ -35,3 +35,30 @@ def test_four_module_labels_agree_with_simulate():
     assert checked == 6
     # The map is not trivial: some cells deploy fully and some keep modules compressed.
     assert labels.max() == 4 and labels.min() < 4
+
+
+def test_kick_parameter_agrees_with_simulate_of_the_same_state():
+    """``param="omega2"`` with ``kick_velocity`` is the paper's Fig. 12a/b kick: the map's
+    initial full-model state is the preset's (panel contact on, as in the presets), and each
+    cell's label (modules deployed) agrees with `simulate` of that state run on past the
+    cell's decision time."""
+    omegas, comps = [0.3, 0.4], [0.225]
+    kw = dict(num_modules=4, kick_velocity=(0.0, 0.0, 0.1), contact_stiffness=100.0,
+              thickness=0.02)
+    bm = basins.basin_map("omega2", omegas, comps, t1=600.0, lanes=8, partition="none", **kw)
+    assert bm.model == "full" and np.all(bm.decided)
+    _, cells = basins._prepare(kj.module(), 1.0, np.asarray(omegas)[:, None], ("omega2",),
+                               np.asarray(comps), 4, np.float64, model="full",
+                               kick_velocity=(0.0, 0.0, 0.1), contact=(100.0, 0.02))
+    for k, name in enumerate(("fig12a", "fig12b")):
+        sc = scenes.get_scene(name)
+        y0 = scenes.initial_state(sc, "full")
+        np.testing.assert_allclose(cells.y0[k], y0, atol=1e-14)
+        t_dec = float(bm.t_final[k, 0, 0])
+        sol = kj.simulate(sc.chain, y0, 1.5 * t_dec, model="full", rtol=1e-8, atol=1e-10,
+                          ts=jnp.array([t_dec, 1.5 * t_dec]), max_steps=100_000)
+        assert sol.ok
+        h = np.abs(np.asarray(sol.module_heights))
+        deployed = np.sum(h > float(bm.saddle_height[k, 0]), axis=1)
+        assert np.all(deployed == bm.labels[k, 0, 0]), (name, deployed, bm.labels[k, 0, 0])
+        np.testing.assert_allclose(float(sol.energy[0]), bm.energy_final[k, 0, 0], rtol=1e-3)

@@ -1,11 +1,16 @@
 """``kresling basin``: a basin-of-attraction map over a design parameter × initial compression.
 
 Angles are **degrees** here (converted to radians for `kresling_jax.basins.basin_map`). The map's
-chunks, its data file ``basin.npz`` and its figure ``basin.png`` go to ``--out``; rerunning the
-same command there resumes an interrupted map (finished chunks are never recomputed).
+chunks, its data file ``basin.npz`` (self-describing: entry ``metadata``) and its figure
+``basin.png`` go to ``--out``; rerunning the same command there resumes an interrupted map
+(finished chunks are never recomputed). Cells still undecided at ``--t1`` carry on up to
+``--t-max`` (the adaptive horizon); how many cells remain undecided is reported (JSON field
+``undecided``, and a line on stderr when there are any).
 """
 
 from __future__ import annotations
+
+from . import SUMMARIES
 
 import math
 import sys
@@ -14,19 +19,23 @@ from pathlib import Path
 import numpy as np
 
 from .. import _io
-from ..basins import BASIN_PARAMS, BASIN_SOLVERS, basin_map
-from ._common import print_json
+from ..basins import BASIN_PARAMS, BASIN_SOLVERS, CELL_STATUS, DEFAULT_T_MAX, basin_map
+from ._common import print_json, warn_if_radians
 
 
 def register(sub) -> None:
-    p = sub.add_parser("basin", help="basin-of-attraction map (design × initial compression)",
+    p = sub.add_parser("basin", help=SUMMARIES["basin"],
                        description="Release every cell of a grid of designs × initial "
                        "compressions from rest and classify where it settles (rigorous energy "
-                       "criterion; -1 = undecided by --t1 or failed). Angles in degrees.")
+                       "criterion; -1 = undecided by --t-max or failed). Angles in degrees.")
     p.add_argument("--param", choices=BASIN_PARAMS, default="delta0",
-                   help="design parameter (default delta0, degrees)")
-    p.add_argument("--start", type=float, required=True, help="first parameter value")
-    p.add_argument("--stop", type=float, required=True, help="last parameter value")
+                   help="design parameter swept (default delta0): delta0 (degrees), R0 "
+                   "(stress-free heights), r_k, damping (scale of the default damping) or "
+                   "omega2 (W2 of --kick-omega, rad per unit time)")
+    p.add_argument("--start", type=float, required=True,
+                   help="first parameter value (degrees for delta0)")
+    p.add_argument("--stop", type=float, required=True,
+                   help="last parameter value (degrees for delta0)")
     p.add_argument("--num", type=int, required=True, help="number of parameter values")
     p.add_argument("--compression-start", type=float, default=0.05,
                    help="first initial height, fraction of the stress-free one (default 0.05)")
@@ -40,9 +49,26 @@ def register(sub) -> None:
     p.add_argument("--delta0", type=float, default=55.0,
                    help="stress-free twist in degrees when not swept (default 55)")
     p.add_argument("--rk", type=float, default=1.0, help="stiffness ratio (default 1)")
-    p.add_argument("--t1", type=float, default=1000.0, help="horizon (default 1000)")
+    p.add_argument("--t1", type=float, default=1000.0,
+                   help="first horizon (default 1000); cells undecided there carry on")
+    p.add_argument("--t-max", type=float, default=None,
+                   help="cap of the adaptive horizon: cells undecided at --t1 run on up to it "
+                   f"(default max({DEFAULT_T_MAX:g}, --t1); --t-max equal to --t1 turns it off)")
+    p.add_argument("--contact-stiffness", type=float, default=0.0,
+                   help="panel-contact stiffness k_c (default 0: off; the paper presets use 100)")
+    p.add_argument("--thickness", type=float, default=0.02,
+                   help="panel-contact thickness t0 (default 0.02)")
+    p.add_argument("--kick-velocity", type=float, nargs=3, default=(0.0, 0.0, 0.0),
+                   metavar=("V1", "V2", "V3"),
+                   help="initial velocity of the top panel (default 0 0 0)")
+    p.add_argument("--kick-omega", type=float, nargs=3, default=(0.0, 0.0, 0.0),
+                   metavar=("W1", "W2", "W3"),
+                   help="initial space-frame angular velocity of the top panel, rad per unit "
+                   "time (default 0 0 0; --param omega2 sweeps W2; off-axis kicks use the "
+                   "full model)")
     p.add_argument("--model", choices=("auto", "axial", "full"), default="auto",
-                   help="auto (default: axial, basin cells are axisymmetric), axial or full")
+                   help="auto (default: axial for axisymmetric cells, full with an off-axis "
+                   "kick), axial or full")
     p.add_argument("--solver", choices=BASIN_SOLVERS, default="tsit5",
                    help="explicit Runge-Kutta solver (default tsit5)")
     p.add_argument("--rtol", type=float, default=1e-6, help="relative tolerance (default 1e-6)")
@@ -74,6 +100,8 @@ def _run(args) -> int:
     from ..geometry import module
 
     shown = _linspace("", args.start, args.stop, args.num)
+    warn_if_radians("basin", *(("--start/--stop (delta0)", shown) if args.param == "delta0"
+                               else ("--delta0", args.delta0)))
     comps = _linspace("compression-", args.compression_start, args.compression_stop,
                       args.compression_num)
     values = np.radians(shown) if args.param == "delta0" else shown
@@ -85,8 +113,11 @@ def _run(args) -> int:
         raise ValueError(f"--out {out} exists and is not a directory")
     bm = basin_map(args.param, values, comps, base=base, num_modules=args.modules,
                    model=args.model, solver=args.solver, rtol=args.rtol, atol=args.atol,
-                   t1=args.t1, chunk_size=args.chunk_size, lanes=args.lanes, partition=args.partition,
-                   out_dir=out, progress=args.progress, dtype=dtype)
+                   t1=args.t1, t_max=args.t_max, contact_stiffness=args.contact_stiffness,
+                   thickness=args.thickness, kick_velocity=tuple(args.kick_velocity),
+                   kick_omega=tuple(args.kick_omega), chunk_size=args.chunk_size,
+                   lanes=args.lanes, partition=args.partition, out_dir=out,
+                   progress=args.progress, dtype=dtype)
     from ..plotting import plot_basin_map
 
     unit = " deg" if args.param == "delta0" else ""
@@ -94,10 +125,12 @@ def _run(args) -> int:
                          f"{bm.solver} rtol={args.rtol:g}")
     _io.save_figure(out / "basin.png", fig, dpi=120)
     labels = bm.labels_2d()
+    undecided = bm.num_undecided
     if args.json:
         print_json(dict(values=shown, compressions=comps, labels=labels,
                         cells_per_second=bm.cells_per_second, model=bm.model,
-                        solver=bm.solver))
+                        solver=bm.solver, t1=bm.t1, t_max=bm.t_max, undecided=undecided,
+                        decided_after_t1=int(np.sum(bm.decided_after_t1))))
     else:
         counts = {int(k): int(v) for k, v in zip(*np.unique(labels, return_counts=True))}
         print(f"basin map {args.param} {shown[0]:g}..{shown[-1]:g}{unit} ({args.num}) x "
@@ -106,8 +139,13 @@ def _run(args) -> int:
         print(f"{bm.cells_computed} cells computed in {bm.wall_time_s:.2f} s "
               f"({bm.cells_per_second:.0f} decided cells/s; compilation and statics "
               f"{bm.compile_time_s:.2f} s); model {bm.model}, solver {bm.solver}")
+        print(f"{int(np.sum(bm.decided_after_t1))} cells decided after t1 = {bm.t1:g} "
+              f"(adaptive horizon, cap t_max = {bm.t_max:g}); {undecided} undecided")
         print(f"wrote basin.npz, basin.png to {out}")
-    if np.any(labels < 0):
-        print(f"kresling basin: warning: {int(np.sum(labels < 0))} cells undecided or failed "
-              "(label -1)", file=sys.stderr)
+    if undecided > 0:
+        st = np.asarray(bm.status).ravel()
+        why = ", ".join(f"{int(np.sum(st == k))} {name}" for k, name in enumerate(CELL_STATUS)
+                        if k and np.any(st == k))
+        print(f"kresling basin: warning: {undecided} of {bm.num_cells} cells remain undecided "
+              f"(label -1: {why}); raise --t-max to decide more", file=sys.stderr)
     return 0

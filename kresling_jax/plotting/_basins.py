@@ -13,26 +13,32 @@ _PALETTE = ("#1f4e79", "#f4a300", "#2e8b57", "#c0392b", "#8e44ad", "#17becf", "#
 def plot_basin_map(bm, *, title: str | None = None, degrees: bool = True,
                    index2: int = 0) -> Figure:
     """Basin map in the style of the paper: categorical colour per final state over the design
-    parameter (x) × initial compression (y), with the stable-state and saddle heights of the
-    quasi-static analysis overlaid.
+    parameter (x) × initial compression (y), with the heights of the quasi-static analysis
+    overlaid as the paper draws them: the second stable state's height over the design parameter
+    as a red dashed line (bistable designs), the saddle's as a black dotted one.
 
     **Arguments:** `bm`, a `kresling_jax.basins.BasinMap`; `title`; `degrees` (default True)
     draws ``delta0`` in degrees (radians otherwise); `index2` selects the slice of a second
     design axis (default 0).
-    **Returns:** the Figure. Colours: grey = undecided or failed (label -1); one module: blue =
+    **Returns:** the Figure. Colours: grey = undecided or failed (label -1; in the colour bar
+    only when the map has such cells); one module: blue =
     other stable state (0), amber = deployed (1); chains: one colour per number deployed.
+    A line outside the compression range is left out (and from the legend).
     """
     labels = np.asarray(bm.labels)[:, index2, :]  # (K, M)
     x = np.asarray(bm.values, float)
     if bm.param == "delta0" and degrees:
         x = np.degrees(x)
     xlabel = {"delta0": "$\\delta_0$ (deg)" if degrees else "$\\delta_0$ (rad)",
-              "R0": "$R_0$", "r_k": "$r_k$", "damping": "damping scale"}[bm.param]
+              "R0": "$R_0$", "r_k": "$r_k$", "damping": "damping scale",
+              "omega2": "top-panel kick $\\omega_2(0)$ (rad per unit time)"}[bm.param]
     y = np.asarray(bm.compressions, float)
     N = bm.num_modules
-    colors = [_UNDECIDED, *[_PALETTE[k % len(_PALETTE)] for k in range(N + 1)]]
+    # Grey only where the map has undecided cells (and then in the colour bar too).
+    low = -1 if np.any(labels < 0) else 0
+    colors = [_UNDECIDED] * (low < 0) + [_PALETTE[k % len(_PALETTE)] for k in range(N + 1)]
     cmap = ListedColormap(colors)
-    norm = BoundaryNorm(np.arange(-1.5, N + 1.5), cmap.N)
+    norm = BoundaryNorm(np.arange(low - 0.5, N + 1.5), cmap.N)
 
     def edges(v):
         if v.size == 1:
@@ -45,20 +51,25 @@ def plot_basin_map(bm, *, title: str | None = None, degrees: bool = True,
     mesh = ax.pcolormesh(edges(x), edges(y), labels.T, cmap=cmap, norm=norm, shading="flat")
     region = np.asarray(bm.region)[:, index2]
     bistable = region > 1
-    if np.any(bistable):
-        other = np.where(bistable, np.asarray(bm.other_height)[:, index2], np.nan)
-        saddle = np.where(bistable, np.asarray(bm.saddle_height)[:, index2], np.nan)
-        ax.plot(x, other, color="k", lw=1.5, label="second stable state")
-        ax.plot(x, saddle, color="k", lw=1.0, ls="--", label="saddle")
+    y_lo, y_hi = edges(y)[0], edges(y)[-1]
+    shown = False
+    for field, style in (("other_height", dict(color="#d62728", lw=1.6, ls="--",
+                                                label="second stable state")),
+                         ("saddle_height", dict(color="k", lw=0.9, ls=":", label="saddle"))):
+        line = np.where(bistable, np.asarray(getattr(bm, field))[:, index2], np.nan)
+        if np.any((line >= y_lo) & (line <= y_hi)):
+            ax.plot(x, line, **style)
+            shown = True
+    if shown:
         ax.legend(loc="upper left", fontsize="small", framealpha=0.8)
     ax.set_xlim(edges(x)[0], edges(x)[-1])
-    ax.set_ylim(edges(y)[0], edges(y)[-1])
+    ax.set_ylim(y_lo, y_hi)
     ax.set_xlabel(xlabel)
     ax.set_ylabel("initial compression $p_3(0)$")
-    ticks = np.arange(-1, N + 1)
+    ticks = np.arange(low, N + 1)
     cbar = fig.colorbar(mesh, ax=ax, ticks=ticks)
-    names = ["undecided"] + (["other state", "deployed"] if N == 1 else
-                             [f"{k} deployed" for k in range(N + 1)])
+    names = ["undecided"] * (low < 0) + (["other state", "deployed"] if N == 1 else
+                                         [f"{k} deployed" for k in range(N + 1)])
     cbar.ax.set_yticklabels(names)
     if title:
         ax.set_title(title)

@@ -1,16 +1,45 @@
 """kresling_jax: a JAX-accelerated, differentiable simulator of Kresling origami deployment.
 
 Angles are radians throughout the Python API; the CLI and TOML files use degrees.
-See README.md for a tour.
+See README.md for a tour and docs/model.md for the theory.
+
+Submodules and the names below are imported on first use (PEP 562), so ``import kresling_jax``
+itself costs next to nothing and the command line can list scenes without importing jax.
 """
 
-from . import dynamics, energy, geometry, rotations, simulation, statics
-from .geometry import Chain, KreslingModule, chain, module, rest_lengths, stress_free_pose
-from .simulation import Solution, Status, simulate
-from .statics import PathPoint, energy_path, min_energy_twist
-from .statics import StableStates, region_boundaries, stability_sweep, stable_states
-from . import modes  # noqa: E402  (statics -> modes)
-from . import scenes  # noqa: E402
-from . import basins, design, optimize, problems  # noqa: E402  (on top of the above)
+from __future__ import annotations
+
+import importlib
+
+from ._cache import cache_dir, enable_cache
 
 __version__ = "0.1.0"
+
+_SUBMODULES = (
+    "basins", "conventions", "design", "dynamics", "energy", "geometry", "modes", "optimize",
+    "plotting", "problems", "rotations", "scenes", "simulation", "statics",
+)
+_NAMES = {
+    "Chain": "geometry", "KreslingModule": "geometry", "chain": "geometry",
+    "module": "geometry", "rest_lengths": "geometry", "stress_free_pose": "geometry",
+    "Solution": "simulation", "Status": "simulation", "simulate": "simulation",
+    "PathPoint": "statics", "energy_path": "statics", "min_energy_twist": "statics",
+    "StableStates": "statics", "region_boundaries": "statics", "stability_sweep": "statics",
+    "stable_states": "statics",
+}
+
+__all__ = sorted({*_NAMES, *_SUBMODULES, "cache_dir", "enable_cache", "__version__"})
+
+
+def __getattr__(name: str):
+    if name in _SUBMODULES:
+        return importlib.import_module(f"{__name__}.{name}")
+    if name in _NAMES:
+        value = getattr(importlib.import_module(f"{__name__}.{_NAMES[name]}"), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return __all__

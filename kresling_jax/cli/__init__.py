@@ -5,7 +5,8 @@ Each subcommand lives in its own module of this package and exposes
 called with the parsed arguments and returns the exit code. Angles at the CLI are **degrees**.
 
 Float policy: the CLI runs in float64 unless ``--precision f32`` is given (JAX's x64 flag is
-set once here, before anything is traced).
+set once here, before anything is traced). Every command that computes turns on the persistent
+compilation cache (`kresling_jax.enable_cache`; ``KRESLING_CACHE_DIR=none`` disables it).
 """
 
 from __future__ import annotations
@@ -14,8 +15,20 @@ import argparse
 import importlib
 import sys
 
-# Subcommand modules, in the order `kresling --help` lists them.
-_COMMANDS = ("run", "scenes", "stability", "modal", "basin", "optimize", "grad")
+# Subcommand modules, in the order `kresling --help` lists them, with their one-line summaries
+# (kept here, free of jax, so that `kresling --help` and `kresling scenes` never import it).
+SUMMARIES = {
+    "run": "simulate a scene (default: fig10a)",
+    "scenes": "list the preset scenes",
+    "stability": "stable states and regions over delta0 or R0",
+    "modal": "modal frequencies over delta0 or R0 on both branches",
+    "basin": "basin-of-attraction map (design × initial compression)",
+    "optimize": "solve a declarative design problem (TOML)",
+    "grad": "value and gradient of a design quantity",
+}
+_COMMANDS = tuple(SUMMARIES)
+# Subcommands that run no numerics (no jax import, no compilation cache).
+_LIGHT = ("scenes",)
 
 
 def _precision_from_argv(argv: list[str]) -> str:
@@ -27,7 +40,10 @@ def _precision_from_argv(argv: list[str]) -> str:
     return "f64"
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser. With `only` (a subcommand name, or ``""`` for none) the other
+    subcommands are one-line entries without options, and only the modules that `only` needs
+    are imported; by default every subcommand is complete (and every module imported)."""
     parser = argparse.ArgumentParser(
         prog="kresling",
         description="Kresling origami deployment: dynamics, statics, modes, basins, design.",
@@ -35,16 +51,25 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name in _COMMANDS:
-        importlib.import_module(f"{__name__}.{name}").register(sub)
+        if only is None or name == only:
+            importlib.import_module(f"{__name__}.{name}").register(sub)
+        else:
+            sub.add_parser(name, help=SUMMARIES[name])
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    import jax
+    command = next((a for a in argv if not a.startswith("-")), "")
+    command = command if command in SUMMARIES else ""
+    if command and command not in _LIGHT:
+        import jax
 
-    jax.config.update("jax_enable_x64", _precision_from_argv(argv) != "f32")
-    parser = build_parser()
+        from .._cache import enable_cache
+
+        jax.config.update("jax_enable_x64", _precision_from_argv(argv) != "f32")
+        enable_cache()
+    parser = build_parser(only=command)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from . import SUMMARIES
+
 import math
 
 import numpy as np
@@ -28,7 +30,7 @@ def _unit(quantity: str) -> str:
 
 def register(sub) -> None:
     p = sub.add_parser(
-        "grad", help="value and gradient of a design quantity",
+        "grad", help=SUMMARIES["grad"],
         description="Value and gradient w.r.t. delta0 (per DEGREE) and R0 (and r_k with "
         "--wrt-rk) of a design quantity of one module (implicit differentiation of equilibria, "
         "forward mode through the deployment simulation). Undefined quantities (e.g. no "

@@ -6,6 +6,8 @@ in units of ``sqrt(k_a/m)`` (nondimensional); cycles per time unit are ``Ï‰ / 2Ï
 
 from __future__ import annotations
 
+from . import SUMMARIES
+
 import numpy as np
 
 from .. import _io
@@ -20,7 +22,7 @@ MAX_ROWS = 40  # the text table shows every row up to this many designs
 
 
 def register(sub) -> None:
-    add_sweep_parser(sub, "modal", "modal frequencies over delta0 or R0 on both branches",
+    add_sweep_parser(sub, "modal", SUMMARIES["modal"],
                      "Lowest axial and off-axis natural frequencies about the stress-free state "
                      "(branch A) and the other stable state (branch B) over a sweep of delta0 "
                      "(degrees) or R0. Frequencies are angular (rad per time unit) in units of "

@@ -16,6 +16,8 @@ error naming it):
 
 from __future__ import annotations
 
+from . import SUMMARIES
+
 import math
 import sys
 
@@ -41,7 +43,7 @@ KEYS = {
 
 
 def register(sub) -> None:
-    p = sub.add_parser("optimize", help="solve a declarative design problem (TOML)",
+    p = sub.add_parser("optimize", help=SUMMARIES["optimize"],
                        description=plain(__doc__.split("\n\n", 1)[1]),
                        formatter_class=__import__("argparse").RawDescriptionHelpFormatter)
     p.add_argument("problem", help="path to a problem .toml (see examples/)")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from . import SUMMARIES
+
 import sys
 import time
 from pathlib import Path
@@ -15,7 +17,7 @@ from ._common import add_solver_options, print_json, warn, warn_if_radians
 
 
 def register(sub) -> None:
-    p = sub.add_parser("run", help="simulate a scene (default: %s)" % DEFAULT_SCENE,
+    p = sub.add_parser("run", help=SUMMARIES["run"],
                        description="Simulate a preset scene or a TOML scene file. Angles are "
                        "printed in degrees.")
     p.add_argument("scene", nargs="?", default=DEFAULT_SCENE,

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from . import SUMMARIES
+
 from ..scenes import DEFAULT_SCENE, list_scenes
 from ._common import print_json
 
 
 def register(sub) -> None:
-    p = sub.add_parser("scenes", help="list the preset scenes")
+    p = sub.add_parser("scenes", help=SUMMARIES["scenes"])
     p.add_argument("--json", action="store_true", help="print a JSON object instead")
     p.set_defaults(func=_run)
 

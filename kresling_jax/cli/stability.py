@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from . import SUMMARIES
+
 import time
 
 import jax
@@ -15,8 +17,9 @@ from ._sweep import (add_sweep_parser, out_dir, region_names, shown_value, sweep
 
 
 def register(sub) -> None:
-    add_sweep_parser(sub, "stability", "stable states and regions over delta0 or R0",
-                     "Stable states, barriers, compaction ratio and regions I-IV (docs/model.md) "
+    add_sweep_parser(sub, "stability", SUMMARIES["stability"],
+                     "Stable states, barriers, compaction ratio and regions I-IV (docs/model.md, "
+                     "\"Quasi-static analysis\") "
                      "over a sweep of delta0 (degrees) or R0; region boundaries by bisection.",
                      _run)
 

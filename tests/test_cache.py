@@ -1,0 +1,75 @@
+"""Persistent compilation cache and light imports (subprocesses with their own environment)."""
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from kresling_jax import _cache
+
+
+def _env(tmp_path, **extra):
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("JAX_COMPILATION_CACHE_DIR", "KRESLING_CACHE_DIR", "XDG_CACHE_HOME")}
+    env.update(HOME=str(tmp_path / "home"), **extra)
+    return env
+
+
+def _entries(path):
+    return sorted(p.name for p in path.rglob("*") if p.is_file() and "lock" not in p.name)
+
+
+def test_cache_dir_resolution(monkeypatch, tmp_path):
+    monkeypatch.delenv("KRESLING_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert _cache.cache_dir() == tmp_path / "xdg" / "kresling_jax"
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    monkeypatch.setenv("HOME", str(tmp_path / "h"))
+    assert _cache.cache_dir() == tmp_path / "h" / ".cache" / "kresling_jax"
+    monkeypatch.setenv("KRESLING_CACHE_DIR", str(tmp_path / "mine"))
+    assert _cache.cache_dir() == tmp_path / "mine"
+    for off in ("none", "NONE", "off", ""):
+        monkeypatch.setenv("KRESLING_CACHE_DIR", off)
+        assert _cache.cache_dir() is None
+
+
+def test_second_process_reuses_the_cache(tmp_path):
+    cache = tmp_path / "cache"
+    cmd = [sys.executable, "-m", "kresling_jax", "run", "single55", "--t1", "2", "--json",
+           "--force", "--out", str(tmp_path / "run")]
+    env = _env(tmp_path, KRESLING_CACHE_DIR=str(cache))
+    subprocess.run(cmd, env=env, check=True, capture_output=True, timeout=600)
+    first = _entries(cache)
+    assert first, "the first run stores its compiled programs"
+    assert all(p.parent.name.startswith("jax-") for p in cache.rglob("*-cache"))
+    subprocess.run(cmd, env=env, check=True, capture_output=True, timeout=600)
+    # Every program of the second run came from the cache: no new entry.
+    assert [e for e in _entries(cache) if not e.endswith("-atime")] == [
+        e for e in first if not e.endswith("-atime")]
+
+
+def test_disabled_cache_writes_nothing(tmp_path):
+    env = _env(tmp_path, KRESLING_CACHE_DIR="none")
+    cmd = [sys.executable, "-m", "kresling_jax", "run", "single55", "--t1", "1", "--json",
+           "--out", str(tmp_path / "run")]
+    subprocess.run(cmd, env=env, check=True, capture_output=True, timeout=600)
+    assert not list(tmp_path.rglob("kresling_jax"))
+    assert not [p for p in tmp_path.rglob("*-cache") if p.is_file()]  # no JAX cache entry
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["scenes"], ["scenes", "--json"]])
+def test_light_commands_do_not_import_jax(argv, tmp_path):
+    code = ("import sys\nfrom kresling_jax.cli import main\n"
+            f"try:\n    main({argv!r})\nexcept SystemExit:\n    pass\n"
+            "assert 'jax' not in sys.modules, sorted(m for m in sys.modules if 'jax' in m)\n")
+    subprocess.run([sys.executable, "-c", code], env=_env(tmp_path), check=True,
+                   capture_output=True, timeout=120)
+
+
+def test_package_import_is_lazy(tmp_path):
+    code = ("import sys\nimport kresling_jax as kj\nassert 'jax' not in sys.modules\n"
+            "assert kj.module(n=8).n == 8 and 'jax' in sys.modules\n"
+            "assert kj.scenes.DEFAULT_SCENE == 'fig10a'\n")
+    subprocess.run([sys.executable, "-c", code], env=_env(tmp_path), check=True,
+                   capture_output=True, timeout=120)

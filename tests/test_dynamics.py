@@ -169,3 +169,23 @@ def test_float32_matches_float64():
                       atol=1e-8)
     assert s32.ys.dtype == jnp.float32 and s64.ys.dtype == jnp.float64
     np.testing.assert_allclose(s32.module_heights, s64.module_heights, atol=2e-3)
+
+
+def test_space_frame_inertia_is_R_IB_RT():
+    # docs/model.md, "Corrections to the paper's printed equations": in space the inertia is
+    # R I_B Rᵀ. At a tilted, twisted pose the kinetic energy of a space-frame angular velocity
+    # must be ½ ωᵀ R I_B Rᵀ ω; the printed Rᵀ I_B R gives a different number there.
+    from kresling_jax.dynamics import full_kinetic_energy, full_state
+    from kresling_jax.rotations import euler_to_matrix
+
+    ch = kj.chain(kj.module(), num_modules=1)
+    euler = jnp.array([[0.7, 0.4, -0.3]])
+    w = jnp.array([[0.3, -0.2, 0.5]])
+    y = full_state(jnp.array([[0.1, -0.2, 0.9]]), euler, omegas=w)
+    R = euler_to_matrix(euler[0])
+    IB = jnp.diag(ch.inertia_body)
+    right = 0.5 * w[0] @ (R @ IB @ R.T) @ w[0]
+    wrong = 0.5 * w[0] @ (R.T @ IB @ R) @ w[0]
+    ke = full_kinetic_energy(ch, y) - 0.5 * ch.mass * jnp.sum(y[:, 7:10] ** 2)
+    np.testing.assert_allclose(float(ke), float(right), rtol=1e-12)
+    assert abs(float(wrong) - float(right)) > 1e-3 * float(right)

@@ -1,0 +1,120 @@
+"""Latency of the command line and of the import, cold (empty compilation cache) and warm.
+
+    python benchmarks/latency.py            # every row (a few minutes on 2 cores)
+    python benchmarks/latency.py --quick    # a 5,000-cell basin map instead of 50,000
+
+Every command runs as a subprocess in a fresh process, with its own compilation-cache directory
+(``KRESLING_CACHE_DIR``): "cold" is the first call on an empty cache, "warm" the second call,
+which finds every compiled program on disk. The floor is ``python -c "import jax, diffrax"``,
+measured in the same run (median of three); the targets are stated beyond it. Results go to
+``benchmarks/results/latency.md`` and ``latency.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _common import device_info, md_table, write_results  # noqa: E402
+
+# (name, arguments, cold target, warm target): targets in seconds beyond the floor, None = none.
+# "total" targets (no jax import) are marked by a negative number: |t| is the total wall time.
+ROWS = [
+    ("import kresling_jax", ["-c", "import kresling_jax"], 0.3, 0.3),
+    ("kresling --help", ["-m", "kresling_jax", "--help"], -1.0, -1.0),
+    ("kresling scenes", ["-m", "kresling_jax", "scenes"], -1.0, -1.0),
+    ("kresling run (fig10a, figure included)", ["-m", "kresling_jax", "run", "--force",
+                                                "--out", "{tmp}/run"], 8.0, 3.0),
+    ("kresling grad compaction_ratio", ["-m", "kresling_jax", "grad", "compaction_ratio",
+                                        "--n", "8", "--R0", "0.917", "--delta0", "55", "--json"],
+     6.0, 1.5),
+]
+
+
+def basin_args(quick: bool, rtol: str) -> list[str]:
+    num, cnum = (50, 100) if quick else (250, 200)
+    return ["-m", "kresling_jax", "basin", "--param", "delta0", "--start", "40", "--stop", "60",
+            "--num", str(num), "--compression-start", "0.05", "--compression-stop", "0.95",
+            "--compression-num", str(cnum), "--model", "axial", "--rtol", rtol, "--json",
+            "--out", "{tmp}/basin-" + rtol]
+
+
+def timed(args: list[str], env: dict, tmp: str) -> float:
+    argv = [sys.executable] + [a.format(tmp=tmp) for a in args]
+    t = time.perf_counter()
+    proc = subprocess.run(argv, env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - t
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(argv)} failed ({proc.returncode}):\n{proc.stderr[-2000:]}")
+    return wall
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args(argv)
+    tmp = tempfile.mkdtemp(prefix="kresling-latency-")
+    cache = Path(tmp) / "cache"
+    env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
+    env.update(KRESLING_CACHE_DIR=str(cache), MPLBACKEND="Agg")
+    floor = statistics.median(timed(["-c", "import jax, diffrax"], env, tmp) for _ in range(3))
+    cells = 5_000 if args.quick else 50_000
+    rows = ROWS + [
+        (f"kresling basin, {cells:,} cells, axial", basin_args(args.quick, "1e-6"), 12.0, 3.0),
+    ]
+    results = []
+    try:
+        for name, cmd, cold_target, warm_target in rows:
+            cold = timed(cmd, env, tmp)
+            warm = timed(cmd, env, tmp)
+            results.append(dict(name=name, cold=cold, warm=warm, cold_target=cold_target,
+                                warm_target=warm_target))
+            print(f"{name}: cold {cold:.2f} s, warm {warm:.2f} s (floor {floor:.2f} s)")
+        # Same grid, a tolerance never compiled before: tolerances are traced, so nothing
+        # compiles anew.
+        new = timed(basin_args(args.quick, "1e-7"), env, tmp)
+        results.append(dict(name=f"kresling basin, same grid, new --rtol", cold=None, warm=new,
+                            cold_target=None, warm_target=3.0))
+        print(f"basin, new rtol: {new:.2f} s")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+    def cell(t, target):
+        if t is None:
+            return "—"
+        if target is None:
+            return f"{t:.2f}"
+        if target < 0:
+            return f"{t:.2f} total ({'meets' if t < -target else 'misses'} < {-target:g})"
+        beyond = t - floor
+        return f"{t:.2f} ({beyond:+.2f}; {'meets' if beyond < target else 'misses'} < {target:g})"
+
+    table = md_table(
+        ["command", "cold s (beyond floor; target)", "warm s (beyond floor; target)"],
+        [[r["name"], cell(r["cold"], r["cold_target"]), cell(r["warm"], r["warm_target"])]
+         for r in results])
+    info = device_info()
+    md = "\n".join([
+        "# Latency of the command line (wall time of a fresh process)", "",
+        f"Floor `python -c \"import jax, diffrax\"`: **{floor:.2f} s** (median of 3, same run). "
+        "Cold: empty compilation cache; warm: the second call. Targets are seconds beyond the "
+        "floor, or total where a command imports no jax.", "",
+        table, "",
+        f"Machine: {info.get('cpu_model', info['processor'])}, {info['cpu_count']} cores, "
+        f"jax {info['jax']}; {time.strftime('%Y-%m-%d')}; load average at the end "
+        f"{os.getloadavg()[0]:.1f}.", ""])
+    write_results("latency", md, dict(floor=floor, rows=results, device=info,
+                                      quick=args.quick))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,130 @@
+"""Execute the tutorial notebooks and write their outputs into the ``.ipynb`` files.
+
+Each notebook's source is its jupytext percent script ``notebooks/NN_name.py``; this script
+reads it, executes it top to bottom in a fresh ``python3`` kernel started in ``notebooks/``, and
+writes ``notebooks/NN_name.ipynb`` with the outputs (figures included), deterministic cell ids
+(``cell-00``, ``cell-01``, ...) and no volatile metadata (no execution timings, no interpreter
+or kernel versions), so that re-executing a notebook changes only what its outputs change.
+
+Usage (from the repository root)::
+
+    python notebooks/run.py                  # every notebook, full mode, .ipynb written
+    python notebooks/run.py 03 04            # only the notebooks whose name starts with 03 or 04
+    python notebooks/run.py --quick --check  # QUICK mode (KRESLING_QUICK=1), nothing written
+
+The kernel inherits this process's environment, plus ``MPLBACKEND=Agg`` and a persistent JAX
+compilation cache (``.jax_cache/`` in the checkout unless ``JAX_COMPILATION_CACHE_DIR`` is set).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import jupytext
+import nbformat
+from nbclient import NotebookClient
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+
+#: Notebook-level metadata kept in the ``.ipynb`` (everything else is dropped).
+KERNELSPEC = {"display_name": "Python 3", "language": "python", "name": "python3"}
+
+
+def sources(prefixes: list[str] | None = None) -> list[Path]:
+    """The notebook sources ``notebooks/NN_*.py``, sorted; only those starting with a prefix."""
+    paths = sorted(HERE.glob("[0-9][0-9]_*.py"))
+    if prefixes:
+        paths = [p for p in paths if any(p.stem.startswith(x) for x in prefixes)]
+    return paths
+
+
+def read_source(path: Path) -> nbformat.NotebookNode:
+    """Read a percent-format source as a notebook with deterministic cell ids and no outputs."""
+    nb = jupytext.read(path, fmt="py:percent")
+    for k, cell in enumerate(nb.cells):
+        cell.id = f"cell-{k:02d}"
+        cell.metadata = {}
+    nb.metadata = {"kernelspec": dict(KERNELSPEC), "language_info": {"name": "python"}}
+    return nb
+
+
+def strip_volatile(nb: nbformat.NotebookNode) -> nbformat.NotebookNode:
+    """Drop what changes from one execution to the next without the outputs changing."""
+    nb.metadata = {"kernelspec": dict(KERNELSPEC), "language_info": {"name": "python"}}
+    for cell in nb.cells:
+        cell.metadata = {}
+        for out in cell.get("outputs", []):
+            if "metadata" in out:
+                out.metadata = {k: v for k, v in out.metadata.items() if k != "execution"}
+    return nb
+
+
+def execute(path: Path, *, quick: bool, timeout: int | None) -> nbformat.NotebookNode:
+    """Execute the source ``path`` in a fresh kernel; return the notebook with its outputs."""
+    nb = read_source(path)
+    env = os.environ
+    saved = {k: env.get(k) for k in ("KRESLING_QUICK", "MPLBACKEND", "JAX_COMPILATION_CACHE_DIR")}
+    env["KRESLING_QUICK"] = "1" if quick else "0"
+    env["MPLBACKEND"] = "Agg"
+    env.setdefault("JAX_COMPILATION_CACHE_DIR", str(ROOT / ".jax_cache"))
+    try:
+        client = NotebookClient(nb, timeout=timeout, kernel_name="python3",
+                                resources={"metadata": {"path": str(HERE)}})
+        client.execute()
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                env.pop(k, None)
+            else:
+                env[k] = v
+    return strip_volatile(nb)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("prefixes", nargs="*", help="run only notebooks whose name starts so")
+    parser.add_argument("--quick", action="store_true",
+                        help="QUICK mode (KRESLING_QUICK=1: small grids, short runs); also "
+                             "when KRESLING_QUICK=1 is set in the environment")
+    parser.add_argument("--check", action="store_true",
+                        help="execute only; do not write the .ipynb files")
+    parser.add_argument("--timeout", type=int, default=3600,
+                        help="seconds allowed per cell (default 3600)")
+    args = parser.parse_args(argv)
+    quick = args.quick or os.environ.get("KRESLING_QUICK", "0") == "1"
+    paths = sources(args.prefixes)
+    if not paths:
+        parser.error(f"no notebook source matches {args.prefixes}")
+    if quick and not args.check:
+        print("note: QUICK mode outputs are being written; the committed notebooks carry "
+              "full-mode outputs", file=sys.stderr)
+    failed = []
+    for path in paths:
+        t0 = time.perf_counter()
+        try:
+            nb = execute(path, quick=quick, timeout=args.timeout)
+        except Exception as err:  # a failing cell or a timeout: report, go on with the others
+            failed.append(path.stem)
+            print(f"{path.stem}: FAILED after {time.perf_counter() - t0:.0f} s "
+                  f"({type(err).__name__}); its .ipynb is left as it was\n{err}",
+                  file=sys.stderr, flush=True)
+            continue
+        wall = time.perf_counter() - t0
+        if not args.check:
+            nbformat.validate(nb)
+            nbformat.write(nb, path.with_suffix(".ipynb"))
+        print(f"{path.stem}: {'quick' if quick else 'full'} mode, {wall:.0f} s"
+              f"{'' if args.check else ', wrote ' + path.with_suffix('.ipynb').name}",
+              flush=True)
+    if failed:
+        print(f"failed: {', '.join(failed)}", file=sys.stderr)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

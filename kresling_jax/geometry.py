@@ -14,12 +14,30 @@ Conventions (each one is a parameter; the default is stated):
 - **Chirality** ``χ = +1`` (default): the upper panel of a module is twisted by ``+δ0`` at rest and
   the diagonal truss joins lower node ``i`` to upper node ``i + 1``. ``χ = -1`` is the mirror image
   (twist ``-δ0``, diagonal to node ``i - 1``). A chain may alternate chiralities.
-- **Damping rule** ``"critical"`` (default): ``ζ = damping_scale · a0 / √n``, the value that makes a
-  module held by its ``n`` vertical trusses critically damped in linearised axial motion
-  (docs/model.md, "Defaults"; derived in ``tests/test_geometry.py``). ``"absolute"``:
-  ``ζ = damping_scale``.
+- **Damping rule**: readings of "a module held only by its vertical trusses is critically damped"
+  (`DAMPING_RULES`; ``s = damping_scale``):
+
+  - ``"critical"`` (default): ``ζ = s · a0 / √n``. The ``n`` vertical trusses of rest length
+    ``a0`` are inclined; in linearised axial motion with the twist held their stiffness is
+    ``n/a0²`` and their damping ``2ζ n/a0²``, critical at ``ζ = a0/√n`` (docs/model.md,
+    "Defaults"; derived in ``tests/test_geometry.py``).
+  - ``"upright"``: ``ζ = s / √n``, the same with the trusses taken as upright (``a0 = 1``).
+  - ``"axial_mode"`` and ``"folding_mode"``: critical damping of one of the two axisymmetric modes
+    of one intact module at its stress-free state with the twist free (all ``2n`` trusses, height
+    and twist coupled). There, with no pre-stress, ``K = n Σ_f k_f ∇L_f ∇L_fᵀ`` and the Rayleigh
+    matrix ``C = 2ζ n Σ_f c_f ∇L_f ∇L_fᵀ`` (``f`` the two truss families, ``∇`` over
+    ``(h, φ)``, ``k = (1, r_k)``, ``c = (1, r_c)``), so for ``r_c = r_k`` ``C = 2ζ K`` and mode
+    ``i`` of ``(K, M)``, ``M = diag(m, I_zz)``, is critically damped at ``ζ = 1/ω_i``.
+    ``"axial_mode"`` takes the upper frequency (the truss-stretching mode, the one that becomes
+    the axial mode of ``"critical"`` as the twist is held, ``I_zz → ∞``): ``ζ = s/ω_axial``;
+    ``"folding_mode"`` the lower one (the folding motion of the module, near a mechanism in the
+    bistable range): ``ζ = s/ω_fold``. For ``r_c ≠ r_k`` the modes do not decouple and these
+    values are the same formulas, no longer exactly critical.
+  - ``"absolute"``: ``ζ = s``.
 - **Mass** ``m = (ρ/ρ0) π R0²``; the default ``ρ/ρ0 = 1/(π R0²)`` gives ``m = 1`` (the paper's).
-  Inertia of a thin disk: ``I_B = m R0²/4 · diag(1, 1, 2)``.
+  **Inertia** (`INERTIA_RULES`): ``"disk"`` (default), a thin uniform disk of radius ``R0``,
+  ``I_B = m R0²/4 · diag(1, 1, 2)``; ``"ring"``, the mass at the rim (at the nodes),
+  ``I_B = m R0²/2 · diag(1, 1, 2)``.
 - **Panel contact** is off by default (``contact_stiffness = 0``). When on, a module whose panels
   come closer than ``thickness`` is pushed apart by ``½ k_c Σ max(t0 - d, 0)²`` over its nodes'
   distances ``d`` to the other panel's plane (see `kresling_jax.energy.contact_energy`).
@@ -37,7 +55,10 @@ import numpy as np
 
 from ._types import Array, Float, Int, RealLike
 
-DAMPING_RULES = ("critical", "absolute")
+DAMPING_RULES = ("critical", "upright", "axial_mode", "folding_mode", "absolute")
+# I_B = factor · m R0² · diag(1, 1, 2)
+INERTIA_FACTORS = {"disk": 0.25, "ring": 0.5}
+INERTIA_RULES = tuple(INERTIA_FACTORS)
 TRUSS_FAMILIES = ("vertical", "diagonal")
 
 
@@ -210,11 +231,15 @@ class Chain(eqx.Module):
       module ``j`` joins lower node ``i`` to upper node ``i`` (vertical) or ``i + χ`` (diagonal).
     - `c_vertical`, `c_diagonal`: ``(N, n)`` per-truss damping factors (1 = intact).
     - `damping_scale`: ``(N,)``, see `damping_rule`.
-    - `damping_rule`: static ``"critical"`` (``ζ = damping_scale · a0/√n``, default) or
-      ``"absolute"`` (``ζ = damping_scale``).
+    - `damping_rule`: static, one of `DAMPING_RULES` (module docstring): ``"critical"``
+      (``ζ = damping_scale · a0/√n``, default), ``"upright"`` (``damping_scale/√n``),
+      ``"axial_mode"`` / ``"folding_mode"`` (``damping_scale/ω`` of the module's axisymmetric
+      modes, see `axisymmetric_frequencies`) or ``"absolute"`` (``ζ = damping_scale``).
     - `mass`: panel mass ``m = (ρ/ρ0) π R0²`` (scalar, default 1).
     - `contact_stiffness`: ``k_c`` of the panel-contact repulsion (scalar, 0 = off, default).
     - `thickness`: contact thickness ``t0`` (scalar).
+    - `inertia_factor`: ``I_B = inertia_factor · m R0² · diag(1, 1, 2)`` (scalar; 1/4 for the
+      thin disk, default, 1/2 for the ring; see `inertia`).
     """
 
     n: int = eqx.field(static=True)
@@ -232,6 +257,7 @@ class Chain(eqx.Module):
     mass: Float[Array, ""]
     contact_stiffness: Float[Array, ""]
     thickness: Float[Array, ""]
+    inertia_factor: Float[Array, ""]
 
     @property
     def num_modules(self) -> int:
@@ -248,16 +274,53 @@ class Chain(eqx.Module):
 
     @property
     def zeta(self) -> Float[Array, " N"]:
-        """Damping coefficient ``ζ`` of each module (docs/model.md, "Energy and forces")."""
+        """Damping coefficient ``ζ`` of each module (docs/model.md, "Energy and forces"), per
+        `damping_rule` (module docstring)."""
         if self.damping_rule == "critical":
             return self.damping_scale * self.rest_lengths[0] / math.sqrt(self.n)
+        if self.damping_rule == "upright":
+            return self.damping_scale / math.sqrt(self.n)
+        if self.damping_rule == "axial_mode":
+            return self.damping_scale / self.axisymmetric_frequencies[1]
+        if self.damping_rule == "folding_mode":
+            return self.damping_scale / self.axisymmetric_frequencies[0]
         return self.damping_scale
 
     @property
+    def axisymmetric_frequencies(self) -> tuple[Float[Array, " N"], Float[Array, " N"]]:
+        """``(ω_fold, ω_axial)``, each ``(N,)``: the two natural frequencies of each module alone
+        (base fixed, intact trusses) in axisymmetric motion ``(h, φ)`` about its stress-free
+        state, lower first. ``K = n (∇L_a ∇L_aᵀ + r_k ∇L_b ∇L_bᵀ)`` with
+        ``∇L_a = (1, R0² sin δ0)/a0``, ``∇L_b = (1, R0² sin(δ0 + 2π/n))/b0`` (chirality only
+        flips the sign of the off-diagonal entry), ``M = diag(m, I_zz)``; in units of the
+        nondimensional time."""
+        a0, b0 = self.rest_lengths
+        r2 = self.R0**2
+        ga = jnp.stack([1.0 / a0, r2 * jnp.sin(self.delta0) / a0])
+        gb = jnp.stack([1.0 / b0, r2 * jnp.sin(self.delta0 + 2.0 * jnp.pi / self.n) / b0])
+        K = self.n * (ga[:, None] * ga[None] + self.r_k * gb[:, None] * gb[None])  # (2, 2, N)
+        s = jnp.stack([jnp.sqrt(self.mass), jnp.sqrt(self.inertia_body[2])])
+        A = K / (s[:, None] * s[None, :])[..., None]
+        mean = 0.5 * (A[0, 0] + A[1, 1])
+        disc = jnp.sqrt(0.25 * (A[0, 0] - A[1, 1]) ** 2 + A[0, 1] ** 2)
+        return jnp.sqrt(mean - disc), jnp.sqrt(mean + disc)
+
+    @property
     def inertia_body(self) -> Float[Array, " 3"]:
-        """Principal moments of a panel in its body frame, ``m R0²/4 · (1, 1, 2)``."""
-        i0 = self.mass * self.R0**2 / 4.0
+        """Principal moments of a panel in its body frame,
+        ``inertia_factor · m R0² · (1, 1, 2)`` (disk: factor 1/4, ring: 1/2)."""
+        i0 = self.inertia_factor * self.mass * self.R0**2
         return jnp.stack([i0, i0, 2.0 * i0])
+
+    @property
+    def inertia(self) -> str:
+        """Name of the inertia rule (``"disk"``, ``"ring"``, or ``"custom"`` for another
+        factor; concrete check, ``"custom"`` under tracing)."""
+        if _is_concrete(self.inertia_factor):
+            for name, f in INERTIA_FACTORS.items():
+                if np.all(np.asarray(self.inertia_factor) == f):
+                    return name
+        return "custom"
 
     @property
     def is_uniform(self) -> bool:
@@ -352,6 +415,7 @@ def chain(
     density: RealLike | None = None,
     contact_stiffness: RealLike = 0.0,
     thickness: RealLike = 0.02,
+    inertia: str = "disk",
 ) -> Chain:
     """Build a validated `Chain`.
 
@@ -360,13 +424,17 @@ def chain(
     - `modules`: one `KreslingModule` (repeated `num_modules` times) or a sequence of them, bottom
       first. Default: `module()` (the paper's ``n = 8``, ``R0 = 0.917``, ``δ0 = 55°``).
     - `num_modules`: number of modules when `modules` is a single module (default 1).
-    - `damping_scale`: scalar or ``(N,)``; with ``damping_rule="critical"`` (default) the damping
-      is ``ζ = damping_scale · a0/√n`` (1 = the paper's critical value); with ``"absolute"``,
-      ``ζ = damping_scale``. ``>= 0``.
+    - `damping_scale`: scalar or ``(N,)``, ``>= 0``: the multiple of the rule's damping.
+    - `damping_rule`: one of `DAMPING_RULES` (module docstring): ``"critical"`` (default,
+      ``ζ = damping_scale · a0/√n``, 1 = the paper's critical value), ``"upright"``
+      (``damping_scale/√n``), ``"axial_mode"`` (``damping_scale/ω_axial``), ``"folding_mode"``
+      (``damping_scale/ω_fold``), ``"absolute"`` (``ζ = damping_scale``).
     - `mass`: panel mass (default 1, the paper's). Give at most one of `mass` or `density`.
     - `density`: planar density ``ρ/ρ0``; then ``m = ρ/ρ0 · π R0²``.
     - `contact_stiffness`: panel-contact stiffness ``k_c >= 0`` (0 = no contact, default).
     - `thickness`: panel-contact thickness ``t0 > 0`` (default 0.02).
+    - `inertia`: ``"disk"`` (default, ``I_B = m R0²/4 · diag(1, 1, 2)``) or ``"ring"`` (mass
+      at the rim, ``m R0²/2 · diag(1, 1, 2)``).
     """
     if modules is None:
         modules = module()
@@ -403,6 +471,8 @@ def chain(
             )
     if damping_rule not in DAMPING_RULES:
         raise ValueError(f"damping_rule must be one of {DAMPING_RULES}, got {damping_rule!r}")
+    if not isinstance(inertia, str) or inertia not in INERTIA_FACTORS:
+        raise ValueError(f"inertia must be one of {INERTIA_RULES}, got {inertia!r}")
     _check_real("damping_scale", damping_scale, low=0.0)
     _check_real("contact_stiffness", contact_stiffness, low=0.0)
     _check_real("thickness", thickness, low=0.0, low_open=True)
@@ -435,6 +505,7 @@ def chain(
         mass=mass_arr.astype(dtype),
         contact_stiffness=_as_float(contact_stiffness, dtype),
         thickness=_as_float(thickness, dtype),
+        inertia_factor=jnp.asarray(INERTIA_FACTORS[inertia], dtype),
     )
 
 

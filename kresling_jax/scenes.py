@@ -7,11 +7,30 @@ full 6-DOF model otherwise; automatic, forceable, reported) and integrates it.
 
 Conventions (parameters; the defaults are stated and every preset uses them unless it says so):
 
-- **Initial state** ``twist_rule="min_energy"``: every module at its prescribed height (a fraction
-  `compression` of the stress-free height 1) at the twist that minimises its strain energy there,
-  all panels at rest. ``"stress_free"`` keeps the stress-free twist ``χ δ0`` instead.
-- **Kicks** are initial velocities and **space-frame** angular velocities (radians per unit time)
-  of any free panel, added to the rest state.
+- **Initial state** (`TWIST_RULES`, all panels at rest before the kicks):
+
+  - ``twist_rule="min_energy"`` (default): every module at its prescribed height (a fraction
+    `compression` of the stress-free height 1) at the twist that minimises its strain energy
+    there.
+  - ``"stress_free"``: every module at its prescribed height at its stress-free twist ``χ δ0``.
+  - ``"constrained_free"``: the chain in static equilibrium with the top panel held at the total
+    prescribed height ``Σ_j compression_j`` and its twist free; every inner panel (all six
+    coordinates) and the top panel's tilt and sideways position are free
+    (`constrained_equilibrium`). Identical modules always have the uniform state as an
+    equilibrium; where the path energy is concave there (``E''(h) < 0``) it is unstable and the
+    chain localises: the solver starts from the uniform state with the bottom module shortened
+    by 5 % of its height and descends to a stable equilibrium.
+  - ``"constrained_held"``: the same with the top panel's twist also held, at its stress-free
+    value ``Σ_j χ_j δ0_j``: the chain pressed from its stress-free state by a plate that does not
+    turn (for alternating chiralities with ``N`` even that is 0 and the state equals
+    ``"constrained_free"``; for equal chiralities the modules are twisted against their
+    min-energy twist and hold a torque).
+- **Kicks** are initial velocities (space frame) and angular velocities (radians per unit time)
+  of any free panel, added to the rest state. `kick_frame` says how a kick's ``omega`` is read
+  (`KICK_FRAMES`): ``"space"`` (default) space-frame components, ``"body"`` components in the
+  panel's body frame, ``"euler"`` the 3-2-1 Euler rates ``(α̇, β̇, γ̇)`` (``omega[0]`` about the
+  first body axis, ..., so ``omega[1]`` is ``β̇``). At zero tilt ``"body"`` and ``"euler"``
+  coincide; they differ from ``"space"`` by the panel's twist ``γ``.
 - **Damping**: the chain's rule (default ``"critical"``, ``ζ = a0/√n`` per module).
 """
 
@@ -28,19 +47,21 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._types import Array, Bool, Float
-from .dynamics import axial_to_full
-from .rotations import quat_to_matrix
-from .geometry import DAMPING_RULES, TRUSS_FAMILIES, Chain, chain, module
+from ._types import Array, Bool, Float, Int
+from .dynamics import full_state
+from .rotations import euler_rate_matrix, euler_to_matrix
+from .geometry import (DAMPING_RULES, INERTIA_RULES, TRUSS_FAMILIES, Chain, KreslingModule, chain,
+                       module)
 from .simulation import MODELS, SOLVERS, Solution, simulate
-from .statics import min_energy_twist
+from .statics import min_energy_twist, well_criterion
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
     import tomli as tomllib
 
-TWIST_RULES = ("min_energy", "stress_free")
+TWIST_RULES = ("min_energy", "stress_free", "constrained_free", "constrained_held")
+KICK_FRAMES = ("space", "body", "euler")
 MODEL_CHOICES = ("auto", *MODELS)
 DEFAULT_SCENE = "fig10a"
 # Bounds that keep a scene's arrays in memory (a typo in a TOML file must not exhaust it).
@@ -59,7 +80,9 @@ class Scene(eqx.Module):
       height (``> 0``; 1 = not compressed).
     - `twist_rule`: static, see the module docstring (default ``"min_energy"``).
     - `velocities`: ``(N, 3)`` initial velocities of the free panels (kicks), default zero.
-    - `omegas`: ``(N, 3)`` initial space-frame angular velocities (rad per unit time).
+    - `omegas`: ``(N, 3)`` initial angular velocities (rad per unit time) as given, read per
+      `kick_frame`.
+    - `kick_frame`: static, ``"space"`` (default), ``"body"`` or ``"euler"`` (module docstring).
     - `t1`: duration (nondimensional time).
     - `num_saves`: static, number of equally spaced saved times in ``[0, t1]``.
     - `settle_tol`: static, steady-state stop threshold (None = integrate to `t1`).
@@ -75,6 +98,7 @@ class Scene(eqx.Module):
     t1: Float[Array, ""]
     num_saves: int = eqx.field(static=True)
     settle_tol: float | None = eqx.field(static=True)
+    kick_frame: str = eqx.field(static=True, default="space")
 
     @property
     def ts(self) -> Float[Array, " T"]:
@@ -92,6 +116,7 @@ def scene(
     t1: float = 150.0,
     num_saves: int = 601,
     settle_tol: float | None = None,
+    kick_frame: str = "space",
 ) -> Scene:
     """Build a validated `Scene`.
 
@@ -100,9 +125,12 @@ def scene(
     - `ch`: the `Chain` (apply defects first with `Chain.with_defect`).
     - `compression`: initial module height(s) as fraction(s) of the stress-free height, scalar
       or one per module, each in ``(0, 3]``.
-    - `twist_rule`: ``"min_energy"`` (default) or ``"stress_free"``.
+    - `twist_rule`: one of `TWIST_RULES`: ``"min_energy"`` (default), ``"stress_free"``,
+      ``"constrained_free"``, ``"constrained_held"`` (module docstring).
     - `kicks`: dicts ``{"panel": j, "velocity": (3,), "omega": (3,)}`` with ``1 <= j <= N`` (the
-      top panel is ``N``); omitted vectors are zero; ``omega`` is space-frame, rad per unit time.
+      top panel is ``N``); omitted vectors are zero; ``velocity`` is space-frame, ``omega`` is
+      read per `kick_frame`, rad per unit time.
+    - `kick_frame`: ``"space"`` (default), ``"body"`` or ``"euler"``.
     - `t1`: duration ``> 0`` (default 150); `num_saves`: saved times, ``>= 2`` (default 601).
     - `settle_tol`: steady-state stop threshold, or None (default).
     """
@@ -116,6 +144,8 @@ def scene(
         raise ValueError(f"compression must be in (0, 3] (fraction of height), got {comp}")
     if twist_rule not in TWIST_RULES:
         raise ValueError(f"twist_rule must be one of {TWIST_RULES}, got {twist_rule!r}")
+    if kick_frame not in KICK_FRAMES:
+        raise ValueError(f"kick_frame must be one of {KICK_FRAMES}, got {kick_frame!r}")
     if not (isinstance(t1, (int, float)) and math.isfinite(t1) and t1 > 0):
         raise ValueError(f"t1 must be a finite number > 0, got {t1!r}")
     if (isinstance(num_saves, bool) or not isinstance(num_saves, int)
@@ -144,6 +174,7 @@ def scene(
         name=name, description=description, chain=ch, compression=jnp.asarray(comp, dtype),
         twist_rule=twist_rule, velocities=jnp.asarray(vel, dtype), omegas=jnp.asarray(om, dtype),
         t1=jnp.asarray(t1, dtype), num_saves=num_saves, settle_tol=settle_tol,
+        kick_frame=kick_frame,
     )
 
 
@@ -159,12 +190,7 @@ def _float_array(name: str, value) -> np.ndarray:
 # --------------------------------------------------------------------------------------------
 
 
-def initial_twists(sc: Scene) -> Float[Array, " N"]:
-    """Relative twist ``φ_j`` (radians) of each module at ``t = 0`` per the scene's twist rule."""
-    ch = sc.chain
-    if sc.twist_rule == "stress_free":
-        return ch.signed_delta0
-
+def _min_energy_twists(ch: Chain, heights: Float[Array, " N"]) -> Float[Array, " N"]:
     def one(j_params, h):
         delta0, r_k, r_c, chi = j_params
         mod = dataclasses.replace(ch.module(0), delta0=delta0, r_k=r_k, r_c=r_c)
@@ -172,22 +198,213 @@ def initial_twists(sc: Scene) -> Float[Array, " N"]:
         return chi * phi_pos
 
     chi = ch.chirality_array.astype(ch.delta0.dtype)
-    return jax.vmap(one)((ch.delta0, ch.r_k, ch.r_c, chi), sc.compression)
+    return jax.vmap(one)((ch.delta0, ch.r_k, ch.r_c, chi), heights)
+
+
+class Equilibrium(eqx.Module):
+    """A static equilibrium of a chain under a top-panel constraint (`constrained_equilibrium`).
+
+    **Fields:**
+
+    - `coords`: ``(N, 6)`` generalized coordinates ``(p1, p2, p3, γ, β, α)`` of the free panels
+      (radians for the angles; `kresling_jax.modes.coordinate_energy`).
+    - `energy`: potential energy (strain + contact) there.
+    - `gradient`: largest ``|∂U/∂x|`` over the free coordinates (0 at an equilibrium).
+    - `min_eigenvalue`: least eigenvalue of the Hessian over the free coordinates (``> 0``: a
+      stable equilibrium; the rigid-body coordinates held by the constraint are excluded).
+    - `stable`: ``min_eigenvalue > 0`` and the gradient small (``< 1e-8`` in float64).
+    """
+
+    coords: Float[Array, "N 6"]
+    energy: Float[Array, ""]
+    gradient: Float[Array, ""]
+    min_eigenvalue: Float[Array, ""]
+    stable: Bool[Array, ""]
+
+
+def _free_mask(N: int, hold_twist: bool, axisymmetric: bool) -> np.ndarray:
+    mask = np.ones((N, 6), bool)
+    if axisymmetric:
+        mask[:, [0, 1, 4, 5]] = False
+    mask[-1, 2] = False  # top height held
+    if hold_twist:
+        mask[-1, 3] = False  # top twist held
+    return mask
+
+
+def _descend(energy, x0, num_iter: int):
+    """Damped Newton descent that follows the gradient flow ``ẋ = -∇U`` from ``x0``: backward
+    Euler steps ``Δ = -(H + I/τ)⁻¹ ∇U`` with ``τ`` grown by 25 % after every step that lowers the
+    energy (and quartered otherwise); ``H + I/τ`` is kept positive definite. Small ``τ`` at the
+    start keeps the path close to the flow, so it ends in the basin the start lies in; large
+    ``τ`` at the end makes it Newton's method."""
+    grad = jax.grad(energy)
+    hess = jax.hessian(energy)
+    eye = jnp.eye(x0.shape[0], dtype=x0.dtype)
+
+    def body(_, carry):
+        x, e, tau = carry
+        g, H = grad(x), hess(x)
+        lam_min = jnp.min(jnp.linalg.eigvalsh(H))
+        mu = jnp.maximum(1.0 / tau, -2.0 * lam_min)
+        x_new = x - jnp.linalg.solve(H + mu * eye, g)
+        e_new = energy(x_new)
+        # Accept within rounding of the energy too (near the minimum Newton steps change it by
+        # less than its last digit), as long as the gradient shrinks.
+        close = (e_new <= e + 1e-13 * (1.0 + jnp.abs(e))) & (
+            jnp.max(jnp.abs(grad(x_new))) < jnp.max(jnp.abs(g)))
+        better = jnp.isfinite(e_new) & ((e_new <= e) | close)
+        return (jnp.where(better, x_new, x), jnp.where(better, e_new, e),
+                jnp.where(better, jnp.minimum(1.25 * tau, 1e12), 0.25 * tau))
+
+    x, _, _ = jax.lax.fori_loop(0, num_iter, body, (x0, energy(x0), jnp.asarray(0.1, x0.dtype)))
+    return x
 
 
 @eqx.filter_jit
+def _constrained_equilibrium(ch, compression, top_twist, hold_twist, axisymmetric,
+                             perturbation, num_iter):
+    from .modes import coordinate_energy
+
+    N = ch.num_modules
+    dtype = ch.R0.dtype
+    compression = jnp.asarray(compression, dtype)
+    phi = _min_energy_twists(ch, compression)
+    if hold_twist:
+        target = jnp.sum(ch.signed_delta0) if top_twist is None else jnp.asarray(top_twist, dtype)
+        phi = phi + (target - jnp.sum(phi)) / N
+    start = (jnp.zeros((N, 6), dtype).at[:, 2].set(jnp.cumsum(compression))
+             .at[:, 3].set(jnp.cumsum(phi)))
+    if N > 1:
+        start = start.at[:-1, 2].add(-perturbation * compression[0])
+
+    def energy_on(mask):
+        idx = np.flatnonzero(mask.ravel())
+
+        def assemble(x):
+            return start.ravel().at[idx].set(x).reshape(N, 6)
+
+        return (lambda x: coordinate_energy(ch, assemble(x))), assemble, idx
+
+    energy, assemble, idx = energy_on(_free_mask(N, hold_twist, axisymmetric))
+    x = _descend(energy, start.ravel()[idx], num_iter)
+    # Stuck on a saddle (a symmetric start cannot leave it): step off along the most unstable
+    # direction (its largest entry made positive) and descend again.
+    lam, vec = jnp.linalg.eigh(jax.hessian(energy)(x))
+    v = vec[:, 0] * jnp.sign(vec[jnp.argmax(jnp.abs(vec[:, 0])), 0])
+    x2 = _descend(energy, x + perturbation * v, num_iter)
+    x = jnp.where((lam[0] < 0) & (energy(x2) < energy(x)), x2, x)
+    coords = assemble(x)
+    # Equilibrium and stability are judged in all six coordinates of every free panel.
+    full_energy, _, full_idx = energy_on(_free_mask(N, hold_twist, False))
+    xf = coords.ravel()[full_idx]
+    g = jnp.max(jnp.abs(jax.grad(full_energy)(xf)))
+    lam = jnp.min(jnp.linalg.eigvalsh(jax.hessian(full_energy)(xf)))
+    gtol = 1e-8 if dtype == jnp.float64 else 1e-3
+    return Equilibrium(coords=coords, energy=full_energy(xf), gradient=g, min_eigenvalue=lam,
+                       stable=(lam > 0) & (g < gtol))
+
+
+def constrained_equilibrium(
+    ch: Chain,
+    compression: Float[Array, " N"],
+    *,
+    hold_twist: bool = False,
+    top_twist: Float[Array, ""] | None = None,
+    perturbation: float = 0.05,
+    axisymmetric: bool | None = None,
+    num_iter: int = 400,
+) -> Equilibrium:
+    """Static equilibrium of a chain whose top panel is held at height ``Σ_j compression_j``.
+
+    Every inner panel's six coordinates and the top panel's sideways position and tilt are free;
+    the top panel's twist is free too unless `hold_twist`. The start is the uniform state (every
+    module at its prescribed height; relative twists at each module's minimum-energy twist,
+    shifted equally so that they add up to the held top twist), with the inner panels lowered
+    by ``perturbation · compression_0`` (the bottom module shortened, the top one lengthened:
+    where the uniform state is unstable the chain localises and this picks the bottom module to
+    go first). A damped Newton descent that follows the gradient flow (`_descend`) takes it to
+    the equilibrium in whose basin the start lies (where it ends on a saddle it steps off along
+    the most unstable direction and descends again); `Equilibrium` reports the gradient and the
+    least Hessian eigenvalue over all free coordinates (with `axisymmetric`, an off-axis
+    instability shows there although the descent cannot follow it).
+
+    **Arguments:**
+
+    - `ch`: the `Chain`; `compression`: ``(N,)`` module heights of the uniform start (fractions
+      of the stress-free height).
+    - `hold_twist`: hold the top panel's twist (default False).
+    - `top_twist`: the held top twist in radians (default: the stress-free ``Σ χ_j δ0_j``).
+    - `perturbation`: symmetry-breaking shortening of the bottom module at the start, as a
+      fraction of its height (default 0.05).
+    - `axisymmetric`: descend in heights and twists only (off-axis coordinates stay zero, as
+      they do by symmetry for uniform trusses). Default: `Chain.is_uniform`.
+    - `num_iter`: descent iterations (default 400).
+
+    **Returns:** an `Equilibrium`.
+    """
+    if axisymmetric is None:
+        axisymmetric = ch.is_uniform
+    return _constrained_equilibrium(ch, compression, top_twist, bool(hold_twist),
+                                    bool(axisymmetric), float(perturbation), int(num_iter))
+
+
+def initial_pose(sc: Scene, axisymmetric: bool | None = None) -> Float[Array, "N 6"]:
+    """Generalized coordinates ``(p1, p2, p3, γ, β, α)`` ``(N, 6)`` of the free panels at
+    ``t = 0`` per the scene's twist rule (module docstring; absolute heights and twists,
+    radians). `axisymmetric` goes to `constrained_equilibrium`."""
+    ch = sc.chain
+    if sc.twist_rule in ("constrained_free", "constrained_held"):
+        return constrained_equilibrium(
+            ch, sc.compression, hold_twist=sc.twist_rule == "constrained_held",
+            axisymmetric=axisymmetric).coords
+    if sc.twist_rule == "stress_free":
+        phi = ch.signed_delta0
+    else:
+        phi = _min_energy_twists(ch, sc.compression)
+    z = jnp.zeros_like(sc.compression)
+    return jnp.stack([z, z, jnp.cumsum(sc.compression), jnp.cumsum(phi), z, z], axis=-1)
+
+
+def initial_twists(sc: Scene) -> Float[Array, " N"]:
+    """Relative twist ``φ_j`` (radians) of each module at ``t = 0`` per the scene's twist rule
+    (for the constrained rules: the relative twists of the equilibrium, exact at zero tilt)."""
+    g = initial_pose(sc)[:, 3]
+    return jnp.diff(g, prepend=jnp.zeros((1,), g.dtype))
+
+
+def kick_to_space(omega: Float[Array, "N 3"], euler: Float[Array, "N 3"],
+                  frame: str) -> Float[Array, "N 3"]:
+    """Space-frame angular velocities ``(N, 3)`` of kicks ``omega`` read in `frame`
+    (`KICK_FRAMES`) for panels at 3-2-1 Euler angles ``euler = (γ, β, α)`` (radians):
+    ``"space"`` as given, ``"body"`` ``R ω``, ``"euler"`` ``R_ω (ω_3, ω_2, ω_1)`` (the rates
+    ``(γ̇, β̇, α̇)`` from ``omega = (α̇, β̇, γ̇)``)."""
+    if frame == "space":
+        return omega
+    if frame == "body":
+        R = euler_to_matrix(euler)
+        return jnp.einsum("jab,jb->ja", R, omega)
+    if frame == "euler":
+        return jnp.einsum("jab,jb->ja", euler_rate_matrix(euler), omega[:, ::-1])
+    raise ValueError(f"kick_frame must be one of {KICK_FRAMES}, got {frame!r}")
+
+
 def initial_state(sc: Scene, model: str) -> Float[Array, "N k"]:
     """Initial state of the scene for ``model`` (``"axial"``: ``(N, 4)``, ``"full"``:
-    ``(N, 13)``); heights ``cumsum(compression)``, absolute twists ``cumsum(φ)``, kicks added."""
-    z = jnp.cumsum(sc.compression)
-    g = jnp.cumsum(initial_twists(sc))
-    ya = jnp.stack([z, g, sc.velocities[:, 2], sc.omegas[:, 2]], axis=-1)
+    ``(N, 13)``): the pose of `initial_pose`, at rest, plus the kicks (``omega`` read per
+    the scene's `kick_frame`). The axial state keeps the heights, twists and axial components
+    (it is exact for axisymmetric scenes, whose off-axis coordinates are zero)."""
+    return _with_kicks(initial_pose(sc, sc.chain.is_uniform), sc.velocities, sc.omegas,
+                       sc.kick_frame, model)
+
+
+@eqx.filter_jit
+def _with_kicks(pose, velocities, omegas, kick_frame: str, model: str) -> Float[Array, "N k"]:
+    euler = pose[:, 3:6]
+    omega = kick_to_space(omegas, euler, kick_frame)
     if model == "axial":
-        return ya
-    y = axial_to_full(ya)
-    # Off-axis kick components (the axial ones are already in).
-    R_w = jnp.einsum("jba,jb->ja", quat_to_matrix(y[:, 3:7]), sc.omegas)
-    return y.at[:, 7:9].set(sc.velocities[:, :2]).at[:, 10:13].set(R_w)
+        return jnp.stack([pose[:, 2], pose[:, 3], velocities[:, 2], omega[:, 2]], axis=-1)
+    return full_state(pose[:, :3], euler, velocities, omega)
 
 
 def choose_model(sc: Scene, model: str = "auto") -> tuple[str, str]:
@@ -220,13 +437,70 @@ def choose_model(sc: Scene, model: str = "auto") -> tuple[str, str]:
     return "full", "not axisymmetric: " + " and ".join(why)
 
 
+# Outcome of a module, as an index into OUTCOMES (docs/model.md, "Outcome and basin criterion").
+OUTCOMES = ("deployed", "other", "inverted", "undecided")
+DEPLOYED, OTHER, INVERTED, UNDECIDED = range(4)
+
+
+def _chain_criterion(ch: Chain):
+    """Per-module criterion inputs of a chain: `WellCriterion` with ``(N,)`` fields, and the
+    smallest stiffness factor ``f_j`` of each module's trusses (a damaged module's strain energy
+    is at least ``f_j`` times the intact module's at the same configuration)."""
+
+    def one(delta0, r_k, r_c):
+        return well_criterion(KreslingModule(n=ch.n, R0=ch.R0, delta0=delta0, r_k=r_k, r_c=r_c))
+
+    wc = jax.vmap(one)(ch.delta0, ch.r_k, ch.r_c)
+    factor = jnp.minimum(jnp.min(ch.k_vertical, axis=-1), jnp.min(ch.k_diagonal, axis=-1))
+    return wc, factor
+
+
+@eqx.filter_jit
+def outcome_of(ch: Chain, sol: Solution) -> tuple[Int[Array, " N"], Float[Array, ""]]:
+    """Classify every module of a simulated chain with the energy criterion of the basin maps,
+    evaluated at every saved time of `sol` (docs/model.md, "Outcome and basin criterion").
+
+    Each module's well is told apart by its saddle height ``h_s`` (`well_criterion`; the flat
+    state for a monostable design). With ``O`` the set of modules in their other well, module
+    ``k`` can only cross its saddle if the total energy is at least
+    ``f_k E_s,k + Σ_{j ∈ O, j ≠ k} f_j E_o,j`` (every module of ``O`` holds at least its other
+    state's energy ``E_o``, scaled by its smallest truss stiffness factor ``f``). The total
+    energy of the damped chain never rises, so at the first saved time where it is below the
+    least of these thresholds no module can change well again: the outcome is final. A module
+    in its extended well is ``"deployed"``, or ``"inverted"`` on the mirror side (``p3 < 0``);
+    in the other well, ``"other"``. Before that time, or if the statics behind the criterion
+    failed, every module is ``"undecided"``: never a guess. The bound holds for axisymmetric
+    states; off-axis states (full model) are judged by the same axisymmetric barrier.
+
+    **Arguments:** `ch`, the simulated `Chain`; `sol`, its `Solution` (saved trajectory; the
+    denser `ts`, the earlier a decision is seen). Composes with `jax.vmap` over both.
+
+    **Returns:** ``(codes, decided_at)``: ``(N,)`` int32 indices into `OUTCOMES` (bottom module
+    first), and the time at which the outcome became final (NaN when undecided).
+    """
+    wc, factor = _chain_criterion(ch)
+    heights = sol.module_heights  # (T, N)
+    a = jnp.abs(heights)
+    on_ext = jnp.where(wc.extended_above, a > wc.saddle_height, a < wc.saddle_height)
+    e_o = factor * jnp.maximum(wc.other_energy, 0.0)
+    held = jnp.where(on_ext, 0.0, e_o)
+    threshold = jnp.min(factor * wc.barrier + jnp.sum(held, -1, keepdims=True) - held, axis=-1)
+    decided = (sol.energy < threshold) & jnp.all(wc.ok) & jnp.isfinite(sol.energy)
+    first = jnp.argmax(decided)
+    any_decided = jnp.any(decided)
+    codes = jnp.where(on_ext[first], jnp.where(heights[first] > 0, DEPLOYED, INVERTED), OTHER)
+    codes = jnp.where(any_decided, codes, UNDECIDED).astype(jnp.int32)
+    t = jnp.minimum(sol.ts[first], sol.t_final)
+    return codes, jnp.where(any_decided, t, jnp.nan)
+
+
 class SceneRun(eqx.Module):
     """A scene's simulation: the `Solution` plus what the scene asked for.
 
     **Fields:** `scene`, `solution`, `model` and `model_reason` (static strings), `solver`,
-    `rtol`, `atol` (static), `deployed` ``(N,)`` (each module ended at its extended stress-free
-    state: height within `deploy_tol` (default 0.05) of 1 and twist within `deploy_tol` rad of
-    ``χ δ0``; a lightly damped chain still ringing inside the extended well counts).
+    `rtol`, `atol` (static), `outcome_codes` ``(N,)`` (indices into `OUTCOMES`, from
+    `outcome_of`), `decided_at` (time the outcome became final; NaN while undecided),
+    `deployed` ``(N,)`` (true exactly where the outcome is ``"deployed"``).
     """
 
     scene: Scene
@@ -236,13 +510,28 @@ class SceneRun(eqx.Module):
     solver: str = eqx.field(static=True)
     rtol: float = eqx.field(static=True)
     atol: float = eqx.field(static=True)
+    outcome_codes: Int[Array, " N"]
+    decided_at: Float[Array, ""]
     deployed: Bool[Array, " N"]
 
+    @property
+    def outcome(self) -> tuple[str, ...]:
+        """Outcome of each module (bottom first): one of `OUTCOMES`."""
+        return tuple(OUTCOMES[int(c)] for c in np.asarray(self.outcome_codes))
 
-def deployed_modules(ch: Chain, heights, twists, tol: float = 1e-2) -> Bool[Array, " N"]:
-    """Which modules sit at their extended stress-free state (height 1, twist ``χ δ0``)."""
-    dphi = jnp.angle(jnp.exp(1j * (twists - ch.signed_delta0)))
-    return (jnp.abs(heights - 1.0) < tol) & (jnp.abs(dphi) < tol)
+    @property
+    def decided(self) -> bool:
+        """Whether the outcome is final (every module decided)."""
+        return bool(np.isfinite(np.asarray(self.decided_at)))
+
+    def __repr__(self) -> str:
+        sol = self.solution
+        when = (f"decided at t = {float(self.decided_at):.4g}" if self.decided
+                else f"undecided at t = {float(sol.t_final):.4g}")
+        heights = ", ".join(f"{h:.4f}" for h in np.asarray(sol.final_module_heights))
+        return (f"SceneRun({self.scene.name}: model {self.model}, solver {self.solver}, "
+                f"status {sol.status_name}; outcome {list(self.outcome)} ({when}); "
+                f"final heights [{heights}] (stress-free height 1))")
 
 
 def run_scene(
@@ -255,9 +544,10 @@ def run_scene(
     precision: str | None = None,
     max_steps: int = 65536,
     t1: float | None = None,
-    deploy_tol: float = 5e-2,
+    until_decided: bool = False,
+    t_max: float = 1e4,
 ) -> SceneRun:
-    """Simulate a scene.
+    """Simulate a scene and classify its outcome.
 
     **Arguments:**
 
@@ -267,8 +557,11 @@ def run_scene(
     - `precision`: ``"f64"``, ``"f32"`` or None (default: the scene's dtype). ``"f64"`` needs
       ``jax_enable_x64``.
     - `t1`: override the scene's duration.
-    - `deploy_tol`: tolerance of the `deployed` verdict (height, and twist in radians;
-      default 0.05).
+    - `until_decided`: if the outcome is still undecided at ``t1``, run again with the duration
+      doubled (same saved-time count, so nothing recompiles) until it is decided, the run stops
+      early (settled or failed) or the duration would pass `t_max` (default ``1e4``).
+
+    **Returns:** a `SceneRun`; its outcome comes from `outcome_of`.
     """
     if precision not in (None, "f64", "f32"):
         raise ValueError(f"precision must be 'f64' or 'f32', got {precision!r}")
@@ -276,9 +569,11 @@ def run_scene(
         raise ValueError(f"solver must be one of {tuple(SOLVERS)}, got {solver!r}")
     if precision == "f64" and not jax.config.jax_enable_x64:
         raise ValueError("precision='f64' needs jax.config.update('jax_enable_x64', True)")
+    for name, value in (("t1", t1), ("t_max", t_max)):
+        if value is not None and not (isinstance(value, (int, float)) and math.isfinite(value)
+                                      and value > 0):
+            raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
     if t1 is not None:
-        if not (isinstance(t1, (int, float)) and math.isfinite(t1) and t1 > 0):
-            raise ValueError(f"t1 must be a finite number > 0, got {t1!r}")
         sc = eqx.tree_at(lambda s: s.t1, sc, jnp.asarray(t1, sc.t1.dtype))
     if precision is not None:
         dtype = jnp.float64 if precision == "f64" else jnp.float32
@@ -286,12 +581,18 @@ def run_scene(
             lambda x: x.astype(dtype) if eqx.is_inexact_array(x) else x, sc)
     chosen, reason = choose_model(sc, model)
     y0 = initial_state(sc, chosen)
-    sol = simulate(sc.chain, y0, sc.t1, model=chosen, ts=sc.ts, solver=solver, rtol=rtol,
-                   atol=atol, max_steps=max_steps, settle_tol=sc.settle_tol)
-    dep = deployed_modules(sc.chain, sol.final_module_heights, sol.final_module_twists,
-                           deploy_tol) & ~sol.inverted
+    while True:
+        sol = simulate(sc.chain, y0, sc.t1, model=chosen, ts=sc.ts, solver=solver, rtol=rtol,
+                       atol=atol, max_steps=max_steps, settle_tol=sc.settle_tol)
+        codes, decided_at = outcome_of(sc.chain, sol)
+        longer = 2.0 * float(sc.t1)
+        if (not until_decided or bool(jnp.isfinite(decided_at)) or longer > t_max
+                or sol.status_name != "completed"):
+            break
+        sc = eqx.tree_at(lambda s: s.t1, sc, jnp.asarray(longer, sc.t1.dtype))
     return SceneRun(scene=sc, solution=sol, model=chosen, model_reason=reason, solver=solver,
-                    rtol=rtol, atol=atol, deployed=dep)
+                    rtol=rtol, atol=atol, outcome_codes=codes, decided_at=decided_at,
+                    deployed=codes == DEPLOYED)
 
 
 # --------------------------------------------------------------------------------------------
@@ -304,7 +605,7 @@ _TOML_KEYS = {
     "chirality": (int, list), "damping_scale": (float, list), "damping_rule": str,
     "mass": float, "contact_stiffness": float, "thickness": float,
     "compression": (float, list), "twist_rule": str, "t1": float, "num_saves": int,
-    "settle_tol": float, "kicks": list, "defects": list,
+    "settle_tol": float, "kicks": list, "defects": list, "inertia": str, "kick_frame": str,
 }
 _DEFECT_KEYS = {"module", "family", "trusses", "stiffness", "damping"}
 
@@ -367,9 +668,12 @@ def scene_from_dict(data: dict, *, default_name: str = "custom") -> Scene:
     if rule not in DAMPING_RULES:
         raise ValueError(f"scene key 'damping_rule' must be one of {DAMPING_RULES}, got {rule!r}")
     damping = data.get("damping_scale", 1.0)
+    inertia = data.get("inertia", "disk")
+    if inertia not in INERTIA_RULES:
+        raise ValueError(f"scene key 'inertia' must be one of {INERTIA_RULES}, got {inertia!r}")
     ch = chain(mods, damping_scale=damping, damping_rule=rule, mass=data.get("mass"),
                contact_stiffness=float(data.get("contact_stiffness", 0.0)),
-               thickness=float(data.get("thickness", 0.02)))
+               thickness=float(data.get("thickness", 0.02)), inertia=inertia)
     for k, d in enumerate(data.get("defects", [])):
         if not isinstance(d, dict):
             raise ValueError(f"defects[{k}] must be a table")
@@ -394,7 +698,7 @@ def scene_from_dict(data: dict, *, default_name: str = "custom") -> Scene:
         ch, data.get("compression", 0.225), name=name,
         description=data.get("description", ""), twist_rule=data.get("twist_rule", "min_energy"),
         kicks=kicks, t1=float(data.get("t1", 150.0)), num_saves=data.get("num_saves", 601),
-        settle_tol=data.get("settle_tol"),
+        settle_tol=data.get("settle_tol"), kick_frame=data.get("kick_frame", "space"),
     )
 
 
@@ -405,8 +709,10 @@ def load_scene(path: str | Path) -> Scene:
     ``name``, ``description``, ``modules`` (N, default 1), ``n`` (8), ``R0`` (0.917),
     ``delta0_deg`` (55), ``r_k`` (1), ``r_c`` (1), ``chirality`` (1) — each of these four a number
     or a list of N —, ``damping_scale`` (1), ``damping_rule`` ("critical"), ``mass`` (1),
-    ``contact_stiffness`` (0), ``thickness`` (0.02), ``compression`` (0.225, number or list),
-    ``twist_rule`` ("min_energy"), ``t1`` (150), ``num_saves`` (601), ``settle_tol``, and arrays
+    ``contact_stiffness`` (0), ``thickness`` (0.02), ``inertia`` ("disk" or "ring"),
+    ``compression`` (0.225, number or list), ``twist_rule`` ("min_energy", "stress_free",
+    "constrained_free", "constrained_held"), ``t1`` (150), ``num_saves`` (601), ``settle_tol``,
+    ``kick_frame`` ("space", "body" or "euler": how every kick's ``omega`` is read), and arrays
     of tables ``[[kicks]]`` (``panel``, ``velocity``, ``omega``) and ``[[defects]]`` (``module``
     1-based, ``family``, ``trusses`` 0-based, ``stiffness``, ``damping`` factors).
     Unknown keys are errors.

@@ -34,19 +34,33 @@ def test_cache_dir_resolution(monkeypatch, tmp_path):
         assert _cache.cache_dir() is None
 
 
+_PROGRAM = """
+import jax, jax.numpy as jnp
+import kresling_jax as kj
+print(kj.enable_cache())
+jax.config.update("jax_enable_x64", True)
+# One small program of the package (statics) compiled through the cache.
+print(float(kj.energy_path(kj.module(), jnp.array(0.5)).energy))
+"""
+
+
 def test_second_process_reuses_the_cache(tmp_path):
     cache = tmp_path / "cache"
-    cmd = [sys.executable, "-m", "kresling_jax", "run", "single55", "--t1", "2", "--json",
-           "--force", "--out", str(tmp_path / "run")]
     env = _env(tmp_path, KRESLING_CACHE_DIR=str(cache))
-    subprocess.run(cmd, env=env, check=True, capture_output=True, timeout=600)
-    first = _entries(cache)
-    assert first, "the first run stores its compiled programs"
-    assert all(p.parent.name.startswith("jax-") for p in cache.rglob("*-cache"))
-    subprocess.run(cmd, env=env, check=True, capture_output=True, timeout=600)
-    # Every program of the second run came from the cache: no new entry.
-    assert [e for e in _entries(cache) if not e.endswith("-atime")] == [
-        e for e in first if not e.endswith("-atime")]
+    cmd = [sys.executable, "-c", _PROGRAM]
+    out1 = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True, timeout=600)
+    first = [e for e in _entries(cache) if not e.endswith("-atime")]
+    assert first, "the first process stores its compiled programs"
+    assert out1.stdout.splitlines()[0] == str(cache / f"jax-{_jax_version(env)}")
+    out2 = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True, timeout=600)
+    # Every program of the second process came from the cache: no new entry, same result.
+    assert [e for e in _entries(cache) if not e.endswith("-atime")] == first
+    assert out2.stdout == out1.stdout
+
+
+def _jax_version(env):
+    return subprocess.run([sys.executable, "-c", "import jax; print(jax.__version__)"], env=env,
+                          check=True, capture_output=True, text=True).stdout.strip()
 
 
 def test_disabled_cache_writes_nothing(tmp_path):

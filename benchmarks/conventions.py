@@ -1,0 +1,626 @@
+"""Convention study: the paper's chain scenes under every reading of what the paper leaves open.
+
+For each chain scene of the paper (fig9, fig10a-c: axial model; fig12a-c: full model), the outcome
+of every module (`kresling_jax.scenes.outcome_of`: deployed / other / inverted / undecided) is
+measured under every combination of these conventions (`FACTORS`):
+
+- ``chirality``: ``same`` (all ``+1``) or ``alternating`` (``+1, -1, +1, -1``);
+- ``damping``: the chain's `damping_rule`, ``critical`` (``ζ = a0/√n``, default), ``upright``
+  (``1/√n``), ``axial_mode`` (critical damping of the truss-stretching axisymmetric mode with the
+  twist free) or ``folding_mode`` (of the folding mode), times the scene's damping scale;
+- ``initial``: the scene's `twist_rule`, ``min_energy``, ``stress_free``, ``constrained_free``,
+  ``constrained_held``;
+- ``contact``: panel contact ``on`` (``k_c = 100``, ``t0 = 0.02``, as the presets) or ``off``;
+- ``inertia``: ``disk`` or ``ring``;
+- ``solver``: ``ode45`` (Dopri5, rtol 1e-3, atol 1e-6: MATLAB's defaults) or ``tight`` (Tsit5,
+  rtol 1e-8, atol 1e-10);
+- for fig12a/b only: ``kick_frame`` (``space``, ``body``, ``euler``) and ``kick_panel``
+  (``top``: panel N, or ``bottom``: panel 1).
+
+A combination is one value of every factor; the kick factors leave fig9-fig12c alone, so they are
+measured once and shared. The axial scenes are cheap and run as the full factorial; the
+full-model scenes run a fractional design (`--factorial`: the full factorial of the named
+factors with the others at their defaults, plus every level of every factor one at a time
+around the default) and the convention tuples that already match most axial scenes
+(`--candidates-from`). Since only a combination matching all four axial scenes could match all
+seven, the axial full factorial settles whether any combination reproduces the paper.
+
+Runs of one (model, chirality, solver, damping) group go in one vmapped, compiled `simulate`
+call (chain parameters and initial states are batched); all groups of a (model, chirality,
+solver) share a compilation. Every run: ``t1 = 400``, 201 saved times,
+steady-state stop at ``1e-6``, ``max_steps = 65536``; a run still undecided then goes on from
+its last state for up to three more legs of the same length.
+
+The script writes ``docs/conventions.md`` (tables, closest combinations, whether any combination
+reproduces all seven outcomes) and ``docs/conventions.json``.
+
+The committed results come from three runs and a merge (about 20 minutes of one CPU core;
+the full factorial of the full-model scenes, about 2,300 runs at some 5 s each, would take about
+three hours); each run also writes its own partial tables to ``--out``:
+
+    python benchmarks/conventions.py --scenes fig9 fig10a fig10b fig10c \\
+        --records axial.json --out /tmp/conv_axial
+    python benchmarks/conventions.py --scenes fig12a fig12b fig12c \\
+        --factorial initial contact kick_frame kick_panel --records full.json --out /tmp/conv_full
+    python benchmarks/conventions.py --scenes fig12a fig12b fig12c \\
+        --candidates-from axial.json --min-matches 3 --records candidates.json \\
+        --out /tmp/conv_candidates
+    python benchmarks/conventions.py --merge axial.json full.json candidates.json
+
+A tiny run (one scene, two combinations):
+
+    python benchmarks/conventions.py --scenes fig10a --only chirality=same \\
+        --only damping=critical --only initial=min_energy --only contact=on \\
+        --only inertia=disk,ring --only solver=tight --out /tmp/conv
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+jax.config.update("jax_enable_x64", True)
+
+import equinox as eqx  # noqa: E402
+
+import kresling_jax as kj  # noqa: E402
+from kresling_jax import scenes  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+
+# The paper's outcomes (modules deployed of 4; fig12c: fewer than 4).
+PAPER = {
+    "fig9": dict(deployed=4, text="all four deploy"),
+    "fig10a": dict(deployed=4, text="all four deploy"),
+    "fig10b": dict(deployed=3, text="three deploy, one module stays compressed"),
+    "fig10c": dict(deployed=3, text="three deploy, the first layer snaps back"),
+    "fig12a": dict(deployed=4, text="all four deploy"),
+    "fig12b": dict(deployed=1, text="one deploys, three stay compressed"),
+    "fig12c": dict(deployed="<4", text="not all deploy"),
+}
+AXIAL_SCENES = ("fig9", "fig10a", "fig10b", "fig10c")
+FULL_SCENES = ("fig12a", "fig12b", "fig12c")
+KICKED = ("fig12a", "fig12b")
+
+FACTORS = {
+    "chirality": ("same", "alternating"),
+    "damping": ("critical", "upright", "axial_mode", "folding_mode"),
+    "initial": ("min_energy", "stress_free", "constrained_free", "constrained_held"),
+    "contact": ("on", "off"),
+    "inertia": ("disk", "ring"),
+    "solver": ("ode45", "tight"),
+    "kick_frame": ("space", "body", "euler"),
+    "kick_panel": ("top", "bottom"),
+}
+KICK_FACTORS = ("kick_frame", "kick_panel")
+DEFAULT = dict(chirality="same", damping="critical", initial="min_energy", contact="on",
+               inertia="disk", solver="tight", kick_frame="space", kick_panel="top")
+SOLVER_SETTINGS = {"ode45": ("dopri5", 1e-3, 1e-6), "tight": ("tsit5", 1e-8, 1e-10)}
+T1, NUM_SAVES, SETTLE_TOL, MAX_STEPS = 400.0, 201, 1e-6, 65536
+CONTINUATIONS = 3  # legs of T1 more for runs still undecided
+
+
+def paper_match(scene: str, deployed: int | None) -> bool:
+    if deployed is None:
+        return False
+    want = PAPER[scene]["deployed"]
+    return deployed < 4 if want == "<4" else deployed == want
+
+
+def build_scene(name: str, conv: dict) -> scenes.Scene:
+    """The preset `name` under the conventions `conv` (damping turned into ``"absolute"`` ζ
+    values, so that chains of one group differ in arrays only and batch under vmap)."""
+    spec = dict(scenes.PRESETS[name])
+    N = spec["modules"]
+    chis = [1] * N if conv["chirality"] == "same" else [(-1) ** j for j in range(N)]
+    mods = [kj.module(n=spec["n"], R0=spec["R0"], delta0=math.radians(spec["delta0_deg"]),
+                      chirality=c) for c in chis]
+    on = conv["contact"] == "on"
+    ch = kj.chain(mods, damping_scale=spec.get("damping_scale", 1.0), damping_rule=conv["damping"],
+                  contact_stiffness=spec["contact_stiffness"] if on else 0.0,
+                  thickness=spec["thickness"], inertia=conv["inertia"])
+    ch = kj.chain(mods, damping_scale=np.asarray(ch.zeta), damping_rule="absolute",
+                  contact_stiffness=ch.contact_stiffness, thickness=ch.thickness,
+                  inertia=conv["inertia"])
+    for d in spec.get("defects", []):
+        ch = ch.with_defect(d["module"] - 1, d["family"], d["trusses"], d["stiffness"],
+                            d["damping"])
+    kicks = []
+    for k in spec.get("kicks", []):
+        panel = k["panel"] if conv.get("kick_panel", "top") == "top" else 1
+        kicks.append(dict(k, panel=panel))
+    return scenes.scene(ch, spec["compression"], name=name, twist_rule=conv["initial"],
+                        kicks=kicks, t1=T1, num_saves=NUM_SAVES, settle_tol=SETTLE_TOL,
+                        kick_frame=conv.get("kick_frame", "space"))
+
+
+def _stack(trees):
+    return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *trees)
+
+
+_RUNNERS: dict = {}
+
+
+def _runner(model, solver, rtol, atol):
+    key = (model, solver, rtol, atol)
+    if key not in _RUNNERS:
+        @eqx.filter_jit
+        def run(chains, y0s, t1):
+            def one(ch, y0):
+                sol = kj.simulate(ch, y0, t1, model=model,
+                                  ts=jnp.linspace(0.0, t1, NUM_SAVES), solver=solver,
+                                  rtol=rtol, atol=atol, max_steps=MAX_STEPS,
+                                  settle_tol=SETTLE_TOL)
+                codes, decided_at = scenes.outcome_of(ch, sol)
+                return (codes, decided_at, sol.final_module_heights, sol.num_steps,
+                        sol.t_final, sol.y_final)
+
+            return jax.vmap(one)(chains, y0s)
+
+        _RUNNERS[key] = run
+    return _RUNNERS[key]
+
+
+def axial_candidates(path: Path, min_matches: int) -> list[dict]:
+    """Convention tuples (no kick factors) under which the axial scenes of a saved records file
+    match the paper in at least `min_matches` scenes."""
+    by = {}
+    for r in json.loads(Path(path).read_text())["runs"]:
+        if r["scene"] in AXIAL_SCENES:
+            by.setdefault(tuple(sorted(r["conventions"].items())), []).append(
+                paper_match(r["scene"], r["deployed"]))
+    return [dict(k) for k, v in by.items() if sum(v) >= min_matches]
+
+
+def scene_conventions(name: str, levels: dict, factorial: list[str] | None = None,
+                      candidates: list[dict] | None = None) -> list[dict]:
+    """The distinct convention tuples that matter for scene `name`: the full factorial of
+    `levels`, or, with `factorial` (a fractional design), the full factorial of those factors
+    with the others at their defaults plus every other level of every factor one at a time
+    around the default."""
+    keys = [k for k in FACTORS if name in KICKED or k not in KICK_FACTORS]
+    if candidates is not None:  # the given tuples, crossed with the kick factors' levels
+        kick = [k for k in keys if k in KICK_FACTORS]
+        return [dict(c, **dict(zip(kick, vals))) for c in candidates
+                for vals in itertools.product(*(levels[k] for k in kick))]
+    if factorial is None:
+        return [dict(zip(keys, vals)) for vals in itertools.product(*(levels[k] for k in keys))]
+    base = {k: DEFAULT[k] for k in keys}
+    chosen = [k for k in keys if k in factorial]
+    out = [dict(base, **dict(zip(chosen, vals)))
+           for vals in itertools.product(*(levels[k] for k in chosen))]
+    for k in keys:
+        for v in levels[k]:
+            c = dict(base, **{k: v})
+            if c not in out:
+                out.append(c)
+    return out
+
+
+def measure(scene_names, levels, log=print, factorial=None, candidates=None) -> list[dict]:
+    """Run every (scene, convention) of the study; returns one record per run."""
+    jobs = []  # (group key, scene name, conventions, y0, chain)
+    t0 = time.perf_counter()
+    y0_cache, pose_cache = {}, {}
+    for name in scene_names:
+        model = "axial" if name in AXIAL_SCENES else "full"
+        for conv in scene_conventions(name, levels, factorial, candidates):
+            sc = build_scene(name, conv)
+            # The initial state does not depend on damping, inertia or solver.
+            pkey = (name, *(conv.get(k) for k in ("chirality", "contact", "initial",
+                                                   "kick_frame", "kick_panel")))
+            if pkey not in pose_cache:
+                pose_cache[pkey] = np.asarray(scenes.initial_state(sc, model))
+            y0 = pose_cache[pkey]
+            jobs.append(dict(scene=name, model=model, conv=conv, y0=y0, chain=sc.chain))
+            if conv.get("kick_frame") in ("body", "euler"):
+                other = dict(conv, kick_frame="euler" if conv["kick_frame"] == "body" else "body")
+                key = (name, tuple(sorted(other.items())))
+                y0_cache[(name, tuple(sorted(conv.items())))] = y0
+                if key in y0_cache:
+                    diff = float(np.max(np.abs(y0_cache[key] - y0)))
+                    jobs[-1]["frame_diff"] = diff
+    log(f"built {len(jobs)} initial states in {time.perf_counter() - t0:.1f} s")
+    # Euler-rate and body-frame kicks give the same initial state at zero tilt: run one of them.
+    records, pending = [], []
+    for job in jobs:
+        if job["conv"].get("kick_frame") == "euler" and job.get("frame_diff", 1.0) < 1e-12:
+            job["same_as_body"] = True
+        pending.append(job)
+    groups: dict = {}
+    for job in pending:
+        if job.get("same_as_body"):
+            continue
+        c = job["conv"]
+        groups.setdefault((job["model"], c["chirality"], c["solver"], c["damping"]), []).append(job)
+    results = {}
+    for gkey, members in sorted(groups.items()):
+        model, _, solver_name, _ = gkey
+        solver, rtol, atol = SOLVER_SETTINGS[solver_name]
+        run = _runner(model, solver, rtol, atol)
+        t = time.perf_counter()
+        chains = _stack([m["chain"] for m in members])
+        y0s = jnp.asarray(np.stack([m["y0"] for m in members]))
+        codes, decided_at, heights, steps, t_final, y_final = (
+            np.array(x) for x in jax.device_get(run(chains, y0s, jnp.asarray(T1))))
+        t_start = np.zeros(len(members))
+        # Undecided runs (still ringing, or out of steps) go on from where they stopped, up to
+        # CONTINUATIONS more times; the energy never rises, so a later decision is as final.
+        for _ in range(CONTINUATIONS):
+            todo = np.flatnonzero(~np.isfinite(decided_at))
+            if todo.size == 0:
+                break
+            t_start[todo] += t_final[todo]
+            # Padded to the group's size (repeats of one run), so nothing recompiles.
+            pad = np.concatenate([todo, np.full(len(members) - todo.size, todo[0])])
+            sub = jax.tree_util.tree_map(lambda x: x[pad] if eqx.is_array(x) else x, chains)
+            out = [np.array(x) for x in
+                   jax.device_get(run(sub, jnp.asarray(y_final[pad]), jnp.asarray(T1)))]
+            for arr, new in zip((codes, decided_at, heights, steps, t_final, y_final), out):
+                arr[todo] = new[:todo.size]
+        decided_at = decided_at + t_start
+        dt = time.perf_counter() - t
+        log(f"group {gkey}: {len(members)} runs, {dt:.1f} s, max steps {int(np.max(steps))}, "
+            f"undecided {int(np.sum(~np.isfinite(decided_at)))}")
+        for i, m in enumerate(members):
+            results[id(m)] = dict(codes=codes[i], decided_at=float(decided_at[i]),
+                                  heights=heights[i],
+                                  steps=int(steps[i]), t_final=float(t_start[i] + t_final[i]))
+    body_of = {}
+    for job in pending:
+        if job["conv"].get("kick_frame") == "body":
+            body_of[(job["scene"], tuple(sorted((k, v) for k, v in job["conv"].items()
+                                                 if k != "kick_frame")))] = job
+    for job in pending:
+        if job.get("same_as_body"):
+            key = (job["scene"], tuple(sorted((k, v) for k, v in job["conv"].items()
+                                              if k != "kick_frame")))
+            res = dict(results[id(body_of[key])], same_as="body")
+        else:
+            res = results[id(job)]
+        codes = [scenes.OUTCOMES[int(c)] for c in res["codes"]]
+        decided = "undecided" not in codes
+        records.append(dict(scene=job["scene"], conventions=job["conv"], outcome=codes,
+                            deployed=codes.count("deployed") if decided else None,
+                            decided_at=res["decided_at"] if decided else None,
+                            final_heights=[round(float(h), 4) for h in res["heights"]],
+                            steps=res["steps"], t_final=res["t_final"],
+                            same_as=res.get("same_as")))
+    return records
+
+
+def combine(records, scene_names, levels) -> list[dict]:
+    """Global combinations (one value of every factor) with their outcome in every scene."""
+    index = {(r["scene"], tuple(sorted(r["conventions"].items()))): r for r in records}
+    keys = [k for k in FACTORS if k not in KICK_FACTORS or any(s in KICKED for s in scene_names)]
+    combos = []
+    for vals in itertools.product(*(levels[k] for k in keys)):
+        conv = dict(zip(keys, vals))
+        dep, out = {}, {}
+        for name in scene_names:
+            sub = {k: v for k, v in conv.items() if name in KICKED or k not in KICK_FACTORS}
+            r = index.get((name, tuple(sorted(sub.items()))))
+            if r is None:  # not measured (fractional design of a full-model scene)
+                break
+            dep[name], out[name] = r["deployed"], r["outcome"]
+        if len(dep) < len(scene_names):
+            continue
+        matches = sum(paper_match(s, dep[s]) for s in scene_names)
+        combos.append(dict(conventions=conv, deployed=dep, outcome=out, matches=matches))
+    return combos
+
+
+def _fmt_dep(d):
+    return "?" if d is None else str(d)
+
+
+def sensitivity(records, scene_names, levels):
+    """For each factor and level: the fraction of runs (over all other factors) matching the
+    paper, per scene group."""
+    out = {}
+    for k in FACTORS:
+        if len(levels[k]) < 2 or (k in KICK_FACTORS and not any(s in KICKED for s in scene_names)):
+            continue
+        row = {}
+        for v in levels[k]:
+            # Balanced designs only: the axial scenes' full factorial for the shared factors,
+            # the kicked scenes for the kick factors.
+            rs = [r for r in records if r["conventions"].get(k) == v
+                  and r["scene"] in (KICKED if k in KICK_FACTORS else AXIAL_SCENES)]
+            if rs:
+                row[v] = sum(paper_match(r["scene"], r["deployed"]) for r in rs) / len(rs)
+        out[k] = row
+    return out
+
+
+def write(records, combos, scene_names, levels, out_dir: Path, timing: dict):
+    out_dir.mkdir(parents=True, exist_ok=True)
+    best = max(c["matches"] for c in combos)
+    closest = [c for c in combos if c["matches"] == best]
+    default = next((c for c in combos
+                    if c["conventions"] == {k: DEFAULT[k] for k in c["conventions"]}), None)
+    n_sc = len(scene_names)
+
+    def misses(c):
+        return [s for s in scene_names if not paper_match(s, c["deployed"][s])]
+
+    # The axial scenes' own best (their design is the full factorial of the shared factors).
+    axial = [s for s in scene_names if s in AXIAL_SCENES]
+    by = {}
+    for r in records:
+        if r["scene"] in axial:
+            by.setdefault(tuple(sorted(r["conventions"].items())), 0)
+            by[tuple(sorted(r["conventions"].items()))] += paper_match(r["scene"], r["deployed"])
+    axial_best = max(by.values()) if by else None
+    js = {
+        "axial_best": None if axial_best is None else dict(
+            scenes=axial, matches=axial_best,
+            num_tied=sum(v == axial_best for v in by.values()), num_tuples=len(by)),
+        "scenes": {s: {"paper": PAPER[s]["text"], "paper_deployed": PAPER[s]["deployed"],
+                       "model": "axial" if s in AXIAL_SCENES else "full"} for s in scene_names},
+        "factors": {k: list(levels[k]) for k in FACTORS},
+        "settings": dict(t1=T1, num_saves=NUM_SAVES, settle_tol=SETTLE_TOL, max_steps=MAX_STEPS,
+                         solvers={k: dict(solver=v[0], rtol=v[1], atol=v[2])
+                                  for k, v in SOLVER_SETTINGS.items()}),
+        "timing": timing,
+        "runs": records,
+        "combinations": combos,
+        "closest": dict(conventions=closest[0]["conventions"], deployed=closest[0]["deployed"],
+                        matches=best, misses=misses(closest[0]), num_tied=len(closest)),
+        "default": (None if default is None else
+                    dict(conventions=default["conventions"], deployed=default["deployed"],
+                         matches=default["matches"], misses=misses(default))),
+        "all_reproduced": best == n_sc,
+        "sensitivity": sensitivity(records, scene_names, levels),
+    }
+
+    L = ["# Convention study: the paper's chain scenes under every open convention", "",
+         "Written by `benchmarks/conventions.py` (the conventions are described there and in "
+         "docs/model.md, \"Conventions\"). Outcome of each module by "
+         "`kresling_jax.scenes.outcome_of`; a scene counts as reproduced when the number of "
+         "deployed modules equals the paper's (fig12c: fewer than four) and every module is "
+         "decided.", "",
+         f"Runs: {len(records)} (scene, convention) simulations, {len(combos)} combinations of "
+         f"all factors; wall time {timing.get('total_s', float('nan')):.0f} s on "
+         f"{timing.get('device', '?')}.", "",
+         "Design per scene (runs): " + "; ".join(
+             f"{s} ({sum(r['scene'] == s for r in records)}): "
+             f"{timing.get('design', {}).get(s, 'full factorial')}" for s in scene_names)
+         + ". A combination counts only where every scene was run under it.", "",
+         "Default conventions: " + ", ".join(f"{k} {v}" for k, v in DEFAULT.items()) + ".", ""]
+    L += ["## Verdict", ""]
+    if best == n_sc:
+        L.append(f"**{len(closest)} combination(s) reproduce all {n_sc} outcomes.**")
+    else:
+        L.append(f"**No combination reproduces all {n_sc} outcomes.**")
+    if axial_best is not None and len(axial) == 4:
+        L += ["", f"The axial scenes ({', '.join(axial)}) were run under all {len(by)} "
+              f"combinations of the shared factors; the best of them matches {axial_best} of 4 "
+              f"({js['axial_best']['num_tied']} tie)."
+              + (" So no combination of these conventions can reproduce all seven outcomes, "
+                 "whatever the full-model scenes do." if axial_best < 4 else "")]
+    L += ["", f"The closest combination measured on all {n_sc} scenes matches {best} of {n_sc} "
+          f"({len(closest)} combination(s) tie); the first of them:"]
+    c0 = closest[0]
+    L += ["", "| factor | value |", "|---|---|"]
+    L += [f"| {k} | {v} |" for k, v in c0["conventions"].items()]
+    L += ["", "| scene | paper | this combination |", "|---|---|---|"]
+    for s in scene_names:
+        L.append(f"| {s} | {PAPER[s]['deployed']} ({PAPER[s]['text']}) | "
+                 f"{_fmt_dep(c0['deployed'][s])}: {', '.join(c0['outcome'][s])} |")
+    if best < n_sc:
+        L += ["", f"It gets wrong: {', '.join(misses(c0))}."]
+    if default is not None:
+        L += ["", f"The default conventions match {default['matches']} of {n_sc} "
+              f"(deployed: " + ", ".join(f"{s} {_fmt_dep(default['deployed'][s])}"
+                                          for s in scene_names) + ")."]
+    # Distribution of matches
+    hist = {}
+    for c in combos:
+        hist[c["matches"]] = hist.get(c["matches"], 0) + 1
+    L += ["", "## How many scenes the combinations match", "",
+          "| scenes matched | combinations |", "|---|---|"]
+    L += [f"| {m} | {hist[m]} |" for m in sorted(hist, reverse=True)]
+    L += ["", "## Which factor matters", "",
+          "Fraction of runs matching the paper with the factor at each level, averaged over "
+          "all other factors: for the shared factors over the axial scenes (fig9, fig10a-c, "
+          "whose design is the full factorial), for the kick factors over fig12a/b:", "",
+          "| factor | level: fraction |", "|---|---|"]
+    for k, row in js["sensitivity"].items():
+        L.append(f"| {k} | " + ", ".join(f"{v}: {f:.2f}" for v, f in row.items()) + " |")
+    ckeys = list(combos[0]["conventions"])
+    L += ["", "## Closest combinations", "",
+          "| matches | " + " | ".join(ckeys) + " | " + " | ".join(scene_names) + " |",
+          "|" + "---|" * (1 + len(ckeys) + n_sc)]
+    ranked = sorted(combos, key=lambda c: -c["matches"])
+    for c in ranked[:25]:
+        L.append(f"| {c['matches']} | " + " | ".join(c["conventions"].values()) + " | "
+                 + " | ".join(_fmt_dep(c["deployed"][s]) for s in scene_names) + " |")
+    # How often the integration route alone changes the outcome.
+    pairs = {}
+    for r in records:
+        key = (r["scene"], tuple(sorted((k, v) for k, v in r["conventions"].items()
+                                        if k != "solver")))
+        pairs.setdefault(key, {})[r["conventions"]["solver"]] = r["deployed"]
+    both = [(k, v) for k, v in pairs.items() if len(v) == 2]
+    if both:
+        L += ["", "## How much the integration route alone changes", "",
+              "Pairs of runs that differ only in the solver (ode45 route against tight "
+              "tolerances) and disagree in the number of deployed modules:", "",
+              "| scene | pairs | disagree |", "|---|---|---|"]
+        for s in scene_names:
+            ps = [v for k, v in both if k[0] == s]
+            if ps:
+                dis = sum(v["ode45"] != v["tight"] for v in ps)
+                L.append(f"| {s} | {len(ps)} | {dis} ({100 * dis / len(ps):.0f} %) |")
+        js["solver_disagreement"] = {
+            s: [len([1 for k, v in both if k[0] == s]),
+                sum(v["ode45"] != v["tight"] for k, v in both if k[0] == s)]
+            for s in scene_names}
+        ranked_best = [c for c in combos if c["matches"] == best]
+        L += ["", "Neighbours of the closest combination (one factor changed):", "",
+              "| changed | matches | " + " | ".join(scene_names) + " |",
+              "|" + "---|" * (2 + n_sc)]
+        for c in combos:
+            diff = {k: v for k, v in c["conventions"].items()
+                    if v != ranked_best[0]["conventions"][k]}
+            if len(diff) == 1:
+                L.append("| " + ", ".join(f"{k} = {v}" for k, v in diff.items())
+                         + f" | {c['matches']} | "
+                         + " | ".join(_fmt_dep(c["deployed"][s]) for s in scene_names) + " |")
+    if "constrained_free" in levels["initial"] or "constrained_held" in levels["initial"]:
+        L += ["", "## The constrained initial states", "",
+              "The chain pressed to its total prescribed height (`scenes."
+              "constrained_equilibrium`): module heights (bottom first), and the least "
+              "eigenvalue of the Hessian over every free coordinate (> 0: stable; a negative "
+              "one with all heights equal to the uniform state's means the uniform state is a "
+              "saddle; with the descent kept axisymmetric, a negative value is an off-axis "
+              "instability). Scenes with the same compression and δ0 share their state "
+              "(fig10a, fig10c, fig12a-c: 22.5 %, δ0 = 55°; fig10b: 25 %; fig9: 40 %, δ0 = 22°). "
+              "Without panel contact the bare truss model lets a pressed module pass through "
+              "the flat state: a negative height is a module inverted before the release (its "
+              "runs start from a state no physical chain reaches).",
+              "", "| scene | chirality | contact | initial | heights | least eigenvalue | "
+              "stable |", "|---|---|---|---|---|---|---|"]
+        for name in [s for s in ("fig9", "fig10a", "fig10b") if s in scene_names]:
+            for chir in levels["chirality"]:
+                for contact in levels["contact"]:
+                    for init in ("constrained_free", "constrained_held"):
+                        if init not in levels["initial"]:
+                            continue
+                        sc = build_scene(name, dict(DEFAULT, chirality=chir, contact=contact,
+                                                    initial=init))
+                        eq = scenes.constrained_equilibrium(
+                            sc.chain, sc.compression, hold_twist=init.endswith("held"))
+                        h = np.diff(np.asarray(eq.coords[:, 2]), prepend=0.0)
+                        L.append(f"| {name} | {chir} | {contact} | {init} | "
+                                 + ", ".join(f"{x:.3f}" for x in h)
+                                 + f" | {float(eq.min_eigenvalue):.3g} | "
+                                 f"{'yes' if bool(eq.stable) else 'no'} |")
+    if any(s in KICKED for s in scene_names):
+        L += ["", "## Notes on the kick readings", "",
+              "At zero tilt a body-frame `ω2` and an Euler rate `β̇` are the same kick "
+              "(`tests/test_conventions.py`), so the `euler` runs reuse the `body` runs. A "
+              "body-frame kick is the space-frame one turned by the panel's twist `γ_j`; the "
+              "chain is unchanged by a turn of `2π/n` about its axis, so only `γ_j` modulo "
+              f"`2π/n` = {360 / scenes.PRESETS['fig12a']['n']:.0f}° tells the two apart. "
+              "The kicked panels' twists at the "
+              "start (chirality same, contact on):", "",
+              "| initial | γ of panel 1 (deg) | γ of panel N (deg) | modulo 2π/n: panel 1, N |",
+              "|---|---|---|---|"]
+        for init in levels["initial"]:
+            sc = build_scene("fig12a", dict(DEFAULT, initial=init))
+            g = np.degrees(np.asarray(scenes.initial_pose(sc)[:, 3]))
+            step = 360.0 / scenes.PRESETS["fig12a"]["n"]
+            m = (g + step / 2) % step - step / 2
+            L.append(f"| {init} | {g[0]:.2f} | {g[-1]:.2f} | {m[0]:+.2f}, {m[-1]:+.2f} |")
+    L += ["", "## Every run: modules deployed (of 4) per scene and convention", "",
+          "`?` = some module undecided at t1. Paper: "
+          + ", ".join(f"{s} {PAPER[s]['deployed']}" for s in scene_names) + ".", ""]
+    for s in scene_names:
+        rs = [r for r in records if r["scene"] == s]
+        keys = [k for k in FACTORS if s in KICKED or k not in KICK_FACTORS]
+        L += [f"### {s} (paper: {PAPER[s]['text']})", "",
+              "| " + " | ".join(keys) + " | deployed | outcome (bottom first) | matches |",
+              "|" + "---|" * (len(keys) + 3)]
+        for r in rs:
+            L.append("| " + " | ".join(r["conventions"][k] for k in keys) + f" | "
+                     f"{_fmt_dep(r['deployed'])} | {', '.join(r['outcome'])} | "
+                     f"{'yes' if paper_match(s, r['deployed']) else ''} |")
+        L.append("")
+    (out_dir / "conventions.md").write_text("\n".join(L) + "\n")
+    (out_dir / "conventions.json").write_text(json.dumps(js, default=float) + "\n")
+    return js
+
+
+def main(argv=None):
+    global T1
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--scenes", nargs="+", default=list(PAPER), choices=list(PAPER))
+    ap.add_argument("--only", action="append", default=[],
+                    help="restrict a factor: FACTOR=LEVEL[,LEVEL...] (repeatable)")
+    ap.add_argument("--out", type=Path, default=ROOT / "docs", help="folder of the results")
+    ap.add_argument("--factorial", nargs="+", choices=list(FACTORS),
+                    help="fractional design: the full factorial of these factors (others at "
+                         "their defaults) plus one-at-a-time variations around the default")
+    ap.add_argument("--candidates-from", type=Path,
+                    help="run only the convention tuples under which the axial scenes of this "
+                         "--records file match the paper in at least --min-matches scenes "
+                         "(crossed with the kick factors)")
+    ap.add_argument("--min-matches", type=int, default=3)
+    ap.add_argument("--t1", type=float, default=T1, help=f"duration of every run (default {T1})")
+    ap.add_argument("--records", type=Path, help="also save the runs to this JSON file")
+    ap.add_argument("--merge", type=Path, nargs="+",
+                    help="no runs: write the results from saved --records files")
+    args = ap.parse_args(argv)
+    if args.merge:
+        records, timing = [], dict(total_s=0.0, design={})
+        for f in args.merge:
+            part = json.loads(f.read_text())
+            records += part["runs"]
+            timing["total_s"] += part["timing"]["total_s"]
+            timing["device"] = part["timing"]["device"]
+            for sc_name, text in part["timing"].get("design", {}).items():
+                old = timing["design"].get(sc_name)
+                timing["design"][sc_name] = text if old is None else f"{old}; and {text}"
+        unique = {}
+        for r in records:  # a run measured by two designs counts once
+            unique[(r["scene"], tuple(sorted(r["conventions"].items())))] = r
+        records = list(unique.values())
+        scene_names = [s for s in PAPER if any(r["scene"] == s for r in records)]
+        levels = {k: [v for v in FACTORS[k] if any(r["conventions"].get(k) == v for r in records)]
+                  for k in FACTORS}
+        combos = combine(records, scene_names, levels)
+        js = write(records, combos, scene_names, levels, args.out, timing)
+        print(f"best {js['closest']['matches']} of {len(scene_names)}; "
+              f"{len(combos)} complete combinations")
+        return js
+    levels = {k: list(v) for k, v in FACTORS.items()}
+    for item in args.only:
+        k, _, vals = item.partition("=")
+        if k not in FACTORS:
+            ap.error(f"--only: unknown factor {k!r}; factors: {list(FACTORS)}")
+        vs = vals.split(",")
+        bad = [v for v in vs if v not in FACTORS[k]]
+        if bad:
+            ap.error(f"--only {k}: unknown levels {bad}; levels: {list(FACTORS[k])}")
+        levels[k] = vs
+    T1 = args.t1
+    t0 = time.perf_counter()
+    candidates = (None if args.candidates_from is None
+                  else axial_candidates(args.candidates_from, args.min_matches))
+    records = measure(args.scenes, levels, factorial=args.factorial, candidates=candidates)
+    combos = combine(records, args.scenes, levels)
+    d = jax.devices()[0]
+    if candidates is not None:
+        design = (f"the {len(candidates)} convention tuples under which at least "
+                  f"{args.min_matches} of the 4 axial scenes match the paper, crossed with the "
+                  "kick factors")
+    elif args.factorial is None:
+        design = "full factorial"
+    else:
+        design = ("fractional: full factorial of " + ", ".join(args.factorial)
+                  + " (other factors at their defaults), plus every other level of every "
+                    "factor one at a time around the default")
+    timing = dict(total_s=time.perf_counter() - t0, device=f"{d.platform} ({d.device_kind})",
+                  design={s: design for s in args.scenes})
+    if args.records:
+        args.records.write_text(json.dumps(dict(runs=records, timing=timing), default=float))
+    js = write(records, combos, args.scenes, levels, args.out, timing)
+    print(f"best {js['closest']['matches']} of {len(args.scenes)}; default "
+          f"{None if js['default'] is None else js['default']['matches']}; "
+          f"{timing['total_s']:.0f} s")
+    return js
+
+
+if __name__ == "__main__":
+    sys.exit(0 if main() else 1)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import importlib
 
-from ._cache import cache_dir, enable_cache
+from ._cache import cache_dir as cache_dir, enable_cache as enable_cache
 
 __version__ = "0.1.0"
 

@@ -47,11 +47,22 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._presets import DEFAULT_SCENE as DEFAULT_SCENE
+from ._presets import PRESET_CONVENTIONS as PRESET_CONVENTIONS
+from ._presets import PRESETS as PRESETS
+from ._presets import list_scenes as list_scenes
 from ._types import Array, Bool, Float, Int
 from .dynamics import full_state
+from .geometry import (
+    DAMPING_RULES,
+    INERTIA_RULES,
+    TRUSS_FAMILIES,
+    Chain,
+    KreslingModule,
+    chain,
+    module,
+)
 from .rotations import euler_rate_matrix, euler_to_matrix
-from .geometry import (DAMPING_RULES, INERTIA_RULES, TRUSS_FAMILIES, Chain, KreslingModule, chain,
-                       module)
 from .simulation import MODELS, SOLVERS, Solution, simulate
 from .statics import min_energy_twist, well_criterion
 
@@ -63,7 +74,6 @@ else:  # pragma: no cover
 TWIST_RULES = ("min_energy", "stress_free", "constrained_free", "constrained_held")
 KICK_FRAMES = ("space", "body", "euler")
 MODEL_CHOICES = ("auto", *MODELS)
-DEFAULT_SCENE = "fig10a"
 # Bounds that keep a scene's arrays in memory (a typo in a TOML file must not exhaust it).
 MAX_SAVES = 1_000_000
 MAX_SIDES = 1024
@@ -725,53 +735,6 @@ def load_scene(path: str | Path) -> Scene:
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise ValueError(f"scene file {path} is not valid TOML: {err}") from None
     return scene_from_dict(data, default_name=path.stem)
-
-
-# --------------------------------------------------------------------------------------------
-# Presets: the paper's dynamic scenes (docs/model.md, "The paper's scenes") and a few of our own
-# --------------------------------------------------------------------------------------------
-
-# Physical panels cannot interpenetrate: every paper preset carries the panel-contact term
-# (inactive until a module is thinner than t0; see fig9-bare for the bare truss model).
-_CONTACT = dict(contact_stiffness=100.0, thickness=0.02)
-_PAPER = dict(modules=4, n=8, R0=0.917, t1=400.0, settle_tol=1e-6, **_CONTACT)
-PRESETS: dict[str, dict] = {
-    "fig9": dict(_PAPER, delta0_deg=22.0, compression=0.4, description=(
-        "4 modules, δ0 = 22° (monostable), each compressed to 40 % at its min-energy twist, "
-        "released from rest; critical damping (the paper's Fig. 9)")),
-    "fig10a": dict(_PAPER, delta0_deg=55.0, compression=0.225, description=(
-        "4 modules, δ0 = 55° (bistable), compressed to 22.5 %, released from rest "
-        "(the paper's Fig. 10)")),
-    "fig10b": dict(_PAPER, delta0_deg=55.0, compression=0.25, description=(
-        "4 modules, δ0 = 55°, compressed to 25 %, released from rest (the paper's Fig. 10)")),
-    "fig10c": dict(_PAPER, delta0_deg=55.0, compression=0.225, damping_scale=0.5,
-                   description=("4 modules, δ0 = 55°, compressed to 22.5 %, damping halved "
-                                "(ζ = a0/(2√n)) (the paper's Fig. 10)")),
-    "fig12a": dict(_PAPER, delta0_deg=55.0, compression=0.225,
-                   kicks=[dict(panel=4, velocity=[0.0, 0.0, 0.1], omega=[0.0, 0.3, 0.0])],
-                   description=("fig10a with an off-axis kick of the top panel: "
-                                "ṗ3 = 0.1, ω2 = 0.3 (the paper's Fig. 12)")),
-    "fig12b": dict(_PAPER, delta0_deg=55.0, compression=0.225,
-                   kicks=[dict(panel=4, velocity=[0.0, 0.0, 0.1], omega=[0.0, 0.4, 0.0])],
-                   description=("fig10a with a larger kick of the top panel: "
-                                "ṗ3 = 0.1, ω2 = 0.4 (the paper's Fig. 12)")),
-    "fig12c": dict(_PAPER, delta0_deg=55.0, compression=0.225,
-                   defects=[dict(module=m, family="vertical", trusses=[0, 1], stiffness=0.5,
-                                 damping=0.5) for m in range(1, 5)],
-                   description=("fig10a, no kick, vertical trusses 0 and 1 (one side) of every "
-                                "module at 50 % stiffness and damping (the paper's Fig. 12; the "
-                                "damaged side runs the height of the tube: our choice)")),
-    "single55": dict(_PAPER, modules=1, delta0_deg=55.0, compression=0.225,
-                     description="one module, δ0 = 55°, compressed to 22.5 %, released"),
-    "fig9-bare": dict(_PAPER, delta0_deg=22.0, compression=0.4, contact_stiffness=0.0,
-                      description=("fig9 on the bare truss model (no panel contact): a module "
-                                   "passes through the flat state and is flagged as inverted")),
-}
-
-
-def list_scenes() -> dict[str, str]:
-    """Preset names and their one-line descriptions."""
-    return {name: spec["description"] for name, spec in PRESETS.items()}
 
 
 def get_scene(name: str) -> Scene:

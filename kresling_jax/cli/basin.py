@@ -10,8 +10,6 @@ chunks, its data file ``basin.npz`` (self-describing: entry ``metadata``) and it
 
 from __future__ import annotations
 
-from . import SUMMARIES
-
 import math
 import sys
 from pathlib import Path
@@ -20,6 +18,7 @@ import numpy as np
 
 from .. import _io
 from ..basins import BASIN_PARAMS, BASIN_SOLVERS, CELL_STATUS, DEFAULT_T_MAX, basin_map
+from . import SUMMARIES
 from ._common import print_json, warn_if_radians
 
 

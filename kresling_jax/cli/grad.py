@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from . import SUMMARIES
-
 import math
 
 import numpy as np
@@ -11,6 +9,7 @@ import numpy as np
 from .._pretty import QUANTITY_INFO, gradient_unit
 from ..design import QUANTITIES, USES_COMPRESSION, value_and_grad
 from ..geometry import module
+from . import SUMMARIES
 from ._common import print_json, warn_if_radians
 
 # Gradient units at the CLI (which speaks degrees): d(value)/d(param) per unit of the parameter.

@@ -6,13 +6,12 @@ in units of ``sqrt(k_a/m)`` (nondimensional); cycles per time unit are ``Ï‰ / 2Ï
 
 from __future__ import annotations
 
-from . import SUMMARIES
-
 import numpy as np
 
 from .. import _io
 from ..modes import modal_sweep
 from ..statics import stability_sweep
+from . import SUMMARIES
 from ._common import print_json, to_jsonable
 from ._sweep import add_sweep_parser, out_dir, region_names, sweep_setup, warn_if_undefined
 

@@ -16,8 +16,6 @@ error naming it):
 
 from __future__ import annotations
 
-from . import SUMMARIES
-
 import math
 import sys
 
@@ -25,6 +23,7 @@ import numpy as np
 
 from .. import problems
 from ..geometry import module
+from . import SUMMARIES
 from ._common import plain, print_json, warn
 
 if sys.version_info >= (3, 11):

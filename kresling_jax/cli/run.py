@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from . import SUMMARIES
-
 import sys
 import time
 from pathlib import Path
@@ -13,6 +11,7 @@ import numpy as np
 
 from .. import _io
 from ..scenes import DEFAULT_SCENE, MODEL_CHOICES, get_scene, run_scene
+from . import SUMMARIES
 from ._common import add_solver_options, print_json, warn, warn_if_radians
 
 

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from . import SUMMARIES
+import json
+import sys
 
-from ..scenes import DEFAULT_SCENE, list_scenes
-from ._common import print_json
+from .._presets import DEFAULT_SCENE, PRESET_CONVENTIONS, list_scenes
+from . import SUMMARIES
 
 
 def register(sub) -> None:
@@ -17,10 +18,14 @@ def register(sub) -> None:
 def _run(args) -> int:
     scenes = list_scenes()
     if args.json:
-        print_json({"default": DEFAULT_SCENE, "scenes": scenes})
+        # Plain data only: no jax, no NumPy (this command must stay light).
+        json.dump({"default": DEFAULT_SCENE, "conventions": PRESET_CONVENTIONS,
+                   "scenes": scenes}, sys.stdout)
+        sys.stdout.write("\n")
         return 0
     width = max(len(k) for k in scenes)
     for name, desc in scenes.items():
         mark = " (default)" if name == DEFAULT_SCENE else ""
         print(f"{name:<{width}}  {desc}{mark}")
+    print(f"\nconventions of every preset: {PRESET_CONVENTIONS} (docs/model.md, \"Conventions\")")
     return 0

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from . import SUMMARIES
-
 import time
 
 import jax
@@ -11,9 +9,16 @@ import numpy as np
 
 from .. import _io
 from ..statics import energy_map, region_boundaries, stability_sweep
+from . import SUMMARIES
 from ._common import print_json, to_jsonable, warn
-from ._sweep import (add_sweep_parser, out_dir, region_names, shown_value, sweep_setup,
-                     warn_if_undefined)
+from ._sweep import (
+    add_sweep_parser,
+    out_dir,
+    region_names,
+    shown_value,
+    sweep_setup,
+    warn_if_undefined,
+)
 
 
 def register(sub) -> None:

@@ -15,7 +15,8 @@ Routes, all on the same cells:
    ``--xla_force_host_platform_device_count = cpu count`` unless ``XLA_FLAGS`` is set), on the
    full map: cells/s and end-to-end time of a warm call (statics and chunk transfer included).
 2. The same on a 5,000-cell subset with ``partition="shard_map"``, ``"auto"`` (XLA's automatic
-   partitioner on one global pool; diffrax issue 407) and ``"none"`` (one device).
+   partitioner on one global pool; https://github.com/patrick-kidger/diffrax/issues/407)
+   and ``"none"`` (one device).
 3. `basin_map`, full 6-DOF model, on a 1,000-cell subset.
 4. `scipy.integrate.solve_ivp` RK45 on an independent NumPy right-hand side
    (`basins.scipy_cell`, terminal event at the same criterion), one cell at a time, on a random

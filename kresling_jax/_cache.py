@@ -54,19 +54,20 @@ def enable_cache(path: str | os.PathLike | None = None, *,
 
     Call it before the first compilation; a process whose programs were already compiled keeps
     them in memory either way. An explicit ``JAX_COMPILATION_CACHE_DIR`` in the environment
-    takes precedence over both `path` and `cache_dir()` (the test suite uses it for a cache of its
-    own).
+    takes precedence over both `path` and `cache_dir()`, and its settings are left as they are
+    (the test suite uses it for a cache of its own).
     """
     import jax
 
     if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
-        root = Path(os.environ["JAX_COMPILATION_CACHE_DIR"])
-        sub = root
-    else:
-        root = cache_dir() if path is None else Path(path).expanduser()
-        if root is None:
-            return None
-        sub = root / f"jax-{jax.__version__}"
+        # A cache managed by whoever set it (jax reads the variable itself): leave its
+        # settings alone. Turning on eviction there would trip over entries written without
+        # access-time files.
+        return Path(os.environ["JAX_COMPILATION_CACHE_DIR"])
+    root = cache_dir() if path is None else Path(path).expanduser()
+    if root is None:
+        return None
+    sub = root / f"jax-{jax.__version__}"
     sub.mkdir(parents=True, exist_ok=True)
     jax.config.update("jax_compilation_cache_dir", str(sub))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", float(min_compile_time))

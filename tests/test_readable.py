@@ -168,9 +168,10 @@ def test_cli_run_trajectory_is_self_describing_and_unsettled_run_warns(tmp_path,
     (line,) = [ln for ln in captured.err.splitlines() if "did not settle" in ln]
     assert line.startswith("kresling run: warning: --t1:") and "longer --t1" in line
     assert summary["final_max_rate"] > 1e-6  # still moving: the steady-state stop was missed
-    data = np.load(out / "trajectory.npz")
+    with np.load(out / "trajectory.npz") as f:
+        data = {k: f[k] for k in f.files}
     meta = json.loads(str(data["metadata"]))
-    assert set(meta["units"]) == set(data.files) - {"metadata"}
+    assert set(meta["units"]) == set(data) - {"metadata"}
     assert meta["version"] == kj.__version__ and meta["model"] == "axial"
     assert meta["states_layout"].startswith("per free panel")
     assert "[z, twist, z rate, twist rate]" in meta["states_layout"]

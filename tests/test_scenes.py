@@ -119,9 +119,9 @@ def test_cli_run_json_and_files(tmp_path, capsys):
         assert key in rep
     assert rep["model"] == "axial" and rep["solver"] == "tsit5" and rep["t_final"] == 20.0
     assert len(rep["final_heights"]) == 1
-    data = np.load(out_dir / "trajectory.npz")
-    assert data["positions"].shape[1:] == (1, 3)
-    np.testing.assert_allclose(data["module_heights"][-1], rep["final_heights"])
+    with np.load(out_dir / "trajectory.npz") as data:
+        assert data["positions"].shape[1:] == (1, 3)
+        np.testing.assert_allclose(data["module_heights"][-1], rep["final_heights"])
     assert (out_dir / "trajectory.png").stat().st_size > 1000
     # existing results are not overwritten without --force
     assert main(["run", "single55", "--out", str(out_dir), "--t1", "20"]) == 2

@@ -61,6 +61,11 @@ def draw_heights(ax, solution, *, which: str = "panel", panels=None,
         values, name, label = np.asarray(solution.module_heights), "module", "module height"
     else:
         raise ValueError(f"which must be 'panel' or 'module', got {which!r}")
+    _draw_columns(ax, ts, values, panels, name, label, legend)
+
+
+def _draw_columns(ax, ts, values, panels, name: str, label: str, legend: bool) -> None:
+    """One curve per selected column of ``values (T, N)`` against ``ts``, labelled ``name j``."""
     for j in _columns(values, panels):
         ax.plot(ts, values[:, j], color=f"C{j}", label=f"{name} {j + 1}")
     ax.set_ylabel(label)
@@ -83,12 +88,7 @@ def draw_twists(ax, solution, *, which: str = "panel", panels=None, degrees: boo
         label = f"relative twist $\\varphi_j$ {_unit(degrees)}"
     else:
         raise ValueError(f"which must be 'panel' or 'module', got {which!r}")
-    for j in _columns(values, panels):
-        ax.plot(ts, values[:, j], color=f"C{j}", label=f"{name} {j + 1}")
-    ax.set_ylabel(label)
-    ax.grid(alpha=0.3)
-    if legend:
-        ax.legend(**_LEGEND)
+    _draw_columns(ax, ts, values, panels, name, label, legend)
 
 
 def draw_lateral(ax, solution, *, panel: int = -1, legend: bool = True) -> None:

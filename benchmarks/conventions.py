@@ -74,19 +74,13 @@ import equinox as eqx  # noqa: E402
 
 import kresling_jax as kj  # noqa: E402
 from kresling_jax import scenes  # noqa: E402
+from kresling_jax.scenes import PAPER_OUTCOMES  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 
 # The paper's outcomes (modules deployed of 4; fig12c: fewer than 4).
-PAPER = {
-    "fig9": dict(deployed=4, text="all four deploy"),
-    "fig10a": dict(deployed=4, text="all four deploy"),
-    "fig10b": dict(deployed=3, text="three deploy, one module stays compressed"),
-    "fig10c": dict(deployed=3, text="three deploy, the first layer snaps back"),
-    "fig12a": dict(deployed=4, text="all four deploy"),
-    "fig12b": dict(deployed=1, text="one deploys, three stay compressed"),
-    "fig12c": dict(deployed="<4", text="not all deploy"),
-}
+PAPER = {name: dict(deployed="<4" if count is None else count, text=text)
+         for name, (count, text) in PAPER_OUTCOMES.items()}
 AXIAL_SCENES = ("fig9", "fig10a", "fig10b", "fig10c")
 FULL_SCENES = ("fig12a", "fig12b", "fig12c")
 KICKED = ("fig12a", "fig12b")

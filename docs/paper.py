@@ -35,6 +35,7 @@ from scipy.optimize import brentq  # noqa: E402
 
 import kresling_jax as kj  # noqa: E402
 from kresling_jax import _io, basins, modes, plotting, scenes, statics  # noqa: E402
+from kresling_jax.scenes import PAPER_OUTCOMES  # noqa: E402
 
 DOCS = Path(__file__).resolve().parent
 DPI = 110
@@ -92,7 +93,7 @@ CLAIMS: tuple[Claim, ...] = (
           "δ0 < 67°", "A above B"),
     Claim("modal_zero", "Fig. 13", "axial frequency vanishes (zero stiffness)", "at δ0 ≈ 67°"),
 )
-PAPER_DEPLOYED = {"fig9": 4, "fig10a": 4, "fig10b": 3, "fig10c": 3, "fig12a": 4, "fig12b": 1}
+PAPER_DEPLOYED = {name: count for name, (count, _) in PAPER_OUTCOMES.items() if count is not None}
 DYNAMIC_SCENES = ("fig9", "fig10a", "fig10b", "fig10c", "fig12a", "fig12b", "fig12c")
 ENERGY_CURVE_DEG = (20.0, 32.0, 49.0, 53.0, 67.0, 80.0)
 # What a preset had to choose where the paper's description leaves it open.

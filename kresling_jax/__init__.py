@@ -16,7 +16,7 @@ from ._cache import cache_dir as cache_dir, enable_cache as enable_cache
 __version__ = "0.1.0"
 
 _SUBMODULES = (
-    "basins", "conventions", "design", "dynamics", "energy", "geometry", "modes", "optimize",
+    "basins", "design", "dynamics", "energy", "geometry", "modes", "optimize",
     "plotting", "problems", "rotations", "scenes", "simulation", "statics",
 )
 _NAMES = {

@@ -72,10 +72,6 @@ def enable_cache(path: str | os.PathLike | None = None, *,
     jax.config.update("jax_compilation_cache_dir", str(sub))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", float(min_compile_time))
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
-    try:
-        import filelock  # noqa: F401  (JAX's cache locks its files with it when capped)
-    except ImportError:  # pragma: no cover - filelock is a dependency
-        pass
-    else:
-        jax.config.update("jax_compilation_cache_max_size", MAX_CACHE_BYTES)
+    # With a size cap JAX locks every read and write of the cache (filelock, a dependency).
+    jax.config.update("jax_compilation_cache_max_size", MAX_CACHE_BYTES)
     return sub

@@ -59,6 +59,19 @@ PRESETS: dict[str, dict] = {
 }
 
 
+# What the paper reports for its chain scenes (docs/paper.md, docs/conventions.md): modules
+# deployed of four (None: "not all"), and the outcome in words. Checks, never targets.
+PAPER_OUTCOMES: dict[str, tuple[int | None, str]] = {
+    "fig9": (4, "all four deploy"),
+    "fig10a": (4, "all four deploy"),
+    "fig10b": (3, "three deploy, one module stays compressed"),
+    "fig10c": (3, "three deploy, the first layer snaps back"),
+    "fig12a": (4, "all four deploy"),
+    "fig12b": (1, "one deploys, three stay compressed"),
+    "fig12c": (None, "not all deploy"),
+}
+
+
 def list_scenes() -> dict[str, str]:
     """Preset names and their one-line descriptions."""
     return {name: spec["description"] for name, spec in PRESETS.items()}

@@ -50,6 +50,7 @@ import numpy as np
 from ._presets import DEFAULT_SCENE as DEFAULT_SCENE
 from ._presets import PRESET_CONVENTIONS as PRESET_CONVENTIONS
 from ._presets import PRESETS as PRESETS
+from ._presets import PAPER_OUTCOMES as PAPER_OUTCOMES
 from ._presets import list_scenes as list_scenes
 from ._types import Array, Bool, Float, Int
 from .dynamics import full_state

@@ -84,6 +84,7 @@ def test_light_commands_do_not_import_jax(argv, tmp_path):
 def test_package_import_is_lazy(tmp_path):
     code = ("import sys\nimport kresling_jax as kj\nassert 'jax' not in sys.modules\n"
             "assert kj.module(n=8).n == 8 and 'jax' in sys.modules\n"
-            "assert kj.scenes.DEFAULT_SCENE == 'fig10a'\n")
+            "assert kj.scenes.DEFAULT_SCENE == 'fig10a'\n"
+            "for name in kj.__all__:\n    getattr(kj, name)  # every advertised name resolves\n")
     subprocess.run([sys.executable, "-c", code], env=_env(tmp_path), check=True,
                    capture_output=True, timeout=120)

@@ -27,6 +27,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from . import _export
 from ._types import Array, Bool, Float
 from .energy import module_energy, safe_norm
 from .geometry import KreslingModule, chain, panel_nodes
@@ -399,11 +400,44 @@ class QuantityGrad(eqx.Module):
         return repr_quantity_grad(self)
 
 
+class _GradOptions(eqx.Module):
+    """What `value_and_grad`'s program differentiates: static choices, traced options (one
+    program serves every compression, duration and tolerance)."""
+
+    name: str = eqx.field(static=True)
+    params: tuple[str, ...] = eqx.field(static=True)
+    compression: Float[Array, ""]
+    t1: Float[Array, ""]
+    rtol: Float[Array, ""]
+    atol: Float[Array, ""]
+
+
+@eqx.filter_jit
+def _value_and_jacobian(args: tuple[KreslingModule, _GradOptions]):
+    mod, opt = args
+    x = jnp.stack([jnp.asarray(getattr(mod, p), mod.R0.dtype) for p in opt.params])
+
+    def f(x):
+        m = with_params(mod, opt.params, x)
+        if opt.name == "deployed_height":
+            q = deployed_height(m, compression=opt.compression, t1=opt.t1, rtol=opt.rtol,
+                                atol=opt.atol)
+        elif opt.name in USES_COMPRESSION:
+            q = QUANTITIES[opt.name](m, compression=opt.compression)
+        else:
+            q = QUANTITIES[opt.name](m)
+        return jnp.where(q.defined, q.value, 0.0), (q.value, q.defined)
+
+    jac, (v, d) = jax.jacfwd(f, has_aux=True)(x)
+    return v, jac, d
+
+
 def value_and_grad(name: str, mod: KreslingModule, *, params: Sequence[str] = ("delta0", "R0"),
                    throw: bool = True, **options) -> QuantityGrad:
     """Value and gradient (forward mode, `jax.jacfwd`) of the quantity `name` of `QUANTITIES`
-    with respect to `params` of `mod` (``delta0`` radians), through `design_jacobian` or
-    `deployed_height_jacobian`.
+    with respect to `params` of `mod` (``delta0`` radians), in one compiled program for that
+    quantity and parameter set (the same functions `design_jacobian` and
+    `deployed_height_jacobian` differentiate, which the tests compare).
 
     **Arguments:** `name`; `mod` a `KreslingModule`; `params` (default ``("delta0", "R0")``);
     `throw` (default True): raise a `ValueError` where the quantity is undefined; `options`: the
@@ -420,20 +454,25 @@ def value_and_grad(name: str, mod: KreslingModule, *, params: Sequence[str] = ("
         raise ValueError(f"quantity {name!r} takes no compression")
     if "compression" in options and not float(options["compression"]) > 0:
         raise ValueError(f"compression must be > 0, got {options['compression']!r}")
-    dtype = jnp.result_type(mod.R0)
-    cols = [ALL_PARAMS.index(p) for p in params]
-    if name == "deployed_height":
-        value, jac, defined = deployed_height_jacobian(
-            mod, jnp.asarray(options.get("compression", 0.5), dtype),
-            jnp.asarray(options.get("t1", DEFAULT_T1), dtype),
-            rtol=options.get("rtol", 1e-10), atol=options.get("atol", 1e-12))
-        jac = jac[jnp.asarray(cols)]
-    else:
-        if "t1" in options or "rtol" in options or "atol" in options:
-            raise ValueError(f"quantity {name!r} takes no t1/rtol/atol")
-        dj = design_jacobian(mod, jnp.asarray(options.get("compression", 0.5), dtype))
-        k = STATIC_QUANTITIES.index(name)
-        value, jac, defined = dj.value[k], dj.grad[k][jnp.asarray(cols)], dj.defined[k]
+    if name != "deployed_height" and ("t1" in options or "rtol" in options
+                                      or "atol" in options):
+        raise ValueError(f"quantity {name!r} takes no t1/rtol/atol")
+    for key in ("rtol", "atol"):
+        if key in options and not 0 < float(options[key]) < 1:
+            raise ValueError(f"{key} must be a number in (0, 1), got {options[key]!r}")
+    if "t1" in options and not float(options["t1"]) > 0:
+        raise ValueError(f"t1 must be > 0, got {options['t1']!r}")
+    mod = _canonical(mod)
+    dtype = mod.R0.dtype
+    opts = _GradOptions(
+        name=name, params=params,
+        compression=jnp.asarray(options.get("compression", 0.5), dtype),
+        t1=jnp.asarray(options.get("t1", DEFAULT_T1), dtype),
+        rtol=jnp.asarray(options.get("rtol", 1e-10), dtype),
+        atol=jnp.asarray(options.get("atol", 1e-12), dtype))
+    # One program per quantity and parameter set, kept serialized between processes when the
+    # compilation cache is on (`kresling_jax._export`).
+    value, jac, defined = _export.call("value_and_grad", _value_and_jacobian, (mod, opts))
     if throw and not bool(defined):
         raise ValueError(
             f"quantity {name!r} is undefined at delta0 = {math.degrees(float(mod.delta0)):.6g} "

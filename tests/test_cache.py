@@ -88,3 +88,53 @@ def test_package_import_is_lazy(tmp_path):
             "for name in kj.__all__:\n    getattr(kj, name)  # every advertised name resolves\n")
     subprocess.run([sys.executable, "-c", code], env=_env(tmp_path), check=True,
                    capture_output=True, timeout=120)
+
+
+_GRAD = """
+import sys
+from kresling_jax.cli import main
+if sys.argv[1] == "second":
+    # The second process must not trace the quantity again: it runs the serialized program.
+    from kresling_jax import design
+
+    def traced_again(*args, **kwargs):
+        raise AssertionError("the quantity was traced again")
+
+    design.QUANTITIES["stored_energy"] = traced_again
+main(["grad", "stored_energy", "--compression", "0.6", "--json"])
+"""
+
+
+def test_second_process_skips_tracing(tmp_path):
+    cache = tmp_path / "cache"
+    env = _env(tmp_path, KRESLING_CACHE_DIR=str(cache))
+    runs = [subprocess.run([sys.executable, "-c", _GRAD, which], env=env, check=True,
+                           capture_output=True, text=True, timeout=600)
+            for which in ("first", "second")]
+    assert runs[1].stdout == runs[0].stdout and '"value"' in runs[0].stdout
+    programs = sorted(p.name for p in cache.rglob("exported/*.bin"))
+    assert len(programs) == 1 and programs[0].startswith("value_and_grad-")
+
+
+def test_exported_call_composes_with_transforms():
+    import jax
+    import jax.numpy as jnp
+
+    from kresling_jax import _export
+
+    assert _export.program_dir() is not None  # the suite runs with a compilation cache
+
+    def f(args):
+        x, scale = args
+        return {"y": scale * jnp.sin(x), "name": "toy"}
+
+    x = jnp.linspace(0.0, 1.0, 5)
+    out = _export.call("toy_program", f, (x, 2.0))
+    assert out["name"] == "toy" and jnp.allclose(out["y"], 2.0 * jnp.sin(x))
+    assert list(_export.program_dir().glob("toy_program-*.bin"))
+    # Under jit, vmap and grad the function is traced as usual.
+    jitted = jax.jit(lambda x: _export.call("toy_program", f, (x, 2.0))["y"])(x)
+    mapped = jax.vmap(lambda x: _export.call("toy_program", f, (x, 2.0))["y"])(x)
+    slope = jax.grad(lambda x: _export.call("toy_program", f, (x, 2.0))["y"])(0.3)
+    assert jnp.allclose(jitted, out["y"]) and jnp.allclose(mapped, out["y"])
+    assert jnp.allclose(slope, 2.0 * jnp.cos(0.3))

@@ -1,0 +1,183 @@
+"""Serialized programs: the second process skips tracing as well as compilation.
+
+JAX's persistent compilation cache (`kresling_jax.enable_cache`) keeps compiled programs
+between processes, but every process still *traces* its functions before it can look the
+program up, and for a diffrax solve with events and several saved series, or for the statics
+behind the outcome criterion, tracing is most of a warm command's time (seconds). `call` runs a
+function through `jax.export` instead: the first call traces and lowers it once, writes the
+serialized StableHLO next to the compilation cache, and any later call with arguments of the
+same structure, shapes and dtypes (and the same static configuration, package source, jax
+version, backend and float policy) reads it back and calls it. Calling an exported program
+costs a small wrapper trace; its compilation is then a hit in the compilation cache.
+
+It is used only where it is safe and pays:
+
+- only when a persistent compilation cache is on (`jax.config.jax_compilation_cache_dir` is
+  set: the command line always, the Python API after `kresling_jax.enable_cache`); with the
+  cache off (``KRESLING_CACHE_DIR=none``) `call` is the plain function and writes nothing;
+- only for concrete arguments: under `jax.jit`, `jax.vmap` or `jax.grad` the function is
+  traced as usual, so every public function still composes with them;
+- only for programs without host callbacks (`jax.export` refuses those; the callers use
+  ``throw=False`` solvers and report failures in result codes, and equinox's runtime argument
+  checks are traced as NaN substitutions, `_runtime_checks_as_nan`). A function that still
+  cannot be exported is called the ordinary way.
+
+The key of a program hashes the name its caller gives, the structure and static fields of the
+arguments (static fields of equinox modules are part of the tree structure), every leaf's shape,
+dtype and weak type, the source of the package (so an edited checkout never runs a stale
+program), the jax and jaxlib versions, the backend and ``jax_enable_x64``. Files are written
+whole (a temporary file renamed into place), so concurrent processes are safe: the last writer
+wins with identical content.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import hashlib
+import os
+import pickle
+import tempfile
+from pathlib import Path
+
+import equinox as eqx
+import jax
+
+_SUBDIR = "exported"
+
+
+@functools.cache
+def _source_digest() -> str:
+    """Hash of the package's Python sources (computed once per process: about 1 ms)."""
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        h.update(str(path.relative_to(root)).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def program_dir() -> Path | None:
+    """Where serialized programs live: ``exported/`` inside the active compilation cache
+    directory, or None when no persistent compilation cache is on (nothing is exported)."""
+    cache = jax.config.jax_compilation_cache_dir
+    if not cache:
+        return None
+    return Path(cache) / _SUBDIR
+
+
+def _leaf_spec(x) -> tuple:
+    return (tuple(x.shape), str(x.dtype), bool(getattr(x, "weak_type", False)))
+
+
+def program_key(name: str, leaves, in_tree, static) -> str:
+    """Hex key of a program (see the module docstring for what it covers)."""
+    import jaxlib
+
+    parts = (
+        name, str(in_tree), [_leaf_spec(x) for x in leaves], repr(static), _source_digest(),
+        jax.__version__, jaxlib.__version__, jax.default_backend(),
+        bool(jax.config.jax_enable_x64),
+    )
+    return hashlib.sha256(repr(parts).encode()).hexdigest()[:32]
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+@contextlib.contextmanager
+def _runtime_checks_as_nan():
+    """While tracing for export, equinox's runtime checks (`eqx.error_if`, used by diffrax for
+    its argument checks such as "saveat.ts must be increasing") substitute NaN instead of
+    raising through a host callback, which `jax.export` cannot serialize. A failed check then
+    shows as a non-finite result, which every exported caller reports in its status codes.
+    Equinox reads the setting (its ``EQX_ON_ERROR``) when a check is traced, so only the
+    programs traced inside this block are affected."""
+    import equinox._errors as errors
+
+    saved = errors.EQX_ON_ERROR
+    errors.EQX_ON_ERROR = "nan"
+    try:
+        yield
+    finally:
+        errors.EQX_ON_ERROR = saved
+
+
+def _is_spec(x) -> bool:
+    return isinstance(x, jax.ShapeDtypeStruct)
+
+
+def _export(fn, args, leaves, in_tree, static):
+    """Trace and lower ``fn(args)`` once; returns ``(exported, skeleton)``: the skeleton is the
+    output with every array replaced by its `jax.ShapeDtypeStruct` (picklable: equinox modules
+    pickle, their tree definitions do not survive it)."""
+    record = {}
+
+    def flat(*xs):
+        out = fn(eqx.combine(jax.tree_util.tree_unflatten(in_tree, xs), static))
+        record["skeleton"] = jax.tree_util.tree_map(
+            lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype) if eqx.is_array(x) else x, out)
+        return [x for x in jax.tree_util.tree_leaves(out) if eqx.is_array(x)]
+
+    specs = [jax.ShapeDtypeStruct(x.shape, x.dtype, weak_type=_leaf_spec(x)[2]) for x in leaves]
+    with _runtime_checks_as_nan():
+        exported = jax.export.export(jax.jit(flat))(*specs)
+    return exported, record["skeleton"]
+
+
+def _fill(skeleton, values):
+    """The skeleton with its `jax.ShapeDtypeStruct` leaves replaced by `values`, in order."""
+    it = iter(values)
+    return jax.tree_util.tree_map(lambda x: next(it) if _is_spec(x) else x, skeleton,
+                                  is_leaf=_is_spec)
+
+
+def call(name: str, fn, args):
+    """``fn(args)``, through a serialized program where possible (module docstring).
+
+    **Arguments:**
+
+    - `name`: a name for the program, unique per function (part of its key).
+    - `fn`: a pure function of one pytree argument returning a pytree; everything it does not
+      read from `args` must be fixed for a given `name` and argument structure (pass static
+      configuration inside `args`, e.g. as static fields of an equinox module or as Python
+      scalars).
+    - `args`: the argument pytree; its arrays are the program's inputs, everything else is
+      static (part of the key).
+
+    **Returns:** what ``fn(args)`` returns (arrays computed by the exported program, static
+    fields as `fn` built them).
+    """
+    folder = program_dir()
+    dyn, static = eqx.partition(args, eqx.is_array)
+    leaves, in_tree = jax.tree_util.tree_flatten(dyn)
+    if folder is None or any(isinstance(x, jax.core.Tracer) for x in leaves):
+        return fn(args)
+    path = folder / f"{name}-{program_key(name, leaves, in_tree, static)}.bin"
+    loaded = None
+    if path.exists():
+        try:
+            blob, skeleton = pickle.loads(path.read_bytes())
+            loaded = jax.export.deserialize(blob), skeleton
+        except Exception:  # a truncated or foreign file: export afresh and overwrite it
+            loaded = None
+    if loaded is None:
+        try:
+            loaded = _export(fn, args, leaves, in_tree, static)
+            blob = pickle.dumps((loaded[0].serialize(), loaded[1]))
+        except Exception:
+            # Not exportable (a host callback, say, or no serializer installed): run it the
+            # ordinary way, which raises any genuine error itself.
+            return fn(args)
+        _write_atomic(path, blob)
+    exported, skeleton = loaded
+    return _fill(skeleton, exported.call(*leaves))

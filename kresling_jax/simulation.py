@@ -170,6 +170,8 @@ def _check_options(model, solver, rtol, atol, max_steps, settle_tol):
     if solver not in SOLVERS:
         raise ValueError(f"solver must be one of {tuple(SOLVERS)}, got {solver!r}")
     for name, v in (("rtol", rtol), ("atol", atol)):
+        if isinstance(v, jax.Array) and v.shape == ():
+            continue  # a traced tolerance (one program for all): its caller checked it
         if not isinstance(v, (int, float)) or not 0 < v < 1:
             raise ValueError(f"{name} must be a number in (0, 1), got {v!r}")
     if not isinstance(max_steps, int) or max_steps < 1:

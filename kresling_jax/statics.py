@@ -21,6 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from ._batching import bucket_size, pad_leading, take_leading
 from ._types import Array, Bool, Float, Int
 from .energy import axial_lengths, module_energy
 from .geometry import KreslingModule
@@ -476,7 +477,11 @@ def stability_sweep(
     if param not in DESIGN_PARAMS:
         raise ValueError(f"param must be one of {DESIGN_PARAMS}, got {param!r}")
     values = _check_values(values, jnp.result_type(getattr(base, param)), param)
-    return _sweep(base, jnp.asarray(DESIGN_PARAMS.index(param)), values, num_heights, num_grid)
+    # Padded to a bucket size: nearby sweep lengths share one compiled program.
+    size = bucket_size(values.shape[0])
+    out = _sweep(base, jnp.asarray(DESIGN_PARAMS.index(param)), pad_leading(values, size),
+                 num_heights, num_grid)
+    return take_leading(out, values.shape[0])
 
 
 class RegionBoundaries(eqx.Module):
@@ -619,4 +624,7 @@ def energy_map(
         raise ValueError(f"param must be one of {DESIGN_PARAMS}, got {param!r}")
     values = _check_values(values, jnp.result_type(getattr(base, param)), param)
     heights = _check_values(heights, values.dtype)
-    return _energy_map(base, jnp.asarray(DESIGN_PARAMS.index(param)), values, heights, num_grid)
+    size = bucket_size(values.shape[0])
+    out = _energy_map(base, jnp.asarray(DESIGN_PARAMS.index(param)), pad_leading(values, size),
+                      heights, num_grid)
+    return take_leading(out, values.shape[0])

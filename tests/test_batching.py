@@ -1,0 +1,44 @@
+"""Sweeps padded to bucket sizes: one program for nearby lengths, the same numbers."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import kresling_jax as kj
+from kresling_jax import modes, statics
+from kresling_jax._batching import bucket_size, pad_leading, take_leading
+
+
+@pytest.mark.parametrize("n", [1, 15, 16, 17, 33, 100, 1000, 5001, 70_000])
+def test_bucket_sizes(n):
+    size = bucket_size(n)
+    assert size >= n and (size == 16 or size <= 1.25 * n)
+    assert bucket_size(size) == size  # a bucket is its own bucket
+
+
+def test_pad_and_take_round_trip():
+    tree = {"a": jnp.arange(5.0), "b": jnp.ones((5, 2)), "s": jnp.asarray(3.0), "name": "x"}
+    padded = pad_leading(tree, 8)
+    assert padded["a"].shape == (8,) and padded["b"].shape == (8, 2)
+    assert float(padded["a"][-1]) == 4.0 and padded["s"].shape == () and padded["name"] == "x"
+    back = take_leading(padded, 5)
+    assert np.array_equal(back["a"], tree["a"]) and np.array_equal(back["b"], tree["b"])
+
+
+def test_sweeps_of_one_bucket_agree():
+    base = kj.module()
+    values = jnp.radians(jnp.linspace(40.0, 70.0, 19))
+    long = statics.stability_sweep("delta0", values, base)
+    short = statics.stability_sweep("delta0", values[:17], base)  # same bucket (20)
+    assert long.region.shape == (19,) and short.region.shape == (17,)
+    for name in ("region", "other_height", "saddle_energy", "barrier_deploy"):
+        assert np.array_equal(np.asarray(getattr(long, name))[:17],
+                              np.asarray(getattr(short, name)), equal_nan=True), name
+    # Against the unpadded computation: equal to rounding.
+    direct = statics._sweep(base, jnp.asarray(0), values, statics.DEFAULT_HEIGHT_GRID,
+                            statics.DEFAULT_TWIST_GRID)
+    np.testing.assert_array_equal(long.region, direct.region)
+    np.testing.assert_allclose(long.saddle_energy, direct.saddle_energy, rtol=1e-12,
+                               atol=1e-15)
+    ms = modes.modal_sweep("delta0", values[:17], base, short)
+    assert ms.axial_A.shape == (17,) and bool(jnp.all(ms.valid_A))

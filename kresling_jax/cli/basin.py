@@ -6,12 +6,24 @@ chunks, its data file ``basin.npz`` (self-describing: entry ``metadata``) and it
 (finished chunks are never recomputed). Cells still undecided at ``--t1`` carry on up to
 ``--t-max`` (the adaptive horizon); how many cells remain undecided is reported (JSON field
 ``undecided``, and a line on stderr when there are any).
+
+Several processes (docs/launch.md): ``--coordinator HOST:PORT --num-processes P --process-id I``
+(all three, in every process) start `jax.distributed` before anything is computed; without them
+it is started only inside a launcher that runs several processes (``srun`` with more than one
+task, Open MPI's ``mpirun``, or ``JAX_COORDINATOR_ADDRESS`` set), never on a plain machine. The
+map is then split over every process's devices; process 0 alone writes ``--out`` and prints
+the result, the other processes print nothing on success. A process that does not reach the
+coordinator (or whose peers do not all arrive) within ``--coordinator-timeout`` seconds
+(default 120) exits with status 2 and a one-line message.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +32,8 @@ from .. import _io
 from ..basins import BASIN_PARAMS, BASIN_SOLVERS, CELL_STATUS, DEFAULT_T_MAX, basin_map
 from . import SUMMARIES
 from ._common import print_json, warn_if_radians
+
+DEFAULT_COORDINATOR_TIMEOUT = 120.0  # seconds every process may take to reach the coordinator
 
 
 def register(sub) -> None:
@@ -83,7 +97,127 @@ def register(sub) -> None:
                    "of the same map)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--progress", action="store_true", help="progress line on stderr")
+    g = p.add_argument_group("several processes (all three or none; docs/launch.md)")
+    g.add_argument("--coordinator", metavar="HOST:PORT", default=None,
+                   help="address of process 0's coordinator, the same in every process")
+    g.add_argument("--num-processes", type=int, default=None, metavar="P",
+                   help="number of processes of the run")
+    g.add_argument("--process-id", type=int, default=None, metavar="I",
+                   help="this process's index, 0 .. P-1 (process 0 writes --out)")
+    g.add_argument("--coordinator-timeout", type=float, default=DEFAULT_COORDINATOR_TIMEOUT,
+                   metavar="S", help="seconds to wait for every process to reach the "
+                   f"coordinator before giving up (default {DEFAULT_COORDINATOR_TIMEOUT:g})")
     p.set_defaults(func=_run)
+
+
+def cluster_environment() -> str | None:
+    """The launcher of a multi-process run this process is part of, or None: ``"slurm"``
+    (inside an ``srun`` step of more than one task), ``"openmpi"`` (``mpirun`` of more than
+    one rank) or ``"jax"`` (``JAX_COORDINATOR_ADDRESS`` set; the rest as jax reads it). A plain
+    machine, or a SLURM allocation outside ``srun``, gives None."""
+    env = os.environ
+
+    def count(value):
+        try:
+            return int(value)
+        except (TypeError, ValueError):
+            return 1
+
+    # The variables jax's own detection reads (jax._src.clusters), and more than one task.
+    slurm = ("SLURM_JOB_ID", "SLURM_STEP_NODELIST", "SLURM_NTASKS", "SLURM_PROCID",
+             "SLURM_LOCALID")
+    if all(k in env for k in slurm) and count(
+            env.get("SLURM_STEP_NUM_TASKS", env["SLURM_NTASKS"])) > 1:
+        return "slurm"
+    if "OMPI_MCA_orte_hnp_uri" in env and count(env.get("OMPI_COMM_WORLD_SIZE")) > 1:
+        return "openmpi"
+    if env.get("JAX_COORDINATOR_ADDRESS"):
+        return "jax"
+    return None
+
+
+def _start_processes(args) -> tuple[bool, int]:
+    """Start `jax.distributed` where the arguments or the environment ask for it (before any
+    computation). **Returns** whether this run has several processes, and this process's
+    index (0 for a run of one)."""
+    given = [args.coordinator is not None, args.num_processes is not None,
+             args.process_id is not None]
+    if any(given) and not all(given):
+        raise ValueError("--coordinator, --num-processes and --process-id go together "
+                         "(all three or none)")
+    if not (args.coordinator_timeout > 0 and math.isfinite(args.coordinator_timeout)):
+        raise ValueError(f"--coordinator-timeout must be > 0 seconds, got "
+                         f"{args.coordinator_timeout}")
+    if all(given):
+        host, _, port = args.coordinator.rpartition(":")
+        if not host or not port.isdigit() or not 0 < int(port) < 65536:
+            raise ValueError(f"--coordinator must be HOST:PORT, got {args.coordinator!r}")
+        if args.num_processes < 1:
+            raise ValueError(f"--num-processes must be >= 1, got {args.num_processes}")
+        if not 0 <= args.process_id < args.num_processes:
+            raise ValueError(f"--process-id must be in 0 .. {args.num_processes - 1}, got "
+                             f"{args.process_id}")
+        where = f"the coordinator {args.coordinator}"
+        # Given explicitly, nothing is detected: in particular every local device stays
+        # visible (inside SLURM jax would otherwise keep device SLURM_LOCALID only).
+        kw = dict(coordinator_address=args.coordinator, num_processes=args.num_processes,
+                  process_id=args.process_id, cluster_detection_method="deactivate")
+    else:
+        launcher = cluster_environment()
+        if launcher is None:
+            return False, 0
+        where = f"the coordinator of the {launcher} run"
+        kw = {}
+    _initialize(kw, args.coordinator_timeout, where)
+    import jax
+
+    return jax.process_count() > 1, jax.process_index()
+
+
+def _initialize(kw: dict, timeout: float, where: str) -> None:
+    import jax
+
+    if jax.distributed.is_initialized():  # started by whoever calls this command
+        return
+
+    # jax gives up after its own timeout by aborting the process with a stack trace; a
+    # watchdog that fires first leaves one clear line instead.
+    def give_up():
+        sys.stderr.write(f"kresling basin: error: could not start the distributed run: "
+                         f"{where} did not see every process within {timeout:g} s (start "
+                         "every process with the same --coordinator and --num-processes, "
+                         "process 0 included; --coordinator-timeout sets the wait)\n")
+        sys.stderr.flush()
+        os._exit(2)
+
+    watchdog = threading.Timer(timeout, give_up)
+    watchdog.daemon = True
+    watchdog.start()
+    try:
+        jax.distributed.initialize(**kw, initialization_timeout=int(math.ceil(timeout)) + 30)
+    except (RuntimeError, ValueError) as err:
+        raise ValueError(f"could not start the distributed run ({where}): {err}") from None
+    finally:
+        watchdog.cancel()
+
+
+@contextlib.contextmanager
+def _stdout_to_stderr(active: bool):
+    """Send everything written to file descriptor 1 (native libraries included: the CPU
+    collectives announce their connections there) to stderr while `active`, so that stdout
+    holds the result only."""
+    if not active:
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)
+    try:
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 def _linspace(name, start, stop, num):
@@ -96,11 +230,21 @@ def _linspace(name, start, stop, num):
 
 
 def _run(args) -> int:
+    several, rank = _start_processes(args)
+    with _stdout_to_stderr(several):
+        bm, shown, comps, out = _compute(args, several, quiet=rank != 0)
+    if rank != 0:
+        return 0  # process 0 writes and prints the result
+    return _report(args, bm, shown, comps, out)
+
+
+def _compute(args, several: bool, quiet: bool):
     from ..geometry import module
 
     shown = _linspace("", args.start, args.stop, args.num)
-    warn_if_radians("basin", *(("--start/--stop (delta0)", shown) if args.param == "delta0"
-                               else ("--delta0", args.delta0)))
+    if not quiet:
+        warn_if_radians("basin", *(("--start/--stop (delta0)", shown)
+                                   if args.param == "delta0" else ("--delta0", args.delta0)))
     comps = _linspace("compression-", args.compression_start, args.compression_stop,
                       args.compression_num)
     values = np.radians(shown) if args.param == "delta0" else shown
@@ -108,7 +252,9 @@ def _run(args) -> int:
     base = module(n=args.n, R0=dtype(args.R0), delta0=dtype(math.radians(args.delta0)),
                   r_k=dtype(args.rk))
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
+    # With several processes only process 0 touches --out (basin_map reports its errors in
+    # every process).
+    if not several and out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} exists and is not a directory")
     bm = basin_map(args.param, values, comps, base=base, num_modules=args.modules,
                    model=args.model, solver=args.solver, rtol=args.rtol, atol=args.atol,
@@ -117,6 +263,10 @@ def _run(args) -> int:
                    kick_omega=tuple(args.kick_omega), chunk_size=args.chunk_size,
                    lanes=args.lanes, partition=args.partition, out_dir=out,
                    progress=args.progress, dtype=dtype)
+    return bm, shown, comps, out
+
+
+def _report(args, bm, shown, comps, out) -> int:
     from ..plotting import plot_basin_map
 
     unit = " deg" if args.param == "delta0" else ""

@@ -1,0 +1,125 @@
+"""One chunk of basin cells through the lane pool: the cells' inputs, the model's lane system,
+the energy criterion as the pool's event, and the labels it gives."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from .._types import Array, Bool, Float, Int
+from ._axial import _axial_augment, _axial_energy, _axial_reduce, _axial_rhs
+from ._full import _full_energy, _full_rhs
+from ._lanes import EVENT, LaneControls, LaneSystem, PoolConfig, integrate_lanes
+
+
+class _Cells(eqx.Module):
+    """Per-cell inputs of the integrator, every leaf with a leading cell axis ``(C, ...)``."""
+
+    R0: Array
+    delta0: Array
+    r_k: Array
+    r_c: Array
+    damping: Array
+    a0: Array
+    b0: Array
+    zeta: Array
+    h_s: Array  # saddle height
+    e_s: Array  # barrier energy
+    e_o: Array  # other-state energy (lower bound on the other side of the saddle)
+    ext_above: Array  # bool: the stress-free well is on the side |p3| > h_s
+    y0: Array  # (C, N, S)
+    ok: Array  # bool: statics succeeded
+
+
+class _Config(eqx.Module):
+    """What changes the compiled pool program: the model (``"axial"``, ``"full"``), the solver,
+    ``n`` (polygon sides), the pool width and refill period, and whether panel contact is on
+    (its forces are extra work in every stage, so a map without contact compiles without
+    them). Everything else is a traced `_Scalars`."""
+
+    model: str = eqx.field(static=True)
+    solver: str = eqx.field(static=True)
+    n: int = eqx.field(static=True)
+    lanes: int = eqx.field(static=True)
+    refill_every: int = eqx.field(static=True)
+    contact: bool = eqx.field(static=True, default=False)
+
+
+class _Scalars(eqx.Module):
+    """Traced scalars of a map (a new value reuses the compiled program): tolerances, first
+    horizon and cap (time units), step budget per cell, contact stiffness ``k_c`` and
+    thickness ``t0`` (read only where `_Config.contact`)."""
+
+    rtol: Float[Array, ""]
+    atol: Float[Array, ""]
+    t1: Float[Array, ""]
+    t_max: Float[Array, ""]
+    max_steps: Int[Array, ""]
+    contact_stiffness: Float[Array, ""]
+    thickness: Float[Array, ""]
+
+
+def _classify(p, e, h):
+    """Decision and label of lanes from energies ``(W,)`` and module heights ``(N, W)``:
+    ``decided (W,)``, ``label (W,)`` (modules on the stress-free side), ``inverted (W,)``."""
+    a = jnp.abs(h)
+    on_ext = jnp.where(p.ext_above, a > p.h_s, a < p.h_s)
+    n_other = jnp.sum(~on_ext, axis=0)
+    thr = p.e_s + jnp.maximum(n_other - 1, 0) * jnp.maximum(p.e_o, 0.0)
+    decided = (e < thr) & p.ok
+    return decided, jnp.sum(on_ext, axis=0).astype(jnp.int32), jnp.any(h < 0, axis=0)
+
+
+def _system(cfg: _Config, scalars: _Scalars) -> LaneSystem:
+    """The lane system of a map: the model's right-hand side with the total energy and module
+    heights as observables, and the energy criterion as the event."""
+    contact = (scalars.contact_stiffness, scalars.thickness) if cfg.contact else None
+
+    def event(p, obs):
+        return _classify(p, *obs)[0]
+
+    if cfg.model == "axial":
+        phys = functools.partial(_axial_rhs, cfg.n, contact=contact)
+        observe = functools.partial(_axial_energy, cfg.n, contact=contact)
+        augment, reduce, weights = _axial_augment, _axial_reduce, (1, 1, 0, 0, 1, 1)
+    else:
+        phys = functools.partial(_full_rhs, cfg.n, contact=contact)
+        observe = functools.partial(_full_energy, cfg.n, contact=contact)
+        augment = reduce = lambda y: y  # noqa: E731
+        weights = (1,) * 13
+
+    def rhs(p, y, with_observables=False):
+        if not with_observables:
+            return phys(p, y)
+        dy, e, h = phys(p, y, True)
+        return dy, (e, h)
+
+    return LaneSystem(rhs=rhs, observe=observe, event=event, augment=augment, reduce=reduce,
+                       weights=weights)
+
+
+def _pool(cfg: _Config, cells: _Cells, scalars: _Scalars) -> tuple[
+        Int[Array, " C"], Int[Array, " C"], Bool[Array, " C"], Float[Array, "C N S"],
+        Float[Array, " C"], Float[Array, " C"], Int[Array, " C"], Int[Array, " C"]]:
+    """Integrate every cell of ``cells`` (leading axis ``C``) in a pool of ``cfg.lanes``
+    lanes (`kresling_jax.basins._lanes.integrate_lanes`); cells decided at ``t = 0`` or whose
+    statics failed never enter it.
+
+    **Returns:** per-cell ``(label, status, inverted, y_final, t_final, e_final, steps,
+    rejected)``: the label and the mirror-side flag where the cell was decided (else -1 and
+    False), its `CELL_STATUS` code, the state, time and total energy when it was decided (or
+    stopped), and its attempted and rejected steps.
+    """
+    params = dataclasses.replace(cells, y0=None)
+    res = integrate_lanes(
+        _system(cfg, scalars), PoolConfig(cfg.solver, cfg.lanes, cfg.refill_every),
+        LaneControls(scalars.rtol, scalars.atol, scalars.t1, scalars.t_max, scalars.max_steps),
+        params, jnp.transpose(cells.y0, (2, 1, 0)), cells.ok)
+    e, h = res["obs"]
+    _, label, inverted = _classify(params, e, h)
+    decided = res["status"] == EVENT
+    return (jnp.where(decided, label, -1).astype(jnp.int32), res["status"], inverted & decided,
+            jnp.transpose(res["y"], (2, 1, 0)), res["t"], e, res["steps"], res["rej"])

@@ -56,6 +56,26 @@ PRESETS: dict[str, dict] = {
     "fig9-bare": dict(_PAPER, delta0_deg=22.0, compression=0.4, contact_stiffness=0.0,
                       description=("fig9 on the bare truss model (no panel contact): a module "
                                    "passes through the flat state and is flagged as inverted")),
+    # Loads (docs/model.md, "External loads"): our scenes, not the paper's.
+    "boom-payload": dict(_PAPER, delta0_deg=22.0, compression=0.5, gravity=0.003,
+                         payload_mass=1.0, t1=800.0, description=(
+                             "4 modules, δ0 = 22° (monostable), compressed to 50 %, released "
+                             "under gravity g = 0.003 with a payload m_p = 1 on the top panel: "
+                             "the boom deploys and settles a little below its stress-free "
+                             "height")),
+    # Driven at its base, it never comes to rest: no steady-state stop. The base motion is
+    # switched on over 600 time units (a few periods of the lowest mode, 2π/0.027 = 230), so
+    # that the start-up transient of this lightly damped, soft module stays small.
+    "isolator": dict({k: v for k, v in _PAPER.items() if k != "settle_tol"}, modules=1,
+                     delta0_deg=65.0, compression=1.0, damping_scale=0.2, payload_mass=1.0,
+                     t1=1200.0, num_saves=1201,
+                     base_motion=dict(amplitude=0.01, frequency=0.3, ramp_time=600.0),
+                     description=(
+                         "one module, δ0 = 65° (near the zero-stiffness point π/2 − π/n = "
+                         "67.5°), payload m_p = 1, damping scale 0.2, its base driven along "
+                         "E3 with amplitude 0.01 at Ω = 0.3, eleven times its axial natural "
+                         "frequency (switched on over 600 time units): about a quarter of the "
+                         "base motion reaches the payload")),
 }
 
 

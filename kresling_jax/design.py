@@ -29,10 +29,9 @@ import jax.numpy as jnp
 
 from . import _export
 from ._types import Array, Bool, Float
-from .energy import module_energy, safe_norm
-from .geometry import KreslingModule, chain, panel_nodes
-from .modes import lowest_frequencies, module_modes
-from .rotations import euler_to_matrix
+from .energy import module_energy
+from .geometry import KreslingModule, chain
+from .modes import lowest_frequencies, module_modes, stress_free_length_jacobian
 from .simulation import Status, simulate
 from .statics import StableStates, min_energy_twist, stable_states
 
@@ -139,16 +138,7 @@ def stress_free_stiffness(mod: KreslingModule) -> Float[Array, "6 6"]:
     there, so the Hessian of ``U`` is exactly ``Jᵀ diag(k) J`` with ``J = ∂L/∂q`` (first
     derivatives only: cheap to compile and to differentiate in the design)."""
     dtype = jnp.result_type(mod.R0)
-    b = panel_nodes(mod.n, mod.R0).astype(dtype)
-
-    def lengths(q):
-        upper = q[:3] + b @ euler_to_matrix(q[3:]).T
-        diag = jnp.roll(upper, -mod.chirality, axis=0)  # lower i -> upper i + χ
-        return jnp.concatenate([safe_norm(upper - b), safe_norm(diag - b)])
-
-    zero = jnp.zeros((), dtype)
-    q0 = jnp.stack([zero, zero, zero + 1.0, mod.chirality * mod.delta0, zero, zero])
-    J = jax.jacfwd(lengths)(q0)
+    J = stress_free_length_jacobian(mod)
     k = jnp.concatenate([jnp.ones(mod.n, dtype), jnp.broadcast_to(mod.r_k, (mod.n,))])
     return J.T @ (k[:, None] * J)
 

@@ -13,6 +13,14 @@ Two models, one physics:
 Forces and torques are ``-∂(U + D)/∂(position, small rotation)`` by `jax.grad` of the energy and
 dissipation functions of `kresling_jax.energy`; the base panel (panel 0) is fixed at the origin
 with ``R = I``.
+
+**Loaded vector fields** (`loaded_full_vector_field`, `loaded_axial_vector_field`; docs/model.md,
+"External loads"): the same equations with the loads of a `kresling_jax.loads.Loads` added
+(gravity, payload mass and inertia on the top panel, panel forces and torques, the inertial
+force of base motion; positions relative to the base). Their state is the pair
+``(y, [W, W_d])``: the panel state and two accumulators, the work ``W`` of the applied loads
+and the dissipated energy ``W_d``, integrated with it (``Ẇ = Σ F·v + τ·ω``, ``Ẇ_d = 2D``).
+The unloaded fields above are untouched: a run without loads compiles the same program.
 """
 
 from __future__ import annotations
@@ -23,6 +31,7 @@ import jax.numpy as jnp
 from ._types import Array, Float
 from .energy import axial_dissipation, axial_potential_energy, dissipation, potential_energy
 from .geometry import Chain
+from .loads import Loads
 from .rotations import euler_to_quat, hat, quat_derivative, quat_to_matrix
 
 FULL_STATE_SIZE = 13
@@ -43,25 +52,8 @@ def full_poses(y: Float[Array, "N 13"]):
 def full_generalized_forces(ch: Chain, y: Float[Array, "N 13"]):
     """Total force and space-frame torque ``(N, 3)`` each on every free panel, elastic plus
     contact plus damping, from gradients of `potential_energy` and `dissipation`."""
-    positions, rotations = full_poses(y)
-    R = rotations[1:]
-    v = y[:, 7:10]
-    omega = jnp.sum(R * y[:, None, 10:13], axis=-1)
-
-    def pot(dp, dth):
-        # First-order perturbation R -> (I + hat(dθ)) R: its gradient at 0 is minus the torque.
-        P = positions.at[1:].add(dp)
-        Rs = rotations.at[1:].set(R + jnp.sum(hat(dth)[..., None] * R[:, None], axis=2))
-        return potential_energy(ch, P, Rs)
-
-    def diss(vel, om):
-        return dissipation(ch, positions, rotations, _with_base(vel, jnp.zeros(3)),
-                           _with_base(om, jnp.zeros(3)))
-
-    zeros = jnp.zeros_like(v)
-    gp, gth = jax.grad(pot, argnums=(0, 1))(zeros, zeros)
-    dv, dw = jax.grad(diss, argnums=(0, 1))(v, omega)
-    return -(gp + dv), -(gth + dw)
+    force, torque, _, _ = _full_internal(ch, y)
+    return force, torque
 
 
 def full_vector_field(t, y: Float[Array, "N 13"], ch: Chain) -> Float[Array, "N 13"]:
@@ -155,3 +147,107 @@ def axial_to_full(y: Float[Array, "N 4"]) -> Float[Array, "N 13"]:
     vel = jnp.stack([z, z, y[:, 2]], -1)
     om = jnp.stack([z, z, y[:, 3]], -1)
     return full_state(positions, euler, vel, om)
+
+
+# --------------------------------------------------------------------------------------------
+# Loaded models (docs/model.md, "External loads")
+# --------------------------------------------------------------------------------------------
+
+
+def _full_internal(ch: Chain, y: Float[Array, "N 13"]):
+    """Force and torque of `full_generalized_forces`, the value of the Rayleigh function, and
+    the space-frame angular velocities ``(N, 3)``."""
+    positions, rotations = full_poses(y)
+    R = rotations[1:]
+    v = y[:, 7:10]
+    omega = jnp.sum(R * y[:, None, 10:13], axis=-1)
+
+    def pot(dp, dth):
+        # First-order perturbation R -> (I + hat(dθ)) R: its gradient at 0 is minus the torque.
+        P = positions.at[1:].add(dp)
+        Rs = rotations.at[1:].set(R + jnp.sum(hat(dth)[..., None] * R[:, None], axis=2))
+        return potential_energy(ch, P, Rs)
+
+    def diss(vel, om):
+        return dissipation(ch, positions, rotations, _with_base(vel, jnp.zeros(3)),
+                           _with_base(om, jnp.zeros(3)))
+
+    zeros = jnp.zeros_like(v)
+    gp, gth = jax.grad(pot, argnums=(0, 1))(zeros, zeros)
+    d, (dv, dw) = jax.value_and_grad(diss, argnums=(0, 1))(v, omega)
+    return -(gp + dv), -(gth + dw), d, omega
+
+
+def loaded_full_vector_field(t, state, args):
+    """``d(y, [W, W_d])/dt`` of the full model under loads; ``args = (chain, loads)``.
+
+    Per free panel ``m_j v̇ = F - m_j g E3 + F_applied(t)`` and
+    ``I_B,j ω̇_B = Rᵀ(τ + τ_applied(t)) - ω_B × I_B,j ω_B`` with the payload in ``m_j``, ``I_B,j``
+    of the top panel (`Loads.panel_masses`, `Loads.panel_inertias`, `Loads.applied`)."""
+    ch, lo = args
+    y, _ = state
+    force, torque, d, omega = _full_internal(ch, y)
+    m = lo.panel_masses(ch)
+    ib = lo.panel_inertias(ch)
+    f_app, tau_app = lo.applied(ch, t)
+    power = jnp.sum(f_app * y[:, 7:10]) + jnp.sum(tau_app * omega)
+    force = (force + f_app).at[:, 2].add(-lo.gravity * m)
+    q, v, wb = y[:, 3:7], y[:, 7:10], y[:, 10:13]
+    R = quat_to_matrix(q)
+    torque_b = jnp.sum(R * (torque + tau_app)[:, :, None], axis=-2)
+    dwb = (torque_b - jnp.cross(wb, ib * wb)) / ib
+    dq = quat_derivative(q, wb)
+    dy = jnp.concatenate([v, dq, force / m[:, None], dwb], axis=-1)
+    return dy, jnp.stack([power, 2.0 * d])
+
+
+def _axial_internal(ch: Chain, y: Float[Array, "N 4"]):
+    zero = jnp.zeros(1, y.dtype)
+    z, g, zd, gd = y[:, 0], y[:, 1], y[:, 2], y[:, 3]
+
+    def pot(z, g):
+        return axial_potential_energy(ch, jnp.concatenate([zero, z]), jnp.concatenate([zero, g]))
+
+    def diss(zd, gd):
+        return axial_dissipation(ch, jnp.concatenate([zero, z]), jnp.concatenate([zero, g]),
+                                 jnp.concatenate([zero, zd]), jnp.concatenate([zero, gd]))
+
+    uz, ug = jax.grad(pot, argnums=(0, 1))(z, g)
+    d, (dz, dg) = jax.value_and_grad(diss, argnums=(0, 1))(zd, gd)
+    return -(uz + dz), -(ug + dg), d
+
+
+def loaded_axial_vector_field(t, state, args):
+    """``d(y, [W, W_d])/dt`` of the axial model under axial loads (forces along ``E3``, torques
+    about it, base motion along it; `Loads.axisymmetric`); ``args = (chain, loads)``."""
+    ch, lo = args
+    y, _ = state
+    fz, tz, d = _axial_internal(ch, y)
+    m = lo.panel_masses(ch)
+    izz = lo.panel_inertias(ch)[:, 2]
+    f_app, tau_app = lo.applied(ch, t)
+    fa, ta = f_app[:, 2], tau_app[:, 2]
+    power = jnp.sum(fa * y[:, 2]) + jnp.sum(ta * y[:, 3])
+    acc = (fz + fa - lo.gravity * m) / m
+    dy = jnp.stack([y[:, 2], y[:, 3], acc, (tz + ta) / izz], axis=-1)
+    return dy, jnp.stack([power, 2.0 * d])
+
+
+def loaded_full_total_energy(ch: Chain, lo: Loads, y: Float[Array, "N 13"]) -> Float[Array, ""]:
+    """Kinetic (payload included) + strain + contact + gravity potential of a full state
+    (base frame)."""
+    positions, rotations = full_poses(y)
+    v, wb = y[:, 7:10], y[:, 10:13]
+    kinetic = 0.5 * jnp.sum(lo.panel_masses(ch)[:, None] * v**2) + 0.5 * jnp.sum(
+        lo.panel_inertias(ch) * wb**2)
+    return kinetic + potential_energy(ch, positions, rotations) + lo.gravity_energy(ch, y[:, 2])
+
+
+def loaded_axial_total_energy(ch: Chain, lo: Loads, y: Float[Array, "N 4"]) -> Float[Array, ""]:
+    """Kinetic (payload included) + strain + contact + gravity potential of an axial state."""
+    zero = jnp.zeros(1, y.dtype)
+    pot = axial_potential_energy(
+        ch, jnp.concatenate([zero, y[:, 0]]), jnp.concatenate([zero, y[:, 1]]))
+    kinetic = 0.5 * jnp.sum(lo.panel_masses(ch) * y[:, 2] ** 2) + 0.5 * jnp.sum(
+        lo.panel_inertias(ch)[:, 2] * y[:, 3] ** 2)
+    return kinetic + pot + lo.gravity_energy(ch, y[:, 0])

@@ -18,8 +18,8 @@ import jax.numpy as jnp
 
 from ._batching import bucket_size, pad_leading, take_leading
 from ._types import Array, Bool, Float
-from .energy import potential_energy
-from .geometry import Chain, KreslingModule, chain
+from .energy import potential_energy, safe_norm
+from .geometry import Chain, KreslingModule, chain, panel_nodes
 from .rotations import euler_rate_matrix, euler_to_matrix
 from .statics import DESIGN_PARAMS, StableStates, _check_values, _set_design
 
@@ -59,6 +59,25 @@ def mass_matrix(ch: Chain, coords: Float[Array, "N 6"]) -> Float[Array, "6N 6N"]
     N = coords.shape[0]
     blocks = jnp.zeros((N, 6, 6), coords.dtype).at[:, :3, :3].set(trans).at[:, 3:, 3:].set(rot)
     return jax.scipy.linalg.block_diag(*blocks) if N > 1 else blocks[0]
+
+
+def stress_free_length_jacobian(mod: KreslingModule) -> Float[Array, "2n 6"]:
+    """``J = ∂L/∂q`` ``(2n, 6)``: the truss lengths of one module (base fixed; verticals, then
+    diagonals) differentiated in the top panel's coordinates ``(p1, p2, p3, γ, β, α)`` at the
+    stress-free state ``(0, 0, 1, χ δ0, 0, 0)``. Every truss is at its rest length there, so the
+    stiffness and damping matrices are ``Jᵀ diag(k) J`` and ``Jᵀ diag(c) J`` in closed form
+    (first derivatives only: cheap to compile and to differentiate in the design)."""
+    dtype = jnp.result_type(mod.R0)
+    b = panel_nodes(mod.n, mod.R0).astype(dtype)
+
+    def lengths(q):
+        upper = q[:3] + b @ euler_to_matrix(q[3:]).T
+        diag = jnp.roll(upper, -mod.chirality, axis=0)  # lower i -> upper i + χ
+        return jnp.concatenate([safe_norm(upper - b), safe_norm(diag - b)])
+
+    zero = jnp.zeros((), dtype)
+    q0 = jnp.stack([zero, zero, zero + 1.0, mod.chirality * mod.delta0, zero, zero])
+    return jax.jacfwd(lengths)(q0)
 
 
 class Modes(eqx.Module):

@@ -17,6 +17,7 @@ from .design import release, stress_free_frequencies
 from .energy import module_energy
 from .geometry import KreslingModule, module
 from .optimize import OptimizeResult, optimize
+from .response import stress_free_system, stress_free_transmissibility
 from .statics import min_energy_twist, path_stiffness, second_stress_free_state
 
 # --------------------------------------------------------------------------------------------
@@ -116,6 +117,74 @@ def frequency_ratio(
     base = module() if base is None else base
     args = jnp.asarray(ratio_max, jnp.result_type(base.R0))
     return optimize(frequency_fn, x0=x0, bounds=(delta0_bounds, R0_bounds), base=base,
+                    params=("delta0", "R0"), args=args, **options)
+
+
+# --------------------------------------------------------------------------------------------
+# 2b. Isolation of a target frequency (docs/model.md, "Frequency response")
+# --------------------------------------------------------------------------------------------
+
+
+def payload_frequencies(mod: KreslingModule, *, damping_scale=1.0, payload_mass=0.0):
+    """Lowest axial and off-axis natural frequencies ``(Ω_axial, Ω_off)`` of one module at its
+    stress-free state with a payload ``m_p`` on its top panel (`stress_free_system`: closed
+    form, differentiable in the design). Angular, rad per time unit."""
+    K, _, M = stress_free_system(mod, damping_scale=damping_scale, payload_mass=payload_mass)
+    minv = 1.0 / jnp.sqrt(jnp.diag(M))
+    A = K * minv[:, None] * minv[None, :]
+
+    def lowest(idx):
+        idx = jnp.asarray(idx)
+        lam = jnp.linalg.eigvalsh(A[idx][:, idx])[0]
+        return jnp.sqrt(jnp.where(lam > 0, lam, 0.0))
+
+    return lowest([2, 3]), lowest([0, 1, 4, 5])
+
+
+def isolation_fn(mod: KreslingModule, args):
+    """Objective ``-Ω_off`` (maximise the lowest off-axis frequency with the payload: lateral
+    stiffness) and constraint ``|T(Ω_t)| / T_max - 1`` (the axial transmissibility at the
+    target frequency at most ``T_max``) of `isolation_frequency`, with
+    ``args = (Ω_t, T_max, damping_scale, payload_mass)``."""
+    target, t_max, scale, payload = args
+    T = stress_free_transmissibility(mod, target, damping_scale=scale, payload_mass=payload)[0]
+    _, off = payload_frequencies(mod, damping_scale=scale, payload_mass=payload)
+    return -off, jnp.stack([T / t_max - 1.0])
+
+
+def isolation_frequency(
+    x0=((math.radians(62.0), 1.0), (math.radians(64.0), 1.3), (math.radians(65.0), 0.8)),
+    *,
+    target_frequency: float = 0.1,
+    transmissibility_max: float = 0.5,
+    damping_scale: float = 1.0,
+    payload_mass: float = 1.0,
+    delta0_bounds=(math.radians(40.0), math.radians(66.0)),
+    R0_bounds=(0.6, 1.6),
+    base: KreslingModule | None = None,
+    **options,
+) -> OptimizeResult:
+    """An isolator for a target frequency: the design (``δ0`` radians, ``R0``) whose axial
+    transmissibility from base motion to a payload ``m_p`` on its top panel, at its stress-free
+    state, is at most `transmissibility_max` at the angular frequency `target_frequency`
+    ``Ω_t`` (`kresling_jax.response.stress_free_transmissibility`, the ``"critical"`` damping
+    rule at `damping_scale`), and that is laterally the stiffest (the largest lowest off-axis
+    frequency). A softer fold isolates lower frequencies but is softer off-axis too; the
+    optimum puts the fold resonance just low enough for ``|T(Ω_t)| = T_max``. The zero-stiffness
+    point ``δ0 = π/2 - π/n`` isolates everything but carries nothing, so the upper bound on
+    ``δ0`` stays below it. `options` go to `optimize`."""
+    for name, v in (("target_frequency", target_frequency),
+                    ("transmissibility_max", transmissibility_max)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+    for name, v in (("damping_scale", damping_scale), ("payload_mass", payload_mass)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+    base = module() if base is None else base
+    dtype = jnp.result_type(base.R0)
+    args = tuple(jnp.asarray(v, dtype) for v in (target_frequency, transmissibility_max,
+                                                 damping_scale, payload_mass))
+    return optimize(isolation_fn, x0=x0, bounds=(delta0_bounds, R0_bounds), base=base,
                     params=("delta0", "R0"), args=args, **options)
 
 

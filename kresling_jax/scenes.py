@@ -63,8 +63,11 @@ from .geometry import (
     chain,
     module,
 )
+from .loads import Loads
+from .loads import loads as make_loads
 from .rotations import euler_rate_matrix, euler_to_matrix
-from .simulation import MODELS, SOLVERS, Solution, simulate
+from . import _export
+from .simulation import MODELS, SOLVERS, Solution, Status, _check_options, simulate
 from .statics import min_energy_twist, well_criterion
 
 if sys.version_info >= (3, 11):
@@ -97,6 +100,8 @@ class Scene(eqx.Module):
     - `t1`: duration (nondimensional time).
     - `num_saves`: static, number of equally spaced saved times in ``[0, t1]``.
     - `settle_tol`: static, steady-state stop threshold (None = integrate to `t1`).
+    - `loads`: external loads (`kresling_jax.loads.Loads`: gravity, payload, panel forces and
+      torques, base motion), or None (default: no loads, the unloaded program).
     """
 
     name: str = eqx.field(static=True)
@@ -110,6 +115,7 @@ class Scene(eqx.Module):
     num_saves: int = eqx.field(static=True)
     settle_tol: float | None = eqx.field(static=True)
     kick_frame: str = eqx.field(static=True, default="space")
+    loads: Loads | None = None
 
     @property
     def ts(self) -> Float[Array, " T"]:
@@ -128,6 +134,11 @@ def scene(
     num_saves: int = 601,
     settle_tol: float | None = None,
     kick_frame: str = "space",
+    gravity: float = 0.0,
+    payload_mass: float = 0.0,
+    payload_inertia: float | Sequence[float] | None = None,
+    panel_loads: Sequence[dict] = (),
+    base_motion: dict | None = None,
 ) -> Scene:
     """Build a validated `Scene`.
 
@@ -143,7 +154,16 @@ def scene(
       read per `kick_frame`, rad per unit time.
     - `kick_frame`: ``"space"`` (default), ``"body"`` or ``"euler"``.
     - `t1`: duration ``> 0`` (default 150); `num_saves`: saved times, ``>= 2`` (default 601).
-    - `settle_tol`: steady-state stop threshold, or None (default).
+    - `settle_tol`: steady-state stop threshold, or None (default). Not with a harmonic load
+      or base motion (they never come to rest).
+    - `gravity`, `payload_mass`, `payload_inertia`, `panel_loads`, `base_motion`: external
+      loads (`kresling_jax.loads.loads`; docs/model.md, "External loads"): ``g >= 0`` along
+      ``-E3``; a payload ``m_p >= 0`` (and body-frame inertia, 3 numbers) on the top panel;
+      dicts ``{"panel": j, "force": (3,), "torque": (3,), "profile": "constant" | "ramp" |
+      "harmonic", "frequency": Ω, "phase": ψ, "ramp_time": t_r}`` (``1 <= j <= N``, space
+      frame); ``{"amplitude": a or (3,), "frequency": Ω, "phase": ψ}`` for the base motion
+      ``u_b = A sin(Ω t + ψ)`` (a number is along ``E3``). All absent (the default): no
+      loads, ``Scene.loads = None``.
     """
     N = ch.num_modules
     dtype = ch.R0.dtype
@@ -181,11 +201,20 @@ def scene(
             if v.shape != (3,) or not np.all(np.isfinite(v)):
                 raise ValueError(f"kicks[{k}].{key} must be 3 finite numbers, got {v.tolist()}")
             arr[panel - 1] += v
+    lo = None
+    if gravity or payload_mass or payload_inertia is not None or panel_loads or (
+            base_motion is not None):
+        lo = make_loads(N, gravity=gravity, payload_mass=payload_mass,
+                        payload_inertia=payload_inertia, panel_loads=panel_loads,
+                        base=base_motion, dtype=dtype)
+        if settle_tol is not None and lo.periodic:
+            raise ValueError("settle_tol must be None for a scene with a harmonic load or base "
+                             "motion: it never comes to rest")
     return Scene(
         name=name, description=description, chain=ch, compression=jnp.asarray(comp, dtype),
         twist_rule=twist_rule, velocities=jnp.asarray(vel, dtype), omegas=jnp.asarray(om, dtype),
         t1=jnp.asarray(t1, dtype), num_saves=num_saves, settle_tol=settle_tol,
-        kick_frame=kick_frame,
+        kick_frame=kick_frame, loads=lo,
     )
 
 
@@ -422,20 +451,24 @@ def choose_model(sc: Scene, model: str = "auto") -> tuple[str, str]:
     """Pick the model a scene needs. Returns ``(model, reason)``.
 
     ``"auto"`` gives ``"axial"`` when the scene is axisymmetric (every truss of a family of a
-    module alike and no off-axis initial motion: the off-axis coordinates then stay exactly zero)
-    and ``"full"`` otherwise. Forcing ``"axial"`` on a non-axisymmetric scene is an error.
+    module alike, no off-axis initial motion and no off-axis load: the off-axis coordinates then
+    stay exactly zero) and ``"full"`` otherwise. Forcing ``"axial"`` on a non-axisymmetric
+    scene is an error.
     """
     if model not in MODEL_CHOICES:
         raise ValueError(f"model must be one of {MODEL_CHOICES}, got {model!r}")
     uniform = sc.chain.is_uniform
     off_axis = bool(np.any(np.asarray(sc.velocities)[:, :2] != 0)
                     or np.any(np.asarray(sc.omegas)[:, :2] != 0))
-    axisymmetric = uniform and not off_axis
+    off_axis_loads = sc.loads is not None and not sc.loads.axisymmetric
+    axisymmetric = uniform and not off_axis and not off_axis_loads
     why = []
     if not uniform:
         why.append("trusses differ within a module (defect)")
     if off_axis:
         why.append("off-axis initial motion (kick)")
+    if off_axis_loads:
+        why.append("off-axis loads (a force, torque or base motion off E3)")
     if model == "full":
         return "full", "forced by the user"
     if model == "axial":
@@ -481,7 +514,8 @@ def outcome_of(ch: Chain, sol: Solution) -> tuple[Int[Array, " N"], Float[Array,
     in its extended well is ``"deployed"``, or ``"inverted"`` on the mirror side (``p3 < 0``);
     in the other well, ``"other"``. Before that time, or if the statics behind the criterion
     failed, every module is ``"undecided"``: never a guess. The bound holds for axisymmetric
-    states; off-axis states (full model) are judged by the same axisymmetric barrier.
+    states; off-axis states (full model) are judged by the same axisymmetric barrier. A run
+    under external loads (``sol.work`` present) is classified by `loaded_outcome` instead.
 
     **Arguments:** `ch`, the simulated `Chain`; `sol`, its `Solution` (saved trajectory; the
     denser `ts`, the earlier a decision is seen). Composes with `jax.vmap` over both.
@@ -489,6 +523,10 @@ def outcome_of(ch: Chain, sol: Solution) -> tuple[Int[Array, " N"], Float[Array,
     **Returns:** ``(codes, decided_at)``: ``(N,)`` int32 indices into `OUTCOMES` (bottom module
     first), and the time at which the outcome became final (NaN when undecided).
     """
+    if sol.work is not None:
+        # A loaded run (whether the solution carries the work of loads is part of its pytree
+        # structure, so this branch is static): the energy criterion does not hold there.
+        return loaded_outcome(ch, sol)
     wc, factor = _chain_criterion(ch)
     heights = sol.module_heights  # (T, N)
     a = jnp.abs(heights)
@@ -503,6 +541,44 @@ def outcome_of(ch: Chain, sol: Solution) -> tuple[Int[Array, " N"], Float[Array,
     codes = jnp.where(any_decided, codes, UNDECIDED).astype(jnp.int32)
     t = jnp.minimum(sol.ts[first], sol.t_final)
     return codes, jnp.where(any_decided, t, jnp.nan)
+
+
+@eqx.filter_jit
+def loaded_outcome(ch: Chain, sol: Solution) -> tuple[Int[Array, " N"], Float[Array, ""]]:
+    """Classify every module of a **loaded** run (`Solution.work` not None; docs/model.md,
+    "External loads"), where the energy criterion of `outcome_of` does not hold: gravity and a
+    payload move the wells and the barrier, and time-dependent loads do work, so the energy
+    may rise again. A loaded run is classified by its final state, and only once it has
+    settled (``Status.settled``: at rest in an equilibrium under the loads); otherwise every
+    module is ``"undecided"``, always for a harmonic load or base motion, which never come to
+    rest.
+
+    A settled module is in its extended well when its final height lies on the extended side
+    of its unloaded saddle height ``h_s`` (`well_criterion`), exactly as `outcome_of` tells
+    the wells apart. That is exact for constant axial loads: an equilibrium under an axial
+    force ``F`` on the minimum-energy path solves ``E'(h) = -F`` with ``E'' > 0``, and ``E'``
+    changes sign only at the stationary points of ``E``, so each stable loaded equilibrium lies
+    on its own well's side of ``h_s``. A module pressed down onto its panel contact (contact
+    on and final height ``<= t0``) is ``"other"`` whatever its design: a load it cannot carry
+    has crushed it (a monostable design, ``h_s = 0``, has no other well of its own).
+
+    **Returns:** ``(codes, decided_at)`` as `outcome_of` (``decided_at`` the settling time, NaN
+    while undecided). Composes with `jax.vmap`.
+    """
+    return settled_outcome(ch, sol, _chain_criterion(ch)[0])
+
+
+def settled_outcome(ch: Chain, sol: Solution, wc) -> tuple[Int[Array, " N"], Float[Array, ""]]:
+    """The classification of `loaded_outcome` with the modules' `WellCriterion` `wc` (``(N,)``
+    fields) given."""
+    h = sol.final_module_heights
+    a = jnp.abs(h)
+    on_ext = jnp.where(wc.extended_above, a > wc.saddle_height, a < wc.saddle_height)
+    crushed = (ch.contact_stiffness > 0) & (a <= ch.thickness)
+    codes = jnp.where(on_ext & ~crushed, jnp.where(h > 0, DEPLOYED, INVERTED), OTHER)
+    decided = (sol.status == Status.settled) & jnp.all(wc.ok) & jnp.all(jnp.isfinite(h))
+    codes = jnp.where(decided, codes, UNDECIDED).astype(jnp.int32)
+    return codes, jnp.where(decided, sol.t_final, jnp.nan)
 
 
 class SceneRun(eqx.Module):
@@ -543,6 +619,31 @@ class SceneRun(eqx.Module):
         return (f"SceneRun({self.scene.name}: model {self.model}, solver {self.solver}, "
                 f"status {sol.status_name}; outcome {list(self.outcome)} ({when}); "
                 f"final heights [{heights}] (stress-free height 1))")
+
+
+class _RunOptions(eqx.Module):
+    """Solver options of `run_scene`'s program: static choices, traced tolerances (one
+    compiled program serves every tolerance)."""
+
+    model: str = eqx.field(static=True)
+    solver: str = eqx.field(static=True)
+    max_steps: int = eqx.field(static=True)
+    axisymmetric: bool = eqx.field(static=True)
+    rtol: Float[Array, ""]
+    atol: Float[Array, ""]
+
+
+@eqx.filter_jit
+def _run_program(args: tuple[Scene, _RunOptions]) -> tuple[Solution, Int[Array, " N"],
+                                                           Float[Array, ""]]:
+    sc, opt = args
+    y0 = _with_kicks(initial_pose(sc, opt.axisymmetric), sc.velocities, sc.omegas,
+                     sc.kick_frame, opt.model)
+    sol = simulate(sc.chain, y0, sc.t1, model=opt.model, ts=sc.ts, solver=opt.solver,
+                   rtol=opt.rtol, atol=opt.atol, max_steps=opt.max_steps,
+                   settle_tol=sc.settle_tol, loads=sc.loads)
+    codes, decided_at = outcome_of(sc.chain, sol)
+    return sol, codes, decided_at
 
 
 def run_scene(
@@ -590,14 +691,24 @@ def run_scene(
         dtype = jnp.float64 if precision == "f64" else jnp.float32
         sc = jax.tree_util.tree_map(
             lambda x: x.astype(dtype) if eqx.is_inexact_array(x) else x, sc)
+    _check_options(model if model in MODELS else "full", solver, rtol, atol, max_steps,
+                   sc.settle_tol)
     chosen, reason = choose_model(sc, model)
-    y0 = initial_state(sc, chosen)
+    dtype = sc.compression.dtype
+    options = _RunOptions(model=chosen, solver=solver, max_steps=int(max_steps),
+                          axisymmetric=bool(sc.chain.is_uniform),
+                          rtol=jnp.asarray(rtol, dtype), atol=jnp.asarray(atol, dtype))
     while True:
-        sol = simulate(sc.chain, y0, sc.t1, model=chosen, ts=sc.ts, solver=solver, rtol=rtol,
-                       atol=atol, max_steps=max_steps, settle_tol=sc.settle_tol)
-        codes, decided_at = outcome_of(sc.chain, sol)
+        # One program (initial state, solve, outcome), traced once per scene structure and
+        # kept serialized between processes when the compilation cache is on (`_export`).
+        # The name and description do not enter the computation: scenes that differ only in
+        # them (and in array values) share the program.
+        anonymous = dataclasses.replace(sc, name="", description="")
+        sol, codes, decided_at = _export.call("run_scene", _run_program, (anonymous, options))
         longer = 2.0 * float(sc.t1)
-        if (not until_decided or bool(jnp.isfinite(decided_at)) or longer > t_max
+        # A periodically driven scene never settles, so its outcome never becomes final.
+        periodic = sc.loads is not None and sc.loads.periodic
+        if (not until_decided or periodic or bool(jnp.isfinite(decided_at)) or longer > t_max
                 or sol.status_name != "completed"):
             break
         sc = eqx.tree_at(lambda s: s.t1, sc, jnp.asarray(longer, sc.t1.dtype))
@@ -617,6 +728,8 @@ _TOML_KEYS = {
     "mass": float, "contact_stiffness": float, "thickness": float,
     "compression": (float, list), "twist_rule": str, "t1": float, "num_saves": int,
     "settle_tol": float, "kicks": list, "defects": list, "inertia": str, "kick_frame": str,
+    "gravity": float, "payload_mass": float, "payload_inertia": (float, list),
+    "panel_loads": list, "base_motion": dict,
 }
 _DEFECT_KEYS = {"module", "family", "trusses", "stiffness", "damping"}
 
@@ -635,7 +748,7 @@ def _check_type(key, value, types):
     ok = any(
         (t is float and isinstance(value, (int, float)) and not isinstance(value, bool))
         or (t is int and isinstance(value, int) and not isinstance(value, bool))
-        or (t in (str, list) and isinstance(value, t))
+        or (t in (str, list, dict) and isinstance(value, t))
         for t in types
     )
     if not ok:
@@ -705,11 +818,18 @@ def scene_from_dict(data: dict, *, default_name: str = "custom") -> Scene:
     for k, kick in enumerate(kicks):
         if not isinstance(kick, dict):
             raise ValueError(f"kicks[{k}] must be a table")
+    panel_loads = data.get("panel_loads", [])
+    for k, load in enumerate(panel_loads):
+        if not isinstance(load, dict):
+            raise ValueError(f"panel_loads[{k}] must be a table")
     return scene(
         ch, data.get("compression", 0.225), name=name,
         description=data.get("description", ""), twist_rule=data.get("twist_rule", "min_energy"),
         kicks=kicks, t1=float(data.get("t1", 150.0)), num_saves=data.get("num_saves", 601),
         settle_tol=data.get("settle_tol"), kick_frame=data.get("kick_frame", "space"),
+        gravity=data.get("gravity", 0.0), payload_mass=data.get("payload_mass", 0.0),
+        payload_inertia=data.get("payload_inertia"), panel_loads=panel_loads,
+        base_motion=data.get("base_motion"),
     )
 
 
@@ -726,6 +846,12 @@ def load_scene(path: str | Path) -> Scene:
     ``kick_frame`` ("space", "body" or "euler": how every kick's ``omega`` is read), and arrays
     of tables ``[[kicks]]`` (``panel``, ``velocity``, ``omega``) and ``[[defects]]`` (``module``
     1-based, ``family``, ``trusses`` 0-based, ``stiffness``, ``damping`` factors).
+    Loads (docs/model.md, "External loads"; all absent: none): ``gravity`` (``g >= 0`` along
+    ``-E3``), ``payload_mass`` (``m_p`` on the top panel), ``payload_inertia`` (a number or 3,
+    body frame), arrays of tables ``[[panel_loads]]`` (``panel`` 1..N, ``force``, ``torque``
+    (3 numbers each, space frame), ``profile`` "constant", "ramp" or "harmonic",
+    ``frequency``, ``phase`` (radians), ``ramp_time``) and a table ``[base_motion]``
+    (``amplitude``: a number along ``E3`` or 3 numbers, ``frequency``, ``phase``).
     Unknown keys are errors.
     """
     path = Path(path)

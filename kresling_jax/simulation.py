@@ -6,6 +6,11 @@ implicit for stiff chains), optionally stops once the structure has settled, and
 `Solution` with the trajectory, derived panel and module quantities, a status per run and solver
 statistics. It is `jit`-compiled at its boundary and composes with `jax.vmap` (over initial
 states and over chain parameters) and `jax.grad` (through diffrax's adjoint).
+
+With ``loads`` (a `kresling_jax.loads.Loads`) it integrates the loaded vector fields of
+`kresling_jax.dynamics` together with the work of the applied loads and the dissipated energy
+(`Solution.work`, `Solution.dissipated`; docs/model.md, "External loads"). Without loads
+(``loads=None``, the default) the compiled program is the unloaded one, unchanged.
 """
 
 from __future__ import annotations
@@ -24,8 +29,13 @@ from .dynamics import (
     axial_vector_field,
     full_total_energy,
     full_vector_field,
+    loaded_axial_total_energy,
+    loaded_axial_vector_field,
+    loaded_full_total_energy,
+    loaded_full_vector_field,
 )
 from .geometry import Chain
+from .loads import Loads
 from .rotations import quat_to_euler, quat_to_matrix
 
 MODELS = ("full", "axial")
@@ -67,7 +77,12 @@ class Solution(eqx.Module):
     - `omegas`: ``(T, N, 3)`` space-frame angular velocities.
     - `module_heights`: ``(T, N)`` height of each module (upper centre above the lower panel's
       plane); `module_twists`: ``(T, N)`` relative twist ``φ`` of each module (radians).
-    - `energy`: ``(T,)`` total energy (kinetic + strain + contact).
+    - `energy`: ``(T,)`` total energy (kinetic + strain + contact; under loads also the payload's
+      kinetic energy and the gravity potential, in the base frame).
+    - `work`, `dissipated`: ``(T,)`` under loads only (None without): work done by the applied
+      loads (panel loads and the inertial force of base motion; gravity is in `energy`) and
+      energy dissipated by damping since ``t = 0``, so that
+      ``energy - energy[0] = work - dissipated`` (docs/model.md, "External loads").
     - `final_module_heights`, `final_module_twists`: ``(N,)`` the same at `t_final`.
     - `inverted`: ``(N,)`` a module's height went negative at a saved time or at the end (it
       passed through the flat state into its mirror image).
@@ -97,6 +112,8 @@ class Solution(eqx.Module):
     num_accepted_steps: Int[Array, ""]
     num_rejected_steps: Int[Array, ""]
     num_function_evals: Int[Array, ""]
+    work: Float[Array, " T"] | None = None
+    dissipated: Float[Array, " T"] | None = None
 
     @property
     def ok(self) -> Bool[Array, ""]:
@@ -125,6 +142,45 @@ def vector_field(model: str):
 def total_energy(model: str):
     """The model's total-energy function ``E(chain, y)``."""
     return full_total_energy if model == "full" else axial_total_energy
+
+
+def loaded_vector_field(model: str):
+    """The model's loaded vector field ``f(t, (y, [W, W_d]), (chain, loads))``."""
+    return loaded_full_vector_field if model == "full" else loaded_axial_vector_field
+
+
+def loaded_total_energy(model: str):
+    """The model's loaded total-energy function ``E(chain, loads, y)``."""
+    return loaded_full_total_energy if model == "full" else loaded_axial_total_energy
+
+
+def state_rate(model: str, ch: Chain, y: Float[Array, "N k"], t=0.0,
+               loads: Loads | None = None) -> Float[Array, "N k"]:
+    """``dy/dt`` of a panel state ``y`` at time `t` (``max |dy/dt|`` is what the steady-state
+    stop compares with `settle_tol`), with the loads if given."""
+    if loads is None:
+        return vector_field(model)(t, y, ch)
+    acc = jnp.zeros(2, jnp.asarray(y).dtype)
+    return loaded_vector_field(model)(t, (y, acc), (ch, loads))[0]
+
+
+def check_loads(loads, ch: Chain, model: str) -> None:
+    """Validate `loads` for a chain and a model before compiling (raises naming `loads`)."""
+    if loads is None:
+        return
+    if not isinstance(loads, Loads):
+        raise TypeError(f"loads must be a kresling_jax.loads.Loads or None, got "
+                        f"{type(loads).__name__} (build it with kresling_jax.loads.loads)")
+    for k, p in enumerate(loads.panel_loads):
+        if not 1 <= p.panel <= ch.num_modules:
+            raise ValueError(f"loads.panel_loads[{k}].panel must be in [1, {ch.num_modules}] "
+                             f"(free panels of this chain), got {p.panel}")
+    # Traced loads (inside a caller's program) were checked by that caller (`choose_model`).
+    traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(loads))
+    if model == "axial" and not traced and not loads.axisymmetric:
+        raise ValueError("loads: model='axial' needs axial loads (forces along E3, torques "
+                         "about E3, base motion along E3); these have off-axis components: "
+                         "use model='full'")
 
 
 def _panel_quantities(model: str, ys: Float[Array, "T N k"]):
@@ -197,6 +253,7 @@ def simulate(
     dt0: float | None = None,
     adjoint: diffrax.AbstractAdjoint | None = None,
     throw: bool = False,
+    loads: Loads | None = None,
 ) -> Solution:
     """Integrate a chain from ``y0`` at ``t = 0`` to ``t1``.
 
@@ -226,10 +283,16 @@ def simulate(
       4e-5 at ``rtol = 1e-12``; cf. https://github.com/patrick-kidger/diffrax/issues/499).
     - `throw`: raise a runtime error if the run did not complete or settle (default ``False``:
       the failure is reported in ``Solution.status``, also per element under `vmap`).
+    - `loads`: external loads (`kresling_jax.loads.loads`: gravity, payload, panel forces and
+      torques, base motion), or None (default: the unloaded program). With loads the work
+      they do and the dissipated energy are integrated with the state (`Solution.work`,
+      `Solution.dissipated`); with base motion the state is relative to the base. The axial
+      model takes axial loads only.
 
     **Returns:** a `Solution`.
     """
     _check_options(model, solver, rtol, atol, max_steps, settle_tol)
+    check_loads(loads, ch, model)
     size = FULL_STATE_SIZE if model == "full" else AXIAL_STATE_SIZE
     y0 = jnp.asarray(y0)
     if y0.shape != (ch.num_modules, size):
@@ -247,19 +310,38 @@ def simulate(
             raise ValueError(f"ts must be a non-empty 1-D array of times, got shape {ts.shape}")
     # Tolerances travel as arrays, so that one compiled program serves every tolerance.
     dtype = y0.dtype
+    if loads is None:
+        return _simulate(ch, y0, jnp.asarray(t1, dtype), ts, jnp.asarray(rtol, dtype),
+                         jnp.asarray(atol, dtype),
+                         None if settle_tol is None else jnp.asarray(settle_tol, dtype),
+                         None if dt0 is None else jnp.asarray(dt0, dtype), model=model,
+                         solver=solver, max_steps=max_steps, adjoint=adjoint, throw=throw)
     return _simulate(ch, y0, jnp.asarray(t1, dtype), ts, jnp.asarray(rtol, dtype),
                      jnp.asarray(atol, dtype),
                      None if settle_tol is None else jnp.asarray(settle_tol, dtype),
                      None if dt0 is None else jnp.asarray(dt0, dtype), model=model,
-                     solver=solver, max_steps=max_steps, adjoint=adjoint, throw=throw)
+                     solver=solver, max_steps=max_steps, adjoint=adjoint, throw=throw,
+                     loads=loads)
+
+
+def _cast(tree, dtype):
+    return jax.tree_util.tree_map(lambda x: x.astype(dtype) if eqx.is_inexact_array(x) else x,
+                                  tree)
 
 
 @eqx.filter_jit
 def _simulate(ch, y0, t1, ts, rtol, atol, settle_tol, dt0, *, model, solver, max_steps, adjoint,
-              throw):
+              throw, loads=None):
     dtype = y0.dtype
     ch = jax.tree_util.tree_map(lambda x: x.astype(dtype) if eqx.is_inexact_array(x) else x, ch)
-    f = vector_field(model)
+    if loads is None:
+        f = vector_field(model)
+        args, state0 = ch, y0
+    else:
+        # The loaded state carries the work of the loads and the dissipated energy.
+        loads = _cast(loads, dtype)
+        f = loaded_vector_field(model)
+        args, state0 = (ch, loads), (y0, jnp.zeros(2, dtype))
     term = diffrax.ODETerm(f)
     if solver in IMPLICIT_SOLVERS:
         # Newton tolerances tied to the step controller's, as diffrax recommends. Full Newton,
@@ -280,25 +362,39 @@ def _simulate(ch, y0, t1, ts, rtol, atol, settle_tol, dt0, *, model, solver, max
         ts_out = ts
     event = None
     if settle_tol is not None:
-        def settled(t, y, args, **kwargs):
-            del kwargs
-            return jnp.max(jnp.abs(f(t, y, args))) < settle_tol
+        if loads is None:
+            def settled(t, y, args, **kwargs):
+                del kwargs
+                return jnp.max(jnp.abs(f(t, y, args))) < settle_tol
+        else:
+            def settled(t, y, args, **kwargs):
+                del kwargs
+                return jnp.max(jnp.abs(f(t, y, args)[0])) < settle_tol
 
         event = diffrax.Event(settled)
     sol = diffrax.diffeqsolve(
-        term, slv, t0=jnp.zeros((), dtype), t1=t1, dt0=dt0, y0=y0, args=ch, saveat=saveat,
+        term, slv, t0=jnp.zeros((), dtype), t1=t1, dt0=dt0, y0=state0, args=args, saveat=saveat,
         stepsize_controller=controller, max_steps=max_steps, event=event, throw=False,
         adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
     )
-    if ts is None:
-        t_final, y_final = sol.ts[-1], sol.ys[-1]
-        ys = sol.ys
+    if loads is None:
+        sol_ys = sol.ys
+        accs = None
     else:
-        t_final, y_final = sol.ts[1][-1], sol.ys[1][-1]
+        # Split the (state, accumulators) pairs; the accumulators follow the same path.
+        sol_ys = (sol.ys[0] if ts is None else [s[0] for s in sol.ys])
+        accs = (sol.ys[1] if ts is None else [s[1] for s in sol.ys])
+    if ts is None:
+        t_final, y_final = sol.ts[-1], sol_ys[-1]
+        ys = sol_ys
+        acc = None if accs is None else accs
+    else:
+        t_final, y_final = sol.ts[1][-1], sol_ys[1][-1]
         # After an early (settled) stop the structure is at rest in equilibrium: later saved
         # times hold the final state.
         after = (ts_out > t_final)[:, None, None]
-        ys = jnp.where(after, y_final[None], sol.ys[0])
+        ys = jnp.where(after, y_final[None], sol_ys[0])
+        acc = None if accs is None else jnp.where(after[:, :, 0], accs[1][-1][None], accs[0])
 
     res = sol.result
     status = Status.where(
@@ -310,11 +406,16 @@ def _simulate(ch, y0, t1, ts, rtol, atol, settle_tol, dt0, *, model, solver, max
 
     positions, euler, velocities, omegas, heights, twists = _panel_quantities(model, ys)
     euler = euler.at[..., 0].set(jnp.unwrap(euler[..., 0], axis=0))
-    energy = jax.vmap(lambda y: total_energy(model)(ch, y))(ys)
+    if loads is None:
+        energy = jax.vmap(lambda y: total_energy(model)(ch, y))(ys)
+    else:
+        energy = jax.vmap(lambda y: loaded_total_energy(model)(ch, loads, y))(ys)
     # Every returned number counts: a finite final state whose saved trajectory or energy
     # overflowed (a huge kick) is no valid result either.
     finite = jnp.all(jnp.isfinite(y_final)) & jnp.all(jnp.isfinite(ys)) & jnp.all(
         jnp.isfinite(energy))
+    if loads is not None:
+        finite = finite & jnp.all(jnp.isfinite(acc))
     status = Status.where(finite, status, Status.nonfinite)
     _, _, _, _, h_final, tw_final = _panel_quantities(model, y_final[None])
     inverted = jnp.any(heights < 0, axis=0) | (h_final[0] < 0)
@@ -328,6 +429,8 @@ def _simulate(ch, y0, t1, ts, rtol, atol, settle_tol, dt0, *, model, solver, max
         num_rejected_steps=stats["num_rejected_steps"],
         num_function_evals=_function_evals(solver, stats["num_steps"], dt0 is None,
                                            settle_tol is not None),
+        work=None if acc is None else acc[:, 0],
+        dissipated=None if acc is None else acc[:, 1],
     )
     if throw:
         ok = (status == Status.completed) | (status == Status.settled)

@@ -3,12 +3,15 @@
 TOML keys (angles in **degrees**; every key optional except ``problem``; any other key is an
 error naming it):
 
-- ``problem``: ``"max_compaction"``, ``"frequency_ratio"`` or ``"most_robust_deployment"``.
+- ``problem``: ``"max_compaction"``, ``"frequency_ratio"``, ``"isolation_frequency"`` or
+  ``"most_robust_deployment"``.
 - Base module: ``n`` (8), ``R0`` (0.917; the fixed ``R0`` of ``most_robust_deployment``),
   ``r_k`` (1), ``r_c`` (1).
 - ``max_compaction``: ``barrier_max`` (2e-4), ``min_height`` (0.05).
   ``frequency_ratio``: ``ratio_max`` (0.3).
-  Both: ``starts`` (list of ``[delta0_deg, R0]``), ``delta0_bounds_deg``, ``R0_bounds``
+  ``isolation_frequency``: ``target_frequency`` (0.1, angular), ``transmissibility_max``
+  (0.5), ``damping_scale`` (1), ``payload_mass`` (1).
+  All three: ``starts`` (list of ``[delta0_deg, R0]``), ``delta0_bounds_deg``, ``R0_bounds``
   (``[lo, hi]``), and the optimiser's ``rtol``, ``atol``, ``ctol``, ``max_outer``.
 - ``most_robust_deployment``: ``brackets_deg`` (list of ``[lo, hi]``), ``num_modules`` (4),
   ``tol_deg`` (0.02), ``compression_bracket`` (``[lo, hi]`` height fractions), ``t1`` (30).
@@ -36,6 +39,8 @@ _OPT = ("starts", "delta0_bounds_deg", "R0_bounds", "rtol", "atol", "ctol", "max
 KEYS = {
     "max_compaction": _BASE + _OPT + ("barrier_max", "min_height"),
     "frequency_ratio": _BASE + _OPT + ("ratio_max",),
+    "isolation_frequency": _BASE + _OPT + ("target_frequency", "transmissibility_max",
+                                           "damping_scale", "payload_mass"),
     "most_robust_deployment": _BASE + ("brackets_deg", "num_modules", "tol_deg",
                                        "compression_bracket", "t1"),
 }
@@ -133,6 +138,12 @@ def solve(data: dict) -> dict:
         res = problems.max_compaction(barrier_max=float(data.get("barrier_max", 2e-4)),
                                       min_height=float(data.get("min_height", 0.05)),
                                       base=base, **opts)
+    elif name == "isolation_frequency":
+        res = problems.isolation_frequency(
+            target_frequency=float(data.get("target_frequency", 0.1)),
+            transmissibility_max=float(data.get("transmissibility_max", 0.5)),
+            damping_scale=float(data.get("damping_scale", 1.0)),
+            payload_mass=float(data.get("payload_mass", 1.0)), base=base, **opts)
     else:
         res = problems.frequency_ratio(ratio_max=float(data.get("ratio_max", 0.3)), base=base,
                                        **opts)
@@ -165,6 +176,8 @@ OBJECTIVES = {
     "max_compaction": ("compaction_ratio (minimised)", "dimensionless"),
     "frequency_ratio": ("minus off_axis_frequency (minimised, i.e. the off-axis frequency "
                         "maximised)", "sqrt(k_a/m), angular frequency"),
+    "isolation_frequency": ("minus off_axis_frequency with the payload (minimised, i.e. the "
+                            "off-axis frequency maximised)", "sqrt(k_a/m), angular frequency"),
 }
 BOUND_RTOL = 1e-4  # a parameter within this fraction of its bound width ends on the bound
 
@@ -187,6 +200,11 @@ def _constraints(name: str, data: dict, g: np.ndarray, ctol: float) -> list[dict
                  ("stable_height_compressed", ">=", h_min,
                   h_min * math.sqrt(max(1.0 - g[1], 0.0)), "h0",
                   "compressed stable height >= min_height")]
+    elif name == "isolation_frequency":
+        t_max = float(data.get("transmissibility_max", 0.5))
+        specs = [("transmissibility", "<=", t_max, (g[0] + 1.0) * t_max, "dimensionless",
+                  "axial transmissibility from base to payload at target_frequency <= "
+                  "transmissibility_max")]
     else:
         r_max = float(data.get("ratio_max", 0.3))
         specs = [("frequency_ratio", "<=", r_max, (g[0] + 1.0) * r_max, "dimensionless",

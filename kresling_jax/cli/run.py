@@ -69,6 +69,7 @@ def _run(args) -> int:
         "final_twists": np.degrees(np.asarray(sol.final_module_twists)),
         "outcome": list(res.outcome),
         "decided_at": float(res.decided_at) if res.decided else None,
+        "loaded": sc.loads is not None,
         "deployed": np.asarray(res.deployed),
         "inverted": np.asarray(sol.inverted),
         "t_final": float(sol.t_final),
@@ -120,8 +121,13 @@ def _print_summary(s: dict) -> None:
           f"atol={s['atol']:g} {s['precision']}")
     print(f"status {s['status']} at t = {s['t_final']:.2f} after {s['num_steps']} steps "
           f"({s['wall_time_s']:.2f} s incl. compilation)")
-    when = (f"final from t = {s['decided_at']:.2f}" if s["decided_at"] is not None
-            else "undecided: the energy criterion has not decided it yet (try --until-decided)")
+    if s["decided_at"] is not None:
+        when = f"final from t = {s['decided_at']:.2f}"
+    elif s.get("loaded"):
+        when = ("undecided: a loaded scene is decided only once it has settled (driven scenes "
+                "never are)")
+    else:
+        when = "undecided: the energy criterion has not decided it yet (try --until-decided)"
     print(f"outcome {when}")
     print("module  height   twist(deg)  outcome")
     for j, (h, g, o) in enumerate(zip(s["final_heights"], s["final_twists"], s["outcome"]),
@@ -155,11 +161,13 @@ UNSETTLED_RATE = 1e-3
 
 
 def _final_rate(res) -> float:
-    """``max |dy/dt|`` at the end of the run (velocities and accelerations)."""
-    from ..simulation import vector_field
+    """``max |dy/dt|`` at the end of the run (velocities and accelerations; under the scene's
+    loads, if any)."""
+    from ..simulation import state_rate
 
     sol = res.solution
-    f = jax.jit(vector_field(res.model))(sol.t_final, sol.y_final, res.scene.chain)
+    f = jax.jit(state_rate, static_argnums=0)(res.model, res.scene.chain, sol.y_final,
+                                              sol.t_final, res.scene.loads)
     return float(np.max(np.abs(np.asarray(f))))
 
 
@@ -206,6 +214,8 @@ def _warn_unsettled(args, res, rate: float) -> None:
     sol = res.solution
     if sol.status_name != "completed":
         return  # settled, or failed (reported as an error)
+    if res.scene.loads is not None and res.scene.loads.periodic:
+        return  # driven (harmonic load or base motion): it never comes to rest
     t = float(sol.t_final)
     tol = res.scene.settle_tol
     if tol is not None:

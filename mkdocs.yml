@@ -78,6 +78,7 @@ nav:
   - The paper, side by side: paper.md
   - Conventions the paper leaves open: conventions.md
   - Benchmarks: benchmarks.md
+  - Basin maps on several processes: launch.md
   - Notebooks:
       - notebooks/README.md
       - Geometry and energy: notebooks/01_geometry_and_energy.ipynb
@@ -89,15 +90,20 @@ nav:
       - Design optimisation: notebooks/07_design_optimisation.ipynb
       - Speed versus accuracy: notebooks/08_speed_vs_accuracy.ipynb
       - Conventions: notebooks/09_conventions.ipynb
+      - Compression tests: notebooks/10_compression_test.ipynb
+      - Loads and isolation: notebooks/11_isolation.ipynb
   - API reference:
       - geometry: api/geometry.md
       - energy: api/energy.md
       - dynamics: api/dynamics.md
+      - loads: api/loads.md
       - rotations: api/rotations.md
       - simulation: api/simulation.md
       - scenes: api/scenes.md
       - statics: api/statics.md
+      - compression: api/compression.md
       - modes: api/modes.md
+      - response: api/response.md
       - basins: api/basins.md
       - design: api/design.md
       - optimize: api/optimize.md

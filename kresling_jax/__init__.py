@@ -16,8 +16,9 @@ from ._cache import cache_dir as cache_dir, enable_cache as enable_cache
 __version__ = "0.1.0"
 
 _SUBMODULES = (
-    "basins", "design", "dynamics", "energy", "geometry", "modes", "optimize",
-    "plotting", "problems", "rotations", "scenes", "simulation", "statics",
+    "basins", "compression", "design", "dynamics", "energy", "geometry", "loads", "modes",
+    "optimize", "plotting", "problems", "response", "rotations", "scenes", "simulation",
+    "statics",
 )
 _NAMES = {
     "Chain": "geometry", "KreslingModule": "geometry", "chain": "geometry",
@@ -25,7 +26,7 @@ _NAMES = {
     "Solution": "simulation", "Status": "simulation", "simulate": "simulation",
     "PathPoint": "statics", "energy_path": "statics", "min_energy_twist": "statics",
     "StableStates": "statics", "region_boundaries": "statics", "stability_sweep": "statics",
-    "stable_states": "statics",
+    "stable_states": "statics", "compression_test": "compression",
 }
 
 __all__ = sorted({*_NAMES, *_SUBMODULES, "cache_dir", "enable_cache", "__version__"})

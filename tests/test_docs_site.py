@@ -13,8 +13,9 @@ import pytest
 pytest.importorskip("mkdocs", reason="mkdocs is not installed (it is in the `test` extra)")
 
 ROOT = Path(__file__).resolve().parents[1]
-API_MODULES = ("geometry", "energy", "dynamics", "rotations", "simulation", "scenes", "statics",
-               "modes", "basins", "design", "optimize", "problems", "plotting")
+API_MODULES = ("geometry", "energy", "dynamics", "loads", "rotations", "simulation", "scenes",
+               "statics", "compression", "modes", "response", "basins", "design", "optimize",
+               "problems", "plotting")
 
 
 @pytest.fixture(scope="module")

@@ -25,6 +25,8 @@ SUMMARIES = {
     "basin": "basin-of-attraction map (design × initial compression)",
     "optimize": "solve a declarative design problem (TOML)",
     "grad": "value and gradient of a design quantity",
+    "compress": "quasi-static compression test: force-displacement curve and snaps",
+    "response": "frequency response of one module to base motion (transmissibility)",
 }
 _COMMANDS = tuple(SUMMARIES)
 # Subcommands that run no numerics (no jax import, no compilation cache).

@@ -27,3 +27,5 @@ from ._chain3d import plot_chain as plot_chain
 from ._chain3d import plot_snapshots as plot_snapshots
 from ._chain3d import solution_poses as solution_poses
 from ._chain3d import truss_strains as truss_strains
+from ._response import plot_response as plot_response
+from ._compression import plot_compression as plot_compression

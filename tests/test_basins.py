@@ -398,3 +398,24 @@ def test_validation_names_the_parameter(kwargs, match):
     with pytest.raises(ValueError, match=match):
         basins.basin_map(args.pop("param"), args.pop("values"), args.pop("compressions"),
                          **args)
+
+
+def test_pool_strategies_give_bit_identical_maps(bm):
+    # 16 lanes: the halving pool has two widths (16, 8), the single one a width of 16. Every
+    # lane integrates its own cell: the same bits. (The module's map, compiled for 8 lanes,
+    # has the same labels and steps; its floats differ in the last bits, another program.)
+    from kresling_jax.basins import _lanes
+
+    assert _lanes._pool_widths(16) == [16, 8] and _lanes._pool_widths(16, "single") == [16]
+    kw = dict(KW, lanes=16)
+    halving = basins.basin_map("delta0", VALUES, COMPS, pool="halving", **kw)
+    single = basins.basin_map("delta0", VALUES, COMPS, pool="single", **kw)
+    assert np.all(halving.decided) and len(np.unique(halving.labels)) == 2
+    for name in ("labels", "status", "inverted", "final_states", "t_final", "energy_final",
+                 "num_steps", "num_rejected_steps"):
+        a, b, c = (np.asarray(getattr(m, name)) for m in (halving, single, bm))
+        assert a.dtype == b.dtype and a.tobytes() == b.tobytes(), name
+        if a.dtype.kind == "f":
+            np.testing.assert_allclose(a, c, rtol=1e-6, atol=1e-8, err_msg=name)
+        else:
+            np.testing.assert_array_equal(a, c, err_msg=name)

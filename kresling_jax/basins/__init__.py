@@ -55,16 +55,42 @@ off-axis states could in principle pass lower, so there it is the axisymmetric b
 
 **Integration.** A purpose-built batched explicit Runge-Kutta integrator (the Butcher tableaux of
 diffrax's Tsit5, Dopri5, Bosh3, Dopri8; the same error norm and I-controller as
-`diffrax.PIDController`; ``_lanes.py``, free of Kresling physics: the system, its observables
-and its stopping event are its arguments) advances a pool of ``W`` lanes in one compiled
-program (a `lax.while_loop` per pool width: once the queue is empty the pool halves whenever
-half of its lanes are idle). Every lane holds one cell; a lane whose cell is decided (or
-fails, or reaches ``t_max``) writes its result and is refilled from the chunk's queue every few
-steps, so decided cells stop costing work and the loop runs until the queue is empty. Cells
-decided at ``t = 0`` never enter the pool. Both right-hand sides take their forces from
+`diffrax.PIDController`; ``_lanes.py``, free of Kresling physics: the system, its observables and
+its stopping event are its arguments) advances a pool of ``W`` lanes in one compiled program (a
+`lax.while_loop` per pool width: once the queue is empty the pool halves whenever half of its lanes
+are idle; or one width throughout, see "Pool"). Every lane holds one cell; a lane whose cell is
+decided (or fails, or reaches ``t_max``) writes its result and is refilled from the chunk's queue
+every few steps, so decided cells stop costing work and the loop runs until the queue is empty.
+Cells decided at ``t = 0`` never enter the pool. Both right-hand sides take their forces from
 `jax.grad` of a lane-wise potential energy and Rayleigh function (the axial one with all ``n``
-trusses of a family alike and ``cos φ``, ``sin φ`` carried as states; tested against the
-dynamics of `kresling_jax.dynamics`).
+trusses of a family alike and ``cos φ``, ``sin φ`` carried as states; tested against the dynamics of
+`kresling_jax.dynamics`).
+
+**Pool** (`pool` of `basin_map`). Every pool width is a `lax.while_loop` of its own, with its
+own copy of the Runge-Kutta step, and compiling them dominates a small map. ``"halving"`` runs
+the chunk's slow tail on ever narrower pools (``W, W/2, ...`` down to 8 lanes: 512 → 8 is 7
+loops for the axial model, 64 → 8 is 4 for the full one); ``"single"`` keeps the full width to
+the end (one loop), and pays for it only in the tail, where the idle lanes of a wide pool are
+still stepped. Measured in one process on a 2-core CPU (compile s, solve s; halving / single):
+
+| map | cells | lanes | compile | solve |
+|---|---|---|---|---|
+| axial, 12 δ0 × 10 compressions (notebook 04, quick) | 120 | 120 | 8.7 / 2.2 | 0.11 / 0.28 |
+| full, 8 δ0 × 8 compressions, one module, t1 600 | 64 | 64 | 28.5 / 5.7 | 0.11 / 0.23 |
+| axial, δ0 60..70° × 100, t_max 2e4 (slow cells) | 2,000 | 512 | 22.3 / 3.4 | 7.35 / 7.82 |
+| full, δ0 60..70° × 25, t_max 2e4 (slow cells) | 200 | 64 | 30.1 / 5.3 | 13.2 / 13.6 |
+| axial, 250 δ0 45..65° × 200 compressions | 50,000 | 512 | 16.4 / 4.1 | 9.86 / 9.97 |
+
+(an earlier measurement of a map with few slow cells: the single pool solved 1.6× (axial) and
+1.3× (full) slower). ``"auto"`` takes ``"single"`` below the break-even number of cells per
+device, where the compile time saved, ``ΔC``, equals the solve time lost, ``(r - 1) τ`` per cell:
+``n* = ΔC / ((r - 1) τ)``, taken with the slowest ratio seen (``r`` = 1.6 axial, 1.3 full) and the
+cost per cell of the maps with slow cells (``τ`` = 3.7 ms axial, 66 ms full): ``n*`` ≈ 5,500 and
+1,250 cells, rounded down to 4,096 (axial) and 1,024 (full). The count is every chunk's share of
+the call together (the program compiles once and solves every chunk). A pool narrower than 16
+lanes has one width either way. The results are bit-identical (every lane integrates its own
+cell with its own step size; tested, and checked on the maps above: labels, status, final states,
+times, energies, step counts), so the strategy is not part of the chunks' fingerprint.
 
 **Scale.** Cells are processed in chunks of `chunk_size` cells (one compiled program per chunk
 shape); with `out_dir` every finished chunk is written atomically and a rerun resumes from the
@@ -108,6 +134,7 @@ from ._full import _full_energy as _full_energy
 from ._full import _full_rhs as _full_rhs
 from ._map import BASIN_MODELS as BASIN_MODELS
 from ._map import BASIN_PARAMS as BASIN_PARAMS
+from ._map import BASIN_POOLS as BASIN_POOLS
 from ._map import BASIN_SOLVERS as BASIN_SOLVERS
 from ._map import basin_map as basin_map
 from ._partition import PARTITIONS as PARTITIONS
@@ -130,7 +157,7 @@ from ._solve import _Cells as _Cells
 # The public face; the private names above are kept importable for the tests, benchmarks and
 # notebooks that reach into the integrator's physics and the design statics.
 __all__ = [
-    "BASIN_MODELS", "BASIN_PARAMS", "BASIN_SOLVERS", "CELL_STATUS", "DECIDED", "DEFAULT_T_MAX",
-    "MAX_STEPS", "NONFINITE", "PARTITIONS", "STATICS_FAILED", "UNDECIDED", "BasinMap",
-    "basin_map", "load", "numpy_axial_energy", "numpy_axial_rhs", "save", "scipy_cell",
+    "BASIN_MODELS", "BASIN_PARAMS", "BASIN_POOLS", "BASIN_SOLVERS", "CELL_STATUS", "DECIDED",
+    "DEFAULT_T_MAX", "MAX_STEPS", "NONFINITE", "PARTITIONS", "STATICS_FAILED", "UNDECIDED",
+    "BasinMap", "basin_map", "load", "numpy_axial_energy", "numpy_axial_rhs", "save", "scipy_cell",
 ]

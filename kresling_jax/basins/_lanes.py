@@ -1,11 +1,13 @@
 """A batched explicit Runge-Kutta integrator over a pool of lanes, free of any physics.
 
-Many independent initial-value problems ("cells") of one system run in a fixed pool of ``W``
-lanes inside one `lax.while_loop`. A lane whose cell has met its event (or failed, or reached
-its horizon) writes its result and is refilled from the queue every few steps, so finished
-cells stop costing work; once the queue is empty the pool halves whenever half of its lanes are
-idle. The solvers are diffrax's FSAL tableaux (Tsit5, Dopri5, Bosh3, Dopri8) with the error
-norm and I-controller of `diffrax.PIDController`.
+Many independent initial-value problems ("cells") of one system run in a fixed pool of ``W`` lanes
+inside one `lax.while_loop`. A lane whose cell has met its event (or failed, or reached its horizon)
+writes its result and is refilled from the queue every few steps, so finished cells stop costing
+work; once the queue is empty the pool halves whenever half of its lanes are idle
+(``pool="halving"``: one while loop per width) or keeps its width (``pool="single"``: one while
+loop, compiled about 4× faster, solved up to 1.6× slower; `POOLS`). The solvers are diffrax's FSAL
+tableaux (Tsit5, Dopri5, Bosh3, Dopri8) with the error norm and I-controller of
+`diffrax.PIDController`.
 
 The system is a `LaneSystem`: a right-hand side, observables (anything the event needs, e.g.
 an energy), the event, and the error norm's weights. Arrays are **lanes-last**: a lane batch of
@@ -13,10 +15,10 @@ states is ``(S, *B, W)`` (``S`` state entries, any batch axes ``B``, ``W`` lanes
 are pytrees with leaves ``(..., W)``, so that every elementwise operation runs contiguously over
 the lanes (about twice as fast on CPU as lanes-first).
 
-What is static and what is traced: the solver, the pool width and the refill period change the
-program (static, `PoolConfig`); the tolerances, both horizons and the step budget are traced
-arguments (`LaneControls`), so a new ``rtol`` or ``t_max`` reuses the compiled program (measured:
-no slower than compile-time constants, ``benchmarks/results/basin_scaling.md``).
+What is static and what is traced: the solver, the pool width and strategy and the refill period
+change the program (static, `PoolConfig`); the tolerances, both horizons and the step budget are
+traced arguments (`LaneControls`), so a new ``rtol`` or ``t_max`` reuses the compiled program
+(measured: no slower than compile-time constants, ``benchmarks/results/basin_scaling.md``).
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ _TABLEAUX = {
 }
 _SAFETY, _FACTOR_MIN, _FACTOR_MAX = 0.9, 0.2, 10.0
 _MIN_WIDTH = 8  # narrowest pool of the shrinking tail
+POOLS = ("halving", "single")  # pool strategies (`_pool_widths`)
 
 # Result codes of a cell. EVENT: the event held at an accepted step (or at t = 0); HORIZON:
 # reached `t_max` without it; MAX_STEPS: step budget spent; NONFINITE: a non-finite step;
@@ -76,11 +79,13 @@ class LaneSystem(eqx.Module):
 
 class PoolConfig(eqx.Module):
     """What changes the compiled program: `solver` (a key of `_TABLEAUX`), `lanes` (pool width
-    ``W``, capped at the number of cells) and `refill_every` (steps between refills)."""
+    ``W``, capped at the number of cells), `refill_every` (steps between refills) and `pool`
+    (``"halving"``, default, or ``"single"``: `_pool_widths`)."""
 
     solver: str = eqx.field(static=True)
     lanes: int = eqx.field(static=True)
     refill_every: int = eqx.field(static=True)
+    pool: str = eqx.field(static=True, default="halving")
 
 
 class LaneControls(eqx.Module):
@@ -131,16 +136,20 @@ def _rk_step(tab, rhs, p, y0, f0, dt):
     return y1, f1, err, obs1
 
 
-def _pool_widths(W: int, min_width: int = _MIN_WIDTH) -> list[int]:
-    # Halving down to a few lanes, so that the slow tail of a chunk (a few long transients)
-    # runs on a narrow pool. Every width is a while loop of its own (one program, several
-    # copies of the step: most of the compile time). Measured in one process on a 2-core CPU
-    # (axial 2,000 cells / 512 lanes, full 400 cells / 64 lanes): one width solved 1.6× / 1.3×
-    # slower, quartering 1.16× / 1.08× slower (compile 12 s / 24 s against 18 s / 68 s), and
-    # one compiled step over blocks of the pool, stepping only blocks with running lanes,
-    # 1.5× / 1.3× slower: halving stays.
+def _pool_widths(W: int, pool: str = "halving", min_width: int = _MIN_WIDTH) -> list[int]:
+    # "single": the full width to the end (one loop: the fastest compile). "halving": down to
+    # a few lanes, so that the slow tail of a chunk (a few long transients) runs on a narrow
+    # pool. Every width is a while loop of its own (one program, several copies of the step:
+    # most of the compile time). Measured in one process on a 2-core CPU (axial 2,000 cells /
+    # 512 lanes, full 400 cells / 64 lanes): one width solved 1.6× / 1.3× slower, quartering
+    # 1.16× / 1.08× slower (compile 12 s / 24 s against 18 s / 68 s), and one compiled step
+    # over blocks of the pool, stepping only blocks with running lanes, 1.5× / 1.3× slower. A
+    # map of a few thousand cells is compile-bound: `basin_map`'s `pool="auto"` takes "single"
+    # there (the results are bit-identical).
+    if pool not in POOLS:
+        raise ValueError(f"pool must be one of {POOLS}, got {pool!r}")
     widths = [W]
-    while widths[-1] // 2 >= min_width:
+    while pool == "halving" and widths[-1] // 2 >= min_width:
         widths.append(widths[-1] // 2)
     return widths
 
@@ -273,7 +282,7 @@ def integrate_lanes(system: LaneSystem, config: PoolConfig, controls: LaneContro
                 dt=jnp.ones(W, dtype), steps=zi, rej=zi, status=zi - 1,
                 obs=_take(obs0, first))
     ptr = jnp.zeros((), jnp.int32)
-    widths = _pool_widths(W)
+    widths = _pool_widths(W, config.pool)
     for k in range(len(widths)):
         nxt = widths[k + 1] if k + 1 < len(widths) else 0
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..geometry import KreslingModule, module
 from ._designs import _check_param_values, _check_values, _check_vector
-from ._lanes import _TABLEAUX
+from ._lanes import _TABLEAUX, POOLS, _pool_widths
 from ._partition import (
     PARTITIONS,
     _barrier,
@@ -36,6 +36,13 @@ from ._store import _ChunkStore, _fingerprint
 BASIN_PARAMS = ("delta0", "R0", "r_k", "damping", "omega2")
 BASIN_MODELS = ("auto", "axial", "full")
 BASIN_SOLVERS = tuple(_TABLEAUX)
+BASIN_POOLS = ("auto",) + POOLS
+# `pool="auto"`: a "single" pool below this many cells per device. The break-even of the
+# compile time saved, ΔC, against the solve time lost, (r - 1) τ per cell, n* = ΔC / ((r - 1) τ),
+# with the slowest solve ratio measured (r = 1.6 axial, 1.3 full) and the cost per cell of a
+# map with slow cells (τ = 3.7 ms axial, 66 ms full; δ0 60..70°, t_max 2e4) on a 2-core CPU:
+# ΔC = 12 s / 25 s, n* ≈ 5,500 / 1,250 cells, rounded down (package docstring, "Pool").
+_SINGLE_BELOW = dict(axial=4096, full=1024)
 _INT32_MAX = 2**31 - 1
 
 
@@ -63,6 +70,7 @@ def basin_map(
     chunk_size: int = 65536,
     lanes: int | None = None,
     refill_every: int = 8,
+    pool: str = "auto",
     out_dir: str | Path | None = None,
     partition: str = "shard_map",
     devices: Sequence | None = None,
@@ -110,6 +118,13 @@ def basin_map(
       small enough that a step's stages stay in cache, measured on CPU in
       ``benchmarks/basin_throughput.py``; capped at the chunk's share). `refill_every`: steps
       between refills of finished lanes.
+    - `pool`: ``"auto"`` (default), ``"halving"`` or ``"single"``: the lane pool halves its
+      width for the slow tail of a chunk (one compiled loop per width: 4 to 7 of them, the
+      fastest solve) or keeps one width (one loop: compiles 4 to 6 times faster, solves up to
+      1.6× slower). ``"auto"`` takes ``"single"`` when the call has fewer than 4,096 (axial)
+      or 1,024 (full model) cells per device, all chunks together, and ``"halving"``
+      otherwise (the break-even, package docstring). The strategies give bit-identical
+      results, so it is not part of a map's fingerprint: a map resumes under any of them.
     - `out_dir`: if given, chunks are written there as they finish (atomically) and a rerun
       with the same arguments resumes from them; the finished map is saved as ``basin.npz``.
       Chunks hold `chunk_size` cells whatever the number of devices or processes, so a map
@@ -176,6 +191,8 @@ def basin_map(
         raise ValueError(f"lanes must be None or a positive integer, got {lanes!r}")
     if partition not in PARTITIONS:
         raise ValueError(f"partition must be one of {PARTITIONS}, got {partition!r}")
+    if pool not in BASIN_POOLS:
+        raise ValueError(f"pool must be one of {BASIN_POOLS}, got {pool!r}")
     if not (isinstance(damping_scale, (int, float)) and damping_scale >= 0):
         raise ValueError(f"damping_scale must be a number >= 0, got {damping_scale!r}")
     if dtype is None:
@@ -271,9 +288,10 @@ def basin_map(
     prep_time = time.perf_counter() - t_prep
 
     padded, interleave, deinterleave = _chunk_order(csize, layout.ndev)
-    cfg = _Config(model=model, solver=solver, n=base.n,
-                  lanes=int(min(lanes, padded // layout.ndev)), refill_every=int(refill_every),
-                  contact=contact is not None)
+    width = int(min(lanes, padded // layout.ndev))
+    cfg = _Config(model=model, solver=solver, n=base.n, lanes=width,
+                  refill_every=int(refill_every), contact=contact is not None,
+                  pool=_choose_pool(pool, model, width, len(ranges) * (padded // layout.ndev)))
     scalars = _Scalars(*(np.asarray(x, dtype) for x in (rtol, atol, t1, t_max)),
                        max_steps=np.asarray(max_steps, np.int32),
                        contact_stiffness=np.asarray(contact_stiffness, dtype),
@@ -345,3 +363,16 @@ def basin_map(
     if store is not None and layout.writer:
         store.finish(bm)
     return bm
+
+
+def _choose_pool(pool: str, model: str, width: int, cells: int) -> str:
+    """The pool strategy of a map: `pool` unless ``"auto"``, which takes ``"single"`` (one
+    compiled width: fast to compile, slower to solve) for fewer than ``_SINGLE_BELOW[model]``
+    `cells` per device (every chunk's share of the call together: the program compiles once
+    and solves every chunk) and ``"halving"`` otherwise. A pool too narrow to halve (`width`
+    below ``2 × 8`` lanes) is the same program either way: ``"halving"``."""
+    if len(_pool_widths(width)) == 1:
+        return "halving"
+    if pool == "auto":
+        return "single" if cells < _SINGLE_BELOW[model] else "halving"
+    return pool

@@ -36,7 +36,8 @@ class _Cells(eqx.Module):
 
 class _Config(eqx.Module):
     """What changes the compiled pool program: the model (``"axial"``, ``"full"``), the solver,
-    ``n`` (polygon sides), the pool width and refill period, and whether panel contact is on
+    ``n`` (polygon sides), the pool width, refill period and strategy (``"halving"``,
+    ``"single"``: `kresling_jax.basins._lanes.POOLS`), and whether panel contact is on
     (its forces are extra work in every stage, so a map without contact compiles without
     them). Everything else is a traced `_Scalars`."""
 
@@ -46,6 +47,7 @@ class _Config(eqx.Module):
     lanes: int = eqx.field(static=True)
     refill_every: int = eqx.field(static=True)
     contact: bool = eqx.field(static=True, default=False)
+    pool: str = eqx.field(static=True, default="halving")
 
 
 class _Scalars(eqx.Module):
@@ -115,7 +117,7 @@ def _pool(cfg: _Config, cells: _Cells, scalars: _Scalars) -> tuple[
     """
     params = dataclasses.replace(cells, y0=None)
     res = integrate_lanes(
-        _system(cfg, scalars), PoolConfig(cfg.solver, cfg.lanes, cfg.refill_every),
+        _system(cfg, scalars), PoolConfig(cfg.solver, cfg.lanes, cfg.refill_every, cfg.pool),
         LaneControls(scalars.rtol, scalars.atol, scalars.t1, scalars.t_max, scalars.max_steps),
         params, jnp.transpose(cells.y0, (2, 1, 0)), cells.ok)
     e, h = res["obs"]

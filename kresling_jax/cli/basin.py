@@ -29,7 +29,14 @@ from pathlib import Path
 import numpy as np
 
 from .. import _io
-from ..basins import BASIN_PARAMS, BASIN_SOLVERS, CELL_STATUS, DEFAULT_T_MAX, basin_map
+from ..basins import (
+    BASIN_PARAMS,
+    BASIN_POOLS,
+    BASIN_SOLVERS,
+    CELL_STATUS,
+    DEFAULT_T_MAX,
+    basin_map,
+)
 from . import SUMMARIES
 from ._common import print_json, warn_if_radians
 
@@ -91,6 +98,11 @@ def register(sub) -> None:
     p.add_argument("--chunk-size", type=int, default=65536, help="cells per chunk")
     p.add_argument("--lanes", type=int, default=None,
                    help="integrator lanes per device (default 512 axial, 64 full)")
+    p.add_argument("--pool", choices=BASIN_POOLS, default="auto",
+                   help="lane-pool strategy: auto (default: single below 4096 axial / 1024 "
+                   "full-model cells per device, else halving), halving (narrower pools for "
+                   "the slow tail: fastest solve) or single (one width: fastest compile); "
+                   "the results are the same")
     p.add_argument("--partition", choices=("shard_map", "auto", "none"), default="shard_map",
                    help="how chunks are split over the JAX devices (default shard_map)")
     p.add_argument("--out", required=True, help="output directory (resumed if it holds chunks "
@@ -261,7 +273,7 @@ def _compute(args, several: bool, quiet: bool):
                    t1=args.t1, t_max=args.t_max, contact_stiffness=args.contact_stiffness,
                    thickness=args.thickness, kick_velocity=tuple(args.kick_velocity),
                    kick_omega=tuple(args.kick_omega), chunk_size=args.chunk_size,
-                   lanes=args.lanes, partition=args.partition, out_dir=out,
+                   lanes=args.lanes, pool=args.pool, partition=args.partition, out_dir=out,
                    progress=args.progress, dtype=dtype)
     return bm, shown, comps, out
 

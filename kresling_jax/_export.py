@@ -101,7 +101,11 @@ def _runtime_checks_as_nan():
     raising through a host callback, which `jax.export` cannot serialize. A failed check then
     shows as a non-finite result, which every exported caller reports in its status codes.
     Equinox reads the setting (its ``EQX_ON_ERROR``) when a check is traced, so only the
-    programs traced inside this block are affected."""
+    functions traced inside this block are affected; jax reuses those traces for later calls
+    of the same jitted function with the same argument types in this process, which then
+    report a failed check in the same way (a non-finite result and its status code) rather than
+    raising. A function already traced before the block keeps its raising checks, and its
+    export then fails and falls back to a plain call."""
     import equinox._errors as errors
 
     saved = errors.EQX_ON_ERROR

@@ -71,19 +71,8 @@ def full_vector_field(t, y: Float[Array, "N 13"], ch: Chain) -> Float[Array, "N 
 
 def axial_generalized_forces(ch: Chain, y: Float[Array, "N 4"]):
     """Axial force and twisting torque ``(N,)`` each on every free panel."""
-    zero = jnp.zeros(1, y.dtype)
-    z, g, zd, gd = y[:, 0], y[:, 1], y[:, 2], y[:, 3]
-
-    def pot(z, g):
-        return axial_potential_energy(ch, jnp.concatenate([zero, z]), jnp.concatenate([zero, g]))
-
-    def diss(zd, gd):
-        return axial_dissipation(ch, jnp.concatenate([zero, z]), jnp.concatenate([zero, g]),
-                                 jnp.concatenate([zero, zd]), jnp.concatenate([zero, gd]))
-
-    uz, ug = jax.grad(pot, argnums=(0, 1))(z, g)
-    dz, dg = jax.grad(diss, argnums=(0, 1))(zd, gd)
-    return -(uz + dz), -(ug + dg)
+    force, torque, _ = _axial_internal(ch, y)
+    return force, torque
 
 
 def axial_vector_field(t, y: Float[Array, "N 4"], ch: Chain) -> Float[Array, "N 4"]:
@@ -202,6 +191,8 @@ def loaded_full_vector_field(t, state, args):
 
 
 def _axial_internal(ch: Chain, y: Float[Array, "N 4"]):
+    """Force and torque of `axial_generalized_forces`, and the value of the Rayleigh
+    function."""
     zero = jnp.zeros(1, y.dtype)
     z, g, zd, gd = y[:, 0], y[:, 1], y[:, 2], y[:, 3]
 

@@ -21,6 +21,18 @@ def add_solver_options(p: argparse.ArgumentParser, *, rtol: float = 1e-8, atol: 
                    help="floating-point precision (default f64)")
 
 
+def add_design_options(p: argparse.ArgumentParser, *, delta0: float = 55.0,
+                       delta0_help: str = "stress-free twist delta0 in degrees") -> None:
+    """The module design: ``--n``, ``--R0``, ``--delta0`` (degrees) and ``--rk``, defaults of
+    the paper's module (n = 8, R0 = 0.917, r_k = 1)."""
+    p.add_argument("--n", type=int, default=8, help="polygon sides (default 8)")
+    p.add_argument("--R0", type=float, default=0.917,
+                   help="panel radius in stress-free heights (default 0.917)")
+    p.add_argument("--delta0", type=float, default=delta0,
+                   help=f"{delta0_help} (default {delta0:g})")
+    p.add_argument("--rk", type=float, default=1.0, help="stiffness ratio k_b/k_a (default 1)")
+
+
 def to_jsonable(x):
     """Convert arrays and NumPy scalars to JSON values (NaN and Inf become null)."""
     if isinstance(x, dict):

@@ -17,7 +17,7 @@ import numpy as np
 from .. import _io
 from ..geometry import module
 from ..statics import REGION_NAMES
-from ._common import warn, warn_if_radians
+from ._common import add_design_options, warn, warn_if_radians
 
 DEFAULT_RANGES = {"delta0": (10.0, 85.0), "R0": (0.6, 1.8)}
 
@@ -38,12 +38,8 @@ def add_sweep_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--stop", type=float, default=None,
                    help="last value (default 85 deg for delta0, 1.8 for R0)")
     p.add_argument("--num", type=int, default=300, help="number of designs (default 300)")
-    p.add_argument("--n", type=int, default=8, help="polygon sides (default 8)")
-    p.add_argument("--R0", type=float, default=0.917,
-                   help="panel radius in stress-free heights (default 0.917)")
-    p.add_argument("--delta0", type=float, default=53.0,
-                   help="stress-free twist in degrees when sweeping R0 (default 53)")
-    p.add_argument("--rk", type=float, default=1.0, help="stiffness ratio k_b/k_a (default 1)")
+    add_design_options(p, delta0=53.0,
+                       delta0_help="stress-free twist in degrees when sweeping R0")
     p.add_argument("--json", action="store_true", help="print one JSON object, write no files")
     p.add_argument("--out", default=None, help="output directory (default runs/CMD/TIMESTAMP)")
     p.add_argument("--force", action="store_true", help="overwrite results already in --out")

@@ -22,7 +22,7 @@ from .. import _io
 from ..compression import LIMIT_KINDS, TWIST_FIXTURES, compression_test
 from ..geometry import chain, module
 from . import SUMMARIES
-from ._common import print_json, to_jsonable, warn, warn_if_radians
+from ._common import add_design_options, print_json, to_jsonable, warn, warn_if_radians
 
 FIELD_UNITS = {
     "height": "h0 (top-panel height, stress-free module heights)",
@@ -83,12 +83,7 @@ def register(sub) -> None:
         "points of the force). Heights in stress-free module heights h0, forces in k_a h0, "
         "angles in degrees.")
     p.add_argument("--modules", type=int, default=1, help="modules in the chain (default 1)")
-    p.add_argument("--n", type=int, default=8, help="polygon sides (default 8)")
-    p.add_argument("--R0", type=float, default=0.917,
-                   help="panel radius in stress-free heights (default 0.917)")
-    p.add_argument("--delta0", type=float, default=55.0,
-                   help="stress-free twist delta0 in degrees (default 55)")
-    p.add_argument("--rk", type=float, default=1.0, help="stiffness ratio k_b/k_a (default 1)")
+    add_design_options(p)
     p.add_argument("--twist", choices=TWIST_FIXTURES, default="free",
                    help="top-panel fixture: free (it turns freely, default) or locked (its "
                    "twist held at its value at the start height)")

@@ -18,7 +18,8 @@ import numpy as np
 
 from .. import _io
 from . import SUMMARIES
-from ._common import add_solver_options, print_json, to_jsonable, warn, warn_if_radians
+from ._common import (add_design_options, add_solver_options, print_json, to_jsonable, warn,
+                      warn_if_radians)
 
 FREQUENCY_UNIT = ("angular frequency Omega (rad per time unit) in units of sqrt(k_a/m), "
                   "nondimensional; cycles per time unit = Omega / (2 pi)")
@@ -33,12 +34,7 @@ def register(sub) -> None:
         "zeta = SCALE a0/sqrt(n)); with --amplitude also the nonlinear steady state from "
         "simulations. Frequencies are angular (rad per time unit) in units of sqrt(k_a/m), as "
         "kresling modal reports them; log-spaced from --freq-start to --freq-stop.")
-    p.add_argument("--n", type=int, default=8, help="polygon sides (default 8)")
-    p.add_argument("--R0", type=float, default=0.917,
-                   help="panel radius in stress-free heights (default 0.917)")
-    p.add_argument("--delta0", type=float, default=55.0,
-                   help="stress-free twist delta0 in degrees (default 55)")
-    p.add_argument("--rk", type=float, default=1.0, help="stiffness ratio k_b/k_a (default 1)")
+    add_design_options(p)
     p.add_argument("--damping", type=float, default=1.0,
                    help="damping scale SCALE >= 0 of the critical rule, zeta = SCALE a0/sqrt(n) "
                    "(default 1; 0.05 is lightly damped)")

@@ -4,7 +4,9 @@ JIT compilation dominates the suite's time, and the same programs (statics sweep
 integrators, simulations of one shape) are compiled by several test files in several xdist
 workers and notebook kernels. A persistent compilation cache shared by all of them (a folder in
 the checkout, ignored by git; override with ``JAX_COMPILATION_CACHE_DIR``) turns every compile
-after the first into a disk read. It changes no result: the cache key is the compiled program.
+after the first into a disk read, and the programs `kresling_jax._export` serializes there spare
+the later processes their tracing too. It changes no result: the cache key is the compiled
+program.
 """
 
 import os
@@ -16,5 +18,9 @@ _CACHE = os.environ.setdefault(
     "JAX_COMPILATION_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".jax_cache")
 )
 jax.config.update("jax_compilation_cache_dir", _CACHE)
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+# Every program, however quick to compile: the suite's processes (two workers, notebook kernels,
+# command-line subprocesses) compile the same small programs many times over, and a cache read
+# is cheaper than the compile. The environment variable carries it into the subprocesses.
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 jax.config.update("jax_enable_x64", True)

@@ -86,6 +86,12 @@ def test_gravity_and_payload_settle_where_the_quasi_static_force_carries_the_wei
     np.testing.assert_allclose(w, 0.0, atol=1e-15)  # gravity does no "work" term: it is in e
     assert d[-1] > 0 and np.all(np.diff(d) >= -1e-13)
     np.testing.assert_allclose(e - e[0], w - d, atol=1e-8 * abs(e[0]))
+    # The trajectory file written by the CLI carries the same balance, with its units.
+    with np.load(tmp_path / "r" / "trajectory.npz") as f:
+        fe, fw, fd = f["energy"], f["work"], f["dissipated"]
+        units = json.loads(str(f["metadata"]))["units"]
+    np.testing.assert_allclose(fe - fe[0], fw - fd, atol=1e-8 * abs(fe[0]))
+    assert units["work"].startswith("k_a h0^2") and units["dissipated"].startswith("k_a h0^2")
     # A settled loaded run is classified by its final state (`scenes.loaded_outcome`, with the
     # statics of `outcome_of`; here with the criterion of this monostable design given:
     # the flat state plays the saddle).

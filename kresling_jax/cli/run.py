@@ -89,7 +89,11 @@ def _run(args) -> int:
                   velocities=sol.velocities, omegas=sol.omegas,
                   module_heights=sol.module_heights, module_twists_rad=sol.module_twists,
                   energy=sol.energy, states=sol.ys, model=np.asarray(res.model))
-    _io.save_described_npz(out / "trajectory.npz", arrays, units=TRAJECTORY_UNITS,
+    units = dict(TRAJECTORY_UNITS)
+    if sol.work is not None:  # a loaded run: its energy balance travels with it
+        arrays.update(work=sol.work, dissipated=sol.dissipated)
+        units.update(LOADED_UNITS)
+    _io.save_described_npz(out / "trajectory.npz", arrays, units=units,
                            description=f"trajectory of scene {sc.name!r} ({res.model} model)",
                            **_trajectory_metadata(args, res, summary))
     from ..plotting import plot_time_series
@@ -151,9 +155,15 @@ TRAJECTORY_UNITS = {
     "module_heights": "h0, shape (T, N): height of each module (upper centre above the lower "
                       "panel's plane)",
     "module_twists_rad": "rad, shape (T, N): relative twist phi of each module",
-    "energy": "k_a h0^2, shape (T,): total energy (kinetic + strain + contact)",
+    "energy": "k_a h0^2, shape (T,): total energy (kinetic + strain + contact, and the "
+              "potential of gravity under loads)",
     "states": "raw solver states, shape (T, N, S): see states_layout",
     "model": "string: 'axial' or 'full'",
+}
+# Arrays of a loaded run: energy - energy[0] = work - dissipated.
+LOADED_UNITS = {
+    "work": "k_a h0^2, shape (T,): work done by the applied loads and the base motion since t = 0",
+    "dissipated": "k_a h0^2, shape (T,): energy dissipated by damping since t = 0",
 }
 # The final state still moves if max |dy/dt| exceeds this (when the scene has no steady-state
 # stop of its own).

@@ -328,25 +328,14 @@ def _design_jacobian(mod, compression):
 def deployed_height_jacobian(mod: KreslingModule, compression=0.5, t1=DEFAULT_T1,
                              rtol: float = 1e-10, atol: float = 1e-12):
     """`deployed_height` and its gradient w.r.t. ``(δ0, R0, r_k)`` (forward mode through the
-    simulation). **Returns** ``(value, grad (3,), defined)``."""
+    simulation; the program of `value_and_grad`, with every option traced). **Returns**
+    ``(value, grad (3,), defined)``."""
     mod = _canonical(mod)
     dtype = mod.R0.dtype
-    # Tolerances are static (simulate validates them as Python numbers).
-    return _deployed_height_jacobian(mod, jnp.asarray(compression, dtype), jnp.asarray(t1, dtype),
-                                     float(rtol), float(atol))
-
-
-@eqx.filter_jit
-def _deployed_height_jacobian(mod, compression, t1, rtol, atol):
-    x = jnp.stack([jnp.asarray(getattr(mod, p), jnp.result_type(mod.R0)) for p in ALL_PARAMS])
-
-    def f(x):
-        q = deployed_height(with_params(mod, ALL_PARAMS, x), compression=compression, t1=t1,
-                            rtol=rtol, atol=atol)
-        return jnp.where(q.defined, q.value, 0.0), (q.value, q.defined)
-
-    jac, (v, d) = jax.jacfwd(f, has_aux=True)(x)
-    return v, jac, d
+    opts = _GradOptions(name="deployed_height", params=ALL_PARAMS,
+                        compression=jnp.asarray(compression, dtype), t1=jnp.asarray(t1, dtype),
+                        rtol=jnp.asarray(rtol, dtype), atol=jnp.asarray(atol, dtype))
+    return _value_and_jacobian((mod, opts))
 
 
 def with_params(base: KreslingModule, params: Sequence[str], x) -> KreslingModule:
@@ -426,8 +415,9 @@ def value_and_grad(name: str, mod: KreslingModule, *, params: Sequence[str] = ("
                    throw: bool = True, **options) -> QuantityGrad:
     """Value and gradient (forward mode, `jax.jacfwd`) of the quantity `name` of `QUANTITIES`
     with respect to `params` of `mod` (``delta0`` radians), in one compiled program for that
-    quantity and parameter set (the same functions `design_jacobian` and
-    `deployed_height_jacobian` differentiate, which the tests compare).
+    quantity and parameter set (for ``deployed_height`` the program of
+    `deployed_height_jacobian`; the static quantities are those `design_jacobian`
+    differentiates all at once).
 
     **Arguments:** `name`; `mod` a `KreslingModule`; `params` (default ``("delta0", "R0")``);
     `throw` (default True): raise a `ValueError` where the quantity is undefined; `options`: the

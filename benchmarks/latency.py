@@ -20,6 +20,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import uuid
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -45,11 +46,15 @@ def basin_args(quick: bool, rtol: str) -> list[str]:
     return ["-m", "kresling_jax", "basin", "--param", "delta0", "--start", "40", "--stop", "60",
             "--num", str(num), "--compression-start", "0.05", "--compression-stop", "0.95",
             "--compression-num", str(cnum), "--model", "axial", "--rtol", rtol, "--json",
-            "--out", "{tmp}/basin-" + rtol]
+            "--out", "{tmp}/basin-{call}"]
 
 
 def timed(args: list[str], env: dict, tmp: str) -> float:
-    argv = [sys.executable] + [a.format(tmp=tmp) for a in args]
+    """Wall time of one subprocess; ``{call}`` in `args` is a name new to every call (a
+    fresh output directory: a basin map's second call computes it again rather than read the
+    chunks of the first)."""
+    call = uuid.uuid4().hex[:12]
+    argv = [sys.executable] + [a.format(tmp=tmp, call=call) for a in args]
     t = time.perf_counter()
     proc = subprocess.run(argv, env=env, capture_output=True, text=True)
     wall = time.perf_counter() - t
@@ -82,7 +87,7 @@ def main(argv=None) -> None:
         # Same grid, a tolerance never compiled before: tolerances are traced, so nothing
         # compiles anew.
         new = timed(basin_args(args.quick, "1e-7"), env, tmp)
-        results.append(dict(name=f"kresling basin, same grid, new --rtol", cold=None, warm=new,
+        results.append(dict(name="kresling basin, same grid, new --rtol", cold=None, warm=new,
                             cold_target=None, warm_target=3.0))
         print(f"basin, new rtol: {new:.2f} s")
     finally:
@@ -106,8 +111,9 @@ def main(argv=None) -> None:
     md = "\n".join([
         "# Latency of the command line (wall time of a fresh process)", "",
         f"Floor `python -c \"import jax, diffrax\"`: **{floor:.2f} s** (median of 3, same run). "
-        "Cold: empty compilation cache; warm: the second call. Targets are seconds beyond the "
-        "floor, or total where a command imports no jax.", "",
+        "Cold: empty compilation cache; warm: the second call (a basin map writes to a new "
+        "output directory every call, so it is computed again, not read back). Targets are "
+        "seconds beyond the floor, or total where a command imports no jax.", "",
         table, "",
         f"Machine: {info.get('cpu_model', info['processor'])}, {info['cpu_count']} cores, "
         f"jax {info['jax']}; {time.strftime('%Y-%m-%d')}; load average at the end "

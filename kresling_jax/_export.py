@@ -145,6 +145,43 @@ def _fill(skeleton, values):
                                   is_leaf=_is_spec)
 
 
+# Programs this process has loaded or exported, by file: a map's chunks or a sweep's batches
+# call one program many times, and read and wrap it once.
+_LOADED: dict[Path, tuple] = {}
+
+
+def _program(name: str, fn, args):
+    """``((run, skeleton), leaves)`` for ``fn(args)``: `run` a jitted call of the serialized
+    program on the array `leaves` of `args`, `skeleton` its output structure; or None where no
+    program is used (no cache on, traced arguments, or `fn` cannot be exported)."""
+    folder = program_dir()
+    dyn, static = eqx.partition(args, eqx.is_array)
+    leaves, in_tree = jax.tree_util.tree_flatten(dyn)
+    if folder is None or any(isinstance(x, jax.core.Tracer) for x in leaves):
+        return None
+    path = folder / f"{name}-{program_key(name, leaves, in_tree, static)}.bin"
+    got = _LOADED.get(path)
+    if got is None:
+        loaded = None
+        if path.exists():
+            try:
+                blob, skeleton = pickle.loads(path.read_bytes())
+                loaded = jax.export.deserialize(blob), skeleton
+            except Exception:  # a truncated or foreign file: export afresh and overwrite it
+                loaded = None
+        if loaded is None:
+            try:
+                loaded = _export(fn, args, leaves, in_tree, static)
+                blob = pickle.dumps((loaded[0].serialize(), loaded[1]))
+            except Exception:
+                # Not exportable (a host callback, say, or no serializer installed): the
+                # caller runs it the ordinary way, which raises any genuine error itself.
+                return None
+            _write_atomic(path, blob)
+        got = _LOADED[path] = (jax.jit(loaded[0].call), loaded[1])
+    return got, leaves
+
+
 def call(name: str, fn, args):
     """``fn(args)``, through a serialized program where possible (module docstring).
 
@@ -161,27 +198,28 @@ def call(name: str, fn, args):
     **Returns:** what ``fn(args)`` returns (arrays computed by the exported program, static
     fields as `fn` built them).
     """
-    folder = program_dir()
-    dyn, static = eqx.partition(args, eqx.is_array)
-    leaves, in_tree = jax.tree_util.tree_flatten(dyn)
-    if folder is None or any(isinstance(x, jax.core.Tracer) for x in leaves):
+    got = _program(name, fn, args)
+    if got is None:
         return fn(args)
-    path = folder / f"{name}-{program_key(name, leaves, in_tree, static)}.bin"
-    loaded = None
-    if path.exists():
-        try:
-            blob, skeleton = pickle.loads(path.read_bytes())
-            loaded = jax.export.deserialize(blob), skeleton
-        except Exception:  # a truncated or foreign file: export afresh and overwrite it
-            loaded = None
-    if loaded is None:
-        try:
-            loaded = _export(fn, args, leaves, in_tree, static)
-            blob = pickle.dumps((loaded[0].serialize(), loaded[1]))
-        except Exception:
-            # Not exportable (a host callback, say, or no serializer installed): run it the
-            # ordinary way, which raises any genuine error itself.
-            return fn(args)
-        _write_atomic(path, blob)
-    exported, skeleton = loaded
-    return _fill(skeleton, exported.call(*leaves))
+    (run, skeleton), leaves = got
+    return _fill(skeleton, run(*leaves))
+
+
+def compiled(name: str, fn, args):
+    """Ahead-of-time `call`: the serialized program of ``fn(args)`` compiled for arguments
+    like `args`, as a function ``f(args_like)`` that returns what ``fn(args_like)`` would (for
+    arguments with the same structure, static configuration, shapes and dtypes); or None where
+    `call` would call `fn` itself (no cache on, traced arguments, not exportable). It lets a
+    caller time compilation apart from the work, as ``jax.jit(fn).lower(args).compile()``
+    does."""
+    got = _program(name, fn, args)
+    if got is None:
+        return None
+    (run, skeleton), leaves = got
+    exe = run.lower(*leaves).compile()
+
+    def f(args_like):
+        return _fill(skeleton, exe(*jax.tree_util.tree_leaves(eqx.filter(args_like,
+                                                                          eqx.is_array))))
+
+    return f

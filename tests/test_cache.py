@@ -1,5 +1,6 @@
 """Persistent compilation cache and light imports (subprocesses with their own environment)."""
 
+import json
 import os
 import subprocess
 import sys
@@ -58,6 +59,16 @@ def test_second_process_reuses_the_cache(tmp_path):
     assert out2.stdout == out1.stdout
 
 
+def _json_objects(text):
+    """The JSON objects printed one after the other in `text`."""
+    decoder, objects, k = json.JSONDecoder(), [], 0
+    while text[k:].strip():
+        k += len(text[k:]) - len(text[k:].lstrip())
+        obj, k = decoder.raw_decode(text, k)
+        objects.append(obj)
+    return objects
+
+
 def _jax_version(env):
     return subprocess.run([sys.executable, "-c", "import jax; print(jax.__version__)"], env=env,
                           check=True, capture_output=True, text=True).stdout.strip()
@@ -90,30 +101,39 @@ def test_package_import_is_lazy(tmp_path):
                    capture_output=True, timeout=120)
 
 
-_GRAD = """
+_TRACED_TWICE = """
 import sys
 from kresling_jax.cli import main
 if sys.argv[1] == "second":
-    # The second process must not trace the quantity again: it runs the serialized program.
+    # The second process must not trace the gradient's quantity, the basin map's statics,
+    # initial twists or lane pool again: it runs their serialized programs.
     from kresling_jax import design
+    from kresling_jax.basins import _designs, _map
 
     def traced_again(*args, **kwargs):
-        raise AssertionError("the quantity was traced again")
+        raise AssertionError("a program was traced again")
 
     design.QUANTITIES["stored_energy"] = traced_again
+    _designs._design_statics = _designs._initial_twists = _map._pool = traced_again
 main(["grad", "stored_energy", "--compression", "0.6", "--json"])
+main(["basin", "--start", "50", "--stop", "66", "--num", "3", "--compression-num", "4",
+      "--json", "--out", sys.argv[2]])
 """
 
 
 def test_second_process_skips_tracing(tmp_path):
     cache = tmp_path / "cache"
     env = _env(tmp_path, KRESLING_CACHE_DIR=str(cache))
-    runs = [subprocess.run([sys.executable, "-c", _GRAD, which], env=env, check=True,
-                           capture_output=True, text=True, timeout=600)
+    runs = [subprocess.run([sys.executable, "-c", _TRACED_TWICE, which, str(tmp_path / which)],
+                           env=env, check=True, capture_output=True, text=True, timeout=600)
             for which in ("first", "second")]
-    assert runs[1].stdout == runs[0].stdout and '"value"' in runs[0].stdout
-    programs = sorted(p.name for p in cache.rglob("exported/*.bin"))
-    assert len(programs) == 1 and programs[0].startswith("value_and_grad-")
+    (grad1, basin1), (grad2, basin2) = (_json_objects(r.stdout) for r in runs)
+    assert grad2 == grad1 and "value" in grad1
+    assert len(basin1["labels"]) == 3 and basin1["undecided"] == 0
+    for key in ("labels", "values", "compressions", "undecided"):  # timings differ
+        assert basin2[key] == basin1[key]
+    programs = sorted(p.name.split("-")[0] for p in cache.rglob("exported/*.bin"))
+    assert programs == ["basin_pool", "basin_statics", "basin_twists", "value_and_grad"]
 
 
 def test_exported_call_composes_with_transforms():

@@ -12,6 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .. import _export
 from ..dynamics import axial_to_full
 from ..geometry import KreslingModule, rest_lengths
 from ..rotations import quat_to_matrix
@@ -22,13 +23,16 @@ _STATICS_BATCH = 64  # designs per compiled statics call (fixed: one compilation
 _INIT_BATCH = 1024  # cells per compiled initial-state call
 
 
-def _batched(fn, n_rows: int, batch: int, *arrays):
-    """Apply a jitted row-wise `fn` to ``arrays`` (leading axis `n_rows`) in fixed-size
-    batches (padding repeats the last row), so that every map size shares one compilation."""
+def _batched(name: str, fn, n: int, n_rows: int, batch: int, *arrays):
+    """Apply a jitted row-wise ``fn(*arrays, n=n)`` to ``arrays`` (leading axis `n_rows`) in
+    fixed-size batches (padding repeats the last row), so that every map size shares one
+    compilation; through `kresling_jax._export` under the program name `name` (a later
+    process skips the tracing as well)."""
+    run = lambda a: fn(*a[0], n=a[1])  # noqa: E731
     outs = []
     for s0 in range(0, n_rows, batch):
         idx = np.minimum(np.arange(s0, s0 + batch), n_rows - 1)
-        res = jax.device_get(fn(*(a[idx] for a in arrays)))
+        res = jax.device_get(_export.call(name, run, (tuple(a[idx] for a in arrays), n)))
         outs.append(jax.tree_util.tree_map(lambda x: x[: min(batch, n_rows - s0)], res))
     return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *outs)
 
@@ -90,8 +94,9 @@ def _prepare(base: KreslingModule, damping0, grid, params, comps, N: int, dtype,
     statics = functools.partial(_design_statics, n=base.n)
     twists = functools.partial(_initial_twists, n=base.n)
     if share is None or share[0]:
-        st = _batched(statics, D, _STATICS_BATCH, designs)
-        phi, okp = _batched(twists, D * M, _INIT_BATCH, rows, hs)
+        st = _batched("basin_statics", _design_statics, base.n, D, _STATICS_BATCH, designs)
+        phi, okp = _batched("basin_twists", _initial_twists, base.n, D * M, _INIT_BATCH, rows,
+                            hs)
     else:  # shapes only (traced, not compiled); the values come from `exchange`
         zeros = lambda s, n: np.zeros((n, *s.shape[1:]), s.dtype)  # noqa: E731
         st = {k: zeros(v, D) for k, v in jax.eval_shape(statics, designs[:1]).items()}

@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .. import _export
 from ..geometry import KreslingModule, module
 from ._designs import _check_param_values, _check_values, _check_vector
 from ._lanes import _TABLEAUX, POOLS, _pool_widths
@@ -30,7 +31,7 @@ from ._partition import (
 )
 from ._progress import _Progress
 from ._result import DEFAULT_T_MAX, BasinMap
-from ._solve import _Config, _Scalars
+from ._solve import _Config, _Scalars, _pool
 from ._store import _ChunkStore, _fingerprint
 
 BASIN_PARAMS = ("delta0", "R0", "r_k", "damping", "omega2")
@@ -317,7 +318,7 @@ def basin_map(
         args = _put(layout, chunk, scalars)
         if compiled is None:
             t0 = time.perf_counter()
-            compiled = runner.lower(*args).compile()
+            compiled = _compile(runner, cfg, layout, args)
             _barrier(layout)  # processes compile at their own pace; time the solve alone
             compile_time = time.perf_counter() - t0
         t0 = time.perf_counter()
@@ -363,6 +364,18 @@ def basin_map(
     if store is not None and layout.writer:
         store.finish(bm)
     return bm
+
+
+def _compile(runner, cfg: _Config, layout, args):
+    """The chunk program compiled for `args`: on one device of the default backend through
+    `kresling_jax._export` (a later process skips tracing the pool, seconds; with no cache on
+    it is the jitted runner's own compilation), else the runner's."""
+    if layout.ndev == 1 and not layout.multiprocess and (
+            layout.devices[0].platform == jax.default_backend()):
+        fn = _export.compiled("basin_pool", lambda a: _pool(*a), (cfg, *args))
+        if fn is not None:
+            return lambda *xs: fn((cfg, *xs))
+    return runner.lower(*args).compile()
 
 
 def _choose_pool(pool: str, model: str, width: int, cells: int) -> str:

@@ -9,6 +9,7 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -243,7 +244,8 @@ def basin_map(
     _check_same(layout, fp)
 
     # Chunks of `chunk_size` cells whatever the devices (a chunk's content depends on the
-    # map's arguments only), each padded to a multiple of the device count.
+    # map's arguments only), each padded to equal shares of the devices, of a bucket size
+    # (`_chunk_order`).
     csize = int(min(chunk_size, total))
     ranges = [(s, min(s + csize, total)) for s in range(0, total, csize)]
     outs = dict(label=np.full(total, -1, np.int32), status=np.zeros(total, np.int8),
@@ -292,7 +294,7 @@ def basin_map(
     width = int(min(lanes, padded // layout.ndev))
     cfg = _Config(model=model, solver=solver, n=base.n, lanes=width,
                   refill_every=int(refill_every), contact=contact is not None,
-                  pool=_choose_pool(pool, model, width, len(ranges) * (padded // layout.ndev)))
+                  pool=_choose_pool(pool, model, width, -(-total // layout.ndev)))
     scalars = _Scalars(*(np.asarray(x, dtype) for x in (rtol, atol, t1, t_max)),
                        max_steps=np.asarray(max_steps, np.int32),
                        contact_stiffness=np.asarray(contact_stiffness, dtype),
@@ -315,6 +317,8 @@ def basin_map(
             continue
         idx = np.minimum(start + interleave, total - 1)
         chunk = jax.tree_util.tree_map(lambda x: x[idx], cells)
+        # Padding rows (past the chunk's end) never enter the pool: their results are dropped.
+        chunk = eqx.tree_at(lambda c: c.ok, chunk, chunk.ok & (start + interleave < stop))
         args = _put(layout, chunk, scalars)
         if compiled is None:
             t0 = time.perf_counter()

@@ -262,27 +262,27 @@ class Equilibrium(eqx.Module):
     stable: Bool[Array, ""]
 
 
-def _free_mask(N: int, hold_twist: bool, axisymmetric: bool) -> np.ndarray:
+def _free_mask(N: int, axisymmetric: bool) -> np.ndarray:
+    """The coordinates a constrained equilibrium may move: every inner panel's, and the top
+    panel's but its height (its twist is in the set too; where it is held, `_frozen` freezes
+    it); with `axisymmetric` the heights and twists only."""
     mask = np.ones((N, 6), bool)
     if axisymmetric:
         mask[:, [0, 1, 4, 5]] = False
     mask[-1, 2] = False  # top height held
-    if hold_twist:
-        mask[-1, 3] = False  # top twist held
     return mask
 
 
-def _descend(energy, x0, num_iter: int):
-    """Damped Newton descent that follows the gradient flow ``ẋ = -∇U`` from ``x0``: backward
-    Euler steps ``Δ = -(H + I/τ)⁻¹ ∇U`` with ``τ`` grown by 25 % after every step that lowers the
-    energy (and quartered otherwise); ``H + I/τ`` is kept positive definite. Small ``τ`` at the
-    start keeps the path close to the flow, so it ends in the basin the start lies in; large
-    ``τ`` at the end makes it Newton's method."""
-    grad = jax.grad(energy)
-    hess = jax.hessian(energy)
-    eye = jnp.eye(x0.shape[0], dtype=x0.dtype)
+def _frozen(idx: np.ndarray, N: int, hold_twist) -> Bool[Array, " F"]:
+    """Which of the coordinates ``idx`` (flat indices into ``(N, 6)``) are held although in the
+    free set: the top twist where `hold_twist` (a traced boolean: one program either way)."""
+    return jnp.asarray(idx == 6 * (N - 1) + 3) & hold_twist
 
-    def body(_, carry):
+
+def _descent_step(energy, grad, hess, eye):
+    """One step of `_descend` on ``(x, e, tau)``."""
+
+    def step(carry):
         x, e, tau = carry
         g, H = grad(x), hess(x)
         lam_min = jnp.min(jnp.linalg.eigvalsh(H))
@@ -297,8 +297,50 @@ def _descend(energy, x0, num_iter: int):
         return (jnp.where(better, x_new, x), jnp.where(better, e_new, e),
                 jnp.where(better, jnp.minimum(1.25 * tau, 1e12), 0.25 * tau))
 
-    x, _, _ = jax.lax.fori_loop(0, num_iter, body, (x0, energy(x0), jnp.asarray(0.1, x0.dtype)))
-    return x
+    return step
+
+
+def _descend(energy, x0, num_iter: int, perturbation, frozen):
+    """Damped Newton descent that follows the gradient flow ``ẋ = -∇U`` from ``x0``: backward
+    Euler steps ``Δ = -(H + I/τ)⁻¹ ∇U`` with ``τ`` grown by 25 % after every step that lowers the
+    energy (and quartered otherwise); ``H + I/τ`` is kept positive definite. Small ``τ`` at the
+    start keeps the path close to the flow, so it ends in the basin the start lies in; large
+    ``τ`` at the end makes it Newton's method.
+
+    After `num_iter` steps, a point stuck on a saddle (a symmetric start cannot leave it) is
+    stepped off by `perturbation` along the most unstable direction (its largest entry made
+    positive) and descended again for `num_iter` steps; the second end point is kept if the
+    first was a saddle and it lies lower. Both descents run in one loop (one compiled step).
+    The `frozen` coordinates (on which `energy` does not depend: held ones) have a zero gradient
+    and a zero Hessian row, so they do not move, and they are never the unstable direction."""
+    grad = jax.grad(energy)
+    hess = jax.hessian(energy)
+    step = _descent_step(energy, grad, hess, jnp.eye(x0.shape[0], dtype=x0.dtype))
+    tau0 = jnp.asarray(0.1, x0.dtype)
+
+    def restart(carry):
+        x, _, _, _, _ = carry
+        lam, vec = jnp.linalg.eigh(_raise_frozen(hess(x), frozen))
+        v = vec[:, 0] * jnp.sign(vec[jnp.argmax(jnp.abs(vec[:, 0])), 0])
+        x2 = x + perturbation * v
+        return x2, energy(x2), tau0, x, lam[0]
+
+    def body(i, carry):
+        carry = jax.lax.cond(i == num_iter, restart, lambda c: c, carry)
+        return (*step(carry[:3]), *carry[3:])
+
+    inf = jnp.asarray(jnp.inf, x0.dtype)
+    x2, _, _, x, lam0 = jax.lax.fori_loop(0, 2 * num_iter, body,
+                                          (x0, energy(x0), tau0, x0, inf))
+    return jnp.where((lam0 < 0) & (energy(x2) < energy(x)), x2, x)
+
+
+def _raise_frozen(H: Float[Array, "F F"], frozen: Bool[Array, " F"]) -> Float[Array, "F F"]:
+    """The Hessian `H` with the diagonal of its `frozen` coordinates (whose rows and columns are
+    zero) raised above every eigenvalue of the rest (a Gershgorin bound): its eigenpairs are
+    those of the free coordinates, and the frozen ones' come last."""
+    bound = jnp.max(jnp.sum(jnp.abs(H), axis=1)) + 1.0
+    return H + jnp.diag(jnp.where(frozen, bound, 0.0))
 
 
 @eqx.filter_jit
@@ -310,9 +352,8 @@ def _constrained_equilibrium(ch, compression, top_twist, hold_twist, axisymmetri
     dtype = ch.R0.dtype
     compression = jnp.asarray(compression, dtype)
     phi = _min_energy_twists(ch, compression)
-    if hold_twist:
-        target = jnp.sum(ch.signed_delta0) if top_twist is None else jnp.asarray(top_twist, dtype)
-        phi = phi + (target - jnp.sum(phi)) / N
+    target = jnp.sum(ch.signed_delta0) if top_twist is None else jnp.asarray(top_twist, dtype)
+    phi = jnp.where(hold_twist, phi + (target - jnp.sum(phi)) / N, phi)
     start = (jnp.zeros((N, 6), dtype).at[:, 2].set(jnp.cumsum(compression))
              .at[:, 3].set(jnp.cumsum(phi)))
     if N > 1:
@@ -320,26 +361,22 @@ def _constrained_equilibrium(ch, compression, top_twist, hold_twist, axisymmetri
 
     def energy_on(mask):
         idx = np.flatnonzero(mask.ravel())
+        frozen = _frozen(idx, N, hold_twist)
+        held = start.ravel()[idx]
 
         def assemble(x):
+            x = jnp.where(frozen, held, x)
             return start.ravel().at[idx].set(x).reshape(N, 6)
 
-        return (lambda x: coordinate_energy(ch, assemble(x))), assemble, idx
+        return (lambda x: coordinate_energy(ch, assemble(x))), assemble, idx, frozen
 
-    energy, assemble, idx = energy_on(_free_mask(N, hold_twist, axisymmetric))
-    x = _descend(energy, start.ravel()[idx], num_iter)
-    # Stuck on a saddle (a symmetric start cannot leave it): step off along the most unstable
-    # direction (its largest entry made positive) and descend again.
-    lam, vec = jnp.linalg.eigh(jax.hessian(energy)(x))
-    v = vec[:, 0] * jnp.sign(vec[jnp.argmax(jnp.abs(vec[:, 0])), 0])
-    x2 = _descend(energy, x + perturbation * v, num_iter)
-    x = jnp.where((lam[0] < 0) & (energy(x2) < energy(x)), x2, x)
-    coords = assemble(x)
+    energy, assemble, idx, frozen = energy_on(_free_mask(N, axisymmetric))
+    coords = assemble(_descend(energy, start.ravel()[idx], num_iter, perturbation, frozen))
     # Equilibrium and stability are judged in all six coordinates of every free panel.
-    full_energy, _, full_idx = energy_on(_free_mask(N, hold_twist, False))
+    full_energy, _, full_idx, frozen = energy_on(_free_mask(N, False))
     xf = coords.ravel()[full_idx]
     g = jnp.max(jnp.abs(jax.grad(full_energy)(xf)))
-    lam = jnp.min(jnp.linalg.eigvalsh(jax.hessian(full_energy)(xf)))
+    lam = jnp.min(jnp.linalg.eigvalsh(_raise_frozen(jax.hessian(full_energy)(xf), frozen)))
     gtol = 1e-8 if dtype == jnp.float64 else 1e-3
     return Equilibrium(coords=coords, energy=full_energy(xf), gradient=g, min_eigenvalue=lam,
                        stable=(lam > 0) & (g < gtol))
@@ -385,7 +422,9 @@ def constrained_equilibrium(
     """
     if axisymmetric is None:
         axisymmetric = ch.is_uniform
-    return _constrained_equilibrium(ch, compression, top_twist, bool(hold_twist),
+    # The hold is traced (free and held top twist share one program); the free set's size
+    # (`axisymmetric`) and the iteration count are static.
+    return _constrained_equilibrium(ch, compression, top_twist, jnp.asarray(bool(hold_twist)),
                                     bool(axisymmetric), float(perturbation), int(num_iter))
 
 

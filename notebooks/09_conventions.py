@@ -97,19 +97,20 @@ ax1.axvline(0.225, ls="--", color="C3", label="22.5 %")
 ax1.axvline(0.25, ls=":", color="C3", label="25 %")
 ax1.set(xlabel="module height h", ylabel="E''(h) along the path", title="δ0 = 55°")
 ax1.legend()
-for k, (chis, rule) in enumerate([((1, 1, 1, 1), "constrained_free"),
-                                  ((1, 1, 1, 1), "constrained_held"),
-                                  ((1, -1, 1, -1), "constrained_held")]):
+NM = 2 if QUICK else 4  # modules of the pressed chain
+same, alternating = (1,) * NM, (1, -1) * (NM // 2)
+for k, (chis, rule) in enumerate([(same, "constrained_free"), (same, "constrained_held"),
+                                  (alternating, "constrained_held")]):
     ch = kj.chain([kj.module(delta0=mod.delta0, chirality=c) for c in chis],
                   contact_stiffness=100.0, thickness=0.02)
-    eq = scenes.constrained_equilibrium(ch, np.full(4, 0.225), hold_twist=rule.endswith("held"))
+    eq = scenes.constrained_equilibrium(ch, np.full(NM, 0.225), hold_twist=rule.endswith("held"))
     h = np.diff(np.asarray(eq.coords[:, 2]), prepend=0.0)
     label = f"{rule}, {'same' if chis[1] == 1 else 'alternating'}"
-    ax2.bar(np.arange(1, 5) + 0.27 * (k - 1), h, width=0.27, label=label)
+    ax2.bar(np.arange(1, NM + 1) + 0.27 * (k - 1), h, width=0.27, label=label)
     print(f"{label}: heights {np.round(h, 3)}, least Hessian eigenvalue "
           f"{float(eq.min_eigenvalue):.3g} ({'stable' if bool(eq.stable) else 'unstable'})")
 ax2.axhline(0.225, ls="--", color="k", lw=0.8)
-ax2.set(xlabel="module (1 = bottom)", ylabel="height", title="chain pressed to 4 × 22.5 %")
+ax2.set(xlabel="module (1 = bottom)", ylabel="height", title=f"chain pressed to {NM} × 22.5 %")
 ax2.legend(fontsize=7)
 show(fig)
 

@@ -6,6 +6,7 @@ import json
 import math
 from pathlib import Path
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -20,10 +21,15 @@ ROOT = Path(__file__).resolve().parents[1]
 MOD55 = kj.module(delta0=math.radians(55.0))
 
 
+@eqx.filter_jit
+def _axial_jacobian(y, ch):
+    return jax.jacfwd(lambda y: dynamics.axial_vector_field(0.0, y, ch))(y)
+
+
 def _axial_eigenvalues(ch):
     """Eigenvalues of the axial model of one module linearised about its stress-free state."""
     y = jnp.asarray([[1.0, ch.signed_delta0[0], 0.0, 0.0]])
-    J = jax.jacfwd(lambda y: dynamics.axial_vector_field(0.0, y, ch))(y).reshape(4, 4)
+    J = _axial_jacobian(y, ch).reshape(4, 4)
     return np.linalg.eigvals(np.asarray(J))
 
 
@@ -60,7 +66,7 @@ def test_damping_rule_values():
     assert by_rule["absolute"] == 1.0
     # ω_fold, ω_axial are the generalized eigenvalues of (K, M) of the (h, φ) Hessian.
     ch = kj.chain(MOD55)
-    K = jax.hessian(lambda x: kj.energy.module_energy(MOD55, x[0], x[1]))(
+    K = jax.jit(jax.hessian(lambda x: kj.energy.module_energy(MOD55, x[0], x[1])))(
         jnp.asarray([1.0, MOD55.delta0]))
     M = np.diag([1.0, float(ch.inertia_body[2])])
     w = np.sqrt(np.sort(np.linalg.eigvals(np.linalg.solve(M, np.asarray(K))).real))
@@ -112,7 +118,7 @@ def test_constrained_equilibrium(hold, chirality):
     free[-1, 2] = False
     if hold:
         free[-1, 3] = False
-    g = jax.grad(coordinate_energy, argnums=1)(ch, jnp.asarray(coords))
+    g = eqx.filter_jit(jax.grad(coordinate_energy, argnums=1))(ch, jnp.asarray(coords))
     assert np.max(np.abs(np.asarray(g)[free])) < 1e-9
     if hold and chirality == 1:
         assert float(eq.min_eigenvalue) < 0 and not bool(eq.stable)
@@ -132,8 +138,8 @@ def test_constrained_equilibrium(hold, chirality):
     # The uniform state is an equilibrium, but an unstable one.
     f = lambda x: coordinate_energy(ch, uni.at[0, 2].set(x[0]).at[:, 3].set(x[1:]))  # noqa: E731
     x0 = jnp.stack([uni[0, 2], uni[0, 3], uni[1, 3]])
-    assert np.max(np.abs(np.asarray(jax.grad(f)(x0)))) < 1e-12
-    assert np.min(np.linalg.eigvalsh(np.asarray(jax.hessian(f)(x0)))) < 0
+    assert np.max(np.abs(np.asarray(jax.jit(jax.grad(f))(x0)))) < 1e-12
+    assert np.min(np.linalg.eigvalsh(np.asarray(jax.jit(jax.hessian(f))(x0)))) < 0
     assert float(eq.energy) < float(coordinate_energy(ch, uni))
 
 

@@ -525,6 +525,7 @@ OUTCOMES = ("deployed", "other", "inverted", "undecided")
 DEPLOYED, OTHER, INVERTED, UNDECIDED = range(4)
 
 
+@eqx.filter_jit
 def _chain_criterion(ch: Chain):
     """Per-module criterion inputs of a chain: `WellCriterion` with ``(N,)`` fields, and the
     smallest stiffness factor ``f_j`` of each module's trusses (a damaged module's strain energy
@@ -538,6 +539,7 @@ def _chain_criterion(ch: Chain):
     return wc, factor
 
 
+@eqx.filter_jit
 @eqx.filter_jit
 def outcome_of(ch: Chain, sol: Solution) -> tuple[Int[Array, " N"], Float[Array, ""]]:
     """Classify every module of a simulated chain with the energy criterion of the basin maps,

@@ -396,6 +396,7 @@ class WellCriterion(eqx.Module):
         return repr_well_criterion(self)
 
 
+@eqx.filter_jit
 def well_criterion(mod: KreslingModule, states: StableStates | None = None,
                    **kwargs) -> WellCriterion:
     """The energy criterion's inputs for one design (`vmap` for many), from its `states` (default:

@@ -2,6 +2,7 @@
 
 import math
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -12,21 +13,28 @@ from kresling_jax import energy, rotations
 from kresling_jax.dynamics import full_poses, full_state
 
 
-@pytest.mark.parametrize("n,R0,d", [(8, 0.917, 32.0), (3, 0.5, 10.0), (12, 1.7, 70.0)])
-def test_rest_lengths_match_node_geometry(n, R0, d):
-    mod = kj.module(n=n, R0=R0, delta0=math.radians(d))
-    ch = kj.chain(mod)
+@eqx.filter_jit
+def _stress_free_lengths(ch):
+    """Truss lengths and strain energy of a one-module chain at its stress-free pose."""
     heights, twists = kj.stress_free_pose(ch)
     pos = jnp.stack([jnp.zeros(2), jnp.zeros(2), heights], -1)
     R = rotations.rot_z(twists)
     La, Lb = energy.truss_lengths(ch, energy.node_positions(ch, pos, R))
+    return La, Lb, energy.strain_energy(ch, pos, R)
+
+
+@pytest.mark.parametrize("n,R0,d", [(8, 0.917, 32.0), (3, 0.5, 10.0), (12, 1.7, 70.0)])
+def test_rest_lengths_match_node_geometry(n, R0, d):
+    mod = kj.module(n=n, R0=R0, delta0=math.radians(d))
+    ch = kj.chain(mod)
+    La, Lb, strain = _stress_free_lengths(ch)
     np.testing.assert_allclose(La, mod.a0, rtol=1e-14)
     np.testing.assert_allclose(Lb, mod.b0, rtol=1e-14)
     # closed forms of docs/model.md
     np.testing.assert_allclose(mod.a0**2, 1 + 2 * R0**2 * (1 - math.cos(math.radians(d))))
     np.testing.assert_allclose(
         mod.b0**2, 1 + 2 * R0**2 * (1 - math.cos(math.radians(d) + 2 * math.pi / n)))
-    assert float(energy.strain_energy(ch, pos, R)) < 1e-28
+    assert float(strain) < 1e-28
 
 
 def test_mirror_module_has_same_energy_landscape():

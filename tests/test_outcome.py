@@ -113,9 +113,9 @@ def test_outcome_vmaps_over_runs():
                           ts=jnp.linspace(0.0, 100.0, 101))
         return scenes.outcome_of(sc.chain, sol)
 
-    codes, when = jax.vmap(run)(comps)
+    codes, when = jax.jit(jax.vmap(run))(comps)
     for c, code, t in zip(comps, np.asarray(codes), np.asarray(when)):
-        single, t_single = run(c)
+        single, t_single = jax.jit(run)(c)
         assert int(single[0]) == int(code[0])
         np.testing.assert_allclose(float(t_single), t)
 

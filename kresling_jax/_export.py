@@ -146,8 +146,10 @@ def _fill(skeleton, values):
 
 
 # Programs this process has loaded or exported, by file: a map's chunks or a sweep's batches
-# call one program many times, and read and wrap it once.
-_LOADED: dict[Path, tuple] = {}
+# call one program many times, and read and wrap it once. None marks a program that could not
+# be exported here (a function traced earlier in this process with raising checks, say): it is
+# not traced for export again.
+_LOADED: dict[Path, tuple | None] = {}
 
 
 def _program(name: str, fn, args):
@@ -160,6 +162,8 @@ def _program(name: str, fn, args):
     if folder is None or any(isinstance(x, jax.core.Tracer) for x in leaves):
         return None
     path = folder / f"{name}-{program_key(name, leaves, in_tree, static)}.bin"
+    if path in _LOADED and _LOADED[path] is None:
+        return None
     got = _LOADED.get(path)
     if got is None:
         loaded = None
@@ -176,6 +180,7 @@ def _program(name: str, fn, args):
             except Exception:
                 # Not exportable (a host callback, say, or no serializer installed): the
                 # caller runs it the ordinary way, which raises any genuine error itself.
+                _LOADED[path] = None
                 return None
             _write_atomic(path, blob)
         got = _LOADED[path] = (jax.jit(loaded[0].call), loaded[1])

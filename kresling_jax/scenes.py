@@ -663,8 +663,9 @@ class SceneRun(eqx.Module):
 
 
 class _RunOptions(eqx.Module):
-    """Solver options of `run_scene`'s program: static choices, traced tolerances (one
-    compiled program serves every tolerance)."""
+    """Solver options of `run_scene`'s program: static choices, traced tolerances and
+    steady-state threshold (one compiled program serves every value; whether the scene stops
+    at a steady state at all is its static `Scene.settle_tol` being None or not)."""
 
     model: str = eqx.field(static=True)
     solver: str = eqx.field(static=True)
@@ -672,6 +673,7 @@ class _RunOptions(eqx.Module):
     axisymmetric: bool = eqx.field(static=True)
     rtol: Float[Array, ""]
     atol: Float[Array, ""]
+    settle_tol: Float[Array, ""] | None = None
 
 
 @eqx.filter_jit
@@ -682,7 +684,7 @@ def _run_program(args: tuple[Scene, _RunOptions]) -> tuple[Solution, Int[Array, 
                      sc.kick_frame, opt.model)
     sol = simulate(sc.chain, y0, sc.t1, model=opt.model, ts=sc.ts, solver=opt.solver,
                    rtol=opt.rtol, atol=opt.atol, max_steps=opt.max_steps,
-                   settle_tol=sc.settle_tol, loads=sc.loads)
+                   settle_tol=None if sc.settle_tol is None else opt.settle_tol, loads=sc.loads)
     codes, decided_at = outcome_of(sc.chain, sol)
     return sol, codes, decided_at
 
@@ -738,13 +740,17 @@ def run_scene(
     dtype = sc.compression.dtype
     options = _RunOptions(model=chosen, solver=solver, max_steps=int(max_steps),
                           axisymmetric=bool(sc.chain.is_uniform),
-                          rtol=jnp.asarray(rtol, dtype), atol=jnp.asarray(atol, dtype))
+                          rtol=jnp.asarray(rtol, dtype), atol=jnp.asarray(atol, dtype),
+                          settle_tol=None if sc.settle_tol is None else jnp.asarray(
+                              sc.settle_tol, dtype))
     while True:
         # One program (initial state, solve, outcome), traced once per scene structure and
         # kept serialized between processes when the compilation cache is on (`_export`).
-        # The name and description do not enter the computation: scenes that differ only in
-        # them (and in array values) share the program.
-        anonymous = dataclasses.replace(sc, name="", description="")
+        # The name and description do not enter the computation, and the steady-state
+        # threshold travels in `options`: scenes that differ only in them (and in array
+        # values) share the program.
+        anonymous = dataclasses.replace(sc, name="", description="",
+                                        settle_tol=None if sc.settle_tol is None else 1.0)
         sol, codes, decided_at = _export.call("run_scene", _run_program, (anonymous, options))
         longer = 2.0 * float(sc.t1)
         # A periodically driven scene never settles, so its outcome never becomes final.

@@ -232,6 +232,8 @@ def _check_options(model, solver, rtol, atol, max_steps, settle_tol):
             raise ValueError(f"{name} must be a number in (0, 1), got {v!r}")
     if not isinstance(max_steps, int) or max_steps < 1:
         raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
+    if isinstance(settle_tol, jax.Array) and settle_tol.shape == ():
+        return  # a traced threshold (one program for all): its caller checked it
     if settle_tol is not None and (isinstance(settle_tol, bool)
                                    or not isinstance(settle_tol, (int, float))
                                    or not 0 < settle_tol < float("inf")):

@@ -125,8 +125,9 @@ show(fig)
 # heights, the force and the stored energy jump there, and the energy released is dissipated.
 
 # %%
-three = kj.chain(kj.module(), 3)
-chain_test = compression.compression_test(three, 3.0, 1.2, 91 if QUICK else 271)
+# QUICK (CI): two modules, pressed as the test suite presses them (its compiled programs).
+three = kj.chain(kj.module(), 2 if QUICK else 3)
+chain_test = compression.compression_test(three, *((2.0, 1.3, 71) if QUICK else (3.0, 1.2, 271)))
 print(chain_test)
 s = chain_test.snaps
 for k in range(s.height.shape[0]):
@@ -147,19 +148,19 @@ show(plotting.plot_compression(chain_test))
 # differences agree.
 
 # %%
-heights = np.linspace(1.0, 0.8, 21)
+heights = np.linspace(1.1, 0.2, 61)  # heights[20] = 0.8
 
 
-def force_at_end(delta0, R0):
+def force_at_0_8(delta0, R0):
     path = compression.compression_path(kj.chain(kj.module(delta0=delta0, R0=R0), 1), heights)
-    return path.force[-1]
+    return path.force[20]
 
 
 d0, r0 = math.radians(55.0), 0.917
-g = jax.grad(force_at_end, argnums=(0, 1))(jax.numpy.asarray(d0), jax.numpy.asarray(r0))
+g = jax.grad(force_at_0_8, argnums=(0, 1))(jax.numpy.asarray(d0), jax.numpy.asarray(r0))
 eps = 1e-6
-fd = ((force_at_end(d0 + eps, r0) - force_at_end(d0 - eps, r0)) / (2 * eps),
-      (force_at_end(d0, r0 + eps) - force_at_end(d0, r0 - eps)) / (2 * eps))
+fd = ((force_at_0_8(d0 + eps, r0) - force_at_0_8(d0 - eps, r0)) / (2 * eps),
+      (force_at_0_8(d0, r0 + eps) - force_at_0_8(d0, r0 - eps)) / (2 * eps))
 print(f"dF/d(delta0) = {float(g[0]):.8f} per rad (finite differences {float(fd[0]):.8f})")
 print(f"dF/dR0       = {float(g[1]):.8f}         (finite differences {float(fd[1]):.8f})")
 

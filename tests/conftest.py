@@ -24,3 +24,11 @@ jax.config.update("jax_compilation_cache_dir", _CACHE)
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 jax.config.update("jax_enable_x64", True)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Run the notebooks and the README's code last: they call the package the way the tests
+    do, so by then most of their programs are in the compilation cache (a program compiled by
+    two processes at once is compiled twice)."""
+    late = ("test_notebooks.py::test_notebook_runs_in_quick_mode", "test_readme.py::")
+    items.sort(key=lambda item: any(k in item.nodeid for k in late))

@@ -93,7 +93,8 @@ cell with its own step size; tested, and checked on the maps above: labels, stat
 times, energies, step counts), so the strategy is not part of the chunks' fingerprint.
 
 **Scale.** Cells are processed in chunks of `chunk_size` cells (one compiled program per chunk
-shape); with `out_dir` every finished chunk is written atomically and a rerun resumes from the
+shape; each device's share is padded to a bucket size, at most 25 % more rows that never enter
+the pool, so nearby map sizes share the program); with `out_dir` every finished chunk is written atomically and a rerun resumes from the
 chunks on disk (a finished map is never recomputed). Each chunk is split over all
 `jax.devices()`: with ``partition="shard_map"`` (default) every device runs its own pool on its
 share (no communication inside the solve); ``"auto"`` instead hands one global pool to XLA's
@@ -101,6 +102,9 @@ automatic partitioner (reported far slower for adaptive while-loops,
 https://github.com/patrick-kidger/diffrax/issues/407; measured in
 ``benchmarks/basin_throughput.py``). The tolerances, horizons, step budget and contact
 parameters are traced arguments of that program: a new ``rtol`` or ``t_max`` does not recompile.
+With a compilation cache on, the pool (on one device) and the design statics and initial twists
+are serialized programs (`kresling_jax._export`): a later process neither traces nor compiles
+them.
 
 **Several processes** (several hosts, or one process per GPU): call
 `jax.distributed.initialize` in every process before anything else (the ``kresling basin``

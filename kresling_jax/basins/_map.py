@@ -100,7 +100,11 @@ def basin_map(
     - `rtol`, `atol`: tolerances (defaults ``1e-6``, ``1e-8``). They, `t1`, `t_max`,
       `max_steps`, `contact_stiffness` and `thickness` are traced arguments of the compiled
       pool: a new value reuses the program (the model, solver, chain size, dtype, pool width
-      and chunk shape, and whether contact is on, select it).
+      and chunk shape, and whether contact is on, select it; chunks are padded to a few bucket
+      sizes, so nearby map sizes share it). With a compilation cache on
+      (`kresling_jax.enable_cache`, the command line always) the pool, the design statics and
+      the initial twists are kept as serialized programs: a later process neither traces nor
+      compiles them.
     - `t1`: first horizon (default 1000). `t_max`: cap of the **adaptive horizon** (default
       ``max(DEFAULT_T_MAX, t1)`` = 3e5): a cell still undecided at `t1` carries on in its lane,
       up to `t_max`, while decided cells have already left the pool (only slow cells pay; cells

@@ -416,10 +416,13 @@ def constrained_equilibrium(
       fraction of its height (default 0.05).
     - `axisymmetric`: descend in heights and twists only (off-axis coordinates stay zero, as
       they do by symmetry for uniform trusses). Default: `Chain.is_uniform`.
-    - `num_iter`: descent iterations (default 400).
+    - `num_iter`: descent iterations (default 400; >= 1), and as many again after a step
+      off a saddle.
 
     **Returns:** an `Equilibrium`.
     """
+    if isinstance(num_iter, bool) or not isinstance(num_iter, int) or num_iter < 1:
+        raise ValueError(f"num_iter must be a positive integer, got {num_iter!r}")
     if axisymmetric is None:
         axisymmetric = ch.is_uniform
     # The hold is traced (free and held top twist share one program); the free set's size
@@ -539,7 +542,6 @@ def _chain_criterion(ch: Chain):
     return wc, factor
 
 
-@eqx.filter_jit
 @eqx.filter_jit
 def outcome_of(ch: Chain, sol: Solution) -> tuple[Int[Array, " N"], Float[Array, ""]]:
     """Classify every module of a simulated chain with the energy criterion of the basin maps,

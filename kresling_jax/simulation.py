@@ -226,14 +226,18 @@ def _check_options(model, solver, rtol, atol, max_steps, settle_tol):
     if solver not in SOLVERS:
         raise ValueError(f"solver must be one of {tuple(SOLVERS)}, got {solver!r}")
     for name, v in (("rtol", rtol), ("atol", atol)):
-        if isinstance(v, jax.Array) and v.shape == ():
+        if isinstance(v, jax.core.Tracer) and v.shape == ():
             continue  # a traced tolerance (one program for all): its caller checked it
+        if isinstance(v, jax.Array) and v.shape == ():
+            v = float(v)
         if not isinstance(v, (int, float)) or not 0 < v < 1:
             raise ValueError(f"{name} must be a number in (0, 1), got {v!r}")
     if not isinstance(max_steps, int) or max_steps < 1:
         raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
-    if isinstance(settle_tol, jax.Array) and settle_tol.shape == ():
+    if isinstance(settle_tol, jax.core.Tracer) and settle_tol.shape == ():
         return  # a traced threshold (one program for all): its caller checked it
+    if isinstance(settle_tol, jax.Array) and settle_tol.shape == ():
+        settle_tol = float(settle_tol)
     if settle_tol is not None and (isinstance(settle_tol, bool)
                                    or not isinstance(settle_tol, (int, float))
                                    or not 0 < settle_tol < float("inf")):

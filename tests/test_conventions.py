@@ -143,6 +143,12 @@ def test_constrained_equilibrium(hold, chirality):
     assert float(eq.energy) < float(coordinate_energy(ch, uni))
 
 
+@pytest.mark.parametrize("num_iter", [0, -3, 2.5])
+def test_constrained_equilibrium_rejects_bad_iteration_counts(num_iter):
+    with pytest.raises(ValueError, match="num_iter"):
+        scenes.constrained_equilibrium(_two(1), jnp.full(2, 0.225), num_iter=num_iter)
+
+
 def test_constrained_initial_state_in_scene(two_modules):
     sc = scenes.scene(two_modules, 0.225, twist_rule="constrained_free")
     y0 = scenes.initial_state(sc, "axial")

@@ -135,6 +135,9 @@ def test_step_limit_is_reported_not_hidden():
         (dict(rtol=0.0), "rtol"),
         (dict(max_steps=0), "max_steps"),
         (dict(settle_tol=-1.0), "settle_tol"),
+        # Concrete 0-d arrays are checked like numbers (only traced ones are the caller's).
+        (dict(settle_tol=jnp.asarray(jnp.nan)), "settle_tol"),
+        (dict(rtol=jnp.asarray(2.0)), "rtol"),
     ],
 )
 def test_simulate_validation(kwargs, match):

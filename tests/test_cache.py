@@ -107,14 +107,17 @@ from kresling_jax.cli import main
 if sys.argv[1] == "second":
     # The second process must not trace the gradient's quantity, the basin map's statics,
     # initial twists or lane pool again: it runs their serialized programs.
+    # (Both routes to the pool are patched: the serialized one and the plain runner a failed
+    # export would fall back to.)
     from kresling_jax import design
-    from kresling_jax.basins import _designs, _map
+    from kresling_jax.basins import _designs, _map, _partition
 
     def traced_again(*args, **kwargs):
         raise AssertionError("a program was traced again")
 
     design.QUANTITIES["stored_energy"] = traced_again
-    _designs._design_statics = _designs._initial_twists = _map._pool = traced_again
+    _designs._design_statics = _designs._initial_twists = traced_again
+    _map._pool = _partition._pool = traced_again
 main(["grad", "stored_energy", "--compression", "0.6", "--json"])
 main(["basin", "--start", "50", "--stop", "66", "--num", "3", "--compression-num", "4",
       "--json", "--out", sys.argv[2]])

@@ -119,15 +119,16 @@ show(fig)
 # %% [markdown]
 # ## A chain snaps module by module
 #
-# Three equal modules, twist free. The uniform chain loses stability where one module's force
-# peaks; which module goes is then a tie, and the bottom one goes first. Every further snap
-# collapses one more module, at the top height where the branch the chain follows ends: module
-# heights, the force and the stored energy jump there, and the energy released is dissipated.
+# Three equal modules (two in QUICK mode), twist free. The uniform chain loses stability where
+# one module's force peaks; which module goes is then a tie, and the bottom one goes first.
+# Every further snap collapses one more module, at the top height where the branch the chain
+# follows ends: module heights, the force and the stored energy jump there, and the energy
+# released is dissipated.
 
 # %%
 # QUICK (CI): two modules, pressed as the test suite presses them (its compiled programs).
-three = kj.chain(kj.module(), 2 if QUICK else 3)
-chain_test = compression.compression_test(three, *((2.0, 1.3, 71) if QUICK else (3.0, 1.2, 271)))
+pressed = kj.chain(kj.module(), 2 if QUICK else 3)
+chain_test = compression.compression_test(pressed, *((2.0, 1.3, 71) if QUICK else (3.0, 1.2, 271)))
 print(chain_test)
 s = chain_test.snaps
 for k in range(s.height.shape[0]):

@@ -71,7 +71,8 @@ own copy of the Runge-Kutta step, and compiling them dominates a small map. ``"h
 the chunk's slow tail on ever narrower pools (``W, W/2, ...`` down to 8 lanes: 512 → 8 is 7
 loops for the axial model, 64 → 8 is 4 for the full one); ``"single"`` keeps the full width to
 the end (one loop), and pays for it only in the tail, where the idle lanes of a wide pool are
-still stepped. Measured in one process on a 2-core CPU (compile s, solve s; halving / single):
+still stepped. Measured in one process on a 2-core CPU (compile s, solve s; halving / single;
+before chunks were padded to bucket sizes, which now gives the 120-cell map 128 lanes):
 
 | map | cells | lanes | compile | solve |
 |---|---|---|---|---|
@@ -93,9 +94,10 @@ cell with its own step size; tested, and checked on the maps above: labels, stat
 times, energies, step counts), so the strategy is not part of the chunks' fingerprint.
 
 **Scale.** Cells are processed in chunks of `chunk_size` cells (one compiled program per chunk
-shape; each device's share is padded to a bucket size, at most 25 % more rows that never enter
-the pool, so nearby map sizes share the program); with `out_dir` every finished chunk is written atomically and a rerun resumes from the
-chunks on disk (a finished map is never recomputed). Each chunk is split over all
+shape; each device's share is padded to a bucket size, 16 rows or at most 25 % more, rows that
+never enter the pool, so nearby map sizes share the program); with `out_dir` every finished
+chunk is written atomically and a rerun resumes from the chunks on disk (a finished map is
+never recomputed). Each chunk is split over all
 `jax.devices()`: with ``partition="shard_map"`` (default) every device runs its own pool on its
 share (no communication inside the solve); ``"auto"`` instead hands one global pool to XLA's
 automatic partitioner (reported far slower for adaptive while-loops,

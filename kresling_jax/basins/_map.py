@@ -32,7 +32,7 @@ from ._partition import (
 )
 from ._progress import _Progress
 from ._result import DEFAULT_T_MAX, BasinMap
-from ._solve import _Config, _Scalars, _pool
+from ._solve import _Config, _pool, _Scalars
 from ._store import _ChunkStore, _fingerprint
 
 BASIN_PARAMS = ("delta0", "R0", "r_k", "damping", "omega2")
@@ -102,9 +102,9 @@ def basin_map(
       pool: a new value reuses the program (the model, solver, chain size, dtype, pool width
       and chunk shape, and whether contact is on, select it; chunks are padded to a few bucket
       sizes, so nearby map sizes share it). With a compilation cache on
-      (`kresling_jax.enable_cache`, the command line always) the pool, the design statics and
-      the initial twists are kept as serialized programs: a later process neither traces nor
-      compiles them.
+      (`kresling_jax.enable_cache`, the command line always) the design statics, the initial
+      twists and (on one device, one process) the pool are kept as serialized programs: a
+      later process neither traces nor compiles them.
     - `t1`: first horizon (default 1000). `t_max`: cap of the **adaptive horizon** (default
       ``max(DEFAULT_T_MAX, t1)`` = 3e5): a cell still undecided at `t1` carries on in its lane,
       up to `t_max`, while decided cells have already left the pool (only slow cells pay; cells

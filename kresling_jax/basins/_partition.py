@@ -84,7 +84,7 @@ def _layout(devices, partition: str) -> _Layout:
 
 def _chunk_order(csize: int, ndev: int) -> tuple[int, np.ndarray, np.ndarray]:
     """A chunk of `csize` cells padded to `ndev` equal shares, each of a bucket size
-    (`kresling_jax._batching.bucket_size`: at most 25 % more rows, so that nearby map sizes
+    (`kresling_jax._batching.bucket_size`: 16 rows or at most 25 % more, so that nearby map sizes
     share one compiled program; the caller marks the padding rows as cells that never enter the
     pool, so they cost no integration): ``(padded size, interleave, deinterleave)``; row
     ``d * share + k`` of the interleaved chunk is cell ``k * ndev + d`` (rows past `csize` are

@@ -239,6 +239,16 @@ PANEL_LOAD_KEYS = ("panel", "force", "torque", "profile", "frequency", "phase", 
 BASE_MOTION_KEYS = ("amplitude", "frequency", "phase", "ramp_time")
 
 
+def _check_table(name: str, spec, keys) -> None:
+    """`spec` must be a dict whose keys are among `keys` (`name` prefixes the errors)."""
+    if not isinstance(spec, dict):
+        raise ValueError(f"{name} must be a table/dict of {', '.join(keys)}")
+    unknown = set(spec) - set(keys)
+    if unknown:
+        raise ValueError(f"{name} has unknown keys {sorted(unknown)}; allowed: "
+                         f"{', '.join(keys)}")
+
+
 def panel_load(spec: dict, num_modules: int, *, name: str = "panel_loads[0]",
                dtype=None) -> PanelLoad:
     """A validated `PanelLoad` from a dict with keys `PANEL_LOAD_KEYS`: ``panel`` (``1..N``,
@@ -246,12 +256,7 @@ def panel_load(spec: dict, num_modules: int, *, name: str = "panel_loads[0]",
     (``"constant"``, default, ``"ramp"`` or ``"harmonic"``), ``frequency`` (``Ω > 0``, required
     for ``"harmonic"``), ``phase`` (radians, default 0), ``ramp_time`` (``> 0``, required for
     ``"ramp"``). `name` prefixes the error messages."""
-    if not isinstance(spec, dict):
-        raise ValueError(f"{name} must be a table/dict of {', '.join(PANEL_LOAD_KEYS)}")
-    unknown = set(spec) - set(PANEL_LOAD_KEYS)
-    if unknown:
-        raise ValueError(f"{name} has unknown keys {sorted(unknown)}; allowed: "
-                         f"{', '.join(PANEL_LOAD_KEYS)}")
+    _check_table(name, spec, PANEL_LOAD_KEYS)
     N = num_modules
     panel = spec.get("panel")
     if isinstance(panel, bool) or not isinstance(panel, (int, np.integer)) or not 1 <= panel <= N:
@@ -286,12 +291,7 @@ def base_motion(spec: dict, *, name: str = "base_motion", dtype=None) -> BaseMot
     number: along ``E3``; or 3 numbers, space frame; h0; required), ``frequency`` (``Ω > 0``,
     required), ``phase`` (radians, default 0), ``ramp_time`` (``t_r >= 0``, default 0: no
     ramp)."""
-    if not isinstance(spec, dict):
-        raise ValueError(f"{name} must be a table/dict of {', '.join(BASE_MOTION_KEYS)}")
-    unknown = set(spec) - set(BASE_MOTION_KEYS)
-    if unknown:
-        raise ValueError(f"{name} has unknown keys {sorted(unknown)}; allowed: "
-                         f"{', '.join(BASE_MOTION_KEYS)}")
+    _check_table(name, spec, BASE_MOTION_KEYS)
     for key in ("amplitude", "frequency"):
         if key not in spec:
             raise ValueError(f"{name}.{key} is required")

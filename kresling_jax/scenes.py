@@ -68,7 +68,8 @@ from .loads import loads as make_loads
 from .rotations import euler_rate_matrix, euler_to_matrix
 from . import _export
 from .simulation import MODELS, SOLVERS, Solution, Status, _check_options, simulate
-from .statics import min_energy_twist, well_criterion
+from ._design_batch import statics_of
+from .statics import WellCriterion, min_energy_twist, well_criterion
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -426,7 +427,10 @@ def constrained_equilibrium(
     if axisymmetric is None:
         axisymmetric = ch.is_uniform
     # The hold is traced (free and held top twist share one program); the free set's size
-    # (`axisymmetric`) and the iteration count are static.
+    # (`axisymmetric`) and the iteration count are static. The compression is passed in the
+    # chain's dtype and never weakly typed, so that a Python-scalar fill (`jnp.full`) and a
+    # NumPy array share the program too.
+    compression = jnp.asarray(compression, ch.R0.dtype)
     return _constrained_equilibrium(ch, compression, top_twist, jnp.asarray(bool(hold_twist)),
                                     bool(axisymmetric), float(perturbation), int(num_iter))
 
@@ -528,12 +532,41 @@ OUTCOMES = ("deployed", "other", "inverted", "undecided")
 DEPLOYED, OTHER, INVERTED, UNDECIDED = range(4)
 
 
-@eqx.filter_jit
 def _chain_criterion(ch: Chain):
     """Per-module criterion inputs of a chain: `WellCriterion` with ``(N,)`` fields, and the
     smallest stiffness factor ``f_j`` of each module's trusses (a damaged module's strain energy
-    is at least ``f_j`` times the intact module's at the same configuration)."""
+    is at least ``f_j`` times the intact module's at the same configuration).
 
+    A concrete chain's distinct designs go through the statics program that the basin maps
+    use (`kresling_jax._design_batch`: one program per side count and dtype, whatever the
+    chain, kept between processes), so that a scene's own program holds its simulation only;
+    a traced chain (under `jax.jit` or `jax.vmap`) is handled by the traced form, with the
+    same statics."""
+    leaves = jax.tree_util.tree_leaves(eqx.filter(ch, eqx.is_array))
+    if any(isinstance(x, jax.core.Tracer) for x in leaves):
+        return _chain_criterion_traced(ch)
+    dtype = np.dtype(ch.R0.dtype)
+    N = ch.num_modules
+    # The basin maps' design rows: (R0, delta0, r_k, r_c, damping, omega2); the last two do
+    # not enter the statics.
+    zero = np.zeros(N)
+    rows = np.stack([np.full(N, float(ch.R0)), np.asarray(ch.delta0), np.asarray(ch.r_k),
+                     np.asarray(ch.r_c), zero, zero], -1).astype(dtype)
+    designs, inv = np.unique(rows, axis=0, return_inverse=True)
+    st = statics_of(designs, ch.n)
+    inv = inv.reshape(-1)
+    wc = WellCriterion(saddle_height=jnp.asarray(st["h_s"][inv]),
+                       barrier=jnp.asarray(st["e_s"][inv]),
+                       other_energy=jnp.asarray(st["e_o"][inv]),
+                       extended_above=jnp.asarray(st["ext_above"][inv]),
+                       ok=jnp.asarray(st["ok"][inv]))
+    factor = np.minimum(np.min(np.asarray(ch.k_vertical), axis=-1),
+                        np.min(np.asarray(ch.k_diagonal), axis=-1))
+    return wc, jnp.asarray(factor)
+
+
+@eqx.filter_jit
+def _chain_criterion_traced(ch: Chain):
     def one(delta0, r_k, r_c):
         return well_criterion(KreslingModule(n=ch.n, R0=ch.R0, delta0=delta0, r_k=r_k, r_c=r_c))
 
@@ -566,11 +599,16 @@ def outcome_of(ch: Chain, sol: Solution) -> tuple[Int[Array, " N"], Float[Array,
     **Returns:** ``(codes, decided_at)``: ``(N,)`` int32 indices into `OUTCOMES` (bottom module
     first), and the time at which the outcome became final (NaN when undecided).
     """
+    return _classify(ch, sol, _chain_criterion(ch))
+
+
+def _classify(ch: Chain, sol: Solution, criterion):
+    """`outcome_of` with the chain's `_chain_criterion` given."""
+    wc, factor = criterion
     if sol.work is not None:
         # A loaded run (whether the solution carries the work of loads is part of its pytree
         # structure, so this branch is static): the energy criterion does not hold there.
-        return loaded_outcome(ch, sol)
-    wc, factor = _chain_criterion(ch)
+        return settled_outcome(ch, sol, wc)
     heights = sol.module_heights  # (T, N)
     a = jnp.abs(heights)
     on_ext = jnp.where(wc.extended_above, a > wc.saddle_height, a < wc.saddle_height)
@@ -679,15 +717,15 @@ class _RunOptions(eqx.Module):
 
 
 @eqx.filter_jit
-def _run_program(args: tuple[Scene, _RunOptions]) -> tuple[Solution, Int[Array, " N"],
-                                                           Float[Array, ""]]:
-    sc, opt = args
+def _run_program(args: tuple) -> tuple[Solution, Int[Array, " N"], Float[Array, ""]]:
+    # args: the scene, its `_RunOptions` and its chain's `_chain_criterion`.
+    sc, opt, criterion = args
     y0 = _with_kicks(initial_pose(sc, opt.axisymmetric), sc.velocities, sc.omegas,
                      sc.kick_frame, opt.model)
     sol = simulate(sc.chain, y0, sc.t1, model=opt.model, ts=sc.ts, solver=opt.solver,
                    rtol=opt.rtol, atol=opt.atol, max_steps=opt.max_steps,
                    settle_tol=None if sc.settle_tol is None else opt.settle_tol, loads=sc.loads)
-    codes, decided_at = outcome_of(sc.chain, sol)
+    codes, decided_at = _classify(sc.chain, sol, criterion)
     return sol, codes, decided_at
 
 
@@ -745,15 +783,20 @@ def run_scene(
                           rtol=jnp.asarray(rtol, dtype), atol=jnp.asarray(atol, dtype),
                           settle_tol=None if sc.settle_tol is None else jnp.asarray(
                               sc.settle_tol, dtype))
+    # The outcome criterion's statics depend on the designs only: they run apart, in the
+    # statics program that every chain and basin map of the same side count shares, so the
+    # scene's own program is half the size (trace and compile) of one that holds them too.
+    criterion = _chain_criterion(sc.chain)
     while True:
-        # One program (initial state, solve, outcome), traced once per scene structure and
-        # kept serialized between processes when the compilation cache is on (`_export`).
+        # One program (initial state, solve, classification), traced once per scene structure
+        # and kept serialized between processes when the compilation cache is on (`_export`).
         # The name and description do not enter the computation, and the steady-state
         # threshold travels in `options`: scenes that differ only in them (and in array
         # values) share the program.
         anonymous = dataclasses.replace(sc, name="", description="",
                                         settle_tol=None if sc.settle_tol is None else 1.0)
-        sol, codes, decided_at = _export.call("run_scene", _run_program, (anonymous, options))
+        sol, codes, decided_at = _export.call("run_scene", _run_program,
+                                              (anonymous, options, criterion))
         longer = 2.0 * float(sc.t1)
         # A periodically driven scene never settles, so its outcome never becomes final.
         periodic = sc.loads is not None and sc.loads.periodic

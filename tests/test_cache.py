@@ -136,7 +136,7 @@ def test_second_process_skips_tracing(tmp_path):
     for key in ("labels", "values", "compressions", "undecided"):  # timings differ
         assert basin2[key] == basin1[key]
     programs = sorted(p.name.split("-")[0] for p in cache.rglob("exported/*.bin"))
-    assert programs == ["basin_pool", "basin_statics", "basin_twists", "value_and_grad"]
+    assert programs == ["basin_pool", "basin_twists", "design_statics", "value_and_grad"]
 
 
 def test_exported_call_composes_with_transforms():

@@ -103,6 +103,24 @@ def test_threshold_of_a_damaged_module_is_scaled_by_its_weakest_truss():
     assert 0.5 * e_intact <= e_bad <= e_intact
 
 
+def test_concrete_criterion_from_the_shared_statics_agrees_with_the_traced_form():
+    # A concrete chain's distinct designs run through the basin maps' statics program (padded
+    # batches, duplicates computed once); under jit the chain is traced and takes the vmapped
+    # form. Both must give the same criterion, module by module, defects included.
+    mods = [kj.module(delta0=math.radians(d), r_k=rk) for d, rk in
+            ((55.0, 1.0), (62.0, 1.2), (55.0, 1.0))]
+    ch = kj.chain(mods).with_defect(module=2, family="diagonal", truss=[3], stiffness=0.25)
+    wc, factor = scenes._chain_criterion(ch)
+    wc_t, factor_t = jax.jit(scenes._chain_criterion)(ch)
+    for got, want in zip(jax.tree_util.tree_leaves((wc, factor)),
+                         jax.tree_util.tree_leaves((wc_t, factor_t))):
+        assert got.shape == want.shape == (3,)
+        np.testing.assert_allclose(np.asarray(got, float), np.asarray(want, float), rtol=1e-12,
+                                   atol=1e-14)
+    np.testing.assert_allclose(np.asarray(factor), [1.0, 1.0, 0.25])
+    assert bool(jnp.all(wc.ok)) and float(wc.barrier[1]) != float(wc.barrier[0])
+
+
 def test_outcome_vmaps_over_runs():
     sc = _single(0.3, 100.0)
     comps = jnp.array([0.225, 0.5])

@@ -12,46 +12,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import _export
+from .._design_batch import STATICS_BATCH, batched
+from .._design_batch import design_statics as _design_statics
 from ..dynamics import axial_to_full
-from ..geometry import KreslingModule, rest_lengths
+from ..geometry import KreslingModule
 from ..rotations import quat_to_matrix
-from ..statics import min_energy_twist, stable_states, well_criterion
+from ..statics import min_energy_twist
 from ._solve import _Cells
 
-_STATICS_BATCH = 64  # designs per compiled statics call (fixed: one compilation)
 _INIT_BATCH = 1024  # cells per compiled initial-state call
-
-
-def _batched(name: str, fn, n: int, n_rows: int, batch: int, *arrays):
-    """Apply a jitted row-wise ``fn(*arrays, n=n)`` to ``arrays`` (leading axis `n_rows`) in
-    fixed-size batches (padding repeats the last row), so that every map size shares one
-    compilation; through `kresling_jax._export` under the program name `name` (a later
-    process skips the tracing as well)."""
-    run = lambda a: fn(*a[0], n=a[1])  # noqa: E731
-    outs = []
-    for s0 in range(0, n_rows, batch):
-        idx = np.minimum(np.arange(s0, s0 + batch), n_rows - 1)
-        res = jax.device_get(_export.call(name, run, (tuple(a[idx] for a in arrays), n)))
-        outs.append(jax.tree_util.tree_map(lambda x: x[: min(batch, n_rows - s0)], res))
-    return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *outs)
-
-
-@functools.partial(jax.jit, static_argnames=("n",))
-def _design_statics(designs, *, n):
-    """Criterion inputs of designs ``(D, 6)`` = ``(R0, delta0, r_k, r_c, damping, omega2)``
-    rows (the last two do not enter the statics)."""
-
-    def one(d):
-        mod = KreslingModule(n=n, R0=d[0], delta0=d[1], r_k=d[2], r_c=d[3])
-        st = stable_states(mod)
-        wc = well_criterion(mod, st)
-        a0, b0 = rest_lengths(n, d[0], d[1])
-        return dict(h_s=wc.saddle_height, e_s=wc.barrier, e_o=wc.other_energy,
-                    ext_above=wc.extended_above, ok=wc.ok, region=st.region, a0=a0, b0=b0,
-                    other_height=st.other_height)
-
-    return jax.vmap(one)(designs)
 
 
 @functools.partial(jax.jit, static_argnames=("n",))
@@ -94,8 +63,8 @@ def _prepare(base: KreslingModule, damping0, grid, params, comps, N: int, dtype,
     statics = functools.partial(_design_statics, n=base.n)
     twists = functools.partial(_initial_twists, n=base.n)
     if share is None or share[0]:
-        st = _batched("basin_statics", _design_statics, base.n, D, _STATICS_BATCH, designs)
-        phi, okp = _batched("basin_twists", _initial_twists, base.n, D * M, _INIT_BATCH, rows,
+        st = batched("design_statics", _design_statics, base.n, D, STATICS_BATCH, designs)
+        phi, okp = batched("basin_twists", _initial_twists, base.n, D * M, _INIT_BATCH, rows,
                             hs)
     else:  # shapes only (traced, not compiled); the values come from `exchange`
         zeros = lambda s, n: np.zeros((n, *s.shape[1:]), s.dtype)  # noqa: E731

@@ -1,0 +1,61 @@
+"""Statics of many designs in fixed-size compiled batches, shared by the basin maps and by
+`kresling_jax.scenes.run_scene`: the energy criterion's inputs of every design
+(`kresling_jax.statics.stable_states`, `kresling_jax.statics.well_criterion`) and its rest
+lengths. One program per side count and float dtype serves every map size and every chain,
+and is kept serialized between processes when a compilation cache is on (`_export`)."""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import numpy as np
+
+from . import _export
+from .geometry import KreslingModule, rest_lengths
+from .statics import stable_states, well_criterion
+
+# Designs per compiled statics call: fixed, so that every caller shares one program. The cost
+# per design is flat from 8 rows up (about 2 ms each on a 2-core CPU), and a single chain with
+# one design pays for 8 rows only (about 18 ms).
+STATICS_BATCH = 8
+
+
+def batched(name: str, fn, n: int, n_rows: int, batch: int, *arrays):
+    """Apply a jitted row-wise ``fn(*arrays, n=n)`` to NumPy `arrays` (leading axis `n_rows`)
+    in fixed-size batches (padding repeats the last row), so that every size shares one
+    compilation; through `kresling_jax._export` under the program name `name` (a later
+    process skips the tracing as well). Returns the pytree of NumPy results, `n_rows` long."""
+    run = lambda a: fn(*a[0], n=a[1])  # noqa: E731
+    outs = []
+    for s0 in range(0, n_rows, batch):
+        idx = np.minimum(np.arange(s0, s0 + batch), n_rows - 1)
+        res = jax.device_get(_export.call(name, run, (tuple(a[idx] for a in arrays), n)))
+        outs.append(jax.tree_util.tree_map(lambda x: x[: min(batch, n_rows - s0)], res))
+    return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *outs)
+
+
+@functools.partial(jax.jit, static_argnames=("n",))
+def design_statics(designs, *, n):
+    """Criterion inputs of designs ``(D, K)`` whose first four columns are ``(R0, delta0, r_k,
+    r_c)`` (``delta0`` in radians; further columns do not enter): a dict of ``(D,)`` arrays
+    ``h_s``, ``e_s``, ``e_o``, ``ext_above``, ``ok`` (the `WellCriterion` fields), ``region``,
+    ``other_height`` (`StableStates`) and the rest lengths ``a0``, ``b0``."""
+
+    def one(d):
+        mod = KreslingModule(n=n, R0=d[0], delta0=d[1], r_k=d[2], r_c=d[3])
+        st = stable_states(mod)
+        wc = well_criterion(mod, st)
+        a0, b0 = rest_lengths(n, d[0], d[1])
+        return dict(h_s=wc.saddle_height, e_s=wc.barrier, e_o=wc.other_energy,
+                    ext_above=wc.extended_above, ok=wc.ok, region=st.region, a0=a0, b0=b0,
+                    other_height=st.other_height)
+
+    return jax.vmap(one)(designs)
+
+
+def statics_of(designs: np.ndarray, n: int) -> dict:
+    """`design_statics` of NumPy design rows ``(D, K)`` (as there), in batches of
+    `STATICS_BATCH` through one shared program."""
+    return batched("design_statics", design_statics, n, designs.shape[0], STATICS_BATCH,
+                   designs)

@@ -1,12 +1,16 @@
 """Latency of the command line and of the import, cold (empty compilation cache) and warm.
 
-    python benchmarks/latency.py            # every row (a few minutes on 2 cores)
-    python benchmarks/latency.py --quick    # a 5,000-cell basin map instead of 50,000
+    python benchmarks/latency.py              # every row, 3 repeats (about 5 minutes on 2 cores)
+    python benchmarks/latency.py --quick      # a 5,000-cell basin map instead of 50,000
+    python benchmarks/latency.py --repeat 1   # one cold and one warm call per row
 
-Every command runs as a subprocess in a fresh process, with its own compilation-cache directory
-(``KRESLING_CACHE_DIR``): "cold" is the first call on an empty cache, "warm" the second call,
-which finds every compiled program on disk. The floor is ``python -c "import jax, diffrax"``,
-measured in the same run (median of three); the targets are stated beyond it. Results go to
+Every command runs as a subprocess in a fresh process, with a compilation-cache directory of
+its own (``KRESLING_CACHE_DIR``): "cold" is a first call on an empty cache directory, "warm" a
+later call, which finds every compiled program on disk. Each is the median of `--repeat`
+calls (cold: each on a new empty directory; warm: one after the other on the last of them),
+because a shared 2-core machine varies by a second or two from call to call. The floor is
+``python -c "import jax, diffrax"``, measured in the same run (median of as many calls, at
+least three); the targets are stated beyond it. Results go to
 ``benchmarks/results/latency.md`` and ``latency.json``.
 """
 
@@ -66,12 +70,21 @@ def timed(args: list[str], env: dict, tmp: str) -> float:
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="cold and warm calls per row, of which the median is reported")
     args = ap.parse_args(argv)
+    if args.repeat < 1:
+        ap.error(f"--repeat must be >= 1, got {args.repeat}")
     tmp = tempfile.mkdtemp(prefix="kresling-latency-")
-    cache = Path(tmp) / "cache"
     env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
-    env.update(KRESLING_CACHE_DIR=str(cache), MPLBACKEND="Agg")
-    floor = statistics.median(timed(["-c", "import jax, diffrax"], env, tmp) for _ in range(3))
+    env.update(MPLBACKEND="Agg")
+    caches = iter(range(10**6))
+
+    def fresh_env():
+        return dict(env, KRESLING_CACHE_DIR=str(Path(tmp) / f"cache-{next(caches)}"))
+
+    floor = statistics.median(timed(["-c", "import jax, diffrax"], fresh_env(), tmp)
+                              for _ in range(max(3, args.repeat)))
     cells = 5_000 if args.quick else 50_000
     rows = ROWS + [
         (f"kresling basin, {cells:,} cells, axial", basin_args(args.quick, "1e-6"), 12.0, 3.0),
@@ -79,16 +92,22 @@ def main(argv=None) -> None:
     results = []
     try:
         for name, cmd, cold_target, warm_target in rows:
-            cold = timed(cmd, env, tmp)
-            warm = timed(cmd, env, tmp)
+            colds = []
+            for _ in range(args.repeat):
+                env_row = fresh_env()
+                colds.append(timed(cmd, env_row, tmp))
+            warms = [timed(cmd, env_row, tmp) for _ in range(args.repeat)]
+            cold, warm = statistics.median(colds), statistics.median(warms)
             results.append(dict(name=name, cold=cold, warm=warm, cold_target=cold_target,
-                                warm_target=warm_target))
+                                warm_target=warm_target, colds=colds, warms=warms))
             print(f"{name}: cold {cold:.2f} s, warm {warm:.2f} s (floor {floor:.2f} s)")
-        # Same grid, a tolerance never compiled before: tolerances are traced, so nothing
-        # compiles anew.
-        new = timed(basin_args(args.quick, "1e-7"), env, tmp)
+        # Same grid (the basin map's cache from the last row), tolerances never used before:
+        # tolerances are traced, so nothing compiles anew.
+        news = [timed(basin_args(args.quick, rtol), env_row, tmp)
+                for rtol in (f"{k}e-7" for k in range(1, args.repeat + 1))]
+        new = statistics.median(news)
         results.append(dict(name="kresling basin, same grid, new --rtol", cold=None, warm=new,
-                            cold_target=None, warm_target=3.0))
+                            cold_target=None, warm_target=3.0, warms=news))
         print(f"basin, new rtol: {new:.2f} s")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -110,16 +129,18 @@ def main(argv=None) -> None:
     info = device_info()
     md = "\n".join([
         "# Latency of the command line (wall time of a fresh process)", "",
-        f"Floor `python -c \"import jax, diffrax\"`: **{floor:.2f} s** (median of 3, same run). "
-        "Cold: empty compilation cache; warm: the second call (a basin map writes to a new "
-        "output directory every call, so it is computed again, not read back). Targets are "
-        "seconds beyond the floor, or total where a command imports no jax.", "",
+        f"Floor `python -c \"import jax, diffrax\"`: **{floor:.2f} s** (median of "
+        f"{max(3, args.repeat)}, same run). Every entry is the median of {args.repeat} "
+        "call(s). Cold: a first call on an empty compilation cache; warm: a later call on the "
+        "same cache (a basin map writes to a new output directory every call, so it is "
+        "computed again, not read back). Targets are seconds beyond the floor, or total where "
+        "a command imports no jax.", "",
         table, "",
         f"Machine: {info.get('cpu_model', info['processor'])}, {info['cpu_count']} cores, "
         f"jax {info['jax']}; {time.strftime('%Y-%m-%d')}; load average at the end "
         f"{os.getloadavg()[0]:.1f}.", ""])
     write_results("latency", md, dict(floor=floor, rows=results, device=info,
-                                      quick=args.quick))
+                                      quick=args.quick, repeat=args.repeat))
 
 
 if __name__ == "__main__":

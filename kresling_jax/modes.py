@@ -16,6 +16,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from . import _export
 from ._batching import bucket_size, pad_leading, take_leading
 from ._types import Array, Bool, Float
 from .energy import potential_energy, safe_norm
@@ -251,9 +252,12 @@ def modal_sweep(
             f"values of shape {values.shape}"
         )
     size = bucket_size(values.shape[0])  # nearby sweep lengths share one program
-    aa, oa, va, sa, ab, ob, vb, sb = take_leading(_modal_sweep(
-        base, jnp.asarray(DESIGN_PARAMS.index(param)), pad_leading(values, size),
-        pad_leading(states, size)), values.shape[0])
+    # A serialized program where the arguments are concrete (`kresling_jax._export`): a later
+    # process skips the tracing as well as the compilation.
+    aa, oa, va, sa, ab, ob, vb, sb = take_leading(_export.call(
+        "modal_sweep", lambda a: _modal_sweep(*a),
+        (base, jnp.asarray(DESIGN_PARAMS.index(param)), pad_leading(values, size),
+         pad_leading(states, size))), values.shape[0])
     return ModalSweep(values=values, axial_A=aa, off_axis_A=oa, valid_A=va, stable_A=sa,
                       axial_B=ab, off_axis_B=ob, valid_B=vb, stable_B=sb,
                       height_B=states.other_height)

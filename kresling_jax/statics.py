@@ -21,6 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from . import _export
 from ._batching import bucket_size, pad_leading, take_leading
 from ._types import Array, Bool, Float, Int
 from .energy import axial_lengths, module_energy
@@ -455,11 +456,19 @@ def _set_design(base: KreslingModule, which, value) -> KreslingModule:
 
 
 @eqx.filter_jit
-def _sweep(base, which, values, num_heights, num_grid):
+def _sweep_program(base, which, values, num_heights, num_grid):
     return jax.vmap(
         lambda v: stable_states(_set_design(base, which, v), num_heights=num_heights,
                                 num_grid=num_grid)
     )(values)
+
+
+def _sweep(base, which, values, num_heights, num_grid):
+    # Through a serialized program (`kresling_jax._export`) where the arguments are concrete
+    # and a compilation cache is on: a later process with a sweep of the same bucket size
+    # skips the tracing too (several seconds: a bisection around a Newton solve per design).
+    return _export.call("stability_sweep", lambda a: _sweep_program(*a),
+                        (base, which, values, num_heights, num_grid))
 
 
 def stability_sweep(
@@ -605,10 +614,15 @@ def region_boundaries(
 
 
 @eqx.filter_jit
-def _energy_map(base, which, values, heights, num_grid):
+def _energy_map_program(base, which, values, heights, num_grid):
     return jax.vmap(
         lambda v: energy_path(_set_design(base, which, v), heights, num_grid=num_grid).energy
     )(values)
+
+
+def _energy_map(base, which, values, heights, num_grid):
+    return _export.call("energy_map", lambda a: _energy_map_program(*a),
+                        (base, which, values, heights, num_grid))
 
 
 def energy_map(

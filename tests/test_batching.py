@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import kresling_jax as kj
-from kresling_jax import modes, statics
+from kresling_jax import _export, modes, statics
 from kresling_jax._batching import bucket_size, pad_leading, take_leading
 
 
@@ -34,11 +34,15 @@ def test_sweeps_of_one_bucket_agree():
     for name in ("region", "other_height", "saddle_energy", "barrier_deploy"):
         assert np.array_equal(np.asarray(getattr(long, name))[:17],
                               np.asarray(getattr(short, name)), equal_nan=True), name
-    # Against the unpadded computation: equal to rounding.
-    direct = statics._sweep(base, jnp.asarray(0), values, statics.DEFAULT_HEIGHT_GRID,
-                            statics.DEFAULT_TWIST_GRID)
+    # Against the unpadded computation, traced and compiled the ordinary way (the sweeps
+    # above ran as serialized programs: the suite runs with a compilation cache): equal to
+    # rounding.
+    direct = statics._sweep_program(base, jnp.asarray(0), values, statics.DEFAULT_HEIGHT_GRID,
+                                    statics.DEFAULT_TWIST_GRID)
     np.testing.assert_array_equal(long.region, direct.region)
     np.testing.assert_allclose(long.saddle_energy, direct.saddle_energy, rtol=1e-12,
                                atol=1e-15)
     ms = modes.modal_sweep("delta0", values[:17], base, short)
     assert ms.axial_A.shape == (17,) and bool(jnp.all(ms.valid_A))
+    for name in ("stability_sweep", "modal_sweep"):  # a later process skips their tracing
+        assert list(_export.program_dir().glob(f"{name}-*.bin")), name

@@ -1,6 +1,6 @@
 """Latency of the command line and of the import, cold (empty compilation cache) and warm.
 
-    python benchmarks/latency.py              # every row, 3 repeats (about 5 minutes on 2 cores)
+    python benchmarks/latency.py              # every row, 3 repeats (3 to 4 minutes on 2 cores)
     python benchmarks/latency.py --quick      # a 5,000-cell basin map instead of 50,000
     python benchmarks/latency.py --repeat 1   # one cold and one warm call per row
 

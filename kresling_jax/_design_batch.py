@@ -15,6 +15,11 @@ from . import _export
 from .geometry import KreslingModule, rest_lengths
 from .statics import stable_states, well_criterion
 
+# Columns of a design row (`design_statics`, `design_rows`): the first four enter the statics;
+# the basin maps carry each cell's damping scale and initial E2 angular velocity in the last
+# two. Every caller builds its rows with `design_rows`, so that all share one program.
+DESIGN_COLUMNS = ("R0", "delta0", "r_k", "r_c", "damping", "omega2")
+
 # Designs per compiled statics call: fixed, so that every caller shares one program. The cost
 # per design is flat from 8 rows up (about 2 ms each on a 2-core CPU), and a single chain with
 # one design pays for 8 rows only (about 18 ms).
@@ -37,8 +42,8 @@ def batched(name: str, fn, n: int, n_rows: int, batch: int, *arrays):
 
 @functools.partial(jax.jit, static_argnames=("n",))
 def design_statics(designs, *, n):
-    """Criterion inputs of designs ``(D, K)`` whose first four columns are ``(R0, delta0, r_k,
-    r_c)`` (``delta0`` in radians; further columns do not enter): a dict of ``(D,)`` arrays
+    """Criterion inputs of design rows ``(D, K)`` (`DESIGN_COLUMNS`: the first four, ``(R0,
+    delta0, r_k, r_c)`` with ``delta0`` in radians, enter; the others do not): a dict of ``(D,)`` arrays
     ``h_s``, ``e_s``, ``e_o``, ``ext_above``, ``ok`` (the `WellCriterion` fields), ``region``,
     ``other_height`` (`StableStates`) and the rest lengths ``a0``, ``b0``."""
 
@@ -54,8 +59,18 @@ def design_statics(designs, *, n):
     return jax.vmap(one)(designs)
 
 
+def design_rows(n_rows: int, dtype, **columns) -> np.ndarray:
+    """Design rows ``(n_rows, len(DESIGN_COLUMNS))`` of `dtype`: each column named in
+    `columns` set to its value (a scalar or ``(n_rows,)``; ``delta0`` in radians), the others
+    zero."""
+    rows = np.zeros((n_rows, len(DESIGN_COLUMNS)), dtype)
+    for name, value in columns.items():
+        rows[:, DESIGN_COLUMNS.index(name)] = value
+    return rows
+
+
 def statics_of(designs: np.ndarray, n: int) -> dict:
-    """`design_statics` of NumPy design rows ``(D, K)`` (as there), in batches of
-    `STATICS_BATCH` through one shared program."""
+    """`design_statics` of NumPy design rows ``(D, len(DESIGN_COLUMNS))`` (`design_rows`), in
+    batches of `STATICS_BATCH` through one shared program (per side count `n` and dtype)."""
     return batched("design_statics", design_statics, n, designs.shape[0], STATICS_BATCH,
                    designs)

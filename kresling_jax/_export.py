@@ -38,6 +38,7 @@ import hashlib
 import os
 import pickle
 import tempfile
+import threading
 from pathlib import Path
 
 import equinox as eqx
@@ -94,6 +95,18 @@ def _write_atomic(path: Path, data: bytes) -> None:
         raise
 
 
+def is_traced(tree) -> bool:
+    """Whether any leaf of `tree` is a tracer (the call is inside `jax.jit`, `jax.vmap`,
+    `jax.grad`, ...): then nothing is exported and callers take their traced path."""
+    return any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(tree))
+
+
+# `_runtime_checks_as_nan` switches a process-wide equinox setting: exports in several threads
+# at once keep it switched until the last one ends (a count under a lock).
+_NAN_LOCK = threading.Lock()
+_NAN_STATE = {"depth": 0, "saved": None}
+
+
 @contextlib.contextmanager
 def _runtime_checks_as_nan():
     """While tracing for export, equinox's runtime checks (`eqx.error_if`, used by diffrax for
@@ -105,15 +118,22 @@ def _runtime_checks_as_nan():
     of the same jitted function with the same argument types in this process, which then
     report a failed check in the same way (a non-finite result and its status code) rather than
     raising. A function already traced before the block keeps its raising checks, and its
-    export then fails and falls back to a plain call."""
+    export then fails and falls back to a plain call. The setting is process-wide: a function
+    that another thread traces (not for export) while an export runs gets NaN checks too."""
     import equinox._errors as errors
 
-    saved = errors.EQX_ON_ERROR
-    errors.EQX_ON_ERROR = "nan"
+    with _NAN_LOCK:
+        if _NAN_STATE["depth"] == 0:
+            _NAN_STATE["saved"] = errors.EQX_ON_ERROR
+            errors.EQX_ON_ERROR = "nan"
+        _NAN_STATE["depth"] += 1
     try:
         yield
     finally:
-        errors.EQX_ON_ERROR = saved
+        with _NAN_LOCK:
+            _NAN_STATE["depth"] -= 1
+            if _NAN_STATE["depth"] == 0:
+                errors.EQX_ON_ERROR = _NAN_STATE["saved"]
 
 
 def _is_spec(x) -> bool:
@@ -159,7 +179,7 @@ def _program(name: str, fn, args):
     folder = program_dir()
     dyn, static = eqx.partition(args, eqx.is_array)
     leaves, in_tree = jax.tree_util.tree_flatten(dyn)
-    if folder is None or any(isinstance(x, jax.core.Tracer) for x in leaves):
+    if folder is None or is_traced(leaves):
         return None
     path = folder / f"{name}-{program_key(name, leaves, in_tree, static)}.bin"
     if path in _LOADED and _LOADED[path] is None:

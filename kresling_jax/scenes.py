@@ -68,7 +68,7 @@ from .loads import loads as make_loads
 from .rotations import euler_rate_matrix, euler_to_matrix
 from . import _export
 from .simulation import MODELS, SOLVERS, Solution, Status, _check_options, simulate
-from ._design_batch import statics_of
+from . import _design_batch
 from .statics import WellCriterion, min_energy_twist, well_criterion
 
 if sys.version_info >= (3, 11):
@@ -539,21 +539,17 @@ def _chain_criterion(ch: Chain):
 
     A concrete chain's distinct designs go through the statics program that the basin maps
     use (`kresling_jax._design_batch`: one program per side count and dtype, whatever the
-    chain, kept between processes), so that a scene's own program holds its simulation only;
-    a traced chain (under `jax.jit` or `jax.vmap`) is handled by the traced form, with the
-    same statics."""
-    leaves = jax.tree_util.tree_leaves(eqx.filter(ch, eqx.is_array))
-    if any(isinstance(x, jax.core.Tracer) for x in leaves):
+    chain, kept between processes), so that a scene's own program holds its simulation only
+    (`run_scene`); a traced chain (under `jax.jit`, `jax.vmap` or `jax.grad`, and always inside
+    `outcome_of` and `loaded_outcome`, which are jitted) takes the traced form, with the same
+    statics."""
+    if _export.is_traced(eqx.filter(ch, eqx.is_array)):
         return _chain_criterion_traced(ch)
-    dtype = np.dtype(ch.R0.dtype)
-    N = ch.num_modules
-    # The basin maps' design rows: (R0, delta0, r_k, r_c, damping, omega2); the last two do
-    # not enter the statics.
-    zero = np.zeros(N)
-    rows = np.stack([np.full(N, float(ch.R0)), np.asarray(ch.delta0), np.asarray(ch.r_k),
-                     np.asarray(ch.r_c), zero, zero], -1).astype(dtype)
+    rows = _design_batch.design_rows(
+        ch.num_modules, np.dtype(ch.R0.dtype), R0=float(ch.R0), delta0=np.asarray(ch.delta0),
+        r_k=np.asarray(ch.r_k), r_c=np.asarray(ch.r_c))
     designs, inv = np.unique(rows, axis=0, return_inverse=True)
-    st = statics_of(designs, ch.n)
+    st = _design_batch.statics_of(designs, ch.n)
     inv = inv.reshape(-1)
     wc = WellCriterion(saddle_height=jnp.asarray(st["h_s"][inv]),
                        barrier=jnp.asarray(st["e_s"][inv]),
@@ -784,8 +780,9 @@ def run_scene(
                           settle_tol=None if sc.settle_tol is None else jnp.asarray(
                               sc.settle_tol, dtype))
     # The outcome criterion's statics depend on the designs only: they run apart, in the
-    # statics program that every chain and basin map of the same side count shares, so the
-    # scene's own program is half the size (trace and compile) of one that holds them too.
+    # statics program that every chain and basin map of the same side count and dtype shares.
+    # The scene's own program is then about half the size: for fig10a on 2 cores, tracing and
+    # lowering 1.5 s instead of 3.5 s, compiling 2.8 s instead of 4.7 s.
     criterion = _chain_criterion(sc.chain)
     while True:
         # One program (initial state, solve, classification), traced once per scene structure

@@ -44,5 +44,7 @@ def test_sweeps_of_one_bucket_agree():
                                atol=1e-15)
     ms = modes.modal_sweep("delta0", values[:17], base, short)
     assert ms.axial_A.shape == (17,) and bool(jnp.all(ms.valid_A))
-    for name in ("stability_sweep", "modal_sweep"):  # a later process skips their tracing
-        assert list(_export.program_dir().glob(f"{name}-*.bin")), name
+    # This process ran both sweeps as serialized programs (a later one skips their tracing).
+    for name in ("stability_sweep", "modal_sweep"):
+        assert any(p.name.startswith(f"{name}-") and got is not None
+                   for p, got in _export._LOADED.items()), name

@@ -105,19 +105,22 @@ _TRACED_TWICE = """
 import sys
 from kresling_jax.cli import main
 if sys.argv[1] == "second":
-    # The second process must not trace the gradient's quantity, the basin map's statics,
-    # initial twists or lane pool again: it runs their serialized programs.
+    # The second process must not trace the gradient's quantity, the design statics (of the
+    # scene's outcome and of the basin map), the scene's run, the basin map's initial twists
+    # or lane pool again: it runs their serialized programs.
     # (Both routes to the pool are patched: the serialized one and the plain runner a failed
     # export would fall back to.)
-    from kresling_jax import design
+    from kresling_jax import _design_batch, design, scenes
     from kresling_jax.basins import _designs, _map, _partition
 
     def traced_again(*args, **kwargs):
         raise AssertionError("a program was traced again")
 
     design.QUANTITIES["stored_energy"] = traced_again
-    _designs._design_statics = _designs._initial_twists = traced_again
+    _design_batch.design_statics = _designs._initial_twists = traced_again
+    scenes._run_program = traced_again
     _map._pool = _partition._pool = traced_again
+main(["run", "single55", "--t1", "2", "--json", "--out", sys.argv[2] + "-run"])
 main(["grad", "stored_energy", "--compression", "0.6", "--json"])
 main(["basin", "--start", "50", "--stop", "66", "--num", "3", "--compression-num", "4",
       "--json", "--out", sys.argv[2]])
@@ -130,13 +133,16 @@ def test_second_process_skips_tracing(tmp_path):
     runs = [subprocess.run([sys.executable, "-c", _TRACED_TWICE, which, str(tmp_path / which)],
                            env=env, check=True, capture_output=True, text=True, timeout=600)
             for which in ("first", "second")]
-    (grad1, basin1), (grad2, basin2) = (_json_objects(r.stdout) for r in runs)
+    (run1, grad1, basin1), (run2, grad2, basin2) = (_json_objects(r.stdout) for r in runs)
+    for key in ("final_heights", "outcome", "num_steps", "status"):
+        assert run2[key] == run1[key]
     assert grad2 == grad1 and "value" in grad1
     assert len(basin1["labels"]) == 3 and basin1["undecided"] == 0
     for key in ("labels", "values", "compressions", "undecided"):  # timings differ
         assert basin2[key] == basin1[key]
     programs = sorted(p.name.split("-")[0] for p in cache.rglob("exported/*.bin"))
-    assert programs == ["basin_pool", "basin_twists", "design_statics", "value_and_grad"]
+    assert programs == ["basin_pool", "basin_twists", "design_statics", "run_scene",
+                        "value_and_grad"]
 
 
 def test_exported_call_composes_with_transforms():

@@ -106,9 +106,10 @@ def test_threshold_of_a_damaged_module_is_scaled_by_its_weakest_truss():
 def test_concrete_criterion_from_the_shared_statics_agrees_with_the_traced_form():
     # A concrete chain's distinct designs run through the basin maps' statics program (padded
     # batches, duplicates computed once); under jit the chain is traced and takes the vmapped
-    # form. Both must give the same criterion, module by module, defects included.
-    mods = [kj.module(delta0=math.radians(d), r_k=rk) for d, rk in
-            ((55.0, 1.0), (62.0, 1.2), (55.0, 1.0))]
+    # form. Both must give the same criterion, module by module, defects and mirror modules
+    # included (the statics ignore chirality).
+    mods = [kj.module(delta0=math.radians(d), r_k=rk, chirality=c) for d, rk, c in
+            ((55.0, 1.0, 1), (62.0, 1.2, -1), (55.0, 1.0, -1))]
     ch = kj.chain(mods).with_defect(module=2, family="diagonal", truss=[3], stiffness=0.25)
     wc, factor = scenes._chain_criterion(ch)
     wc_t, factor_t = jax.jit(scenes._chain_criterion)(ch)

@@ -12,8 +12,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._design_batch import STATICS_BATCH, batched
-from .._design_batch import design_statics as _design_statics
+from .. import _design_batch
+from .._design_batch import batched
 from ..dynamics import axial_to_full
 from ..geometry import KreslingModule
 from ..rotations import quat_to_matrix
@@ -51,19 +51,18 @@ def _prepare(base: KreslingModule, damping0, grid, params, comps, N: int, dtype,
     ``exchange(arrays)`` returns that process's arrays on every process (zeros of the same
     shapes stand in elsewhere). The rest is cheap NumPy, done everywhere: only ``~2`` numbers
     per cell travel, and no other process compiles the statics."""
-    cols = dict(R0=0, delta0=1, r_k=2, r_c=3, damping=4, omega2=5)
     D, M = grid.shape[0], comps.shape[0]
-    designs = np.empty((D, 6), dtype)
-    designs[:] = [float(base.R0), float(base.delta0), float(base.r_k), float(base.r_c),
-                  float(damping0), float(kick_omega[1])]
+    designs = _design_batch.design_rows(
+        D, dtype, R0=float(base.R0), delta0=float(base.delta0), r_k=float(base.r_k),
+        r_c=float(base.r_c), damping=float(damping0), omega2=float(kick_omega[1]))
     for k, name in enumerate(params):
-        designs[:, cols[name]] = grid[:, k]
+        designs[:, _design_batch.DESIGN_COLUMNS.index(name)] = grid[:, k]
     rows = np.repeat(designs, M, axis=0)
     hs = np.tile(comps, D)
-    statics = functools.partial(_design_statics, n=base.n)
+    statics = functools.partial(_design_batch.design_statics, n=base.n)
     twists = functools.partial(_initial_twists, n=base.n)
     if share is None or share[0]:
-        st = batched("design_statics", _design_statics, base.n, D, STATICS_BATCH, designs)
+        st = _design_batch.statics_of(designs, base.n)
         phi, okp = batched("basin_twists", _initial_twists, base.n, D * M, _INIT_BATCH, rows,
                             hs)
     else:  # shapes only (traced, not compiled); the values come from `exchange`

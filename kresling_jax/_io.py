@@ -11,6 +11,7 @@ degrees).
 
 from __future__ import annotations
 
+import functools
 import io
 import json
 import math
@@ -141,6 +142,31 @@ def _degrees(x):
     return np.degrees(np.asarray(x, float))
 
 
+@functools.cache
+def _derived_program():
+    import equinox as eqx
+
+    def derived(ch):
+        out = {}
+        for name in ("zeta", "inertia_body"):
+            try:
+                out[name] = getattr(ch, name)
+            except Exception:  # noqa: BLE001 - a derived value the chain cannot give
+                pass
+        return out
+
+    return eqx.filter_jit(derived)
+
+
+def _derived_chain_values(ch) -> dict:
+    """The chain's damping coefficients ``zeta`` and panel inertia ``inertia_body`` (those it
+    can give), as NumPy arrays, computed in one compiled program (operation by operation, each
+    would compile on its own on a cold cache)."""
+    import jax
+
+    return jax.device_get(_derived_program()(ch))
+
+
 def chain_metadata(ch) -> dict:
     """A `Chain` as a readable dict: every field (``delta0`` as ``delta0_deg``, degrees), the
     damping coefficient ``zeta`` of each module, the panel inertia, and its defects (trusses
@@ -157,11 +183,7 @@ def chain_metadata(ch) -> dict:
         else:
             out[f.name] = _jsonable(v)
     out["num_modules"] = int(ch.num_modules)
-    for name in ("zeta", "inertia_body"):
-        try:
-            out[name] = _jsonable(getattr(ch, name))
-        except Exception:  # noqa: BLE001 - a derived value the chain cannot give
-            pass
+    out.update({k: _jsonable(v) for k, v in _derived_chain_values(ch).items()})
     defects = []
     for fam in ("vertical", "diagonal"):
         k, c = np.asarray(getattr(ch, f"k_{fam}")), np.asarray(getattr(ch, f"c_{fam}"))

@@ -177,6 +177,10 @@ def test_cli_run_trajectory_is_self_describing_and_unsettled_run_warns(tmp_path,
     assert "[z, twist, z rate, twist rate]" in meta["states_layout"]
     assert "3-2-1" in meta["euler_angles"] and "(gamma, beta, alpha)" in meta["euler_angles"]
     assert meta["scene"]["chain"]["delta0_deg"] == [pytest.approx(55.0)]
+    sc = kj.scenes.get_scene("single55")  # derived values of the chain travel with it
+    np.testing.assert_allclose(meta["scene"]["chain"]["zeta"], np.asarray(sc.chain.zeta))
+    np.testing.assert_allclose(meta["scene"]["chain"]["inertia_body"],
+                               np.asarray(sc.chain.inertia_body))
     assert meta["scene"]["compression"] == [0.225] and meta["scene"]["t1"] == 5.0
     assert meta["solver"] == {"name": "tsit5", "rtol": 1e-8, "atol": 1e-10, "precision": "f64",
                               "max_steps": 65536, "settle_tol": 1e-6}

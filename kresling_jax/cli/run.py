@@ -6,7 +6,9 @@ import sys
 import time
 from pathlib import Path
 
+import equinox as eqx
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from .. import _io
@@ -58,20 +60,21 @@ def _run(args) -> int:
     jax.block_until_ready(res)
     wall = time.perf_counter() - t0
     sol = res.solution
+    facts = jax.device_get(_run_facts(res))
     summary = {
         "scene": sc.name,
         "description": sc.description,
         "model": res.model,
         "model_reason": res.model_reason,
         "status": sol.status_name,
-        "ok": bool(sol.ok),
-        "final_heights": np.asarray(sol.final_module_heights),
-        "final_twists": np.degrees(np.asarray(sol.final_module_twists)),
+        "ok": bool(facts["ok"]),
+        "final_heights": facts["final_heights"],
+        "final_twists": np.degrees(facts["final_twists"]),
         "outcome": list(res.outcome),
         "decided_at": float(res.decided_at) if res.decided else None,
         "loaded": sc.loads is not None,
         "deployed": np.asarray(res.deployed),
-        "inverted": np.asarray(sol.inverted),
+        "inverted": facts["inverted"],
         "t_final": float(sol.t_final),
         "num_steps": int(sol.num_steps),
         "num_accepted_steps": int(sol.num_accepted_steps),
@@ -83,7 +86,7 @@ def _run(args) -> int:
         "wall_time_s": wall,
         "out": str(out),
     }
-    rate = _final_rate(res)
+    rate = float(facts["final_max_rate"])
     summary["final_max_rate"] = rate
     arrays = dict(ts=sol.ts, positions=sol.positions, euler_rad=sol.euler,
                   velocities=sol.velocities, omegas=sol.omegas,
@@ -170,15 +173,19 @@ LOADED_UNITS = {
 UNSETTLED_RATE = 1e-3
 
 
-def _final_rate(res) -> float:
-    """``max |dy/dt|`` at the end of the run (velocities and accelerations; under the scene's
-    loads, if any)."""
+@eqx.filter_jit
+def _run_facts(res) -> dict:
+    """What the summary derives from a run, in one compiled program (computed operation by
+    operation, each would compile a program of its own on a cold cache): `ok`, the final
+    module heights and twists (radians), `inverted`, and ``final_max_rate``, ``max |dy/dt|``
+    at the end of the run (velocities and accelerations; under the scene's loads, if any)."""
     from ..simulation import state_rate
 
     sol = res.solution
-    f = jax.jit(state_rate, static_argnums=0)(res.model, res.scene.chain, sol.y_final,
-                                              sol.t_final, res.scene.loads)
-    return float(np.max(np.abs(np.asarray(f))))
+    rate = state_rate(res.model, res.scene.chain, sol.y_final, sol.t_final, res.scene.loads)
+    return dict(ok=sol.ok, final_heights=sol.final_module_heights,
+                final_twists=sol.final_module_twists, inverted=sol.inverted,
+                final_max_rate=jnp.max(jnp.abs(rate)))
 
 
 def _trajectory_metadata(args, res, summary: dict) -> dict:

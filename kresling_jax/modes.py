@@ -22,7 +22,7 @@ from ._types import Array, Bool, Float
 from .energy import potential_energy, safe_norm
 from .geometry import Chain, KreslingModule, chain, panel_nodes
 from .rotations import euler_rate_matrix, euler_to_matrix
-from .statics import DESIGN_PARAMS, StableStates, _check_values, _set_design
+from .statics import DESIGN_PARAMS, StableStates, _check_values, _set_design, _strong
 
 COORDS = ("p1", "p2", "p3", "gamma", "beta", "alpha")
 AXIAL_COORDS = (2, 3)  # p3 and γ
@@ -160,11 +160,16 @@ def axisymmetric_coords(heights: Float[Array, " N"], twists: Float[Array, " N"])
     return jnp.stack([z, z, heights, twists, z, z], axis=-1)
 
 
-@eqx.filter_jit
 def module_modes(mod: KreslingModule, height, phi, *, mass=None) -> Modes:
     """Linear modes of one module (base fixed) about the axisymmetric state at `height` and
     relative twist `phi` (radians), e.g. a stable state of `kresling_jax.statics.stable_states`.
-    `mass`: panel mass (default 1, the paper's). ``D = 6``."""
+    `mass`: panel mass (default 1, the paper's). ``D = 6``. One compiled program serves every
+    `height` and `phi` (Python numbers, NumPy scalars or arrays)."""
+    return _module_modes(mod, _strong(height, mod.R0), _strong(phi, mod.R0), mass=mass)
+
+
+@eqx.filter_jit
+def _module_modes(mod: KreslingModule, height, phi, *, mass=None) -> Modes:
     ch = chain(mod, mass=mass)
     coords = axisymmetric_coords(jnp.asarray(height)[None], jnp.asarray(phi)[None])
     return chain_modes(ch, coords.astype(jnp.result_type(mod.R0, coords)))

@@ -36,7 +36,14 @@ def _as_positive(mod: KreslingModule) -> KreslingModule:
                           chirality=1)
 
 
-@eqx.filter_jit
+def _strong(x, like):
+    """`x` as a strongly typed array of ``result_type(like, x)``: a Python number, a NumPy
+    scalar and an array of one value then reach a jitted function alike (equinox's
+    `filter_jit` keeps Python numbers static, so each value would compile a program of its
+    own, and a weak type another). The dtype is the one the function computes in anyway."""
+    return jnp.asarray(x, dtype=jnp.result_type(like, x))
+
+
 def min_energy_twist(
     mod: KreslingModule, height, *, num_grid: int = DEFAULT_TWIST_GRID, rtol: float | None = None
 ) -> tuple[Float[Array, ""], Bool[Array, ""]]:
@@ -49,7 +56,14 @@ def min_energy_twist(
 
     **Returns:** ``(phi, ok)``: the twist and whether the refinement converged to a minimum in the
     grid cell's neighbourhood (``ok = False`` means ``phi`` is not to be trusted).
+
+    One compiled program serves every height (Python number, NumPy scalar or array).
     """
+    return _min_energy_twist(mod, _strong(height, mod.R0), num_grid=num_grid, rtol=rtol)
+
+
+@eqx.filter_jit
+def _min_energy_twist(mod: KreslingModule, height, *, num_grid: int, rtol: float | None):
     pos = _as_positive(mod)
     height = jnp.asarray(height, dtype=jnp.result_type(mod.R0, height))
     dtype = height.dtype

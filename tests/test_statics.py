@@ -243,3 +243,27 @@ def test_zero_stiffness_point_is_one_boundary(base):
     assert np.asarray(b.from_region).tolist() == [3]
     assert np.asarray(b.to_region).tolist() == [4]
     np.testing.assert_allclose(float(b.value[0]), math.pi / 2 - math.pi / 8, atol=1e-12)
+
+
+def test_one_program_serves_every_height_however_given():
+    """Python numbers, NumPy scalars and 0-d arrays of the height (and of a mode's height and
+    twist) reach one compiled program each: equinox keeps Python numbers static, so without
+    the conversion every height value would compile anew."""
+    from kresling_jax import modes, statics
+    from kresling_jax.statics import min_energy_twist
+
+    def programs(f):  # traced programs of a jitted function in this process so far
+        return f._cached._cache_size()
+
+    mod = module(delta0=math.radians(55.0))
+    heights = (0.31, 0.42, np.float64(0.53), jnp.asarray(0.64), 0.75)
+    before = programs(statics._min_energy_twist)
+    twists = [float(min_energy_twist(mod, h)[0]) for h in heights]
+    assert programs(statics._min_energy_twist) - before <= 1
+    # The same numbers as a batch under vmap.
+    np.testing.assert_allclose(twists, jax.vmap(lambda h: min_energy_twist(mod, h)[0])(
+        jnp.asarray([float(h) for h in heights])), rtol=1e-12)
+    before = programs(modes._module_modes)
+    for h, phi in ((1.0, mod.delta0), (0.9, 0.8), (np.float64(0.8), jnp.asarray(0.7))):
+        modes.module_modes(mod, h, phi)
+    assert programs(modes._module_modes) - before <= 1

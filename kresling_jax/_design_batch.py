@@ -9,11 +9,12 @@ from __future__ import annotations
 import functools
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from . import _export
 from .geometry import KreslingModule, rest_lengths
-from .statics import stable_states, well_criterion
+from .statics import WellCriterion, stable_states, well_criterion
 
 # Columns of a design row (`design_statics`, `design_rows`): the first four enter the statics;
 # the basin maps carry each cell's damping scale and initial E2 angular velocity in the last
@@ -67,6 +68,15 @@ def design_rows(n_rows: int, dtype, **columns) -> np.ndarray:
     for name, value in columns.items():
         rows[:, DESIGN_COLUMNS.index(name)] = value
     return rows
+
+
+def well_criterion_of(st: dict, index=slice(None)) -> WellCriterion:
+    """The `WellCriterion` fields of `design_statics` results `st` (rows `index`), as arrays."""
+    return WellCriterion(saddle_height=jnp.asarray(st["h_s"][index]),
+                         barrier=jnp.asarray(st["e_s"][index]),
+                         other_energy=jnp.asarray(st["e_o"][index]),
+                         extended_above=jnp.asarray(st["ext_above"][index]),
+                         ok=jnp.asarray(st["ok"][index]))
 
 
 def statics_of(designs: np.ndarray, n: int) -> dict:

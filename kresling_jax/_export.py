@@ -230,6 +230,12 @@ def call(name: str, fn, args):
     return _fill(skeleton, run(*leaves))
 
 
+def serialized(name: str, fn):
+    """``f(*args) = fn(*args)`` through `call` under the program name `name`: the form for a
+    jitted function of positional arguments (static ones given as Python values)."""
+    return lambda *args: call(name, lambda a: fn(*a), args)
+
+
 def compiled(name: str, fn, args):
     """Ahead-of-time `call`: the serialized program of ``fn(args)`` compiled for arguments
     like `args`, as a function ``f(args_like)`` that returns what ``fn(args_like)`` would (for

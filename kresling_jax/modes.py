@@ -239,6 +239,11 @@ def _modal_sweep(base, which, values, states):
                          states.other_height, states.other_phi, states.has_other, states.ok)
 
 
+# A serialized program where the arguments are concrete (`kresling_jax._export`): a later
+# process skips the tracing as well as the compilation.
+_modal_sweep_serialized = _export.serialized("modal_sweep", _modal_sweep)
+
+
 def modal_sweep(
     param: str, values: Float[Array, " B"], base: KreslingModule, states: StableStates
 ) -> ModalSweep:
@@ -257,12 +262,9 @@ def modal_sweep(
             f"values of shape {values.shape}"
         )
     size = bucket_size(values.shape[0])  # nearby sweep lengths share one program
-    # A serialized program where the arguments are concrete (`kresling_jax._export`): a later
-    # process skips the tracing as well as the compilation.
-    aa, oa, va, sa, ab, ob, vb, sb = take_leading(_export.call(
-        "modal_sweep", lambda a: _modal_sweep(*a),
-        (base, jnp.asarray(DESIGN_PARAMS.index(param)), pad_leading(values, size),
-         pad_leading(states, size))), values.shape[0])
+    aa, oa, va, sa, ab, ob, vb, sb = take_leading(_modal_sweep_serialized(
+        base, jnp.asarray(DESIGN_PARAMS.index(param)), pad_leading(values, size),
+        pad_leading(states, size)), values.shape[0])
     return ModalSweep(values=values, axial_A=aa, off_axis_A=oa, valid_A=va, stable_A=sa,
                       axial_B=ab, off_axis_B=ob, valid_B=vb, stable_B=sb,
                       height_B=states.other_height)

@@ -69,7 +69,7 @@ from .rotations import euler_rate_matrix, euler_to_matrix
 from . import _export
 from .simulation import MODELS, SOLVERS, Solution, Status, _check_options, simulate
 from . import _design_batch
-from .statics import WellCriterion, min_energy_twist, well_criterion
+from .statics import min_energy_twist, well_criterion
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -549,13 +549,8 @@ def _chain_criterion(ch: Chain):
         ch.num_modules, np.dtype(ch.R0.dtype), R0=float(ch.R0), delta0=np.asarray(ch.delta0),
         r_k=np.asarray(ch.r_k), r_c=np.asarray(ch.r_c))
     designs, inv = np.unique(rows, axis=0, return_inverse=True)
-    st = _design_batch.statics_of(designs, ch.n)
-    inv = inv.reshape(-1)
-    wc = WellCriterion(saddle_height=jnp.asarray(st["h_s"][inv]),
-                       barrier=jnp.asarray(st["e_s"][inv]),
-                       other_energy=jnp.asarray(st["e_o"][inv]),
-                       extended_above=jnp.asarray(st["ext_above"][inv]),
-                       ok=jnp.asarray(st["ok"][inv]))
+    wc = _design_batch.well_criterion_of(_design_batch.statics_of(designs, ch.n),
+                                         inv.reshape(-1))
     factor = np.minimum(np.min(np.asarray(ch.k_vertical), axis=-1),
                         np.min(np.asarray(ch.k_diagonal), axis=-1))
     return wc, jnp.asarray(factor)

@@ -220,24 +220,34 @@ def _function_evals(solver, num_steps, chose_dt0, settle):
     return per_step * num_steps + 1 + (2 if chose_dt0 else 0)
 
 
+_TRACED = object()  # `_option_value` of a traced scalar
+
+
+def _option_value(v):
+    """A scalar option as `_check_options` judges it: `_TRACED` for a traced 0-d array (one
+    program for all values: its caller checked it), a concrete 0-d array as a Python float,
+    anything else as it is."""
+    if isinstance(v, jax.core.Tracer) and v.shape == ():
+        return _TRACED
+    if isinstance(v, jax.Array) and v.shape == ():
+        return float(v)
+    return v
+
+
 def _check_options(model, solver, rtol, atol, max_steps, settle_tol):
     if model not in MODELS:
         raise ValueError(f"model must be one of {MODELS}, got {model!r}")
     if solver not in SOLVERS:
         raise ValueError(f"solver must be one of {tuple(SOLVERS)}, got {solver!r}")
     for name, v in (("rtol", rtol), ("atol", atol)):
-        if isinstance(v, jax.core.Tracer) and v.shape == ():
-            continue  # a traced tolerance (one program for all): its caller checked it
-        if isinstance(v, jax.Array) and v.shape == ():
-            v = float(v)
-        if not isinstance(v, (int, float)) or not 0 < v < 1:
+        v = _option_value(v)
+        if v is not _TRACED and (not isinstance(v, (int, float)) or not 0 < v < 1):
             raise ValueError(f"{name} must be a number in (0, 1), got {v!r}")
     if not isinstance(max_steps, int) or max_steps < 1:
         raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
-    if isinstance(settle_tol, jax.core.Tracer) and settle_tol.shape == ():
-        return  # a traced threshold (one program for all): its caller checked it
-    if isinstance(settle_tol, jax.Array) and settle_tol.shape == ():
-        settle_tol = float(settle_tol)
+    settle_tol = _option_value(settle_tol)
+    if settle_tol is _TRACED:
+        return
     if settle_tol is not None and (isinstance(settle_tol, bool)
                                    or not isinstance(settle_tol, (int, float))
                                    or not 0 < settle_tol < float("inf")):

@@ -477,12 +477,10 @@ def _sweep_program(base, which, values, num_heights, num_grid):
     )(values)
 
 
-def _sweep(base, which, values, num_heights, num_grid):
-    # Through a serialized program (`kresling_jax._export`) where the arguments are concrete
-    # and a compilation cache is on: a later process with a sweep of the same bucket size
-    # skips the tracing too (several seconds: a bisection around a Newton solve per design).
-    return _export.call("stability_sweep", lambda a: _sweep_program(*a),
-                        (base, which, values, num_heights, num_grid))
+# Through a serialized program (`kresling_jax._export`) where the arguments are concrete and a
+# compilation cache is on: a later process with a sweep of the same bucket size skips the
+# tracing too (several seconds: a bisection around a Newton solve per design).
+_sweep = _export.serialized("stability_sweep", _sweep_program)
 
 
 def stability_sweep(
@@ -634,9 +632,7 @@ def _energy_map_program(base, which, values, heights, num_grid):
     )(values)
 
 
-def _energy_map(base, which, values, heights, num_grid):
-    return _export.call("energy_map", lambda a: _energy_map_program(*a),
-                        (base, which, values, heights, num_grid))
+_energy_map = _export.serialized("energy_map", _energy_map_program)
 
 
 def energy_map(

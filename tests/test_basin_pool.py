@@ -14,10 +14,11 @@ def test_auto_picks_single_for_small_maps_and_halving_for_large_ones():
     # A quick-mode notebook map (120 cells, one device) and a small full-model map.
     assert choose("auto", "axial", 120, 120) == "single"
     assert choose("auto", "full", 64, 64) == "single"
-    # Large chunks, or many chunks of a call together, are solve-bound.
-    assert choose("auto", "axial", 512, 65536) == "halving"
-    assert choose("auto", "axial", 512, 50_000) == "halving"
-    assert choose("auto", "full", 64, 4 * 1024) == "halving"
+    # The latency benchmark's 50,000-cell map is compile-bound; many chunks of a call together
+    # are solve-bound (the single pool's loss is a tail per chunk).
+    assert choose("auto", "axial", 512, 50_000) == "single"
+    assert choose("auto", "axial", 512, 16 * 65536) == "halving"
+    assert choose("auto", "full", 64, 16 * 65536) == "halving"
     for model, n in _map._SINGLE_BELOW.items():
         assert choose("auto", model, 512, n - 1) == "single"
         assert choose("auto", model, 512, n) == "halving"

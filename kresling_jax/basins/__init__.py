@@ -67,31 +67,31 @@ trusses of a family alike and ``cos φ``, ``sin φ`` carried as states; tested a
 `kresling_jax.dynamics`).
 
 **Pool** (`pool` of `basin_map`). Every pool width is a `lax.while_loop` of its own, with its
-own copy of the Runge-Kutta step, and compiling them dominates a small map. ``"halving"`` runs
-the chunk's slow tail on ever narrower pools (``W, W/2, ...`` down to 8 lanes: 512 → 8 is 7
-loops for the axial model, 64 → 8 is 4 for the full one); ``"single"`` keeps the full width to
-the end (one loop), and pays for it only in the tail, where the idle lanes of a wide pool are
-still stepped. Measured in one process on a 2-core CPU (compile s, solve s; halving / single;
-before chunks were padded to bucket sizes, which now gives the 120-cell map 128 lanes):
+own copy of the Runge-Kutta step (the stages of a step loop over one copy of the right-hand
+side), and compiling them dominates a small map. ``"halving"`` runs the chunk's slow tail on ever
+narrower pools (``W, W/2, ...`` down to 8 lanes: 512 → 8 is 7 loops for the axial model, 64 → 8
+is 4 for the full one); ``"single"`` keeps the full width to the end (one loop), and pays for it
+only in the tail, where the idle lanes of a wide pool are still stepped. Measured in one process
+on a 2-core CPU (`benchmarks/basin_pools.py`; compile s including the design statics, solve s;
+halving / single):
 
 | map | cells | lanes | compile | solve |
 |---|---|---|---|---|
-| axial, 12 δ0 × 10 compressions (notebook 04, quick) | 120 | 120 | 8.7 / 2.2 | 0.11 / 0.28 |
-| full, 8 δ0 × 8 compressions, one module, t1 600 | 64 | 64 | 28.5 / 5.7 | 0.11 / 0.23 |
-| axial, δ0 60..70° × 100, t_max 2e4 (slow cells) | 2,000 | 512 | 22.3 / 3.4 | 7.35 / 7.82 |
-| full, δ0 60..70° × 25, t_max 2e4 (slow cells) | 200 | 64 | 30.1 / 5.3 | 13.2 / 13.6 |
-| axial, 250 δ0 45..65° × 200 compressions | 50,000 | 512 | 16.4 / 4.1 | 9.86 / 9.97 |
+| axial, 12 δ0 × 10 compressions (a notebook's quick map) | 120 | 120 | 12.4 / 6.0 | 0.08 / 0.26 |
+| axial, 250 δ0 40..60° × 200 compressions | 50,000 | 512 | 14.0 / 5.4 | 1.52 / 1.59 |
+| axial, δ0 60..70° × 100, t_max 2e4 (slow cells) | 2,000 | 512 | 19.5 / 8.2 | 10.8 / 11.3 |
+| full, 20 δ0 × 20 compressions, one module, t1 600 | 400 | 64 | 22.2 / 11.9 | 1.08 / 1.42 |
+| full, δ0 60..70° × 25, t_max 2e4 (slow cells) | 200 | 64 | 17.5 / 6.5 | 8.98 / 9.85 |
 
-(an earlier measurement of a map with few slow cells: the single pool solved 1.6× (axial) and
-1.3× (full) slower). ``"auto"`` takes ``"single"`` below the break-even number of cells per
-device, where the compile time saved, ``ΔC``, equals the solve time lost, ``(r - 1) τ`` per cell:
-``n* = ΔC / ((r - 1) τ)``, taken with the slowest ratio seen (``r`` = 1.6 axial, 1.3 full) and the
-cost per cell of the maps with slow cells (``τ`` = 3.7 ms axial, 66 ms full): ``n*`` ≈ 5,500 and
-1,250 cells, rounded down to 4,096 (axial) and 1,024 (full). The count is every chunk's share of
-the call together (the program compiles once and solves every chunk). A pool narrower than 16
-lanes has one width either way. The results are bit-identical (every lane integrates its own
-cell with its own step size; tested, and checked on the maps above: labels, status, final states,
-times, energies, step counts), so the strategy is not part of the chunks' fingerprint.
+The solve time a single pool loses is the chunk's tail, a cost per chunk that does not grow with
+the chunk's cells (0.07 s on the 50,000-cell map, at most 0.5 s axial and 0.9 s full on the maps
+of slow cells), against 9 to 11 s more compile for halving: halving pays from about 12 chunks
+of a call on. ``"auto"`` takes ``"single"`` below 524,288 cells per device (8 chunks of the
+default size), every chunk's share of the call together (the program compiles once and solves
+every chunk), and ``"halving"`` from there on. A pool narrower than 16 lanes has one width
+either way. The results are bit-identical (every lane integrates its own cell with its own step
+size; tested, and checked on the maps above: labels), so the strategy is not part of the
+chunks' fingerprint.
 
 **Scale.** Cells are processed in chunks of `chunk_size` cells (one compiled program per chunk
 shape; each device's share is padded to a bucket size, 16 rows or at most 25 % more, rows that

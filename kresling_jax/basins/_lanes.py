@@ -5,7 +5,7 @@ inside one `lax.while_loop`. A lane whose cell has met its event (or failed, or 
 writes its result and is refilled from the queue every few steps, so finished cells stop costing
 work; once the queue is empty the pool halves whenever half of its lanes are idle
 (``pool="halving"``: one while loop per width) or keeps its width (``pool="single"``: one while
-loop, compiled about 4× faster, solved up to 1.6× slower; `POOLS`). The solvers are diffrax's FSAL
+loop, compiled 2 to 3 times faster, solved 1.05 to 1.3× slower; `POOLS`). The solvers are diffrax's FSAL
 tableaux (Tsit5, Dopri5, Bosh3, Dopri8) with the error norm and I-controller of
 `diffrax.PIDController`.
 
@@ -154,12 +154,10 @@ def _pool_widths(W: int, pool: str = "halving", min_width: int = _MIN_WIDTH) -> 
     # "single": the full width to the end (one loop: the fastest compile). "halving": down to
     # a few lanes, so that the slow tail of a chunk (a few long transients) runs on a narrow
     # pool. Every width is a while loop of its own (one program, several copies of the step:
-    # most of the compile time). Measured in one process on a 2-core CPU (axial 2,000 cells /
-    # 512 lanes, full 400 cells / 64 lanes): one width solved 1.6× / 1.3× slower, quartering
-    # 1.16× / 1.08× slower (compile 12 s / 24 s against 18 s / 68 s), and one compiled step
-    # over blocks of the pool, stepping only blocks with running lanes, 1.5× / 1.3× slower. A
-    # map of a few thousand cells is compile-bound: `basin_map`'s `pool="auto"` takes "single"
-    # there (the results are bit-identical).
+    # most of the compile time). Measured in one process on a 2-core CPU
+    # (`benchmarks/basin_pools.py`): one width compiled 2 to 3 times faster and solved 1.05× to
+    # 1.3× slower (3.3× on a map of 120 cells, 0.2 s); the strategies give the same results.
+    # `basin_map`'s `pool="auto"` takes "single" below a break-even map size.
     if pool not in POOLS:
         raise ValueError(f"pool must be one of {POOLS}, got {pool!r}")
     widths = [W]

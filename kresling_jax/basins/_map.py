@@ -39,12 +39,12 @@ BASIN_PARAMS = ("delta0", "R0", "r_k", "damping", "omega2")
 BASIN_MODELS = ("auto", "axial", "full")
 BASIN_SOLVERS = tuple(_TABLEAUX)
 BASIN_POOLS = ("auto",) + POOLS
-# `pool="auto"`: a "single" pool below this many cells per device. The break-even of the
-# compile time saved, ΔC, against the solve time lost, (r - 1) τ per cell, n* = ΔC / ((r - 1) τ),
-# with the slowest solve ratio measured (r = 1.6 axial, 1.3 full) and the cost per cell of a
-# map with slow cells (τ = 3.7 ms axial, 66 ms full; δ0 60..70°, t_max 2e4) on a 2-core CPU:
-# ΔC = 12 s / 25 s, n* ≈ 5,500 / 1,250 cells, rounded down (package docstring, "Pool").
-_SINGLE_BELOW = dict(axial=4096, full=1024)
+# `pool="auto"`: a "single" pool below this many cells per device. What a single pool loses is
+# the chunk's slow tail, a fixed cost per chunk (measured, `benchmarks/basin_pools.py`, 2-core
+# CPU: at most 0.5 s axial and 0.9 s full model per chunk, on maps of slow cells), against 9 to
+# 11 s more compile for halving: halving pays from about 12 chunks of the call. Below 8 chunks
+# of the default size, single.
+_SINGLE_BELOW = dict(axial=2**19, full=2**19)
 _INT32_MAX = 2**31 - 1
 
 
@@ -126,11 +126,12 @@ def basin_map(
       between refills of finished lanes.
     - `pool`: ``"auto"`` (default), ``"halving"`` or ``"single"``: the lane pool halves its
       width for the slow tail of a chunk (one compiled loop per width: 4 to 7 of them, the
-      fastest solve) or keeps one width (one loop: compiles 4 to 6 times faster, solves up to
-      1.6× slower). ``"auto"`` takes ``"single"`` when the call has fewer than 4,096 (axial)
-      or 1,024 (full model) cells per device, all chunks together, and ``"halving"``
-      otherwise (the break-even, package docstring). The strategies give bit-identical
-      results, so it is not part of a map's fingerprint: a map resumes under any of them.
+      fastest solve) or keeps one width (one loop: compiles 2 to 3 times faster, solves 1.05
+      to 1.3× slower, a fixed loss per chunk). ``"auto"`` takes ``"single"`` when the call has
+      fewer than 524,288 cells per device (8 chunks of the default size), all chunks
+      together, and ``"halving"`` otherwise (the break-even, package docstring). The
+      strategies give bit-identical results, so it is not part of a map's fingerprint: a map
+      resumes under any of them.
     - `out_dir`: if given, chunks are written there as they finish (atomically) and a rerun
       with the same arguments resumes from them; the finished map is saved as ``basin.npz``.
       Chunks hold `chunk_size` cells whatever the number of devices or processes, so a map

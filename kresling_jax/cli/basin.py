@@ -99,8 +99,8 @@ def register(sub) -> None:
     p.add_argument("--lanes", type=int, default=None,
                    help="integrator lanes per device (default 512 axial, 64 full)")
     p.add_argument("--pool", choices=BASIN_POOLS, default="auto",
-                   help="lane-pool strategy: auto (default: single below 4096 axial / 1024 "
-                   "full-model cells per device, else halving), halving (narrower pools for "
+                   help="lane-pool strategy: auto (default: single below 524288 cells per "
+                   "device, else halving), halving (narrower pools for "
                    "the slow tail: fastest solve) or single (one width: fastest compile); "
                    "the results are the same")
     p.add_argument("--partition", choices=("shard_map", "auto", "none"), default="shard_map",

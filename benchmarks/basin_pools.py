@@ -1,0 +1,122 @@
+"""The lane pool's strategies, ``"halving"`` against ``"single"`` (`basin_map`'s `pool`):
+compile time and solve time of the same maps under both, in one process, and the break-even
+number of cells per device that `pool="auto"` uses.
+
+Maps (one module, n = 8, R0 = 0.917, r_k = r_c = 1, critical damping, float64, Tsit5, rtol
+1e-6, atol 1e-8; δ0 in degrees × initial compressions 0.05 … 0.95):
+
+- axial, 12 δ0 45..65° × 10 (a notebook's quick map) and 250 δ0 40..60° × 200 (50,000 cells,
+  `benchmarks/latency.py`'s map), t1 = 1000;
+- axial and full (6-DOF, off-axis kick 0.02 rad per unit time about E2), δ0 60..70° with
+  t_max 2e4: cells near the boundary with long transients, the slow tail that halving is for;
+- full, 20 δ0 45..65° × 20 compressions, t1 = 600.
+
+Compile s: first call minus the best warm call, each strategy after `jax.clear_caches()` (the design
+statics compile in both and cancel in ``ΔC``). Solve s: `BasinMap.wall_time_s`, best of R warm calls, the two
+strategies alternating. Break-even: the compile time saved by a single pool, ``ΔC``, against
+the solve time it loses per cell, ``(r - 1) τ`` (``r`` the solve ratio single / halving, ``τ``
+halving's solve time per cell): ``n* = ΔC / ((r - 1) τ)`` cells; the largest ``n*`` of a model
+is the least map size where halving could pay (the program compiles once for every chunk of a
+call; with a persistent cache a later call skips the compile and pays a larger load).
+
+    python benchmarks/basin_pools.py [--quick] [--repeats R]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import jax
+import numpy as np
+
+from _common import device_line, md_table, write_results
+
+import kresling_jax.basins as kb
+from kresling_jax.basins import _map
+
+# (name, model, δ0 degrees (start, stop, num), compressions num, extra keywords)
+MAPS = (
+    ("axial, notebook quick map", "axial", (45, 65, 12), 10, {}),
+    ("axial, 50,000 cells", "axial", (40, 60, 250), 200, {}),
+    ("axial, slow cells, t_max 2e4", "axial", (60, 70, 20), 100, dict(t_max=2e4)),
+    ("full, 400 cells, t1 600", "full", (45, 65, 20), 20, dict(t1=600.0)),
+    ("full, slow cells, t_max 2e4", "full", (60, 70, 8), 25, dict(t_max=2e4)),
+)
+QUICK = {"axial, 50,000 cells": (40, 60, 50), "axial, slow cells, t_max 2e4": (60, 70, 10),
+         "full, slow cells, t_max 2e4": (60, 70, 4)}
+
+
+def _run(model, values, comps, pool, kw):
+    full = dict(kick_omega=(0.0, 0.02, 0.0)) if model == "full" else {}
+    t = time.perf_counter()
+    m = kb.basin_map("delta0", values, comps, model=model, pool=pool, **full, **kw)
+    return time.perf_counter() - t, m
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="smaller maps (about a minute)")
+    ap.add_argument("--repeats", type=int, default=3, help="warm calls per strategy")
+    args = ap.parse_args(argv)
+    print(device_line())
+    rows, data, breakeven = [], [], {}
+    for name, model, (a, b, K), M, kw in MAPS:
+        if args.quick and name in QUICK:
+            a, b, K = QUICK[name]
+        values, comps = np.radians(np.linspace(a, b, K)), np.linspace(0.05, 0.95, M)
+        first, solve, labels, widths = {}, {}, {}, {}
+        for pool in ("halving", "single"):
+            jax.clear_caches()
+            _map._compiled_runner.cache_clear()
+            first[pool], m = _run(model, values, comps, pool, kw)
+            labels[pool] = np.asarray(m.labels)
+            solve[pool] = []
+        for _ in range(args.repeats):
+            for pool in ("halving", "single"):
+                wall, m = _run(model, values, comps, pool, kw)
+                solve[pool].append((m.wall_time_s, wall))
+        best = {p: min(s for s, _ in v) for p, v in solve.items()}
+        call = {p: min(w for _, w in v) for p, v in solve.items()}
+        compile_s = {p: first[p] - call[p] for p in first}
+        cells = K * M
+        ratio = best["single"] / best["halving"]
+        dc = compile_s["halving"] - compile_s["single"]
+        tau = best["halving"] / cells
+        nstar = dc / ((ratio - 1.0) * tau) if ratio > 1.0 else float("inf")
+        breakeven[model] = max(breakeven.get(model, 0.0), nstar)
+        same = bool(np.array_equal(labels["halving"], labels["single"]))
+        lanes = min(512 if model == "axial" else 64, cells)
+        rows.append([name, cells, lanes, round(compile_s["halving"], 1),
+                     round(compile_s["single"], 1), round(best["halving"], 3),
+                     round(best["single"], 3), round(ratio, 3),
+                     "never" if not np.isfinite(nstar) else f"{nstar:,.0f}", same])
+        data.append(dict(name=name, model=model, cells=cells, lanes=lanes, compile_s=compile_s,
+                         solve_s=best, ratio=ratio, breakeven_cells=nstar, labels_equal=same))
+        print(md_table(["map", "cells", "lanes", "compile halving", "compile single",
+                        "solve halving", "solve single", "single / halving", "n*",
+                        "labels equal"], rows[-1:]))
+    table = md_table(["map", "cells", "lanes", "compile s halving", "compile s single",
+                      "solve s halving", "solve s single", "solve single / halving",
+                      "break-even n* cells", "labels equal"], rows)
+    load = " ".join(f"{x:.1f}" for x in os.getloadavg())
+    be = ", ".join(f"{m} {'never' if not np.isfinite(v) else f'{v:,.0f}'}"
+                   for m, v in breakeven.items())
+    md = "\n".join([
+        f"<!-- generated by benchmarks/basin_pools.py on "
+        f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} -->", "", device_line(), "",
+        "## Lane-pool strategies: halving against single (one process, float64, Tsit5, "
+        "rtol 1e-6)", "", table, "",
+        f"- Largest break-even per model: {be} cells per device (`pool=\"auto\"` takes "
+        f"\"single\" below `kresling_jax.basins._map._SINGLE_BELOW` = {_map._SINGLE_BELOW}).",
+        f"- Solve: best of {args.repeats} warm calls, strategies alternating; compile: first "
+        "call minus the best warm call. Load average at the end: " + load + " (2 cores).",
+    ]) + "\n"
+    print(md)
+    write_results("basin_pools", md, dict(maps=data, breakeven_cells=breakeven,
+                                          repeats=args.repeats, quick=args.quick))
+
+
+if __name__ == "__main__":
+    main()

@@ -296,6 +296,7 @@ def repr_stable_states(s) -> str:
         ("barrier_deploy", ENERGY), ("barrier_collapse", ENERGY),
         ("compaction_ratio", DIMENSIONLESS),
         ("flat_stiffness", STIFFNESS + " (d²E/dp3² at p3 = 0)"),
+        ("flat_energy", ENERGY + " (E at p3 = 0)"),
         ("num_stationary", None), ("ok", None),
     ]
     notes = ["other_*, saddle_* and barriers are placeholders where has_other is False",

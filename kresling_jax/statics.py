@@ -213,6 +213,8 @@ class StableStates(eqx.Module):
       (``other_height`` in II/III, ``1/other_height`` in IV; **0 where not bistable**, so use
       `has_other` to tell region I from the flat state of region II).
     - `flat_stiffness`: ``d²E/dp3²`` at ``p3 = 0`` (the flat state is a minimum iff ``> 0``).
+    - `flat_energy`: ``E(0)``, the strain energy of the flat state at its minimising twist
+      (`well_criterion`'s barrier of a monostable design).
     - `num_stationary`: number of stationary points of ``E`` in ``0 < p3 < p_max`` other than
       the extended state (found on the grid).
     - `ok`: every minimisation converged and the bookkeeping is consistent.
@@ -233,6 +235,7 @@ class StableStates(eqx.Module):
     barrier_collapse: Float[Array, "..."]
     compaction_ratio: Float[Array, "..."]
     flat_stiffness: Float[Array, "..."]
+    flat_energy: Float[Array, "..."]
     num_stationary: Int[Array, "..."]
     ok: Bool[Array, "..."]
 
@@ -378,6 +381,7 @@ def stable_states(
         barrier_collapse=jnp.where(has_other, e_s - e_ext, 0.0),
         compaction_ratio=eta,
         flat_stiffness=q0,
+        flat_energy=e_all[-1],
         num_stationary=count.astype(jnp.int32),
         ok=ok,
     )
@@ -416,11 +420,10 @@ def well_criterion(mod: KreslingModule, states: StableStates | None = None,
                    **kwargs) -> WellCriterion:
     """The energy criterion's inputs for one design (`vmap` for many), from its `states` (default:
     `stable_states` of `mod`, keyword arguments passed on). Chirality plays no part (energies and
-    heights are mirror-symmetric)."""
+    heights are mirror-symmetric). The flat state's energy is `StableStates.flat_energy`, its
+    twist solve part of `StableStates.ok`."""
     st = stable_states(mod, **kwargs) if states is None else states
-    zero = jnp.zeros_like(jnp.asarray(mod.R0))
-    phi0, ok0 = min_energy_twist(mod, zero)
-    e_flat = module_energy(mod, zero, phi0)
+    e_flat = st.flat_energy
     bi = st.has_other
     h_s = jnp.where(bi, st.saddle_height, 0.0)
     e_s = jnp.where(bi, st.saddle_energy, e_flat)
@@ -429,7 +432,7 @@ def well_criterion(mod: KreslingModule, states: StableStates | None = None,
         barrier=e_s,
         other_energy=jnp.where(bi, st.other_energy, 0.0),
         extended_above=jnp.where(bi, st.extended_height > st.saddle_height, True),
-        ok=st.ok & ok0 & jnp.isfinite(e_s) & jnp.isfinite(h_s),
+        ok=st.ok & jnp.isfinite(e_s) & jnp.isfinite(h_s),
     )
 
 

@@ -67,7 +67,7 @@ def _states(region=3, batch=()):
         other_height=f, other_phi=f * 0 + np.radians(80.0), other_energy=f * 0,
         has_other=jnp.full(batch, True), region=jnp.full(batch, region, jnp.int32),
         saddle_height=f * 1.6, saddle_phi=f, saddle_energy=f * 4e-4, barrier_deploy=f * 4e-4,
-        barrier_collapse=f * 4e-4, compaction_ratio=f, flat_stiffness=-f,
+        barrier_collapse=f * 4e-4, compaction_ratio=f, flat_stiffness=-f, flat_energy=f * 0.1,
         num_stationary=jnp.full(batch, 2, jnp.int32), ok=jnp.full(batch, True))
 
 
@@ -86,7 +86,7 @@ def test_repr_never_fails_under_tracing():
     seen = {}
 
     def f(x):
-        seen["jit"] = repr(StableStates(*[x] * 17))
+        seen["jit"] = repr(StableStates(*[x] * 18))
         return x
 
     jax.jit(f)(jnp.ones(()))

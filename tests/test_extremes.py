@@ -684,9 +684,11 @@ def _basin_cmd(out, *extra):
     return [sys.executable, "-m", "kresling_jax", *_BASIN_ARGS, "--out", str(out), *extra]
 
 
-def _basin_env(cache):
-    # A shared persistent compilation cache keeps the three processes' compilations to one.
-    return dict(os.environ, JAX_PLATFORMS="cpu", JAX_COMPILATION_CACHE_DIR=str(cache),
+def _basin_env():
+    # The suite's persistent compilation cache (tests/conftest.py): the processes share their
+    # compilations with each other and with the rest of the suite (the design statics, say).
+    return dict(os.environ, JAX_PLATFORMS="cpu",
+                JAX_COMPILATION_CACHE_DIR=os.environ["JAX_COMPILATION_CACHE_DIR"],
                 JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
                 JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
 
@@ -707,7 +709,7 @@ def test_killed_basin_run_resumes_to_the_same_map(tmp_path):
     by the resuming process is bit-identical to the one the killed process wrote
     (determinism run to run, across processes)."""
     out = tmp_path / "out"
-    env = _basin_env(tmp_path / "cache")
+    env = _basin_env()
     proc = subprocess.Popen(_basin_cmd(out, "--progress"), env=env, stderr=subprocess.PIPE,
                             stdout=subprocess.DEVNULL)
     seen, deadline = b"", time.monotonic() + 240

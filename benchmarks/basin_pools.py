@@ -11,9 +11,9 @@ Maps (one module, n = 8, R0 = 0.917, r_k = r_c = 1, critical damping, float64, T
   t_max 2e4: cells near the boundary with long transients, the slow tail that halving is for;
 - full, 20 δ0 45..65° × 20 compressions, t1 = 600.
 
-Compile s: first call minus the best warm call, each strategy after `jax.clear_caches()` (the design
-statics compile in both and cancel in ``ΔC``). Solve s: `BasinMap.wall_time_s`, best of R warm calls, the two
-strategies alternating. Break-even: the compile time saved by a single pool, ``ΔC``, against
+Compile s: first call minus the best warm call, each strategy after `jax.clear_caches()` (the
+design statics compile in both and cancel in ``ΔC``). Solve s: `BasinMap.wall_time_s`, best of R
+warm calls, the two strategies alternating. Break-even: the compile time saved by a single pool, ``ΔC``, against
 the solve time it loses per cell, ``(r - 1) τ`` (``r`` the solve ratio single / halving, ``τ``
 halving's solve time per cell): ``n* = ΔC / ((r - 1) τ)`` cells; the largest ``n*`` of a model
 is the least map size where halving could pay (the program compiles once for every chunk of a

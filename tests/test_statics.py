@@ -16,6 +16,7 @@ from kresling_jax.statics import (
     second_stress_free_state,
     stability_sweep,
     stable_states,
+    well_criterion,
 )
 
 N_SWEEP = 60  # avoids δ0 = 67.5° exactly, where the two branches merge (region I)
@@ -102,7 +103,12 @@ def test_region_boundaries_match_model(boundaries):
 
 
 def _flat_curvature_independent(delta0, n=8, R0=0.917):
-    # d²E/dp3² at p3 = 0 from scratch: minimise U(0, φ) over φ, then ∂²U/∂h² = Σ k (1 - L0/L).
+    return _flat_state_independent(delta0, n, R0)[1]
+
+
+def _flat_state_independent(delta0, n=8, R0=0.917):
+    # E(0) and d²E/dp3² at p3 = 0 from scratch: minimise U(0, φ) over φ, then
+    # ∂²U/∂h² = Σ k (1 - L0/L).
     a0 = math.sqrt(1 + 2 * R0**2 * (1 - math.cos(delta0)))
     b0 = math.sqrt(1 + 2 * R0**2 * (1 - math.cos(delta0 + 2 * math.pi / n)))
 
@@ -120,7 +126,7 @@ def _flat_curvature_independent(delta0, n=8, R0=0.917):
     res = minimize_scalar(U, bounds=(start - 0.01, start + 0.01), method="bounded",
                           options=dict(xatol=1e-12))
     La, Lb = lengths(res.x)
-    return n * ((1 - a0 / La) + (1 - b0 / Lb))
+    return res.fun, n * ((1 - a0 / La) + (1 - b0 / Lb))
 
 
 def test_flat_boundary_vs_second_derivative(boundaries):
@@ -131,11 +137,18 @@ def test_flat_boundary_vs_second_derivative(boundaries):
     h2_zero = brentq(lambda d: 1 + 2 * R0**2 * (math.cos(math.pi - 2 * math.pi / n - d)
                                                - math.cos(d)), 0.6, 1.1, xtol=1e-14)
     assert abs(float(boundaries.value[1]) - h2_zero) < 0.5 * float(boundaries.width[1]) + 1e-9
-    # The flat-state curvature of the solver agrees with the independent derivation.
+    # The flat state's curvature and energy agree with the independent derivation, and the
+    # energy is the barrier of a monostable design's criterion.
     d = math.radians(32.0)
     s = states_at(d)
-    np.testing.assert_allclose(float(s.flat_stiffness), _flat_curvature_independent(d),
-                               rtol=1e-6)
+    e_flat, k_flat = _flat_state_independent(d)
+    np.testing.assert_allclose(float(s.flat_stiffness), k_flat, rtol=1e-6)
+    np.testing.assert_allclose(float(s.flat_energy), e_flat, rtol=1e-9)
+    mono = states_at(math.radians(20.0))
+    assert not bool(mono.has_other)
+    np.testing.assert_allclose(float(well_criterion(module(delta0=math.radians(20.0)),
+                                                    mono).barrier),
+                               _flat_state_independent(math.radians(20.0))[0], rtol=1e-9)
 
 
 def test_r0_sweep_boundaries(base):

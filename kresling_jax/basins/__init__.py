@@ -83,12 +83,12 @@ halving / single):
 | full, 20 δ0 × 20 compressions, one module, t1 600 | 400 | 64 | 22.2 / 11.9 | 1.08 / 1.42 |
 | full, δ0 60..70° × 25, t_max 2e4 (slow cells) | 200 | 64 | 17.5 / 6.5 | 8.98 / 9.85 |
 
-The solve time a single pool loses is the chunk's tail, a cost per chunk that does not grow with
-the chunk's cells (0.07 s on the 50,000-cell map, at most 0.5 s axial and 0.9 s full on the maps
-of slow cells), against 9 to 11 s more compile for halving: halving pays from about 12 chunks
-of a call on. ``"auto"`` takes ``"single"`` below 524,288 cells per device (8 chunks of the
-default size), every chunk's share of the call together (the program compiles once and solves
-every chunk), and ``"halving"`` from there on. A pool narrower than 16 lanes has one width
+The solve time a single pool loses is spent in the chunk's tail, where its idle lanes are still
+stepped, not in every cell (0.07 s on the 50,000-cell map, at most 0.5 s axial and 0.9 s full on
+the maps of slow cells), against 6 to 11 s more compile for halving: halving pays from about 12
+such chunks of a call on. ``"auto"`` takes ``"single"`` below 524,288 cells per device (8 chunks
+of the default size), every chunk's share of the call together (the program compiles once and
+solves every chunk), and ``"halving"`` from there on. A pool narrower than 16 lanes has one width
 either way. The results are bit-identical (every lane integrates its own cell with its own step
 size; tested, and checked on the maps above: labels), so the strategy is not part of the
 chunks' fingerprint.

@@ -5,8 +5,8 @@ inside one `lax.while_loop`. A lane whose cell has met its event (or failed, or 
 writes its result and is refilled from the queue every few steps, so finished cells stop costing
 work; once the queue is empty the pool halves whenever half of its lanes are idle
 (``pool="halving"``: one while loop per width) or keeps its width (``pool="single"``: one while
-loop, compiled 2 to 3 times faster, solved 1.05 to 1.3× slower; `POOLS`). The solvers are diffrax's FSAL
-tableaux (Tsit5, Dopri5, Bosh3, Dopri8) with the error norm and I-controller of
+loop, compiled 2 to 3 times faster, solved 1.05 to 1.3× slower; `POOLS`). The solvers are
+diffrax's FSAL tableaux (Tsit5, Dopri5, Bosh3, Dopri8) with the error norm and I-controller of
 `diffrax.PIDController`.
 
 The system is a `LaneSystem`: a right-hand side, observables (anything the event needs, e.g.

@@ -40,10 +40,10 @@ BASIN_MODELS = ("auto", "axial", "full")
 BASIN_SOLVERS = tuple(_TABLEAUX)
 BASIN_POOLS = ("auto",) + POOLS
 # `pool="auto"`: a "single" pool below this many cells per device. What a single pool loses is
-# the chunk's slow tail, a fixed cost per chunk (measured, `benchmarks/basin_pools.py`, 2-core
-# CPU: at most 0.5 s axial and 0.9 s full model per chunk, on maps of slow cells), against 9 to
-# 11 s more compile for halving: halving pays from about 12 chunks of the call. Below 8 chunks
-# of the default size, single.
+# spent in a chunk's slow tail, not in every cell (measured, `benchmarks/basin_pools.py`, 2-core
+# CPU: 0.07 s on a 50,000-cell map, at most 0.5 s axial and 0.9 s full model on maps of slow
+# cells), against 6 to 11 s more compile for halving: halving pays from about 12 such chunks
+# of a call. Below 8 chunks of the default size, single.
 _SINGLE_BELOW = dict(axial=2**19, full=2**19)
 _INT32_MAX = 2**31 - 1
 

@@ -1,6 +1,6 @@
 """The lane pool's strategies, ``"halving"`` against ``"single"`` (`basin_map`'s `pool`):
-compile time and solve time of the same maps under both, in one process, and the break-even
-number of cells per device that `pool="auto"` uses.
+compile time and solve time of the same maps under both, in one process, and after how many
+chunks halving's longer compile pays back (what `pool="auto"` decides by).
 
 Maps (one module, n = 8, R0 = 0.917, r_k = r_c = 1, critical damping, float64, Tsit5, rtol
 1e-6, atol 1e-8; δ0 in degrees × initial compressions 0.05 … 0.95):
@@ -13,11 +13,13 @@ Maps (one module, n = 8, R0 = 0.917, r_k = r_c = 1, critical damping, float64, T
 
 Compile s: first call minus the best warm call, each strategy after `jax.clear_caches()` (the
 design statics compile in both and cancel in ``ΔC``). Solve s: `BasinMap.wall_time_s`, best of R
-warm calls, the two strategies alternating. Break-even: the compile time saved by a single pool, ``ΔC``, against
-the solve time it loses per cell, ``(r - 1) τ`` (``r`` the solve ratio single / halving, ``τ``
-halving's solve time per cell): ``n* = ΔC / ((r - 1) τ)`` cells; the largest ``n*`` of a model
-is the least map size where halving could pay (the program compiles once for every chunk of a
-call; with a persistent cache a later call skips the compile and pays a larger load).
+warm calls, the two strategies alternating. What a single pool loses,
+``loss = solve single - solve halving``, is spent in a chunk's slow tail; halving's extra
+compile ``ΔC`` pays back after ``ΔC / loss`` chunks like it (the program compiles once for every
+chunk of a call; with a persistent cache a later call skips the compile and loads a larger
+program). `pool="auto"` takes "single" below a map size of a few such chunks
+(`kresling_jax.basins._map._SINGLE_BELOW`). Compile times vary by up to 2× from run to run on a
+shared 2-core machine: run it more than once before changing that threshold.
 
     python benchmarks/basin_pools.py [--quick] [--repeats R]
 """
@@ -34,6 +36,7 @@ import numpy as np
 from _common import device_line, md_table, write_results
 
 import kresling_jax.basins as kb
+from kresling_jax._batching import bucket_size
 from kresling_jax.basins import _map
 
 # (name, model, δ0 degrees (start, stop, num), compressions num, extra keywords)
@@ -46,6 +49,11 @@ MAPS = (
 )
 QUICK = {"axial, 50,000 cells": (40, 60, 50), "axial, slow cells, t_max 2e4": (60, 70, 10),
          "full, slow cells, t_max 2e4": (60, 70, 4)}
+
+
+HEADER = ["map", "cells", "lanes", "compile s halving", "compile s single", "solve s halving",
+          "solve s single", "solve single / halving", "loss s", "halving pays after (chunks)",
+          "labels equal"]
 
 
 def _run(model, values, comps, pool, kw):
@@ -61,12 +69,12 @@ def main(argv=None) -> None:
     ap.add_argument("--repeats", type=int, default=3, help="warm calls per strategy")
     args = ap.parse_args(argv)
     print(device_line())
-    rows, data, breakeven = [], [], {}
+    rows, data, paybacks = [], [], {}
     for name, model, (a, b, K), M, kw in MAPS:
         if args.quick and name in QUICK:
             a, b, K = QUICK[name]
         values, comps = np.radians(np.linspace(a, b, K)), np.linspace(0.05, 0.95, M)
-        first, solve, labels, widths = {}, {}, {}, {}
+        first, solve, labels = {}, {}, {}
         for pool in ("halving", "single"):
             jax.clear_caches()
             _map._compiled_runner.cache_clear()
@@ -83,38 +91,37 @@ def main(argv=None) -> None:
         cells = K * M
         ratio = best["single"] / best["halving"]
         dc = compile_s["halving"] - compile_s["single"]
-        tau = best["halving"] / cells
-        nstar = dc / ((ratio - 1.0) * tau) if ratio > 1.0 else float("inf")
-        breakeven[model] = max(breakeven.get(model, 0.0), nstar)
+        loss = best["single"] - best["halving"]
+        payback = dc / loss if loss > 0 else float("inf")
+        paybacks[model] = min(paybacks.get(model, float("inf")), payback)
         same = bool(np.array_equal(labels["halving"], labels["single"]))
-        lanes = min(512 if model == "axial" else 64, cells)
+        lanes = min(512 if model == "axial" else 64, bucket_size(cells))  # as basin_map
         rows.append([name, cells, lanes, round(compile_s["halving"], 1),
                      round(compile_s["single"], 1), round(best["halving"], 3),
-                     round(best["single"], 3), round(ratio, 3),
-                     "never" if not np.isfinite(nstar) else f"{nstar:,.0f}", same])
+                     round(best["single"], 3), round(ratio, 3), round(loss, 3),
+                     "never" if not np.isfinite(payback) else round(payback, 1), same])
         data.append(dict(name=name, model=model, cells=cells, lanes=lanes, compile_s=compile_s,
-                         solve_s=best, ratio=ratio, breakeven_cells=nstar, labels_equal=same))
-        print(md_table(["map", "cells", "lanes", "compile halving", "compile single",
-                        "solve halving", "solve single", "single / halving", "n*",
-                        "labels equal"], rows[-1:]))
-    table = md_table(["map", "cells", "lanes", "compile s halving", "compile s single",
-                      "solve s halving", "solve s single", "solve single / halving",
-                      "break-even n* cells", "labels equal"], rows)
+                         solve_s=best, ratio=ratio, loss_s=loss, payback_chunks=payback,
+                         labels_equal=same))
+        print(md_table(HEADER, rows[-1:]))
+    table = md_table(HEADER, rows)
     load = " ".join(f"{x:.1f}" for x in os.getloadavg())
-    be = ", ".join(f"{m} {'never' if not np.isfinite(v) else f'{v:,.0f}'}"
-                   for m, v in breakeven.items())
+    pay = ", ".join(f"{m} {'never' if not np.isfinite(v) else f'{v:.0f}'}"
+                    for m, v in paybacks.items())
     md = "\n".join([
         f"<!-- generated by benchmarks/basin_pools.py on "
         f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} -->", "", device_line(), "",
         "## Lane-pool strategies: halving against single (one process, float64, Tsit5, "
         "rtol 1e-6)", "", table, "",
-        f"- Largest break-even per model: {be} cells per device (`pool=\"auto\"` takes "
-        f"\"single\" below `kresling_jax.basins._map._SINGLE_BELOW` = {_map._SINGLE_BELOW}).",
+        f"- Fewest chunks after which halving pays for its compile, per model: {pay} "
+        "(`pool=\"auto\"` takes \"single\" below "
+        f"`kresling_jax.basins._map._SINGLE_BELOW` = {_map._SINGLE_BELOW} cells per device).",
         f"- Solve: best of {args.repeats} warm calls, strategies alternating; compile: first "
-        "call minus the best warm call. Load average at the end: " + load + " (2 cores).",
+        "call minus the best warm call (design statics included in both). Load average at the "
+        "end: " + load + " (2 cores).",
     ]) + "\n"
     print(md)
-    write_results("basin_pools", md, dict(maps=data, breakeven_cells=breakeven,
+    write_results("basin_pools", md, dict(maps=data, payback_chunks=paybacks,
                                           repeats=args.repeats, quick=args.quick))
 
 

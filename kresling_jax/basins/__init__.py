@@ -77,21 +77,23 @@ halving / single):
 
 | map | cells | lanes | compile | solve |
 |---|---|---|---|---|
-| axial, 12 δ0 × 10 compressions (a notebook's quick map) | 120 | 120 | 12.4 / 6.0 | 0.08 / 0.26 |
-| axial, 250 δ0 40..60° × 200 compressions | 50,000 | 512 | 14.0 / 5.4 | 1.52 / 1.59 |
-| axial, δ0 60..70° × 100, t_max 2e4 (slow cells) | 2,000 | 512 | 19.5 / 8.2 | 10.8 / 11.3 |
-| full, 20 δ0 × 20 compressions, one module, t1 600 | 400 | 64 | 22.2 / 11.9 | 1.08 / 1.42 |
-| full, δ0 60..70° × 25, t_max 2e4 (slow cells) | 200 | 64 | 17.5 / 6.5 | 8.98 / 9.85 |
+| axial, 12 δ0 × 10 compressions (a notebook's quick map) | 120 | 128 | 12.8 / 6.8 | 0.14 / 0.29 |
+| axial, 250 δ0 40..60° × 200 compressions | 50,000 | 512 | 17.4 / 8.1 | 1.64 / 1.65 |
+| axial, δ0 60..70° × 100, t_max 2e4 (slow cells) | 2,000 | 512 | 14.9 / 7.1 | 9.85 / 9.72 |
+| full, 20 δ0 × 20 compressions, one module, t1 600 | 400 | 64 | 15.4 / 7.8 | 0.97 / 1.34 |
+| full, δ0 60..70° × 25, t_max 2e4 (slow cells) | 200 | 64 | 12.8 / 11.9 | 9.94 / 10.6 |
 
 The solve time a single pool loses is spent in the chunk's tail, where its idle lanes are still
-stepped, not in every cell (0.07 s on the 50,000-cell map, at most 0.5 s axial and 0.9 s full on
-the maps of slow cells), against 6 to 11 s more compile for halving: halving pays from about 12
-such chunks of a call on. ``"auto"`` takes ``"single"`` below 524,288 cells per device (8 chunks
-of the default size), every chunk's share of the call together (the program compiles once and
-solves every chunk), and ``"halving"`` from there on. A pool narrower than 16 lanes has one width
-either way. The results are bit-identical (every lane integrates its own cell with its own step
-size; tested, and checked on the maps above: labels), so the strategy is not part of the
-chunks' fingerprint.
+stepped, not in every cell: 0.01 s on the 50,000-cell map, none measurable on the axial map of
+slow cells, 0.4 to 0.9 s on the full-model maps. Over three runs of the benchmark halving's
+longer compile (6 to 11 s, once 1 s: compile times varied by up to 2× from run to run on that
+machine) paid back after 39 chunks at the earliest for the axial model, and after 12 to 30
+chunks for the full one (once after 1). ``"auto"`` takes ``"single"`` below 524,288 cells per
+device (8 chunks of the default size), every chunk's share of the call together (the program
+compiles once and solves every chunk), and ``"halving"`` from there on. A pool narrower than 16
+lanes has one width either way. The results are bit-identical (every lane integrates its own
+cell with its own step size; tested, and checked on the maps above: labels), so the strategy
+is not part of the chunks' fingerprint.
 
 **Scale.** Cells are processed in chunks of `chunk_size` cells (one compiled program per chunk
 shape; each device's share is padded to a bucket size, 16 rows or at most 25 % more, rows that

@@ -5,7 +5,7 @@ inside one `lax.while_loop`. A lane whose cell has met its event (or failed, or 
 writes its result and is refilled from the queue every few steps, so finished cells stop costing
 work; once the queue is empty the pool halves whenever half of its lanes are idle
 (``pool="halving"``: one while loop per width) or keeps its width (``pool="single"``: one while
-loop, compiled 2 to 3 times faster, solved 1.05 to 1.3× slower; `POOLS`). The solvers are
+loop, compiled about twice as fast, solved up to 1.4× slower; `POOLS`). The solvers are
 diffrax's FSAL tableaux (Tsit5, Dopri5, Bosh3, Dopri8) with the error norm and I-controller of
 `diffrax.PIDController`.
 
@@ -155,8 +155,8 @@ def _pool_widths(W: int, pool: str = "halving", min_width: int = _MIN_WIDTH) -> 
     # a few lanes, so that the slow tail of a chunk (a few long transients) runs on a narrow
     # pool. Every width is a while loop of its own (one program, several copies of the step:
     # most of the compile time). Measured in one process on a 2-core CPU
-    # (`benchmarks/basin_pools.py`): one width compiled 2 to 3 times faster and solved 1.05× to
-    # 1.3× slower (3.3× on a map of 120 cells, 0.2 s); the strategies give the same results.
+    # (`benchmarks/basin_pools.py`): one width compiled about twice as fast and solved up to
+    # 1.4× slower (2 to 3× on a map of 120 cells, 0.2 s); the strategies give the same results.
     # `basin_map`'s `pool="auto"` takes "single" below a break-even map size.
     if pool not in POOLS:
         raise ValueError(f"pool must be one of {POOLS}, got {pool!r}")

@@ -40,10 +40,10 @@ BASIN_MODELS = ("auto", "axial", "full")
 BASIN_SOLVERS = tuple(_TABLEAUX)
 BASIN_POOLS = ("auto",) + POOLS
 # `pool="auto"`: a "single" pool below this many cells per device. What a single pool loses is
-# spent in a chunk's slow tail, not in every cell (measured, `benchmarks/basin_pools.py`, 2-core
-# CPU: 0.07 s on a 50,000-cell map, at most 0.5 s axial and 0.9 s full model on maps of slow
-# cells), against 6 to 11 s more compile for halving: halving pays from about 12 such chunks
-# of a call. Below 8 chunks of the default size, single.
+# spent in a chunk's slow tail, not in every cell (`benchmarks/basin_pools.py`, 2-core CPU, three
+# runs: at most 0.5 s per chunk axial, 0.4 to 0.9 s full), against 6 to 11 s more compile for
+# halving: it paid back after 39 chunks at the earliest (axial) and 12 to 30 (full). Below 8
+# chunks of the default size, single (package docstring, "Pool").
 _SINGLE_BELOW = dict(axial=2**19, full=2**19)
 _INT32_MAX = 2**31 - 1
 
@@ -126,8 +126,8 @@ def basin_map(
       between refills of finished lanes.
     - `pool`: ``"auto"`` (default), ``"halving"`` or ``"single"``: the lane pool halves its
       width for the slow tail of a chunk (one compiled loop per width: 4 to 7 of them, the
-      fastest solve) or keeps one width (one loop: compiles 2 to 3 times faster, solves 1.05
-      to 1.3× slower, a fixed loss per chunk). ``"auto"`` takes ``"single"`` when the call has
+      fastest solve) or keeps one width (one loop: compiles about twice as fast, solves up
+      to 1.4× slower, a loss in each chunk's tail). ``"auto"`` takes ``"single"`` when the call has
       fewer than 524,288 cells per device (8 chunks of the default size), all chunks
       together, and ``"halving"`` otherwise (the break-even, package docstring). The
       strategies give bit-identical results, so it is not part of a map's fingerprint: a map

@@ -36,7 +36,6 @@ import numpy as np
 from _common import device_line, md_table, write_results
 
 import kresling_jax.basins as kb
-from kresling_jax._batching import bucket_size
 from kresling_jax.basins import _map
 
 # (name, model, δ0 degrees (start, stop, num), compressions num, extra keywords)
@@ -95,7 +94,8 @@ def main(argv=None) -> None:
         payback = dc / loss if loss > 0 else float("inf")
         paybacks[model] = min(paybacks.get(model, float("inf")), payback)
         same = bool(np.array_equal(labels["halving"], labels["single"]))
-        lanes = min(512 if model == "axial" else 64, bucket_size(cells))  # as basin_map
+        # The pool width basin_map takes on one device: the default, capped at the padded chunk.
+        lanes = min(_map._DEFAULT_LANES[model], _map._chunk_order(cells, 1)[0])
         rows.append([name, cells, lanes, round(compile_s["halving"], 1),
                      round(compile_s["single"], 1), round(best["halving"], 3),
                      round(best["single"], 3), round(ratio, 3), round(loss, 3),

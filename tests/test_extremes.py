@@ -685,10 +685,10 @@ def _basin_cmd(out, *extra):
 
 
 def _basin_env():
-    # The suite's persistent compilation cache (tests/conftest.py): the processes share their
-    # compilations with each other and with the rest of the suite (the design statics, say).
+    # The environment carries the suite's persistent compilation cache (tests/conftest.py sets
+    # JAX_COMPILATION_CACHE_DIR): the processes share their compilations with each other and
+    # with the rest of the suite (the design statics, say).
     return dict(os.environ, JAX_PLATFORMS="cpu",
-                JAX_COMPILATION_CACHE_DIR=os.environ["JAX_COMPILATION_CACHE_DIR"],
                 JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
                 JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
 

@@ -45,6 +45,9 @@ BASIN_POOLS = ("auto",) + POOLS
 # halving: it paid back after 39 chunks at the earliest (axial) and 12 to 30 (full). Below 8
 # chunks of the default size, single (package docstring, "Pool").
 _SINGLE_BELOW = dict(axial=2**19, full=2**19)
+# Default pool width per device (`basin_map`'s `lanes`): cache-sized, measured on CPU
+# (``benchmarks/basin_throughput.py``).
+_DEFAULT_LANES = dict(axial=512, full=64)
 _INT32_MAX = 2**31 - 1
 
 
@@ -229,7 +232,7 @@ def basin_map(
     layout = _layout(devices, partition)
     S = 4 if model == "axial" else 13
     if lanes is None:
-        lanes = 512 if model == "axial" else 64  # cache-sized; measured on CPU
+        lanes = _DEFAULT_LANES[model]
     total = K * K2 * M
 
     config = dict(param=param, param2=param2, values=vals.tolist(), values2=vals2.tolist(),

@@ -31,14 +31,22 @@ def batched(name: str, fn, n: int, n_rows: int, batch: int, *arrays):
     """Apply a jitted row-wise ``fn(*arrays, n=n)`` to NumPy `arrays` (leading axis `n_rows`)
     in fixed-size batches (padding repeats the last row), so that every size shares one
     compilation; through `kresling_jax._export` under the program name `name` (a later
-    process skips the tracing as well). Returns the pytree of NumPy results, `n_rows` long."""
+    process skips the tracing as well). Returns the pytree of NumPy results, `n_rows` long.
+
+    The results depend on `arrays` and `n` only, so with a compilation cache on they are kept
+    too (`kresling_jax._export.stored`): a later call with the same rows (a basin map run
+    again with new tolerances, a longer duration, other kicks) reads them back."""
     run = lambda a: fn(*a[0], n=a[1])  # noqa: E731
-    outs = []
-    for s0 in range(0, n_rows, batch):
-        idx = np.minimum(np.arange(s0, s0 + batch), n_rows - 1)
-        res = jax.device_get(_export.call(name, run, (tuple(a[idx] for a in arrays), n)))
-        outs.append(jax.tree_util.tree_map(lambda x: x[: min(batch, n_rows - s0)], res))
-    return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *outs)
+
+    def compute(*arrays):
+        outs = []
+        for s0 in range(0, n_rows, batch):
+            idx = np.minimum(np.arange(s0, s0 + batch), n_rows - 1)
+            res = jax.device_get(_export.call(name, run, (tuple(a[idx] for a in arrays), n)))
+            outs.append(jax.tree_util.tree_map(lambda x: x[: min(batch, n_rows - s0)], res))
+        return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *outs)
+
+    return _export.stored(name, compute, (n, n_rows, batch), tuple(map(np.asarray, arrays)))
 
 
 @functools.partial(jax.jit, static_argnames=("n",))

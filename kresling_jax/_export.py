@@ -22,6 +22,13 @@ It is used only where it is safe and pays:
   checks are traced as NaN substitutions, `_runtime_checks_as_nan`). A function that still
   cannot be exported is called the ordinary way.
 
+`stored` keeps a function's *results* the same way, for the few computations whose inputs
+repeat between commands and whose outputs are small next to their cost: the statics of a basin
+map's designs and the initial twists of its cells do not depend on the tolerances, the
+duration or the kicks, so a map computed again with a new ``--rtol`` reads them back instead
+of solving them again. Its key adds the bytes of every input array to a program's key (and
+``XLA_FLAGS``, which may change the compiled arithmetic).
+
 The key of a program hashes the name its caller gives, the structure and static fields of the
 arguments (static fields of equinox modules are part of the tree structure), every leaf's shape,
 dtype and weak type, the source of the package (so an edited checkout never runs a stale
@@ -43,8 +50,13 @@ from pathlib import Path
 
 import equinox as eqx
 import jax
+import numpy as np
 
 _SUBDIR = "exported"
+_RESULTS = "results"
+# Size cap of the stored results (`stored`, bytes): least recently used files go first. A
+# 50,000-cell basin map stores about 0.5 MB.
+MAX_RESULT_BYTES = 256 * 1024**2
 
 
 @functools.cache
@@ -254,3 +266,50 @@ def compiled(name: str, fn, args):
                                                                           eqx.is_array))))
 
     return f
+
+
+def stored(name: str, fn, static, arrays: tuple):
+    """``fn(*arrays)``, read back from the cache when the same inputs were computed before.
+
+    For concrete NumPy `arrays` and a `fn` returning a pytree of NumPy arrays that depends on
+    nothing but `arrays`, `static` (hashable configuration, part of the key) and the package
+    source. The result is written to ``results/`` beside the serialized programs (pickled,
+    written whole, as the programs are) and read back by any later call with the same `name`,
+    `static`, array bytes, shapes and dtypes, package source, jax version, backend, float
+    policy and ``XLA_FLAGS``. With no persistent compilation cache on, `fn` is called and
+    nothing is written."""
+    folder = program_dir()
+    if folder is None:
+        return fn(*arrays)
+    h = hashlib.sha256(program_key(name, arrays, None, static).encode())
+    h.update(os.environ.get("XLA_FLAGS", "").encode())
+    for a in arrays:
+        h.update(np.ascontiguousarray(a).tobytes())
+    path = folder.parent / _RESULTS / f"{name}-{h.hexdigest()[:32]}.pkl"
+    if path.exists():
+        try:
+            result = pickle.loads(path.read_bytes())
+            os.utime(path)  # recently used: evicted last
+            return result
+        except Exception:  # a truncated or foreign file: compute afresh and overwrite it
+            pass
+    result = fn(*arrays)
+    _write_atomic(path, pickle.dumps(result))
+    _evict(path.parent, MAX_RESULT_BYTES)
+    return result
+
+
+def _evict(folder: Path, max_bytes: int) -> None:
+    """Delete the least recently used files of `folder` until it holds at most `max_bytes`."""
+    entries = []
+    for e in os.scandir(folder):
+        with contextlib.suppress(OSError):  # removed meanwhile by another process
+            st = e.stat()
+            entries.append((st.st_mtime, st.st_size, e.path))
+    total = sum(size for _, size, _ in entries)
+    for _, size, name in sorted(entries):
+        if total <= max_bytes:
+            break
+        with contextlib.suppress(OSError):
+            os.remove(name)
+        total -= size

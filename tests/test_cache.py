@@ -122,8 +122,10 @@ if sys.argv[1] == "second":
     _map._pool = _partition._pool = traced_again
 main(["run", "single55", "--t1", "2", "--json", "--out", sys.argv[2] + "-run"])
 main(["grad", "stored_energy", "--compression", "0.6", "--json"])
+# The second map differs in its tolerance only: its statics and initial twists are read back
+# (`_export.stored`), and its pool is the same program (tolerances are traced arguments).
 main(["basin", "--start", "50", "--stop", "66", "--num", "3", "--compression-num", "4",
-      "--json", "--out", sys.argv[2]])
+      "--rtol", "1e-6" if sys.argv[1] == "first" else "1e-7", "--json", "--out", sys.argv[2]])
 """
 
 
@@ -143,6 +145,10 @@ def test_second_process_skips_tracing(tmp_path):
     programs = sorted(p.name.split("-")[0] for p in cache.rglob("exported/*.bin"))
     assert programs == ["basin_pool", "basin_twists", "design_statics", "run_scene",
                         "value_and_grad"]
+    # Stored results: the statics of the scene's design and of the map's three, and the map's
+    # initial twists, written by the first process only.
+    results = sorted(p.name.split("-")[0] for p in cache.rglob("results/*.pkl"))
+    assert results == ["basin_twists", "design_statics", "design_statics"]
 
 
 def test_exported_call_composes_with_transforms():
@@ -167,3 +173,41 @@ def test_exported_call_composes_with_transforms():
     slope = jax.grad(lambda x: _export.call("toy_program", f, (x, 2.0))["y"])(0.3)
     assert jnp.allclose(jitted, out["y"]) and jnp.allclose(mapped, out["y"])
     assert jnp.allclose(slope, 2.0 * jnp.cos(0.3))
+
+
+def test_stored_results_are_keyed_by_the_input_bytes(monkeypatch, tmp_path):
+    import numpy as np
+
+    from kresling_jax import _export
+
+    monkeypatch.setattr(_export, "program_dir", lambda: tmp_path / "exported")
+    calls = []
+
+    def f(x, y):
+        calls.append(1)
+        return {"sum": x + y, "max": np.maximum(x, y)}
+
+    x, y = np.linspace(0.0, 1.0, 4), np.full(4, 0.5)
+    first = _export.stored("toy", f, 3, (x, y))
+    again = _export.stored("toy", f, 3, (x.copy(), y.copy()))  # same bytes: read back
+    assert len(calls) == 1 and set(again) == {"sum", "max"}
+    assert all(np.array_equal(first[k], again[k]) for k in first)
+    files = list((tmp_path / "results").glob("toy-*.pkl"))
+    assert len(files) == 1
+    # Another input value, dtype or static configuration is another result.
+    _export.stored("toy", f, 3, (x, y + 1e-12))
+    _export.stored("toy", f, 3, (x.astype(np.float32), y))
+    _export.stored("toy", f, 4, (x, y))
+    assert len(calls) == 4 and len(list((tmp_path / "results").glob("toy-*.pkl"))) == 4
+    # A truncated file is computed again and overwritten.
+    files[0].write_bytes(b"\x80")
+    assert np.array_equal(_export.stored("toy", f, 3, (x, y))["sum"], x + y) and len(calls) == 5
+    # Beyond the size cap the least recently used files go first.
+    monkeypatch.setattr(_export, "MAX_RESULT_BYTES", 2 * files[0].stat().st_size)
+    _export.stored("toy", f, 5, (x, y))
+    assert len(list((tmp_path / "results").glob("toy-*.pkl"))) == 2
+    # With no compilation cache on, nothing is stored.
+    monkeypatch.setattr(_export, "program_dir", lambda: None)
+    _export.stored("toy", f, 3, (x, y))
+    _export.stored("toy", f, 3, (x, y))
+    assert len(calls) == 8

@@ -132,8 +132,9 @@ def main(argv=None) -> None:
         f"Floor `python -c \"import jax, diffrax\"`: **{floor:.2f} s** (median of "
         f"{max(3, args.repeat)}, same run). Every entry is the median of {args.repeat} "
         "call(s). Cold: a first call on an empty compilation cache; warm: a later call on the "
-        "same cache (a basin map writes to a new output directory every call, so it is "
-        "computed again, not read back). Targets are seconds beyond the floor, or total where "
+        "same cache (a basin map writes to a new output directory every call, so its cells "
+        "are solved again; the statics of its designs and its cells' initial twists, which "
+        "no tolerance changes, are read back from the cache). Targets are seconds beyond the floor, or total where "
         "a command imports no jax.", "",
         table, "",
         f"Machine: {info.get('cpu_model', info['processor'])}, {info['cpu_count']} cores, "

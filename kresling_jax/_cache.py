@@ -14,7 +14,10 @@ Where the cache lives:
 - else ``~/.cache/kresling_jax``.
 
 The command line turns it on for every command; the Python API does so once a user calls
-`enable_cache` (before the first compilation of the process).
+`enable_cache` (before the first compilation of the process). With it on, the package also keeps
+its programs already traced (``exported/``, `kresling_jax._export`) and the few results whose
+inputs repeat between calls (``results/``, at most 256 MiB: the statics of the designs of a
+basin map or of a scene's chain, and the initial twists of a map's cells), beside JAX's entries.
 """
 
 from __future__ import annotations

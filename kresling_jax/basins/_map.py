@@ -107,7 +107,8 @@ def basin_map(
       sizes, so nearby map sizes share it). With a compilation cache on
       (`kresling_jax.enable_cache`, the command line always) the design statics, the initial
       twists and (on one device, one process) the pool are kept as serialized programs: a
-      later process neither traces nor compiles them.
+      later process neither traces nor compiles them; and the statics and initial twists of
+      the same designs and compressions are read back, not solved again.
     - `t1`: first horizon (default 1000). `t_max`: cap of the **adaptive horizon** (default
       ``max(DEFAULT_T_MAX, t1)`` = 3e5): a cell still undecided at `t1` carries on in its lane,
       up to `t_max`, while decided cells have already left the pool (only slow cells pay; cells

@@ -295,17 +295,22 @@ def stored(name: str, fn, static, arrays: tuple):
             pass
     result = fn(*arrays)
     _write_atomic(path, pickle.dumps(result))
-    _evict(path.parent, MAX_RESULT_BYTES)
+    _evict(path.parent, MAX_RESULT_BYTES, keep=path)
     return result
 
 
-def _evict(folder: Path, max_bytes: int) -> None:
-    """Delete the least recently used files of `folder` until it holds at most `max_bytes`."""
+def _evict(folder: Path, max_bytes: int, keep: Path) -> None:
+    """Delete the least recently used files of `folder` (`keep` aside: file times are coarser
+    than a quick succession of writes) until it holds at most `max_bytes`."""
     entries = []
     for e in os.scandir(folder):
+        if e.path == str(keep):
+            continue
         with contextlib.suppress(OSError):  # removed meanwhile by another process
             st = e.stat()
             entries.append((st.st_mtime, st.st_size, e.path))
+    with contextlib.suppress(OSError):
+        entries.append((float("inf"), keep.stat().st_size, str(keep)))
     total = sum(size for _, size, _ in entries)
     for _, size, name in sorted(entries):
         if total <= max_bytes:

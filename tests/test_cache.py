@@ -204,8 +204,10 @@ def test_stored_results_are_keyed_by_the_input_bytes(monkeypatch, tmp_path):
     assert np.array_equal(_export.stored("toy", f, 3, (x, y))["sum"], x + y) and len(calls) == 5
     # Beyond the size cap the least recently used files go first.
     monkeypatch.setattr(_export, "MAX_RESULT_BYTES", 2 * files[0].stat().st_size)
-    _export.stored("toy", f, 5, (x, y))
+    newest = _export.stored("toy", f, 5, (x, y))
     assert len(list((tmp_path / "results").glob("toy-*.pkl"))) == 2
+    kept = _export.stored("toy", f, 5, (x, y))  # the file just written is never evicted
+    assert np.array_equal(kept["sum"], newest["sum"]) and len(calls) == 6
     # With no compilation cache on, nothing is stored.
     monkeypatch.setattr(_export, "program_dir", lambda: None)
     _export.stored("toy", f, 3, (x, y))

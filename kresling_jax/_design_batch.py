@@ -89,6 +89,8 @@ def well_criterion_of(st: dict, index=slice(None)) -> WellCriterion:
 
 def statics_of(designs: np.ndarray, n: int) -> dict:
     """`design_statics` of NumPy design rows ``(D, len(DESIGN_COLUMNS))`` (`design_rows`), in
-    batches of `STATICS_BATCH` through one shared program (per side count `n` and dtype)."""
+    batches of `STATICS_BATCH` through one shared program (per side count `n` and dtype). Only
+    the four columns that enter the statics are passed, so that rows differing in damping or
+    kick share the program's input and its stored results."""
     return batched("design_statics", design_statics, n, designs.shape[0], STATICS_BATCH,
-                   designs)
+                   np.ascontiguousarray(designs[:, :4]))

@@ -213,3 +213,33 @@ def test_stored_results_are_keyed_by_the_input_bytes(monkeypatch, tmp_path):
     _export.stored("toy", f, 3, (x, y))
     _export.stored("toy", f, 3, (x, y))
     assert len(calls) == 8
+
+
+def test_basin_statics_and_twists_are_read_back_across_damping_and_kicks(monkeypatch,
+                                                                         tmp_path):
+    import numpy as np
+
+    import kresling_jax as kj
+    from kresling_jax import _export, basins
+
+    monkeypatch.setattr(_export, "program_dir", lambda: tmp_path / "exported")
+    grid, comps = np.radians([50.0, 60.0])[:, None], np.array([0.3, 0.6])
+
+    def prepare(damping, omega2=0.0, comps=comps):
+        return basins._prepare(kj.module(), damping, grid, ("delta0",), comps, 1, np.float64,
+                               kick_omega=(0.0, omega2, 0.0))
+
+    def stored():
+        return sorted(p.name.split("-")[0] for p in (tmp_path / "results").glob("*.pkl"))
+
+    st1, cells1 = prepare(1.0)
+    assert stored() == ["basin_twists", "design_statics"]
+    # Another damping scale and kick: the same statics and twists, read back.
+    st2, cells2 = prepare(0.5, omega2=0.01)
+    assert stored() == ["basin_twists", "design_statics"]
+    assert all(np.array_equal(st1[k], st2[k]) for k in st1)
+    np.testing.assert_array_equal(cells2.y0, cells1.y0)
+    np.testing.assert_array_equal(cells2.damping, 0.5)
+    # Another compression: new twists, the same statics.
+    prepare(1.0, comps=np.array([0.3, 0.7]))
+    assert stored() == ["basin_twists", "basin_twists", "design_statics"]

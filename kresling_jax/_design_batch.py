@@ -35,7 +35,8 @@ def batched(name: str, fn, n: int, n_rows: int, batch: int, *arrays):
 
     The results depend on `arrays` and `n` only, so with a compilation cache on they are kept
     too (`kresling_jax._export.stored`): a later call with the same rows (a basin map run
-    again with new tolerances, a longer duration, other kicks) reads them back."""
+    again with new tolerances, a longer duration, another damping scale or kick) reads them
+    back."""
     run = lambda a: fn(*a[0], n=a[1])  # noqa: E731
 
     def compute(*arrays):

@@ -110,7 +110,7 @@ With a compilation cache on, the pool (on one device) and the design statics and
 are serialized programs (`kresling_jax._export`): a later process neither traces nor compiles
 them. The statics of the map's designs and its cells' initial twists are kept as results too
 (they depend on the designs and compressions only): a map computed again, or with a new
-tolerance, horizon or kick, reads them back and solves its cells only.
+tolerance, horizon, damping scale or kick, reads them back and solves its cells only.
 
 **Several processes** (several hosts, or one process per GPU): call
 `jax.distributed.initialize` in every process before anything else (the ``kresling basin``

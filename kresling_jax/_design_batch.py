@@ -21,6 +21,13 @@ from .statics import WellCriterion, stable_states, well_criterion
 # two. Every caller builds its rows with `design_rows`, so that all share one program.
 DESIGN_COLUMNS = ("R0", "delta0", "r_k", "r_c", "damping", "omega2")
 
+
+def geometry_of(rows: np.ndarray) -> np.ndarray:
+    """The four columns of design rows ``(..., len(DESIGN_COLUMNS))`` that enter the statics
+    and the initial twists, ``(R0, delta0, r_k, r_c)``: what their programs take, so that rows
+    differing in damping or kick share a program's input and its stored results."""
+    return rows[..., :4]
+
 # Designs per compiled statics call: fixed, so that every caller shares one program. The cost
 # per design is flat from 8 rows up (about 2 ms each on a 2-core CPU), and a single chain with
 # one design pays for 8 rows only (about 18 ms).
@@ -90,8 +97,7 @@ def well_criterion_of(st: dict, index=slice(None)) -> WellCriterion:
 
 def statics_of(designs: np.ndarray, n: int) -> dict:
     """`design_statics` of NumPy design rows ``(D, len(DESIGN_COLUMNS))`` (`design_rows`), in
-    batches of `STATICS_BATCH` through one shared program (per side count `n` and dtype). Only
-    the four columns that enter the statics are passed, so that rows differing in damping or
-    kick share the program's input and its stored results."""
+    batches of `STATICS_BATCH` through one shared program (per side count `n` and dtype), on
+    their `geometry_of` columns."""
     return batched("design_statics", design_statics, n, designs.shape[0], STATICS_BATCH,
-                   np.ascontiguousarray(designs[:, :4]))
+                   geometry_of(designs))

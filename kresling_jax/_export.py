@@ -50,7 +50,6 @@ from pathlib import Path
 
 import equinox as eqx
 import jax
-import numpy as np
 
 _SUBDIR = "exported"
 _RESULTS = "results"
@@ -284,7 +283,7 @@ def stored(name: str, fn, static, arrays: tuple):
     h = hashlib.sha256(program_key(name, arrays, None, static).encode())
     h.update(os.environ.get("XLA_FLAGS", "").encode())
     for a in arrays:
-        h.update(np.ascontiguousarray(a).tobytes())
+        h.update(a.tobytes())  # C order whatever the layout
     path = folder.parent / _RESULTS / f"{name}-{h.hexdigest()[:32]}.pkl"
     if path.exists():
         try:

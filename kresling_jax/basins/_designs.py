@@ -25,8 +25,8 @@ _INIT_BATCH = 1024  # cells per compiled initial-state call
 
 @functools.partial(jax.jit, static_argnames=("n",))
 def _initial_twists(designs, comps, *, n):
-    """Minimum-energy twist (radians) and its flag of cells ``(C, 4)`` (the statics' columns
-    ``R0, delta0, r_k, r_c`` of their design rows) at heights ``(C,)``."""
+    """Minimum-energy twist (radians) and its flag of cells ``(C, 4)`` (the
+    `_design_batch.geometry_of` columns of their design rows) at heights ``(C,)``."""
 
     def one(d, c):
         return min_energy_twist(KreslingModule(n=n, R0=d[0], delta0=d[1], r_k=d[2], r_c=d[3]), c)
@@ -59,9 +59,7 @@ def _prepare(base: KreslingModule, damping0, grid, params, comps, N: int, dtype,
         designs[:, _design_batch.DESIGN_COLUMNS.index(name)] = grid[:, k]
     rows = np.repeat(designs, M, axis=0)
     hs = np.tile(comps, D)
-    # The twists read the statics' columns only, so that a map with another damping or kick
-    # reads its stored twists back (`_design_batch.batched`).
-    geometry = np.ascontiguousarray(rows[:, :4])
+    geometry = _design_batch.geometry_of(rows)
     statics = functools.partial(_design_batch.design_statics, n=base.n)
     twists = functools.partial(_initial_twists, n=base.n)
     if share is None or share[0]:
@@ -70,7 +68,7 @@ def _prepare(base: KreslingModule, damping0, grid, params, comps, N: int, dtype,
                            geometry, hs)
     else:  # shapes only (traced, not compiled); the values come from `exchange`
         zeros = lambda s, n: np.zeros((n, *s.shape[1:]), s.dtype)  # noqa: E731
-        st = {k: zeros(v, D) for k, v in jax.eval_shape(statics, designs[:1]).items()}
+        st = {k: zeros(v, D) for k, v in jax.eval_shape(statics, _design_batch.geometry_of(designs[:1])).items()}
         phi, okp = (zeros(v, D * M) for v in jax.eval_shape(twists, geometry[:1], hs[:1]))
     if share is not None:
         got = share[1](dict(phi=phi, okp=okp, **{f"st_{k}": v for k, v in st.items()}))

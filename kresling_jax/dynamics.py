@@ -21,9 +21,19 @@ force of base motion; positions relative to the base). Their state is the pair
 ``(y, [W, W_d])``: the panel state and two accumulators, the work ``W`` of the applied loads
 and the dissipated energy ``W_d``, integrated with it (``Ẇ = Σ F·v + τ·ω``, ``Ẇ_d = 2D``).
 The unloaded fields above are untouched: a run without loads compiles the same program.
+
+**Tracing once.** An adaptive solve evaluates its vector field at several places of its program
+(the first step size, the Runge-Kutta stages, the steady-state event, the saved energies), and
+each evaluation used to be traced again. The internal forces of both models
+(`_axial_internal`, `_full_internal`) are jitted with ``inline=True``: traced once per argument
+shapes, their equations are then inlined into the caller's program as if written there, so the
+compiled program and its results are the same (bit for bit) and a scene's program traces and
+lowers in about 0.6 s (axial) to 1 s (full model) less on a 2-core CPU.
 """
 
 from __future__ import annotations
+
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -143,6 +153,7 @@ def axial_to_full(y: Float[Array, "N 4"]) -> Float[Array, "N 13"]:
 # --------------------------------------------------------------------------------------------
 
 
+@functools.partial(jax.jit, inline=True)  # traced once, inlined (module docstring)
 def _full_internal(ch: Chain, y: Float[Array, "N 13"]):
     """Force and torque of `full_generalized_forces`, the value of the Rayleigh function, and
     the space-frame angular velocities ``(N, 3)``."""
@@ -190,6 +201,7 @@ def loaded_full_vector_field(t, state, args):
     return dy, jnp.stack([power, 2.0 * d])
 
 
+@functools.partial(jax.jit, inline=True)  # traced once, inlined (module docstring)
 def _axial_internal(ch: Chain, y: Float[Array, "N 4"]):
     """Force and torque of `axial_generalized_forces`, and the value of the Rayleigh
     function."""

@@ -73,7 +73,11 @@ def design_statics(designs, *, n):
                     ext_above=wc.extended_above, ok=wc.ok, region=st.region, a0=a0, b0=b0,
                     other_height=st.other_height)
 
-    return jax.vmap(one)(designs)
+    # One design after another (`jax.lax.map`), not `jax.vmap`: batching the statics' root
+    # finds (while loops under a custom JVP) is most of their tracing, and the designs of a
+    # batch gain nothing from running in lockstep (measured on 2 cores, 8 designs: tracing 0.7 s
+    # instead of 1.1 s, compiling 1.45 s instead of 1.75 s, the same 19 ms per call).
+    return jax.lax.map(one, designs)
 
 
 def design_rows(n_rows: int, dtype, **columns) -> np.ndarray:

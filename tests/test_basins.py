@@ -282,6 +282,20 @@ def test_cli_basin_json(bm, tmp_path, capsys):
     assert (tmp_path / "basin.npz").exists() and (tmp_path / "basin.png").exists()
 
 
+def test_cli_basin_devices_are_checked_before_any_work(tmp_path, capsys):
+    from kresling_jax.cli import main
+
+    argv = ["basin", "--start", "50", "--stop", "60", "--num", "2", "--compression-num", "2",
+            "--out", str(tmp_path)]
+    assert main(argv + ["--devices", "0"]) == 2
+    assert "--devices must be >= 1, got 0" in capsys.readouterr().err
+    # Here JAX's backend already runs (with its devices): another count cannot be had.
+    have = len(jax.devices("cpu"))
+    assert main(argv + ["--devices", str(have + 1)]) == 2
+    assert f"already runs in this process with {have} device" in capsys.readouterr().err
+    assert not tmp_path.exists() or not any(tmp_path.iterdir())
+
+
 # Adaptive horizon: near δ0 = 67.5° the barrier vanishes (module docstring); at 62° and 64°
 # cells take 700-1700 time units to decide, so t1 = 200 leaves most of them undecided.
 H_DEG = np.array([62.0, 64.0])

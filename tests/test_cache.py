@@ -8,6 +8,7 @@ import sys
 import pytest
 
 from kresling_jax import _cache
+from kresling_jax.cli.basin import available_cores
 
 
 def _env(tmp_path, **extra):
@@ -120,12 +121,14 @@ if sys.argv[1] == "second":
     _design_batch.design_statics = _designs._initial_twists = traced_again
     scenes._run_program = traced_again
     _map._pool = _partition._pool = traced_again
-main(["run", "single55", "--t1", "2", "--json", "--out", sys.argv[2] + "-run"])
-main(["grad", "stored_energy", "--compression", "0.6", "--json"])
-# The second map differs in its tolerance only: its statics and initial twists are read back
-# (`_export.stored`), and its pool is the same program (tolerances are traced arguments).
+# The basin map comes first, while JAX's backend has not started: it splits the map over one
+# CPU device per core. The second map differs in its tolerance only: its statics and initial
+# twists are read back (`_export.stored`), and its pool is the same program (tolerances are
+# traced arguments).
 main(["basin", "--start", "50", "--stop", "66", "--num", "3", "--compression-num", "4",
       "--rtol", "1e-6" if sys.argv[1] == "first" else "1e-7", "--json", "--out", sys.argv[2]])
+main(["run", "single55", "--t1", "2", "--json", "--out", sys.argv[2] + "-run"])
+main(["grad", "stored_energy", "--compression", "0.6", "--json"])
 """
 
 
@@ -135,7 +138,7 @@ def test_second_process_skips_tracing(tmp_path):
     runs = [subprocess.run([sys.executable, "-c", _TRACED_TWICE, which, str(tmp_path / which)],
                            env=env, check=True, capture_output=True, text=True, timeout=600)
             for which in ("first", "second")]
-    (run1, grad1, basin1), (run2, grad2, basin2) = (_json_objects(r.stdout) for r in runs)
+    (basin1, run1, grad1), (basin2, run2, grad2) = (_json_objects(r.stdout) for r in runs)
     for key in ("final_heights", "outcome", "num_steps", "status"):
         assert run2[key] == run1[key]
     assert grad2 == grad1 and "value" in grad1
@@ -143,8 +146,10 @@ def test_second_process_skips_tracing(tmp_path):
     for key in ("labels", "values", "compressions", "undecided"):  # timings differ
         assert basin2[key] == basin1[key]
     programs = sorted(p.name.split("-")[0] for p in cache.rglob("exported/*.bin"))
-    assert programs == ["basin_pool", "basin_twists", "design_statics", "run_scene",
-                        "value_and_grad"]
+    cores = available_cores()  # the pool over one device per core, exported as one program
+    pool = "basin_pool" if cores == 1 else f"basin_pool_shard_map{cores}"
+    assert programs == sorted([pool, "basin_twists", "design_statics", "run_scene",
+                               "value_and_grad"])
     # Stored results: the statics of the scene's design and of the map's three, and the map's
     # initial twists, written by the first process only.
     results = sorted(p.name.split("-")[0] for p in cache.rglob("results/*.pkl"))

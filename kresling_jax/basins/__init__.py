@@ -106,9 +106,12 @@ automatic partitioner (reported far slower for adaptive while-loops,
 https://github.com/patrick-kidger/diffrax/issues/407; measured in
 ``benchmarks/basin_throughput.py``). The tolerances, horizons, step budget and contact
 parameters are traced arguments of that program: a new ``rtol`` or ``t_max`` does not recompile.
-With a compilation cache on, the pool (on one device) and the design statics and initial twists
-are serialized programs (`kresling_jax._export`): a later process neither traces nor compiles
-them. The statics of the map's designs and its cells' initial twists are kept as results too
+With a compilation cache on, the pool (in one process, on any number of its devices) and the
+design statics and initial twists are serialized programs (`kresling_jax._export`): a later
+process neither traces nor compiles them. On a CPU the cells run fastest over one device per
+core (``jax.config.update("jax_num_cpu_devices", os.cpu_count())`` before any JAX work; the
+``kresling basin`` command does it itself, ``--devices``): on 2 cores a 50,000-cell map solves
+at about 49,000 cells per second against 23,000 on one device. The statics of the map's designs and its cells' initial twists are kept as results too
 (they depend on the designs and compressions only): a map computed again, or with a new
 tolerance, horizon, damping scale or kick, reads them back and solves its cells only.
 

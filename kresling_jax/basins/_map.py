@@ -106,7 +106,7 @@ def basin_map(
       and chunk shape, and whether contact is on, select it; chunks are padded to a few bucket
       sizes, so nearby map sizes share it). With a compilation cache on
       (`kresling_jax.enable_cache`, the command line always) the design statics, the initial
-      twists and (on one device, one process) the pool are kept as serialized programs: a
+      twists and (in one process) the pool are kept as serialized programs: a
       later process neither traces nor compiles them; and the statics and initial twists of
       the same designs and compressions are read back, not solved again.
     - `t1`: first horizon (default 1000). `t_max`: cap of the **adaptive horizon** (default
@@ -331,7 +331,7 @@ def basin_map(
         args = _put(layout, chunk, scalars)
         if compiled is None:
             t0 = time.perf_counter()
-            compiled = _compile(runner, cfg, layout, args)
+            compiled = _compile(runner, cfg, layout, args, partition)
             _barrier(layout)  # processes compile at their own pace; time the solve alone
             compile_time = time.perf_counter() - t0
         t0 = time.perf_counter()
@@ -379,13 +379,20 @@ def basin_map(
     return bm
 
 
-def _compile(runner, cfg: _Config, layout, args):
-    """The chunk program compiled for `args`: on one device of the default backend through
-    `kresling_jax._export` (a later process skips tracing the pool, seconds; with no cache on
-    it is the jitted runner's own compilation), else the runner's."""
-    if layout.ndev == 1 and not layout.multiprocess and (
-            layout.devices[0].platform == jax.default_backend()):
-        fn = _export.compiled("basin_pool", lambda a: _pool(*a), (cfg, *args))
+def _compile(runner, cfg: _Config, layout, args, partition: str):
+    """The chunk program compiled for `args` (placed on the layout's devices): in one process
+    on the default backend through `kresling_jax._export` (a later process skips tracing the
+    pool, seconds; with no cache on it is the jitted runner's own compilation), else the
+    runner's. A program over several devices is kept under a name of its own that says how
+    many and how it splits the chunk (an exported program runs on as many devices as it was
+    exported for)."""
+    if not layout.multiprocess and all(d.platform == jax.default_backend()
+                                       for d in layout.devices):
+        if layout.ndev == 1:
+            fn = _export.compiled("basin_pool", lambda a: _pool(*a), (cfg, *args))
+        else:
+            fn = _export.compiled(f"basin_pool_{partition}{layout.ndev}",
+                                  lambda a: runner(*a[1:]), (cfg, *args))
         if fn is not None:
             return lambda *xs: fn((cfg, *xs))
     return runner.lower(*args).compile()

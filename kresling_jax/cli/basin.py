@@ -15,6 +15,12 @@ map is then split over every process's devices; process 0 alone writes ``--out``
 the result, the other processes print nothing on success. A process that does not reach the
 coordinator (or whose peers do not all arrive) within ``--coordinator-timeout`` seconds
 (default 120) exits with status 2 and a one-line message.
+
+Cores: on the CPU backend a map is split over one JAX device per core that the process may
+use (``--devices``, default: all of them, in a run of one process; the map's cells are
+independent, so each device solves its share on its own core). A device count already given
+(``XLA_FLAGS=--xla_force_host_platform_device_count=K``, ``jax_num_cpu_devices``) or several
+processes keep theirs. The labels do not depend on the count.
 """
 
 from __future__ import annotations
@@ -105,6 +111,10 @@ def register(sub) -> None:
                    "the results are the same")
     p.add_argument("--partition", choices=("shard_map", "auto", "none"), default="shard_map",
                    help="how chunks are split over the JAX devices (default shard_map)")
+    p.add_argument("--devices", type=int, default=None, metavar="K",
+                   help="CPU devices (one core each) to split the map over (default: one per "
+                   "core this process may use, unless XLA_FLAGS sets a count or the run has "
+                   "several processes)")
     p.add_argument("--out", required=True, help="output directory (resumed if it holds chunks "
                    "of the same map)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -146,6 +156,39 @@ def cluster_environment() -> str | None:
     if env.get("JAX_COORDINATOR_ADDRESS"):
         return "jax"
     return None
+
+
+def available_cores() -> int:
+    """Cores this process may run on (its CPU affinity where the platform tells it)."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return os.cpu_count() or 1
+
+
+def _use_cores(args) -> None:
+    """Give JAX's CPU backend `args.devices` devices (default `available_cores`), before it
+    starts. Left alone by default where a count is already set (``XLA_FLAGS``,
+    ``jax_num_cpu_devices``) or several processes share the run; and where the backend already
+    runs in this process (``main`` called from Python after other JAX work), which an explicit
+    ``--devices`` that differs from its count reports."""
+    import jax
+
+    explicit = args.devices is not None
+    if explicit and args.devices < 1:
+        raise ValueError(f"--devices must be >= 1, got {args.devices}")
+    if not explicit and ("xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", "")
+                         or jax.config.jax_num_cpu_devices >= 0
+                         or args.coordinator is not None or cluster_environment() is not None):
+        return
+    count = args.devices if explicit else available_cores()
+    try:
+        jax.config.update("jax_num_cpu_devices", count)
+    except RuntimeError:  # the backend already runs in this process
+        have = len(jax.devices("cpu"))
+        if explicit and have != count:
+            raise ValueError(f"--devices {count}: JAX's CPU backend already runs in this "
+                             f"process with {have} device(s); set the count before any JAX "
+                             "computation (or leave --devices out)") from None
 
 
 def _start_processes(args) -> tuple[bool, int]:
@@ -242,6 +285,7 @@ def _linspace(name, start, stop, num):
 
 
 def _run(args) -> int:
+    _use_cores(args)
     several, rank = _start_processes(args)
     with _stdout_to_stderr(several):
         bm, shown, comps, out = _compute(args, several, quiet=rank != 0)

@@ -23,8 +23,8 @@ and the dissipated energy ``W_d``, integrated with it (``Ẇ = Σ F·v + τ·ω`
 The unloaded fields above are untouched: a run without loads compiles the same program.
 
 **Tracing once.** An adaptive solve evaluates its vector field at several places of its program
-(the first step size, the Runge-Kutta stages, the steady-state event, the saved energies), and
-each evaluation used to be traced again. The internal forces of both models
+(the first step size, the Runge-Kutta stages, the steady-state event, the saved energies), each
+of which would trace it again. The internal forces of both models
 (`_axial_internal`, `_full_internal`) are jitted with ``inline=True``: traced once per argument
 shapes, their equations are then inlined into the caller's program as if written there, so the
 compiled program and its results are the same (bit for bit) and a scene's program traces and

@@ -282,13 +282,17 @@ def test_cli_basin_json(bm, tmp_path, capsys):
     assert (tmp_path / "basin.npz").exists() and (tmp_path / "basin.png").exists()
 
 
-def test_cli_basin_devices_are_checked_before_any_work(tmp_path, capsys):
+def test_cli_basin_devices_are_checked_before_any_work(tmp_path, capsys, monkeypatch):
     from kresling_jax.cli import main
 
     argv = ["basin", "--start", "50", "--stop", "60", "--num", "2", "--compression-num", "2",
             "--out", str(tmp_path)]
     assert main(argv + ["--devices", "0"]) == 2
     assert "--devices must be >= 1, got 0" in capsys.readouterr().err
+    with monkeypatch.context() as m:
+        m.setenv("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
+        assert main(argv + ["--devices", "2"]) == 2
+    assert "--devices and XLA_FLAGS" in capsys.readouterr().err
     # Here JAX's backend already runs (with its devices): another count cannot be had.
     have = len(jax.devices("cpu"))
     assert main(argv + ["--devices", str(have + 1)]) == 2

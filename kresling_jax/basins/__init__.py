@@ -111,9 +111,10 @@ design statics and initial twists are serialized programs (`kresling_jax._export
 process neither traces nor compiles them. On a CPU the cells run fastest over one device per
 core (``jax.config.update("jax_num_cpu_devices", os.cpu_count())`` before any JAX work; the
 ``kresling basin`` command does it itself, ``--devices``): on 2 cores a 50,000-cell map solves
-at about 49,000 cells per second against 23,000 on one device. The statics of the map's designs and its cells' initial twists are kept as results too
-(they depend on the designs and compressions only): a map computed again, or with a new
-tolerance, horizon, damping scale or kick, reads them back and solves its cells only.
+at about 49,000 cells per second against 23,000 on one device. The statics of the map's designs
+and its cells' initial twists are kept as results too (they depend on the designs and
+compressions only): a map computed again, or with a new tolerance, horizon, damping scale or
+kick, reads them back and solves its cells only.
 
 **Several processes** (several hosts, or one process per GPU): call
 `jax.distributed.initialize` in every process before anything else (the ``kresling basin``

@@ -176,8 +176,11 @@ def _use_cores(args) -> None:
     explicit = args.devices is not None
     if explicit and args.devices < 1:
         raise ValueError(f"--devices must be >= 1, got {args.devices}")
-    if not explicit and ("xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", "")
-                         or jax.config.jax_num_cpu_devices >= 0
+    in_flags = "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", "")
+    if explicit and in_flags:
+        raise ValueError("--devices and XLA_FLAGS (--xla_force_host_platform_device_count) "
+                         "both set the device count: give one of them")
+    if not explicit and (in_flags or jax.config.jax_num_cpu_devices >= 0
                          or args.coordinator is not None or cluster_environment() is not None):
         return
     count = args.devices if explicit else available_cores()

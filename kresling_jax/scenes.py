@@ -798,7 +798,7 @@ def run_scene(
         sc = eqx.tree_at(lambda s: s.t1, sc, jnp.asarray(longer, sc.t1.dtype))
     return SceneRun(scene=sc, solution=sol, model=chosen, model_reason=reason, solver=solver,
                     rtol=rtol, atol=atol, outcome_codes=codes, decided_at=decided_at,
-                    deployed=codes == DEPLOYED)
+                    deployed=jnp.asarray(np.asarray(codes) == DEPLOYED))
 
 
 # --------------------------------------------------------------------------------------------

@@ -122,10 +122,12 @@ class Solution(eqx.Module):
     @property
     def status_name(self) -> str:
         """The `Status` item's name (``"completed"``, ``"settled"``, ...) of one run."""
+        message = Status[self.status]  # read on the host: no compiled comparison
         for name in ("completed", "settled", "max_steps", "nonfinite", "failed"):
-            if bool(self.status == getattr(Status, name)):
+            if message == Status[getattr(Status, name)]:
                 return name
-        raise ValueError("status_name needs the Solution of one run, not a batch")
+        raise ValueError("status_name needs the concrete Solution of one run (not a batch, "
+                         "not traced)")
 
     def __repr__(self) -> str:
         from ._pretty import repr_solution

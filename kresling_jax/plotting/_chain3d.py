@@ -87,11 +87,11 @@ def chain_poses(chain, pose) -> tuple[np.ndarray, np.ndarray]:
 def solution_poses(solution, index: int) -> tuple[np.ndarray, np.ndarray]:
     """Poses ``(N+1, 3)``, ``(N+1, 3, 3)`` at saved time `index` of a `Solution` (full or axial
     model; the full model's rotations come from its quaternions, exact at any tilt)."""
-    p = np.asarray(solution.positions[index], float)
+    p = np.asarray(solution.positions)[index].astype(float)
     if solution.model == "full":
-        R = np.asarray(quat_to_matrix(np.asarray(solution.ys[index][:, 3:7])))
+        R = np.asarray(quat_to_matrix(np.asarray(solution.ys)[index][:, 3:7]))
     else:
-        R = np.asarray(euler_to_matrix(np.asarray(solution.euler[index], float)))
+        R = np.asarray(euler_to_matrix(np.asarray(solution.euler)[index].astype(float)))
     return (np.concatenate([np.zeros((1, 3)), p]), np.concatenate([np.eye(3)[None], R]))
 
 

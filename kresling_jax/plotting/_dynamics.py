@@ -29,9 +29,9 @@ def cumulative_twist(solution) -> np.ndarray:
     **and** across the chain: panel ``j`` starts at the sum of the relative twists of the
     modules below it (a full-model solution's Euler angle starts in ``(-π, π]``; it is shifted
     by the multiple of ``2π`` that makes it so; the axial model's twist already is)."""
-    g = np.array(solution.euler[..., 0], dtype=float)
+    g = np.array(np.asarray(solution.euler)[..., 0], dtype=float)
     if solution.model == "full":
-        target = np.cumsum(np.asarray(solution.module_twists[0], dtype=float))
+        target = np.cumsum(np.asarray(solution.module_twists)[0].astype(float))
         g = g + 2.0 * np.pi * np.round((target - g[0]) / (2.0 * np.pi))
     return g
 
@@ -56,7 +56,7 @@ def draw_heights(ax, solution, *, which: str = "panel", panels=None,
     top) selects some of them (default all)."""
     ts = np.asarray(solution.ts)
     if which == "panel":
-        values, name, label = np.asarray(solution.positions[..., 2]), "panel", "height $p_3$"
+        values, name, label = np.asarray(solution.positions)[..., 2], "panel", "height $p_3$"
     elif which == "module":
         values, name, label = np.asarray(solution.module_heights), "module", "module height"
     else:
@@ -95,7 +95,7 @@ def draw_lateral(ax, solution, *, panel: int = -1, legend: bool = True) -> None:
     """Draw the lateral position ``p1``, ``p2`` of one free panel (default the top one)."""
     j = _panel_index(solution, panel)
     ts = np.asarray(solution.ts)
-    p = np.asarray(solution.positions[:, j, :2])
+    p = np.asarray(solution.positions)[:, j, :2]
     ax.plot(ts, p[:, 0], color="C0", label="$p_1$")
     ax.plot(ts, p[:, 1], color="C3", ls="--", label="$p_2$")
     ax.set_ylabel(f"panel {j + 1}: $p_1$, $p_2$")
@@ -109,7 +109,7 @@ def draw_tilts(ax, solution, *, panel: int = -1, degrees: bool = True,
     """Draw the tilts ``β``, ``α`` (second and third Euler angles) of one free panel."""
     j = _panel_index(solution, panel)
     ts = np.asarray(solution.ts)
-    e = _angle(solution.euler[:, j, 1:], degrees)
+    e = _angle(np.asarray(solution.euler)[:, j, 1:], degrees)
     ax.plot(ts, e[:, 0], color="C0", label=r"$\beta$")
     ax.plot(ts, e[:, 1], color="C3", ls="--", label=r"$\alpha$")
     ax.set_ylabel(f"panel {j + 1}: tilts {_unit(degrees)}")

@@ -67,7 +67,7 @@ from .loads import Loads
 from .loads import loads as make_loads
 from .rotations import euler_rate_matrix, euler_to_matrix
 from . import _export
-from .simulation import MODELS, SOLVERS, Solution, Status, _check_options, simulate
+from .simulation import MODELS, SOLVERS, Solution, Status, _check_options, simulate, state_rate
 from . import _design_batch
 from .statics import min_energy_twist, well_criterion
 
@@ -659,7 +659,10 @@ class SceneRun(eqx.Module):
     **Fields:** `scene`, `solution`, `model` and `model_reason` (static strings), `solver`,
     `rtol`, `atol` (static), `outcome_codes` ``(N,)`` (indices into `OUTCOMES`, from
     `outcome_of`), `decided_at` (time the outcome became final; NaN while undecided),
-    `deployed` ``(N,)`` (true exactly where the outcome is ``"deployed"``).
+    `deployed` ``(N,)`` (true exactly where the outcome is ``"deployed"``), `final_max_rate`
+    (``max |dy/dt|`` at the end of the run, velocities and accelerations, under the scene's
+    loads if any: what the steady-state stop compares with ``settle_tol``; near 0 once the
+    chain has come to rest).
     """
 
     scene: Scene
@@ -672,6 +675,7 @@ class SceneRun(eqx.Module):
     outcome_codes: Int[Array, " N"]
     decided_at: Float[Array, ""]
     deployed: Bool[Array, " N"]
+    final_max_rate: Float[Array, ""]
 
     @property
     def outcome(self) -> tuple[str, ...]:
@@ -708,8 +712,10 @@ class _RunOptions(eqx.Module):
 
 
 @eqx.filter_jit
-def _run_program(args: tuple) -> tuple[Solution, Int[Array, " N"], Float[Array, ""]]:
-    # args: the scene, its `_RunOptions` and its chain's `_chain_criterion`.
+def _run_program(args: tuple) -> tuple[Solution, Int[Array, " N"], Float[Array, ""],
+                                       Float[Array, ""]]:
+    # args: the scene, its `_RunOptions` and its chain's `_chain_criterion`. Returns the
+    # solution, the outcome codes, the decision time and `SceneRun.final_max_rate`.
     sc, opt, criterion = args
     y0 = _with_kicks(initial_pose(sc, opt.axisymmetric), sc.velocities, sc.omegas,
                      sc.kick_frame, opt.model)
@@ -717,7 +723,8 @@ def _run_program(args: tuple) -> tuple[Solution, Int[Array, " N"], Float[Array, 
                    rtol=opt.rtol, atol=opt.atol, max_steps=opt.max_steps,
                    settle_tol=None if sc.settle_tol is None else opt.settle_tol, loads=sc.loads)
     codes, decided_at = _classify(sc.chain, sol, criterion)
-    return sol, codes, decided_at
+    rate = state_rate(opt.model, sc.chain, sol.y_final, sol.t_final, sc.loads)
+    return sol, codes, decided_at, jnp.max(jnp.abs(rate))
 
 
 def run_scene(
@@ -787,8 +794,8 @@ def run_scene(
         # values) share the program.
         anonymous = dataclasses.replace(sc, name="", description="",
                                         settle_tol=None if sc.settle_tol is None else 1.0)
-        sol, codes, decided_at = _export.call("run_scene", _run_program,
-                                              (anonymous, options, criterion))
+        sol, codes, decided_at, rate = _export.call("run_scene", _run_program,
+                                                    (anonymous, options, criterion))
         longer = 2.0 * float(sc.t1)
         # A periodically driven scene never settles, so its outcome never becomes final.
         periodic = sc.loads is not None and sc.loads.periodic
@@ -798,7 +805,7 @@ def run_scene(
         sc = eqx.tree_at(lambda s: s.t1, sc, jnp.asarray(longer, sc.t1.dtype))
     return SceneRun(scene=sc, solution=sol, model=chosen, model_reason=reason, solver=solver,
                     rtol=rtol, atol=atol, outcome_codes=codes, decided_at=decided_at,
-                    deployed=jnp.asarray(np.asarray(codes) == DEPLOYED))
+                    deployed=jnp.asarray(np.asarray(codes) == DEPLOYED), final_max_rate=rate)
 
 
 # --------------------------------------------------------------------------------------------

@@ -81,7 +81,15 @@ def test_gravity_and_payload_settle_where_the_quasi_static_force_carries_the_wei
     # The same scene from Python: its energy balance closes (gravity is potential energy,
     # the damping dissipates what the fall released).
     sc = scenes.load_scene(settled)
-    sol = scenes.run_scene(sc, precision="f64").solution  # the CLI's program, reused
+    res = scenes.run_scene(sc, precision="f64")  # the CLI's program, reused
+    sol = res.solution
+    # The run's final rate is the loaded vector field's at its last state (what the CLI
+    # reports, and what the steady-state stop compared with settle_tol).
+    rate = simulation.state_rate(res.model, res.scene.chain, sol.y_final, sol.t_final,
+                                 res.scene.loads)
+    np.testing.assert_allclose(float(res.final_max_rate), float(jnp.max(jnp.abs(rate))),
+                               rtol=1e-10, atol=1e-15)
+    assert float(res.final_max_rate) == rep["final_max_rate"] < float(sc.settle_tol)
     e, w, d = (np.asarray(a) for a in (sol.energy, sol.work, sol.dissipated))
     np.testing.assert_allclose(w, 0.0, atol=1e-15)  # gravity does no "work" term: it is in e
     assert d[-1] > 0 and np.all(np.diff(d) >= -1e-13)

@@ -6,9 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-import equinox as eqx
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from .. import _io
@@ -60,7 +58,7 @@ def _run(args) -> int:
     jax.block_until_ready(res)
     wall = time.perf_counter() - t0
     sol = res.solution
-    facts = jax.device_get(_run_facts(res))
+    facts = _run_facts(res)
     summary = {
         "scene": sc.name,
         "description": sc.description,
@@ -173,19 +171,16 @@ LOADED_UNITS = {
 UNSETTLED_RATE = 1e-3
 
 
-@eqx.filter_jit
 def _run_facts(res) -> dict:
-    """What the summary derives from a run, in one compiled program (computed operation by
-    operation, each would compile a program of its own on a cold cache): `ok`, the final
-    module heights and twists (radians), `inverted`, and ``final_max_rate``, ``max |dy/dt|``
-    at the end of the run (velocities and accelerations; under the scene's loads, if any)."""
-    from ..simulation import state_rate
-
+    """What the summary derives from a run, as NumPy values read on the host (operation by
+    operation on device arrays, each would compile a program of its own on a cold cache):
+    `ok`, the final module heights and twists (radians), `inverted`, and ``final_max_rate``
+    (`SceneRun.final_max_rate`, computed in the run's own program)."""
     sol = res.solution
-    rate = state_rate(res.model, res.scene.chain, sol.y_final, sol.t_final, res.scene.loads)
-    return dict(ok=sol.ok, final_heights=sol.final_module_heights,
-                final_twists=sol.final_module_twists, inverted=sol.inverted,
-                final_max_rate=jnp.max(jnp.abs(rate)))
+    return dict(ok=sol.status_name in ("completed", "settled"),
+                final_heights=np.asarray(sol.final_module_heights),
+                final_twists=np.asarray(sol.final_module_twists),
+                inverted=np.asarray(sol.inverted), final_max_rate=np.asarray(res.final_max_rate))
 
 
 def _trajectory_metadata(args, res, summary: dict) -> dict:

@@ -134,8 +134,8 @@ def main(argv=None) -> None:
         "call(s). Cold: a first call on an empty compilation cache; warm: a later call on the "
         "same cache (a basin map writes to a new output directory every call, so its cells "
         "are solved again; the statics of its designs and its cells' initial twists, which "
-        "no tolerance changes, are read back from the cache). Targets are seconds beyond the floor, or total where "
-        "a command imports no jax.", "",
+        "no tolerance changes, are read back from the cache). Targets are seconds beyond the "
+        "floor, or total where a command imports no jax.", "",
         table, "",
         f"Machine: {info.get('cpu_model', info['processor'])}, {info['cpu_count']} cores, "
         f"jax {info['jax']}; {time.strftime('%Y-%m-%d')}; load average at the end "

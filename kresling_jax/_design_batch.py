@@ -60,9 +60,10 @@ def batched(name: str, fn, n: int, n_rows: int, batch: int, *arrays):
 @functools.partial(jax.jit, static_argnames=("n",))
 def design_statics(designs, *, n):
     """Criterion inputs of design rows ``(D, K)`` (`DESIGN_COLUMNS`: the first four, ``(R0,
-    delta0, r_k, r_c)`` with ``delta0`` in radians, enter; the others do not): a dict of ``(D,)`` arrays
-    ``h_s``, ``e_s``, ``e_o``, ``ext_above``, ``ok`` (the `WellCriterion` fields), ``region``,
-    ``other_height`` (`StableStates`) and the rest lengths ``a0``, ``b0``."""
+    delta0, r_k, r_c)`` with ``delta0`` in radians, enter; the others do not): a dict of
+    ``(D,)`` arrays ``h_s``, ``e_s``, ``e_o``, ``ext_above``, ``ok`` (the `WellCriterion`
+    fields), ``region``, ``other_height`` (`StableStates`) and the rest lengths ``a0``,
+    ``b0``."""
 
     def one(d):
         mod = KreslingModule(n=n, R0=d[0], delta0=d[1], r_k=d[2], r_c=d[3])

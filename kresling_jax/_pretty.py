@@ -334,12 +334,11 @@ def repr_region_boundaries(b) -> str:
     return pretty_repr(b, fields, title=f"RegionBoundaries ({n} boundaries)")
 
 
-_STATUS_NAMES = ("completed", "settled", "max_steps", "nonfinite", "failed")
-
-
 def _status_text(status, enum) -> str:
+    from .simulation import STATUS_NAMES
+
     parts = []
-    for name in _STATUS_NAMES:
+    for name in STATUS_NAMES:
         hit = concrete(status == getattr(enum, name))
         if hit is None:
             return "traced"

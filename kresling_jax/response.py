@@ -62,14 +62,14 @@ from .modes import (
     stiffness_matrix,
 )
 from .rotations import euler_rate_matrix, euler_to_matrix
-from .simulation import SOLVERS, Solution, Status, simulate
+from .simulation import SOLVERS, STATUS_NAMES, Solution, Status, simulate
 from .statics import stable_states
 
 DIRECTIONS = {"axial": (0.0, 0.0, 1.0), "off_axis": (1.0, 0.0, 0.0)}
 STATES = ("A", "B")
 SWEEPS = ("independent", "up", "down")
-# `NonlinearResponse.status` codes: indices into this tuple of `kresling_jax.Status` names.
-STATUS_NAMES = ("completed", "settled", "max_steps", "nonfinite", "failed")
+# `NonlinearResponse.status` codes: indices into `STATUS_NAMES`, the `kresling_jax.Status`
+# names (from `kresling_jax.simulation`).
 STARTS = ("linear", "rest")
 
 

@@ -61,6 +61,11 @@ class Status(eqx.Enumeration):
     failed = "stopped: the solver failed (step size collapsed or an implicit solve diverged)"
 
 
+# The `Status` items' names in their order, and those of a run that ended well.
+STATUS_NAMES = ("completed", "settled", "max_steps", "nonfinite", "failed")
+OK_STATUSES = ("completed", "settled")
+
+
 class Solution(eqx.Module):
     """Result of `simulate` (one run; every field gains a leading batch axis under `vmap`).
 
@@ -123,7 +128,7 @@ class Solution(eqx.Module):
     def status_name(self) -> str:
         """The `Status` item's name (``"completed"``, ``"settled"``, ...) of one run."""
         message = Status[self.status]  # read on the host: no compiled comparison
-        for name in ("completed", "settled", "max_steps", "nonfinite", "failed"):
+        for name in STATUS_NAMES:
             if message == Status[getattr(Status, name)]:
                 return name
         raise ValueError("status_name needs the concrete Solution of one run (not a batch, "

@@ -297,7 +297,7 @@ def test_cli_basin_devices_are_checked_before_any_work(tmp_path, capsys, monkeyp
     have = len(jax.devices("cpu"))
     assert main(argv + ["--devices", str(have + 1)]) == 2
     assert f"already runs in this process with {have} device" in capsys.readouterr().err
-    assert not tmp_path.exists() or not any(tmp_path.iterdir())
+    assert not any(tmp_path.iterdir())
 
 
 # Adaptive horizon: near δ0 = 67.5° the barrier vanishes (module docstring); at 62° and 64°

@@ -68,7 +68,8 @@ def _prepare(base: KreslingModule, damping0, grid, params, comps, N: int, dtype,
                            geometry, hs)
     else:  # shapes only (traced, not compiled); the values come from `exchange`
         zeros = lambda s, n: np.zeros((n, *s.shape[1:]), s.dtype)  # noqa: E731
-        st = {k: zeros(v, D) for k, v in jax.eval_shape(statics, _design_batch.geometry_of(designs[:1])).items()}
+        one = _design_batch.geometry_of(designs[:1])
+        st = {k: zeros(v, D) for k, v in jax.eval_shape(statics, one).items()}
         phi, okp = (zeros(v, D * M) for v in jax.eval_shape(twists, geometry[:1], hs[:1]))
     if share is not None:
         got = share[1](dict(phi=phi, okp=okp, **{f"st_{k}": v for k, v in st.items()}))

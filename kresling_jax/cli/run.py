@@ -176,8 +176,10 @@ def _run_facts(res) -> dict:
     operation on device arrays, each would compile a program of its own on a cold cache):
     `ok`, the final module heights and twists (radians), `inverted`, and ``final_max_rate``
     (`SceneRun.final_max_rate`, computed in the run's own program)."""
+    from ..simulation import OK_STATUSES
+
     sol = res.solution
-    return dict(ok=sol.status_name in ("completed", "settled"),
+    return dict(ok=sol.status_name in OK_STATUSES,
                 final_heights=np.asarray(sol.final_module_heights),
                 final_twists=np.asarray(sol.final_module_twists),
                 inverted=np.asarray(sol.inverted), final_max_rate=np.asarray(res.final_max_rate))

@@ -19,7 +19,7 @@ It is used only where it is safe and pays:
   traced as usual, so every public function still composes with them;
 - only for programs without host callbacks (`jax.export` refuses those; the callers use
   ``throw=False`` solvers and report failures in result codes, and equinox's runtime argument
-  checks are traced as NaN substitutions, `_runtime_checks_as_nan`). A function that still
+  checks are traced as NaN substitutions, `runtime_checks_as_nan`). A function that still
   cannot be exported is called the ordinary way.
 
 `stored` keeps a function's *results* the same way, for the few computations whose inputs
@@ -112,14 +112,14 @@ def is_traced(tree) -> bool:
     return any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(tree))
 
 
-# `_runtime_checks_as_nan` switches a process-wide equinox setting: exports in several threads
+# `runtime_checks_as_nan` switches a process-wide equinox setting: exports in several threads
 # at once keep it switched until the last one ends (a count under a lock).
 _NAN_LOCK = threading.Lock()
 _NAN_STATE = {"depth": 0, "saved": None}
 
 
 @contextlib.contextmanager
-def _runtime_checks_as_nan():
+def runtime_checks_as_nan():
     """While tracing for export, equinox's runtime checks (`eqx.error_if`, used by diffrax for
     its argument checks such as "saveat.ts must be increasing") substitute NaN instead of
     raising through a host callback, which `jax.export` cannot serialize. A failed check then
@@ -130,7 +130,12 @@ def _runtime_checks_as_nan():
     report a failed check in the same way (a non-finite result and its status code) rather than
     raising. A function already traced before the block keeps its raising checks, and its
     export then fails and falls back to a plain call. The setting is process-wide: a function
-    that another thread traces (not for export) while an export runs gets NaN checks too."""
+    that another thread traces (not for export) while an export runs gets NaN checks too.
+
+    `kresling_jax.simulate` traces its solve in this block as well, for a second reason: a
+    program holding a host callback is keyed in the persistent compilation cache by the
+    callback's address, which differs in every process, so it would be compiled again by
+    every process (a test worker, a notebook kernel, the next command) instead of read back."""
     import equinox._errors as errors
 
     with _NAN_LOCK:
@@ -164,7 +169,7 @@ def _export(fn, args, leaves, in_tree, static):
         return [x for x in jax.tree_util.tree_leaves(out) if eqx.is_array(x)]
 
     specs = [jax.ShapeDtypeStruct(x.shape, x.dtype, weak_type=_leaf_spec(x)[2]) for x in leaves]
-    with _runtime_checks_as_nan():
+    with runtime_checks_as_nan():
         exported = jax.export.export(jax.jit(flat))(*specs)
     return exported, record["skeleton"]
 

@@ -15,12 +15,16 @@ With ``loads`` (a `kresling_jax.loads.Loads`) it integrates the loaded vector fi
 
 from __future__ import annotations
 
+import contextlib
+
 import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optimistix as optx
 
+from . import _export
 from ._types import Array, Bool, Float, Int
 from .dynamics import (
     AXIAL_STATE_SIZE,
@@ -289,7 +293,9 @@ def simulate(
     - `t1`: final time (nondimensional, ``> 0``).
     - `model`: ``"full"`` (default) or ``"axial"`` (only valid for axisymmetric motion of chains
       with uniform trusses; `kresling_jax.scenes` chooses it automatically).
-    - `ts`: ``(T,)`` times to save, increasing, in ``[0, t1]``; default ``(t1,)`` (final only).
+    - `ts`: ``(T,)`` times to save, non-decreasing, in ``[0, t1]``; default ``(t1,)`` (final
+      only). Checked before compiling (a `ValueError`) where `ts` and `t1` are concrete; under
+      the caller's `jax.jit` a violation gives ``Status.nonfinite``.
     - `solver`: ``"tsit5"`` (default), ``"dopri5"``, ``"dopri8"``, ``"bosh3"`` or ``"kvaerno5"``
       (implicit, for stiff chains such as large ``r_k``).
     - `rtol`, `atol`: step-size controller tolerances (defaults ``1e-8``, ``1e-10``).
@@ -327,24 +333,44 @@ def simulate(
         raise TypeError(f"y0 must be a floating-point array, got dtype {y0.dtype}")
     if isinstance(t1, (int, float)) and not t1 > 0:
         raise ValueError(f"t1 must be > 0, got {t1!r}")
-    if ts is not None:
-        ts = jnp.asarray(ts, y0.dtype)
-        if ts.ndim != 1 or ts.shape[0] < 1:
-            raise ValueError(f"ts must be a non-empty 1-D array of times, got shape {ts.shape}")
-    # Tolerances travel as arrays, so that one compiled program serves every tolerance.
     dtype = y0.dtype
-    if loads is None:
+    if ts is not None:
+        _check_saved_times(ts, t1, dtype)
+        ts = jnp.asarray(ts, dtype)
+    extra = {} if loads is None else dict(loads=loads)
+    # diffrax checks the saved times inside the program (increasing, within [0, t1]), through
+    # a host callback unless equinox substitutes NaN instead. Concrete times are checked above;
+    # traced ones (under the caller's `jax.jit`) that fail give a non-finite solution, reported
+    # as `Status.nonfinite`. Without the callback the program is also read back from the
+    # persistent compilation cache by later processes (`_export.runtime_checks_as_nan`).
+    # `throw=True` asks for a raising check, so its program keeps equinox's default.
+    checks = contextlib.nullcontext() if throw else _export.runtime_checks_as_nan()
+    with checks:  # tolerances travel as arrays: one compiled program serves every tolerance
         return _simulate(ch, y0, jnp.asarray(t1, dtype), ts, jnp.asarray(rtol, dtype),
                          jnp.asarray(atol, dtype),
                          None if settle_tol is None else jnp.asarray(settle_tol, dtype),
                          None if dt0 is None else jnp.asarray(dt0, dtype), model=model,
-                         solver=solver, max_steps=max_steps, adjoint=adjoint, throw=throw)
-    return _simulate(ch, y0, jnp.asarray(t1, dtype), ts, jnp.asarray(rtol, dtype),
-                     jnp.asarray(atol, dtype),
-                     None if settle_tol is None else jnp.asarray(settle_tol, dtype),
-                     None if dt0 is None else jnp.asarray(dt0, dtype), model=model,
-                     solver=solver, max_steps=max_steps, adjoint=adjoint, throw=throw,
-                     loads=loads)
+                         solver=solver, max_steps=max_steps, adjoint=adjoint, throw=throw,
+                         **extra)
+
+
+def _check_saved_times(ts, t1, dtype) -> None:
+    """`simulate`'s `ts`: a non-empty 1-D array; where it and `t1` are concrete (not traced),
+    finite, non-decreasing and within ``[0, t1]`` (compared in the run's `dtype`)."""
+    shape = jnp.shape(ts)
+    if len(shape) != 1 or shape[0] < 1:
+        raise ValueError(f"ts must be a non-empty 1-D array of times, got shape {shape}")
+    if _export.is_traced((ts, t1)):
+        return
+    t = np.asarray(ts, dtype)
+    end = np.asarray(t1, dtype)
+    if not np.all(np.isfinite(t)):
+        raise ValueError("ts must be finite")
+    if np.any(np.diff(t) < 0):
+        raise ValueError("ts must be non-decreasing (saved times in order)")
+    if t[0] < 0 or t[-1] > end:
+        raise ValueError(f"ts must lie in [0, t1] = [0, {float(end):g}], got "
+                         f"[{float(t[0]):g}, {float(t[-1]):g}]")
 
 
 def _cast(tree, dtype):

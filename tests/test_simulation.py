@@ -127,6 +127,23 @@ def test_step_limit_is_reported_not_hidden():
                     max_steps=20, throw=True)
 
 
+def test_saved_times_are_checked_without_a_host_callback():
+    """diffrax checks the saved times inside the program; `simulate` checks concrete ones on
+    the host and has those checks traced as NaN substitutions, so its program holds no host
+    callback (a callback's address enters the persistent compilation cache's key: no later
+    process could read the program back). Times that fail under the caller's `jax.jit` are
+    reported as non-finite, never returned as numbers."""
+    sc = scenes.get_scene("single55")
+    y0 = scenes.initial_state(sc, "axial")
+    status = jax.jit(lambda ts: kj.simulate(sc.chain, y0, 2.0, model="axial", ts=ts).status)
+    lowered = status.lower(jnp.linspace(0.0, 2.0, 3))
+    assert "callback" not in lowered.as_text()
+    program = lowered.compile()
+    assert program(jnp.linspace(0.0, 2.0, 3)) == kj.Status.completed
+    assert program(jnp.array([0.0, 1.5, 1.0])) == kj.Status.nonfinite  # not in order
+    assert program(jnp.array([0.0, 1.0, 3.0])) == kj.Status.nonfinite  # past t1
+
+
 @pytest.mark.parametrize(
     "kwargs,match",
     [
@@ -138,6 +155,10 @@ def test_step_limit_is_reported_not_hidden():
         # Concrete 0-d arrays are checked like numbers (only traced ones are the caller's).
         (dict(settle_tol=jnp.asarray(jnp.nan)), "settle_tol"),
         (dict(rtol=jnp.asarray(2.0)), "rtol"),
+        (dict(ts=[0.5, 2.0]), r"ts must lie in \[0, t1\]"),
+        (dict(ts=[0.6, 0.2]), "ts must be non-decreasing"),
+        (dict(ts=[0.0, math.nan]), "ts must be finite"),
+        (dict(ts=[[0.5]]), "ts must be a non-empty 1-D array"),
     ],
 )
 def test_simulate_validation(kwargs, match):

@@ -64,17 +64,58 @@ def strip_volatile(nb: nbformat.NotebookNode) -> nbformat.NotebookNode:
     return nb
 
 
-def execute(path: Path, *, quick: bool, timeout: int | None) -> nbformat.NotebookNode:
-    """Execute the source ``path`` in a fresh kernel; return the notebook with its outputs."""
+def _environment(quick: bool) -> dict[str, str]:
+    """What a kernel's environment adds to this process's: QUICK mode or not, the Agg backend
+    and a persistent JAX compilation cache."""
+    return {"KRESLING_QUICK": "1" if quick else "0", "MPLBACKEND": "Agg",
+            "JAX_COMPILATION_CACHE_DIR": os.environ.get("JAX_COMPILATION_CACHE_DIR",
+                                                        str(ROOT / ".jax_cache"))}
+
+
+# The first cell of a notebook run in a shared kernel (`execute` with `km`): the previous
+# notebook's names are gone, jax's float policy is back to its default (every notebook sets
+# its own), and the working directory is notebooks/ again.
+_RESET = ("%reset -f\nimport os\nos.chdir({here!r})\nimport jax\n"
+          "jax.config.update('jax_enable_x64', False)\ndel os, jax")
+
+
+def start_kernel(*, quick: bool):
+    """A started ``python3`` kernel in ``notebooks/`` for `execute`'s `km`, to run several
+    notebooks one after the other (the caller shuts it down: ``km.shutdown_kernel()``)."""
+    from jupyter_client.manager import KernelManager
+
+    km = KernelManager(kernel_name="python3")
+    km.start_kernel(cwd=str(HERE), env={**os.environ, **_environment(quick)})
+    return km
+
+
+def execute(path: Path, *, quick: bool, timeout: int | None,
+            km=None) -> nbformat.NotebookNode:
+    """Execute the source ``path`` in a fresh kernel, or in the running kernel `km`
+    (`start_kernel`, with the same `quick`) after clearing its namespace; return the notebook
+    with its outputs.
+
+    A shared kernel keeps what the notebooks before imported and compiled (imports, JIT
+    caches): the tests run every notebook's QUICK mode that way, in one kernel per test
+    worker. The committed outputs come from fresh kernels (`main`)."""
     nb = read_source(path)
+    resources = {"metadata": {"path": str(HERE)}}
+    if km is not None:
+        nb.cells.insert(0, nbformat.v4.new_code_cell(_RESET.format(here=str(HERE))))
+        client = NotebookClient(nb, timeout=timeout, km=km, resources=resources)
+        try:
+            client.execute()
+        finally:  # the kernel runs on; this client's channels close
+            if client.kc is not None:
+                client.kc.stop_channels()
+        nb.cells.pop(0)
+        return strip_volatile(nb)
     env = os.environ
-    saved = {k: env.get(k) for k in ("KRESLING_QUICK", "MPLBACKEND", "JAX_COMPILATION_CACHE_DIR")}
-    env["KRESLING_QUICK"] = "1" if quick else "0"
-    env["MPLBACKEND"] = "Agg"
-    env.setdefault("JAX_COMPILATION_CACHE_DIR", str(ROOT / ".jax_cache"))
+    saved = {k: env.get(k) for k in _environment(quick)}
+    env.update(_environment(quick))
     try:
         client = NotebookClient(nb, timeout=timeout, kernel_name="python3",
-                                resources={"metadata": {"path": str(HERE)}})
+                                resources=resources)
         client.execute()
     finally:
         for k, v in saved.items():

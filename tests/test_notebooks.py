@@ -6,8 +6,11 @@ Each notebook is a pair ``notebooks/NN_name.py`` (jupytext percent source) and
 same cells as their source, deterministic ids, no volatile metadata, every code cell executed
 without error, at least one figure. Every source is executed in QUICK mode
 (``KRESLING_QUICK=1``: small grids, short runs) in a fresh kernel from ``notebooks/`` by the
-same runner; the kernels share the suite's persistent JAX compilation cache (the environment
-variable set by ``tests/conftest.py``).
+same runner, one after the other in one kernel per test worker, whose namespace, float policy
+and working directory are reset before each notebook (what the notebooks before it imported
+and compiled stays: 4 notebooks took 25 s instead of 39 s in fresh kernels); the kernels share
+the suite's persistent JAX compilation cache (the environment variable set by
+``tests/conftest.py``). ``python notebooks/run.py`` runs each in a fresh kernel.
 """
 
 import importlib.util
@@ -74,10 +77,18 @@ def test_committed_notebook_shows_a_figure(source):
     assert images, f"{source.with_suffix('.ipynb').name} holds no image output"
 
 
+@pytest.fixture(scope="module")
+def quick_kernel():
+    km = run.start_kernel(quick=True)
+    yield km
+    km.shutdown_kernel(now=True)
+
+
 @pytest.mark.parametrize("source", SOURCES, ids=[p.stem for p in SOURCES])
-def test_notebook_runs_in_quick_mode(source):
+def test_notebook_runs_in_quick_mode(source, quick_kernel):
     t0 = time.perf_counter()
-    nb = run.execute(source, quick=True, timeout=TIMEOUT_S)  # raises on a failing cell
+    # Raises on a failing cell.
+    nb = run.execute(source, quick=True, timeout=TIMEOUT_S, km=quick_kernel)
     print(f"{source.name}: {time.perf_counter() - t0:.1f} s")
     images = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs
               if any(t in o.get("data", {}) for t in IMAGE_TYPES)]

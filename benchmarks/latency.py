@@ -31,6 +31,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _common import device_info, md_table, write_results  # noqa: E402
 
+PYTHON_SIMULATE = """
+import jax, numpy as np
+import kresling_jax as kj
+kj.enable_cache()
+jax.config.update("jax_enable_x64", True)
+from kresling_jax import scenes
+sc = scenes.get_scene("fig10a")
+sol = kj.simulate(sc.chain, scenes.initial_state(sc, "full"), 50.0, model="full",
+                  ts=np.linspace(0.0, 50.0, 101))
+assert bool(sol.ok), sol.status_name
+"""
+
 # (name, arguments, cold target, warm target): targets in seconds beyond the floor, None = none.
 # "total" targets (no jax import) are marked by a negative number: |t| is the total wall time.
 ROWS = [
@@ -42,6 +54,10 @@ ROWS = [
     ("kresling grad compaction_ratio", ["-m", "kresling_jax", "grad", "compaction_ratio",
                                         "--n", "8", "--R0", "0.917", "--delta0", "55", "--json"],
      6.0, 1.5),
+    # The Python API with the cache on (no target: the issue sets none). A second process
+    # reads the compiled simulation back and traces it again (`simulate` is not exported).
+    ("Python: enable_cache, simulate (fig10a, full model)", ["-c", PYTHON_SIMULATE], None,
+     None),
 ]
 
 
@@ -116,7 +132,7 @@ def main(argv=None) -> None:
         if t is None:
             return "—"
         if target is None:
-            return f"{t:.2f}"
+            return f"{t:.2f} ({t - floor:+.2f})"
         if target < 0:
             return f"{t:.2f} total ({'meets' if t < -target else 'misses'} < {-target:g})"
         beyond = t - floor

@@ -112,8 +112,9 @@ def is_traced(tree) -> bool:
     return any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(tree))
 
 
-# `runtime_checks_as_nan` switches a process-wide equinox setting: exports in several threads
-# at once keep it switched until the last one ends (a count under a lock).
+# `runtime_checks_as_nan` switches a process-wide equinox setting: exports and simulations
+# traced in several threads at once keep it switched until the last one ends (a count under a
+# lock).
 _NAN_LOCK = threading.Lock()
 _NAN_STATE = {"depth": 0, "saved": None}
 
@@ -130,12 +131,14 @@ def runtime_checks_as_nan():
     report a failed check in the same way (a non-finite result and its status code) rather than
     raising. A function already traced before the block keeps its raising checks, and its
     export then fails and falls back to a plain call. The setting is process-wide: a function
-    that another thread traces (not for export) while an export runs gets NaN checks too.
+    that another thread traces (not for export) while an export or `simulate` traces inside
+    this block gets NaN checks too.
 
     `kresling_jax.simulate` traces its solve in this block as well, for a second reason: a
     program holding a host callback is keyed in the persistent compilation cache by the
-    callback's address, which differs in every process, so it would be compiled again by
-    every process (a test worker, a notebook kernel, the next command) instead of read back."""
+    callback's pointer (jax keeps it in the hashed IR), which differs in every process, so it
+    would be compiled again by every process (a test worker, a notebook kernel, the next
+    command) instead of read back."""
     import equinox._errors as errors
 
     with _NAN_LOCK:

@@ -54,7 +54,7 @@ ROWS = [
     ("kresling grad compaction_ratio", ["-m", "kresling_jax", "grad", "compaction_ratio",
                                         "--n", "8", "--R0", "0.917", "--delta0", "55", "--json"],
      6.0, 1.5),
-    # The Python API with the cache on (no target: the issue sets none). A second process
+    # The Python API with the cache on (no target is set for it). A second process
     # reads the compiled simulation back and traces it again (`simulate` is not exported).
     ("Python: enable_cache, simulate (fig10a, full model)", ["-c", PYTHON_SIMULATE], None,
      None),

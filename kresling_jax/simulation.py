@@ -337,13 +337,9 @@ def simulate(
     if ts is not None:
         _check_saved_times(ts, t1, dtype)
         ts = jnp.asarray(ts, dtype)
-    extra = {} if loads is None else dict(loads=loads)
-    # diffrax checks the saved times inside the program (increasing, within [0, t1]), through
-    # a host callback unless equinox substitutes NaN instead. Concrete times are checked above;
-    # traced ones (under the caller's `jax.jit`) that fail give a non-finite solution, reported
-    # as `Status.nonfinite`. Without the callback the program is also read back from the
-    # persistent compilation cache by later processes (`_export.runtime_checks_as_nan`).
-    # `throw=True` asks for a raising check, so its program keeps equinox's default.
+    # diffrax's own checks of the saved times are traced without a host callback, so that
+    # later processes read the program back (`_export.runtime_checks_as_nan`); `throw=True`
+    # asks for a raising check and keeps equinox's default.
     checks = contextlib.nullcontext() if throw else _export.runtime_checks_as_nan()
     with checks:  # tolerances travel as arrays: one compiled program serves every tolerance
         return _simulate(ch, y0, jnp.asarray(t1, dtype), ts, jnp.asarray(rtol, dtype),
@@ -351,7 +347,7 @@ def simulate(
                          None if settle_tol is None else jnp.asarray(settle_tol, dtype),
                          None if dt0 is None else jnp.asarray(dt0, dtype), model=model,
                          solver=solver, max_steps=max_steps, adjoint=adjoint, throw=throw,
-                         **extra)
+                         loads=loads)
 
 
 def _check_saved_times(ts, t1, dtype) -> None:

@@ -1,6 +1,6 @@
 """Latency of the command line and of the import, cold (empty compilation cache) and warm.
 
-    python benchmarks/latency.py              # every row, 3 repeats (3 to 4 minutes on 2 cores)
+    python benchmarks/latency.py              # every row, 3 repeats (5 to 6 minutes on 2 cores)
     python benchmarks/latency.py --quick      # a 5,000-cell basin map instead of 50,000
     python benchmarks/latency.py --repeat 1   # one cold and one warm call per row
 
@@ -42,6 +42,13 @@ sol = kj.simulate(sc.chain, scenes.initial_state(sc, "full"), 50.0, model="full"
                   ts=np.linspace(0.0, 50.0, 101))
 assert bool(sol.ok), sol.status_name
 """
+
+# XLA's default CPU emitters, which every command would use without
+# `kresling_jax.prefer_fast_compile` (the command line selects faster-compiling ones).
+DEFAULT_EMITTERS = {"XLA_FLAGS": "--xla_cpu_use_fusion_emitters=true"}
+# Rows timed also with XLA's default emitters, call for call alternating with the row's own
+# calls (the machine's speed drifts over minutes: rows run one after the other do not compare).
+WITH_BASELINE = ("kresling run (fig10a, figure included)", "kresling grad compaction_ratio")
 
 # (name, arguments, cold target, warm target): targets in seconds beyond the floor, None = none.
 # "total" targets (no jax import) are marked by a negative number: |t| is the total wall time.
@@ -108,15 +115,30 @@ def main(argv=None) -> None:
     results = []
     try:
         for name, cmd, cold_target, warm_target in rows:
-            colds = []
+            # Each variant: (result name, extra environment); a baseline alternates with it.
+            variants = [(name, {})]
+            if name in WITH_BASELINE:
+                variants.append((f"{name.split(' (')[0]}, XLA's default CPU emitters "
+                                 "(baseline)", DEFAULT_EMITTERS))
+            colds = {v: [] for v, _ in variants}
+            envs = {}
             for _ in range(args.repeat):
-                env_row = fresh_env()
-                colds.append(timed(cmd, env_row, tmp))
-            warms = [timed(cmd, env_row, tmp) for _ in range(args.repeat)]
-            cold, warm = statistics.median(colds), statistics.median(warms)
-            results.append(dict(name=name, cold=cold, warm=warm, cold_target=cold_target,
-                                warm_target=warm_target, colds=colds, warms=warms))
-            print(f"{name}: cold {cold:.2f} s, warm {warm:.2f} s (floor {floor:.2f} s)")
+                for v, extra in variants:
+                    envs[v] = dict(fresh_env(), **extra)
+                    colds[v].append(timed(cmd, envs[v], tmp))
+            warms = {v: [] for v, _ in variants}
+            for _ in range(args.repeat):
+                for v, _ in variants:
+                    warms[v].append(timed(cmd, envs[v], tmp))
+            env_row = envs[name]
+            for v, _ in variants:
+                cold, warm = statistics.median(colds[v]), statistics.median(warms[v])
+                own = v == name
+                results.append(dict(name=v, cold=cold, warm=warm,
+                                    cold_target=cold_target if own else None,
+                                    warm_target=warm_target if own else None,
+                                    colds=colds[v], warms=warms[v]))
+                print(f"{v}: cold {cold:.2f} s, warm {warm:.2f} s (floor {floor:.2f} s)")
         # Same grid (the basin map's cache from the last row), tolerances never used before:
         # tolerances are traced, so nothing compiles anew.
         news = [timed(basin_args(args.quick, rtol), env_row, tmp)
@@ -142,6 +164,16 @@ def main(argv=None) -> None:
         ["command", "cold s (beyond floor; target)", "warm s (beyond floor; target)"],
         [[r["name"], cell(r["cold"], r["cold_target"]), cell(r["warm"], r["warm_target"])]
          for r in results])
+    # The faster-compiling CPU emitters against XLA's default ones, same commands, same run.
+    by_name = {r["name"]: r for r in results}
+    ratios = []
+    for ours in WITH_BASELINE:
+        short = ours.split(" (")[0]
+        base = by_name[f"{short}, XLA's default CPU emitters (baseline)"]
+        for when in ("cold", "warm"):
+            a, b = by_name[ours][when] - floor, base[when] - floor
+            ratios.append(f"- `{short}`, {when}, beyond the floor: {a:.2f} s against {b:.2f} s "
+                          f"with XLA's default CPU emitters ({a / b:.2f}×).")
     info = device_info()
     md = "\n".join([
         "# Latency of the command line (wall time of a fresh process)", "",
@@ -153,10 +185,15 @@ def main(argv=None) -> None:
         "no tolerance changes, are read back from the cache). Targets are seconds beyond the "
         "floor, or total where a command imports no jax.", "",
         table, "",
+        "The command line compiles with XLA's faster-compiling CPU emitters "
+        "(`kresling_jax.prefer_fast_compile`); the baselines are the same commands with "
+        "XLA's default ones (`XLA_FLAGS=--xla_cpu_use_fusion_emitters=true`), each call "
+        "alternating with one of the command's own:", "",
+        *ratios, "",
         f"Machine: {info.get('cpu_model', info['processor'])}, {info['cpu_count']} cores, "
         f"jax {info['jax']}; {time.strftime('%Y-%m-%d')}; load average at the end "
         f"{os.getloadavg()[0]:.1f}.", ""])
-    write_results("latency", md, dict(floor=floor, rows=results, device=info,
+    write_results("latency", md, dict(floor=floor, rows=results, device=info, emitters=ratios,
                                       quick=args.quick, repeat=args.repeat))
 
 

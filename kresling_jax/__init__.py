@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import importlib
 
-from ._cache import cache_dir as cache_dir, enable_cache as enable_cache
+from ._cache import cache_dir as cache_dir
+from ._cache import enable_cache as enable_cache
+from ._xla import prefer_fast_compile as prefer_fast_compile
 
 __version__ = "0.1.0"
 
@@ -29,7 +31,8 @@ _NAMES = {
     "stable_states": "statics", "compression_test": "compression",
 }
 
-__all__ = sorted({*_NAMES, *_SUBMODULES, "cache_dir", "enable_cache", "__version__"})
+__all__ = sorted({*_NAMES, *_SUBMODULES, "cache_dir", "enable_cache", "prefer_fast_compile",
+                  "__version__"})
 
 
 def __getattr__(name: str):

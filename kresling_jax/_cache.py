@@ -42,7 +42,7 @@ def cache_dir() -> Path | None:
 
 
 def enable_cache(path: str | os.PathLike | None = None, *,
-                 min_compile_time: float = 0.0) -> Path | None:
+                 min_compile_time: float = 0.0, fast_compile: bool = True) -> Path | None:
     """Turn on JAX's persistent compilation cache for this process.
 
     **Arguments:**
@@ -51,6 +51,10 @@ def enable_cache(path: str | os.PathLike | None = None, *,
       ``KRESLING_CACHE_DIR``, including ``KRESLING_CACHE_DIR=none`` to disable it).
     - `min_compile_time`: programs that compiled faster than this (seconds) are not stored
       (default 0: every program).
+    - `fast_compile`: also select XLA's faster-compiling CPU emitters
+      (`kresling_jax.prefer_fast_compile`, about 40 % less compile time; default True). It
+      takes effect only before the first JAX computation of the process, and a choice already
+      made in ``XLA_FLAGS`` is kept.
 
     **Returns:** the directory in use (a subdirectory per jax version), or None when the cache
     is disabled (then nothing is written anywhere).
@@ -60,6 +64,10 @@ def enable_cache(path: str | os.PathLike | None = None, *,
     takes precedence over both `path` and `cache_dir()`, and its settings are left as they are
     (the test suite uses it for a cache of its own).
     """
+    if fast_compile:
+        from ._xla import prefer_fast_compile
+
+        prefer_fast_compile()
     import jax
 
     if os.environ.get("JAX_COMPILATION_CACHE_DIR"):

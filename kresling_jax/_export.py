@@ -255,18 +255,19 @@ def serialized(name: str, fn):
     return lambda *args: call(name, lambda a: fn(*a), args)
 
 
-def compiled(name: str, fn, args):
+def compiled(name: str, fn, args, *, compiler_options: dict | None = None):
     """Ahead-of-time `call`: the serialized program of ``fn(args)`` compiled for arguments
     like `args`, as a function ``f(args_like)`` that returns what ``fn(args_like)`` would (for
     arguments with the same structure, static configuration, shapes and dtypes); or None where
     `call` would call `fn` itself (no cache on, traced arguments, not exportable). It lets a
     caller time compilation apart from the work, as ``jax.jit(fn).lower(args).compile()``
-    does."""
+    does. `compiler_options` go to that compilation (XLA options, e.g.
+    `kresling_jax._xla.split_invariant_options`)."""
     got = _program(name, fn, args)
     if got is None:
         return None
     (run, skeleton), leaves = got
-    exe = run.lower(*leaves).compile()
+    exe = run.lower(*leaves).compile(compiler_options=compiler_options)
 
     def f(args_like):
         return _fill(skeleton, exe(*jax.tree_util.tree_leaves(eqx.filter(args_like,

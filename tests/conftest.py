@@ -7,12 +7,20 @@ the checkout, ignored by git; override with ``JAX_COMPILATION_CACHE_DIR``) turns
 after the first into a disk read, and the programs `kresling_jax._export` serializes there spare
 the later processes their tracing too. It changes no result: the cache key is the compiled
 program.
+
+The suite compiles with the CPU emitters that the command line and `kj.enable_cache` select
+(`kresling_jax.prefer_fast_compile`, set before any backend starts; the subprocesses inherit
+it through ``XLA_FLAGS``); `test_cache.py` checks a run with XLA's default emitters against it.
 """
 
 import os
 from pathlib import Path
 
-import jax
+from kresling_jax._xla import prefer_fast_compile
+
+prefer_fast_compile()
+
+import jax  # noqa: E402
 
 _CACHE = os.environ.setdefault(
     "JAX_COMPILATION_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".jax_cache")

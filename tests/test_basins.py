@@ -254,8 +254,9 @@ def test_sharded_over_two_host_devices_equals_unsharded(bm, tmp_path):
                              chunk_size=24)
         np.savez("{tmp_path}/sharded.npz", labels=m.labels, y=m.final_states)
     """)
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
-               JAX_PLATFORMS="cpu")
+    # Two host devices, and the suite's own XLA flags (its CPU emitters) kept: same compiler.
+    flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=2"
+    env = dict(os.environ, XLA_FLAGS=flags.strip(), JAX_PLATFORMS="cpu")
     subprocess.run([sys.executable, "-c", script], check=True, env=env, timeout=300)
     with np.load(tmp_path / "sharded.npz") as f:
         np.testing.assert_array_equal(f["labels"], bm.labels)

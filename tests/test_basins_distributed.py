@@ -69,8 +69,10 @@ def _free_port() -> int:
 
 
 def _env():
-    return dict(os.environ, JAX_PLATFORMS="cpu",
-                XLA_FLAGS="--xla_force_host_platform_device_count=1")
+    # One CPU device per process, and the suite's own XLA flags (its CPU emitters) kept, so
+    # that the processes compile what the reference computed here does.
+    flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=1"
+    return dict(os.environ, JAX_PLATFORMS="cpu", XLA_FLAGS=flags.strip())
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from kresling_jax import _cache
+from kresling_jax import _cache, _xla
 from kresling_jax.cli.basin import available_cores
 
 
@@ -75,13 +75,46 @@ def _jax_version(env):
                           check=True, capture_output=True, text=True).stdout.strip()
 
 
-def test_disabled_cache_writes_nothing(tmp_path):
-    env = _env(tmp_path, KRESLING_CACHE_DIR="none")
+def test_disabled_cache_writes_nothing_and_default_emitters_agree(tmp_path):
+    # The command runs with XLA's default CPU emitters (its XLA_FLAGS name the choice, so the
+    # command keeps it); the suite compiles with the faster-compiling ones. Same physics.
+    env = _env(tmp_path, KRESLING_CACHE_DIR="none", XLA_FLAGS=f"{_xla.FLAG}=true")
     cmd = [sys.executable, "-m", "kresling_jax", "run", "single55", "--t1", "1", "--json",
            "--out", str(tmp_path / "run")]
-    subprocess.run(cmd, env=env, check=True, capture_output=True, timeout=600)
+    out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True, timeout=600)
     assert not list(tmp_path.rglob("kresling_jax"))
     assert not [p for p in tmp_path.rglob("*-cache") if p.is_file()]  # no JAX cache entry
+
+    import numpy as np
+
+    from kresling_jax import scenes
+
+    here = scenes.run_scene(scenes.get_scene("single55"), t1=1.0)
+    there = json.loads(out.stdout)
+    assert there["status"] == here.solution.status_name == "completed"
+    np.testing.assert_allclose(there["final_heights"],
+                               np.asarray(here.solution.final_module_heights), rtol=1e-9)
+
+
+def test_fast_compile_flag_is_added_only_where_safe():
+    add = _xla.flags_with_fast_compile
+    assert add("", "0.10.2") == f"{_xla.FLAG}=false"
+    assert add("--xla_force_host_platform_device_count=2", "0.6.2") == (
+        f"--xla_force_host_platform_device_count=2 {_xla.FLAG}=false")
+    # The user's choice wins; an XLA not known to have the flag would abort on it.
+    assert add(f"{_xla.FLAG}=true", "0.10.2") is None
+    assert add("", "0.5.3") is None and add("", "0.11.0.dev20270101") is None
+    # This process: the suite set it before its backend started, and once a backend has
+    # started XLA_FLAGS is left alone (XLA has read them).
+    import jax
+
+    jax.numpy.zeros(1).block_until_ready()
+    before = os.environ.get("XLA_FLAGS", "")
+    assert not _xla.prefer_fast_compile() and os.environ.get("XLA_FLAGS", "") == before
+    from importlib import metadata
+
+    if add("", metadata.version("jaxlib")):  # a jaxlib that has the flag
+        assert f"{_xla.FLAG}=false" in before
 
 
 @pytest.mark.parametrize("argv", [["--help"], ["scenes"], ["scenes", "--json"]])

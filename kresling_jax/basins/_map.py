@@ -15,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import _export
+from .._xla import split_invariant_options
 from ..geometry import KreslingModule, module
 from ._designs import _check_param_values, _check_values, _check_vector
 from ._lanes import _TABLEAUX, POOLS, _pool_widths
@@ -386,16 +387,19 @@ def _compile(runner, cfg: _Config, layout, args, partition: str):
     runner's. A program over several devices is kept under a name of its own that says how
     many and how it splits the chunk (an exported program runs on as many devices as it was
     exported for)."""
+    options = split_invariant_options()  # the same bits on every layout
     if not layout.multiprocess and all(d.platform == jax.default_backend()
                                        for d in layout.devices):
         if layout.ndev == 1:
-            fn = _export.compiled("basin_pool", lambda a: _pool(*a), (cfg, *args))
+            fn = _export.compiled("basin_pool", lambda a: _pool(*a), (cfg, *args),
+                                  compiler_options=options)
         else:
             fn = _export.compiled(f"basin_pool_{partition}{layout.ndev}",
-                                  lambda a: runner(*a[1:]), (cfg, *args))
+                                  lambda a: runner(*a[1:]), (cfg, *args),
+                                  compiler_options=options)
         if fn is not None:
             return lambda *xs: fn((cfg, *xs))
-    return runner.lower(*args).compile()
+    return runner.lower(*args).compile(compiler_options=options)
 
 
 def _choose_pool(pool: str, model: str, width: int, cells: int) -> str:

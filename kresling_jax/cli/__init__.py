@@ -6,7 +6,9 @@ called with the parsed arguments and returns the exit code. Angles at the CLI ar
 
 Float policy: the CLI runs in float64 unless ``--precision f32`` is given (JAX's x64 flag is
 set once here, before anything is traced). Every command that computes turns on the persistent
-compilation cache (`kresling_jax.enable_cache`; ``KRESLING_CACHE_DIR=none`` disables it).
+compilation cache (`kresling_jax.enable_cache`; ``KRESLING_CACHE_DIR=none`` disables it) and
+selects XLA's faster-compiling CPU emitters (`kresling_jax.prefer_fast_compile`; XLA_FLAGS that
+name ``--xla_cpu_use_fusion_emitters`` keep the user's choice).
 """
 
 from __future__ import annotations
@@ -65,12 +67,15 @@ def main(argv: list[str] | None = None) -> int:
     command = next((a for a in argv if not a.startswith("-")), "")
     command = command if command in SUMMARIES else ""
     if command and command not in _LIGHT:
+        from .._xla import prefer_fast_compile
+
+        prefer_fast_compile()  # before jax starts its backend, which reads XLA_FLAGS once
         import jax
 
         from .._cache import enable_cache
 
         jax.config.update("jax_enable_x64", _precision_from_argv(argv) != "f32")
-        enable_cache()
+        enable_cache(fast_compile=False)  # already selected above
     parser = build_parser(only=command)
     args = parser.parse_args(argv)
     try:

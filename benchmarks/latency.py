@@ -1,6 +1,6 @@
 """Latency of the command line and of the import, cold (empty compilation cache) and warm.
 
-    python benchmarks/latency.py              # every row, 3 repeats (5 to 6 minutes on 2 cores)
+    python benchmarks/latency.py              # every row, 3 repeats (6 to 7 minutes on 2 cores)
     python benchmarks/latency.py --quick      # a 5,000-cell basin map instead of 50,000
     python benchmarks/latency.py --repeat 1   # one cold and one warm call per row
 
@@ -9,8 +9,10 @@ its own (``KRESLING_CACHE_DIR``): "cold" is a first call on an empty cache direc
 later call, which finds every compiled program on disk. Each is the median of `--repeat`
 calls (cold: each on a new empty directory; warm: one after the other on the last of them),
 because a shared 2-core machine varies by a second or two from call to call. The floor is
-``python -c "import jax, diffrax"``, measured in the same run (median of as many calls, at
-least three); the targets are stated beyond it. Results go to
+``python -c "import jax, diffrax"``, measured at the start (median of as many calls, at least
+three) and again beside every row that imports jax (one floor call before each of the row's
+calls: the machine's speed drifts over minutes, the floor with it); each row's targets are
+stated beyond its own floor. Results go to
 ``benchmarks/results/latency.md`` and ``latency.json``.
 """
 
@@ -106,7 +108,8 @@ def main(argv=None) -> None:
     def fresh_env():
         return dict(env, KRESLING_CACHE_DIR=str(Path(tmp) / f"cache-{next(caches)}"))
 
-    floor = statistics.median(timed(["-c", "import jax, diffrax"], fresh_env(), tmp)
+    floor_cmd = ["-c", "import jax, diffrax"]
+    floor = statistics.median(timed(floor_cmd, fresh_env(), tmp)
                               for _ in range(max(3, args.repeat)))
     cells = 5_000 if args.quick else 50_000
     rows = ROWS + [
@@ -115,42 +118,53 @@ def main(argv=None) -> None:
     results = []
     try:
         for name, cmd, cold_target, warm_target in rows:
-            # Each variant: (result name, extra environment); a baseline alternates with it.
+            # Each variant: (result name, extra environment); a baseline alternates with it,
+            # and so does a floor call (the floor drifts with the machine too: each row is
+            # stated beyond the floor measured beside it). Rows that import no jax have none.
             variants = [(name, {})]
             if name in WITH_BASELINE:
                 variants.append((f"{name.split(' (')[0]}, XLA's default CPU emitters "
                                  "(baseline)", DEFAULT_EMITTERS))
+            beside = cold_target is None or cold_target >= 0
             colds = {v: [] for v, _ in variants}
-            envs = {}
+            envs, floors = {}, []
             for _ in range(args.repeat):
+                if beside:
+                    floors.append(timed(floor_cmd, fresh_env(), tmp))
                 for v, extra in variants:
                     envs[v] = dict(fresh_env(), **extra)
                     colds[v].append(timed(cmd, envs[v], tmp))
             warms = {v: [] for v, _ in variants}
             for _ in range(args.repeat):
+                if beside:
+                    floors.append(timed(floor_cmd, fresh_env(), tmp))
                 for v, _ in variants:
                     warms[v].append(timed(cmd, envs[v], tmp))
             env_row = envs[name]
+            row_floor = statistics.median(floors) if floors else floor
             for v, _ in variants:
                 cold, warm = statistics.median(colds[v]), statistics.median(warms[v])
                 own = v == name
-                results.append(dict(name=v, cold=cold, warm=warm,
+                results.append(dict(name=v, cold=cold, warm=warm, floor=row_floor,
                                     cold_target=cold_target if own else None,
                                     warm_target=warm_target if own else None,
-                                    colds=colds[v], warms=warms[v]))
-                print(f"{v}: cold {cold:.2f} s, warm {warm:.2f} s (floor {floor:.2f} s)")
+                                    colds=colds[v], warms=warms[v], floors=floors))
+                print(f"{v}: cold {cold:.2f} s, warm {warm:.2f} s (floor {row_floor:.2f} s)")
         # Same grid (the basin map's cache from the last row), tolerances never used before:
         # tolerances are traced, so nothing compiles anew.
-        news = [timed(basin_args(args.quick, rtol), env_row, tmp)
-                for rtol in (f"{k}e-7" for k in range(1, args.repeat + 1))]
+        news, floors = [], []
+        for rtol in (f"{k}e-7" for k in range(1, args.repeat + 1)):
+            floors.append(timed(floor_cmd, fresh_env(), tmp))
+            news.append(timed(basin_args(args.quick, rtol), env_row, tmp))
         new = statistics.median(news)
         results.append(dict(name="kresling basin, same grid, new --rtol", cold=None, warm=new,
-                            cold_target=None, warm_target=3.0, warms=news))
-        print(f"basin, new rtol: {new:.2f} s")
+                            floor=statistics.median(floors), cold_target=None, warm_target=3.0,
+                            warms=news, floors=floors))
+        print(f"basin, new rtol: {new:.2f} s (floor {statistics.median(floors):.2f} s)")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
-    def cell(t, target):
+    def cell(t, target, floor):
         if t is None:
             return "—"
         if target is None:
@@ -161,9 +175,11 @@ def main(argv=None) -> None:
         return f"{t:.2f} ({beyond:+.2f}; {'meets' if beyond < target else 'misses'} < {target:g})"
 
     table = md_table(
-        ["command", "cold s (beyond floor; target)", "warm s (beyond floor; target)"],
-        [[r["name"], cell(r["cold"], r["cold_target"]), cell(r["warm"], r["warm_target"])]
-         for r in results])
+        ["command", "floor s beside it", "cold s (beyond floor; target)",
+         "warm s (beyond floor; target)"],
+        [[r["name"], f"{r['floor']:.2f}" if r.get("floors") else "—",
+          cell(r["cold"], r["cold_target"], r["floor"]),
+          cell(r["warm"], r["warm_target"], r["floor"])] for r in results])
     # The faster-compiling CPU emitters against XLA's default ones, same commands, same run.
     by_name = {r["name"]: r for r in results}
     ratios = []
@@ -171,19 +187,21 @@ def main(argv=None) -> None:
         short = ours.split(" (")[0]
         base = by_name[f"{short}, XLA's default CPU emitters (baseline)"]
         for when in ("cold", "warm"):
-            a, b = by_name[ours][when] - floor, base[when] - floor
+            a, b = by_name[ours][when] - base["floor"], base[when] - base["floor"]
             ratios.append(f"- `{short}`, {when}, beyond the floor: {a:.2f} s against {b:.2f} s "
                           f"with XLA's default CPU emitters ({a / b:.2f}×).")
     info = device_info()
     md = "\n".join([
         "# Latency of the command line (wall time of a fresh process)", "",
-        f"Floor `python -c \"import jax, diffrax\"`: **{floor:.2f} s** (median of "
-        f"{max(3, args.repeat)}, same run). Every entry is the median of {args.repeat} "
-        "call(s). Cold: a first call on an empty compilation cache; warm: a later call on the "
-        "same cache (a basin map writes to a new output directory every call, so its cells "
-        "are solved again; the statics of its designs and its cells' initial twists, which "
-        "no tolerance changes, are read back from the cache). Targets are seconds beyond the "
-        "floor, or total where a command imports no jax.", "",
+        f"Floor `python -c \"import jax, diffrax\"`: **{floor:.2f} s** at the start (median "
+        f"of {max(3, args.repeat)}), and measured again beside every row that imports jax: "
+        "one floor call before each cold and each warm call of the row, whose median is the "
+        "row's floor (the machine's speed drifts over minutes). Every entry is the median of "
+        f"{args.repeat} call(s). Cold: a first call on an empty compilation cache; warm: a "
+        "later call on the same cache (a basin map writes to a new output directory every "
+        "call, so its cells are solved again; the statics of its designs and its cells' "
+        "initial twists, which no tolerance changes, are read back from the cache). Targets "
+        "are seconds beyond the floor, or total where a command imports no jax.", "",
         table, "",
         "The command line compiles with XLA's faster-compiling CPU emitters "
         "(`kresling_jax.prefer_fast_compile`); the baselines are the same commands with "

@@ -36,30 +36,6 @@ def test_cache_dir_resolution(monkeypatch, tmp_path):
         assert _cache.cache_dir() is None
 
 
-_PROGRAM = """
-import jax, jax.numpy as jnp
-import kresling_jax as kj
-print(kj.enable_cache())
-jax.config.update("jax_enable_x64", True)
-# One small program of the package (statics) compiled through the cache.
-print(float(kj.energy_path(kj.module(), jnp.array(0.5)).energy))
-"""
-
-
-def test_second_process_reuses_the_cache(tmp_path):
-    cache = tmp_path / "cache"
-    env = _env(tmp_path, KRESLING_CACHE_DIR=str(cache))
-    cmd = [sys.executable, "-c", _PROGRAM]
-    out1 = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True, timeout=600)
-    first = [e for e in _entries(cache) if not e.endswith("-atime")]
-    assert first, "the first process stores its compiled programs"
-    assert out1.stdout.splitlines()[0] == str(cache / f"jax-{_jax_version(env)}")
-    out2 = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True, timeout=600)
-    # Every program of the second process came from the cache: no new entry, same result.
-    assert [e for e in _entries(cache) if not e.endswith("-atime")] == first
-    assert out2.stdout == out1.stdout
-
-
 def _json_objects(text):
     """The JSON objects printed one after the other in `text`."""
     decoder, objects, k = json.JSONDecoder(), [], 0
@@ -68,11 +44,6 @@ def _json_objects(text):
         obj, k = decoder.raw_decode(text, k)
         objects.append(obj)
     return objects
-
-
-def _jax_version(env):
-    return subprocess.run([sys.executable, "-c", "import jax; print(jax.__version__)"], env=env,
-                          check=True, capture_output=True, text=True).stdout.strip()
 
 
 def test_disabled_cache_writes_nothing_and_default_emitters_agree(tmp_path):
@@ -166,11 +137,21 @@ main(["grad", "stored_energy", "--compression", "0.6", "--json"])
 
 
 def test_second_process_skips_tracing(tmp_path):
+    import jax
+
     cache = tmp_path / "cache"
     env = _env(tmp_path, KRESLING_CACHE_DIR=str(cache))
-    runs = [subprocess.run([sys.executable, "-c", _TRACED_TWICE, which, str(tmp_path / which)],
-                           env=env, check=True, capture_output=True, text=True, timeout=600)
-            for which in ("first", "second")]
+    runs, stored = [], []
+    for which in ("first", "second"):
+        runs.append(subprocess.run([sys.executable, "-c", _TRACED_TWICE, which,
+                                    str(tmp_path / which)], env=env, check=True,
+                                   capture_output=True, text=True, timeout=600))
+        stored.append([e for e in _entries(cache) if not e.endswith("-atime")])
+    # The first process stores its compiled programs (in a folder per jax version); the
+    # second reads every program back and stores nothing new.
+    assert stored[0] and stored[1] == stored[0]
+    assert all(p.is_relative_to(cache / f"jax-{jax.__version__}")
+               for p in cache.rglob("*") if p.is_file())
     (basin1, run1, grad1), (basin2, run2, grad2) = (_json_objects(r.stdout) for r in runs)
     for key in ("final_heights", "outcome", "num_steps", "status"):
         assert run2[key] == run1[key]

@@ -34,9 +34,24 @@ jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 jax.config.update("jax_enable_x64", True)
 
 
+# The late tests, slowest first (the README's tour, then the QUICK-mode notebooks, kept
+# together so that a worker's notebooks share its kernel; measured on 2 cores: 18 s for the
+# tour, 23 s for 11_isolation down to 6 s for 03): the two workers then finish within a few
+# seconds of each other rather than one waiting for the other's last long notebook.
+LATE = ("test_readme.py::", "11_isolation", "07_design", "05_off_axis", "10_compression",
+        "02_stability", "09_conventions", "01_geometry", "06_modes", "08_speed", "04_basins",
+        "03_deployment")
+
+
 def pytest_collection_modifyitems(config, items):
     """Run the notebooks and the README's code last: they call the package the way the tests
     do, so by then most of their programs are in the compilation cache (a program compiled by
     two processes at once is compiled twice)."""
-    late = ("test_notebooks.py::test_notebook_runs_in_quick_mode", "test_readme.py::")
-    items.sort(key=lambda item: any(k in item.nodeid for k in late))
+
+    def rank(item):
+        if "test_readme.py::" not in item.nodeid and (
+                "test_notebooks.py::test_notebook_runs_in_quick_mode" not in item.nodeid):
+            return 0
+        return 1 + next((k for k, key in enumerate(LATE) if key in item.nodeid), len(LATE))
+
+    items.sort(key=rank)

@@ -2,8 +2,8 @@
 
 XLA's CPU backend (jaxlib 0.10) emits its fusions through the MLIR "fusion emitters" by
 default. For this package's programs (while loops of small element-wise fusions: root finds,
-ODE solves, lane pools) the older emitters compile about 40 % faster and run as fast, with
-the same results to round-off. Measured on the 2-core development machine, jaxlib 0.10.2,
+ODE solves) the older emitters compile about 40 % faster and run as fast, with the same
+results to round-off. Measured on the 2-core development machine, jaxlib 0.10.2,
 alternating the two in one run:
 
 | program | compile, fusion emitters | compile, older emitters | run time |
@@ -14,14 +14,18 @@ alternating the two in one run:
 `prefer_fast_compile` selects the older emitters with ``--xla_cpu_use_fusion_emitters=false``
 in ``XLA_FLAGS``. The command line does so for every command that computes, and
 `kresling_jax.enable_cache` does it for the Python API unless told not to. Other backends
-(GPU) ignore the flag.
+(GPU) ignore the flag. A basin map's lane pools compile with XLA's default emitters all the
+same (`split_invariant_options`): with them a cell's result does not depend on how its chunk
+is split between devices and processes.
 
 XLA reads ``XLA_FLAGS`` once, when the first backend of the process starts, and an XLA that
 does not know a flag aborts the process: so the flag is added only before any backend has
 started, only for the jaxlib versions known to have it, and never over a choice the user made
 (``XLA_FLAGS`` that already name it, e.g. ``--xla_cpu_use_fusion_emitters=true`` to keep XLA's
-default). The persistent compilation cache keys its entries by ``XLA_FLAGS`` too, so programs
-compiled either way never mix.
+default). JAX's persistent compilation cache keys its entries by ``XLA_FLAGS`` and by the
+compile options, and the package's stored results (`kresling_jax._export.stored`) by
+``XLA_FLAGS``, so what is compiled or computed either way never mixes (the serialized
+programs are lowered before XLA sees them, and are shared).
 """
 
 from __future__ import annotations

@@ -84,8 +84,8 @@ def test_fast_compile_flag_is_added_only_where_safe():
     assert not _xla.prefer_fast_compile() and os.environ.get("XLA_FLAGS", "") == before
     from importlib import metadata
 
-    if add("", metadata.version("jaxlib")):  # a jaxlib that has the flag
-        assert f"{_xla.FLAG}=false" in before
+    if add("", metadata.version("jaxlib")):  # a jaxlib that has the flag: the suite's
+        assert _xla.FLAG in before  # choice is in force, or the one its caller made
 
 
 @pytest.mark.parametrize("argv", [["--help"], ["scenes"], ["scenes", "--json"]])

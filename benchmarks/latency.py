@@ -52,6 +52,11 @@ DEFAULT_EMITTERS = {"XLA_FLAGS": "--xla_cpu_use_fusion_emitters=true"}
 # calls (the machine's speed drifts over minutes: rows run one after the other do not compare).
 WITH_BASELINE = ("kresling run (fig10a, figure included)", "kresling grad compaction_ratio")
 
+
+def baseline_name(name: str) -> str:
+    """The result name of row `name` timed with XLA's default CPU emitters."""
+    return f"{name.split(' (')[0]}, XLA's default CPU emitters (baseline)"
+
 # (name, arguments, cold target, warm target): targets in seconds beyond the floor, None = none.
 # "total" targets (no jax import) are marked by a negative number: |t| is the total wall time.
 ROWS = [
@@ -123,8 +128,7 @@ def main(argv=None) -> None:
             # stated beyond the floor measured beside it). Rows that import no jax have none.
             variants = [(name, {})]
             if name in WITH_BASELINE:
-                variants.append((f"{name.split(' (')[0]}, XLA's default CPU emitters "
-                                 "(baseline)", DEFAULT_EMITTERS))
+                variants.append((baseline_name(name), DEFAULT_EMITTERS))
             beside = cold_target is None or cold_target >= 0
             colds = {v: [] for v, _ in variants}
             envs, floors = {}, []
@@ -185,7 +189,7 @@ def main(argv=None) -> None:
     ratios = []
     for ours in WITH_BASELINE:
         short = ours.split(" (")[0]
-        base = by_name[f"{short}, XLA's default CPU emitters (baseline)"]
+        base = by_name[baseline_name(ours)]
         for when in ("cold", "warm"):
             a, b = by_name[ours][when] - base["floor"], base[when] - base["floor"]
             ratios.append(f"- `{short}`, {when}, beyond the floor: {a:.2f} s against {b:.2f} s "

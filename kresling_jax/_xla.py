@@ -31,6 +31,7 @@ programs are lowered before XLA sees them, and are shared).
 from __future__ import annotations
 
 import os
+import re
 import sys
 
 FLAG = "--xla_cpu_use_fusion_emitters"
@@ -41,9 +42,8 @@ TESTED_JAXLIB = ((0, 6), (0, 11))
 
 def _version_tuple(version: str) -> tuple[int, int]:
     """``(major, minor)`` of a version string such as ``"0.10.2"`` or ``"0.11.0.dev2026"``."""
-    major, minor = (version.split(".") + ["0", "0"])[:2]
-    return int("0" + "".join(filter(str.isdigit, major))), int(
-        "0" + "".join(filter(str.isdigit, minor)))
+    major, minor = re.match(r"(\d+)\.(\d+)", version).groups()
+    return int(major), int(minor)
 
 
 def flags_with_fast_compile(xla_flags: str, jaxlib_version: str) -> str | None:

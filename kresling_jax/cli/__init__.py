@@ -67,15 +67,13 @@ def main(argv: list[str] | None = None) -> int:
     command = next((a for a in argv if not a.startswith("-")), "")
     command = command if command in SUMMARIES else ""
     if command and command not in _LIGHT:
-        from .._xla import prefer_fast_compile
-
-        prefer_fast_compile()  # before jax starts its backend, which reads XLA_FLAGS once
         import jax
 
         from .._cache import enable_cache
 
         jax.config.update("jax_enable_x64", _precision_from_argv(argv) != "f32")
-        enable_cache(fast_compile=False)  # already selected above
+        # Also selects the faster-compiling CPU emitters: no backend has started yet.
+        enable_cache()
     parser = build_parser(only=command)
     args = parser.parse_args(argv)
     try:

@@ -107,10 +107,13 @@ def _check_chirality(c) -> int:
 
 
 def _as_float(x, dtype=None) -> Array:
+    """`x` as a floating array in `dtype` (default: its own floating dtype; integers take the
+    default float), never weakly typed: a parameter given as a Python float and the same value
+    given as a NumPy float build identical pytrees, so they share every compiled program."""
     x = jnp.asarray(x)
-    if not jnp.issubdtype(x.dtype, jnp.floating):
-        x = x.astype(dtype if dtype is not None else jnp.result_type(float))
-    return x
+    if dtype is None:
+        dtype = x.dtype if jnp.issubdtype(x.dtype, jnp.floating) else jnp.result_type(float)
+    return jnp.asarray(x, dtype)
 
 
 # --------------------------------------------------------------------------------------------
@@ -171,7 +174,10 @@ def module(
     - `r_c`: damping ratio ``c_b/c_a``, ``>= 0``.
     - `chirality`: ``+1`` (default) or ``-1``.
 
-    **Returns:** a `KreslingModule`. Raises `ValueError`/`TypeError` naming the bad parameter.
+    **Returns:** a `KreslingModule` whose parameters share one dtype, that of the floating
+    inputs (Python numbers take JAX's default float: float64 under x64; one float32 input makes
+    a float32 module), never weakly typed, so a design given as Python or as NumPy numbers
+    compiles the same programs. Raises `ValueError`/`TypeError` naming the bad parameter.
     """
     n = _check_n(n)
     _check_real("R0", R0, low=0.0, low_open=True)
@@ -179,13 +185,15 @@ def module(
     _check_real("r_k", r_k, low=0.0, low_open=True)
     _check_real("r_c", r_c, low=0.0)
     chirality = _check_chirality(chirality)
-    R0 = _as_float(R0)
+    # One dtype for the module: that of its floating inputs (Python numbers take the default
+    # float: float64 under x64), so that one float32 input makes a float32 module.
+    dtype = jnp.result_type(float, R0, delta0, r_k, r_c)
     return KreslingModule(
         n=n,
-        R0=R0,
-        delta0=_as_float(delta0, R0.dtype),
-        r_k=_as_float(r_k, R0.dtype),
-        r_c=_as_float(r_c, R0.dtype),
+        R0=_as_float(R0, dtype),
+        delta0=_as_float(delta0, dtype),
+        r_k=_as_float(r_k, dtype),
+        r_c=_as_float(r_c, dtype),
         chirality=chirality,
     )
 

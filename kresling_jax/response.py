@@ -365,8 +365,11 @@ def stress_free_transmissibility(mod: KreslingModule, frequencies, *, direction=
                                  damping_scale=1.0, payload_mass=0.0) -> Float[Array, " F"]:
     """``|T(Ω)|`` of one module at its stress-free state from `stress_free_system` (closed
     form, differentiable in the design; `frequencies` may be traced)."""
-    e = jnp.asarray(_direction(direction), jnp.result_type(mod.R0))
-    return _stress_free_transmissibility(mod, frequencies, e, damping_scale, payload_mass)
+    dtype = jnp.result_type(mod.R0)
+    e = jnp.asarray(_direction(direction), dtype)
+    # The scale and the payload travel as arrays: one compiled program serves every value.
+    return _stress_free_transmissibility(mod, frequencies, e, jnp.asarray(damping_scale, dtype),
+                                         jnp.asarray(payload_mass, dtype))
 
 
 @eqx.filter_jit

@@ -37,6 +37,24 @@ def test_rest_lengths_match_node_geometry(n, R0, d):
     assert float(strain) < 1e-28
 
 
+def test_python_and_numpy_numbers_build_the_same_pytree():
+    """No parameter is weakly typed: a design given as Python floats and the same design given
+    as NumPy floats are one pytree type (one compiled program serves both); one float32 input
+    makes the whole module float32."""
+
+    def spec(tree):
+        return [(x.dtype, x.weak_type) for x in jax.tree_util.tree_leaves(tree)]
+
+    py = kj.module(n=8, R0=0.917, delta0=math.radians(55.0), r_k=1, r_c=1.0)
+    npy = kj.module(n=8, R0=np.float64(0.917), delta0=np.radians(55.0), r_k=np.float64(1.0))
+    assert spec(py) == spec(npy) and not any(w for _, w in spec(py))
+    assert spec(kj.chain(py, 3, contact_stiffness=100.0)) == spec(
+        kj.chain(npy, 3, contact_stiffness=np.float64(100.0)))
+    f32 = kj.module(delta0=np.float32(0.9))
+    assert {d for d, _ in spec(f32)} == {np.dtype(np.float32)}
+    assert {d for d, _ in spec(kj.chain(f32, 2, mass=2.0))} == {np.dtype(np.float32)}
+
+
 def test_mirror_module_has_same_energy_landscape():
     d = math.radians(40.0)
     right, left = kj.module(delta0=d), kj.module(delta0=d, chirality=-1)

@@ -409,11 +409,16 @@ BATCH = 8
 
 def _make_runner(n=8, N=1, model="axial", solver="tsit5", max_steps=20000):
     """A jitted, vmapped `simulate` over designs ``p = (R0, δ0, r_k, damping_scale)`` and
-    initial states, for one module (or `N` alike) with `n` sides."""
+    initial states, for one module (or `N` alike) with `n` sides. `t1` and `rtol` are passed
+    as arrays: traced, so that every call of one runner (one batch shape and dtype) shares one
+    compiled program (Python floats would be static arguments of `eqx.filter_jit`)."""
     base = kj.chain(kj.module(n=n), N)
 
-    @eqx.filter_jit
     def run(p, y0, t1, rtol):
+        return _run(p, y0, jnp.asarray(t1, y0.dtype), jnp.asarray(rtol, y0.dtype))
+
+    @eqx.filter_jit
+    def _run(p, y0, t1, rtol):
         def one(p, y0):
             R0, d0, rk, damp = p[0], p[1], p[2], p[3]
             ch = eqx.tree_at(lambda c: (c.R0, c.delta0, c.r_k, c.damping_scale), base,

@@ -27,12 +27,15 @@ def test_pad_and_take_round_trip():
 
 def test_sweeps_of_one_bucket_agree():
     base = kj.module()
-    values = jnp.radians(jnp.linspace(40.0, 70.0, 19))
+    # Bucket 64, the statics and modes tests' 60-design sweep's (and the README's): the
+    # suite compiles it once.
+    values = jnp.radians(jnp.linspace(10.0, 85.0, 61))
     long = statics.stability_sweep("delta0", values, base)
-    short = statics.stability_sweep("delta0", values[:17], base)  # same bucket (20)
-    assert long.region.shape == (19,) and short.region.shape == (17,)
+    short = statics.stability_sweep("delta0", values[:57], base)  # same bucket (64)
+    assert bucket_size(61) == bucket_size(57) == bucket_size(60) == 64
+    assert long.region.shape == (61,) and short.region.shape == (57,)
     for name in ("region", "other_height", "saddle_energy", "barrier_deploy"):
-        assert np.array_equal(np.asarray(getattr(long, name))[:17],
+        assert np.array_equal(np.asarray(getattr(long, name))[:57],
                               np.asarray(getattr(short, name)), equal_nan=True), name
     # Against the unpadded computation, traced and compiled the ordinary way (the sweeps
     # above ran as serialized programs: the suite runs with a compilation cache): equal to
@@ -42,8 +45,8 @@ def test_sweeps_of_one_bucket_agree():
     np.testing.assert_array_equal(long.region, direct.region)
     np.testing.assert_allclose(long.saddle_energy, direct.saddle_energy, rtol=1e-12,
                                atol=1e-15)
-    ms = modes.modal_sweep("delta0", values[:17], base, short)
-    assert ms.axial_A.shape == (17,) and bool(jnp.all(ms.valid_A))
+    ms = modes.modal_sweep("delta0", values[:57], base, short)
+    assert ms.axial_A.shape == (57,) and bool(jnp.all(ms.valid_A))
     # This process ran both sweeps as serialized programs (a later one skips their tracing).
     for name in ("stability_sweep", "modal_sweep"):
         assert any(p.name.startswith(f"{name}-") and got is not None

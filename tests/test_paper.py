@@ -94,23 +94,24 @@ def test_stripe_count(paper):
 
 
 def test_full_model_time_series_panels():
-    mod = kj.module(delta0=math.radians(55.0))
-    sc = scenes.scene(kj.chain(mod, num_modules=3), 0.5,
-                      kicks=[dict(panel=3, omega=[0.0, 0.2, 0.0])])
-    ts = jnp.linspace(0.0, 2.0, 21)
-    full = kj.simulate(sc.chain, scenes.initial_state(sc, "full"), 2.0, model="full", ts=ts)
-    fig = plotting.plot_time_series(full, title="three modules")
+    # fig10a's chain with the top panel kicked off-axis, simulated as the README's tour
+    # simulates fig10a (same chain, duration and saved times: one compiled program).
+    fig10a = scenes.get_scene("fig10a")
+    sc = scenes.scene(fig10a.chain, 0.225, kicks=[dict(panel=4, omega=[0.0, 0.2, 0.0])])
+    ts = jnp.linspace(0, 50, 101)
+    full = kj.simulate(sc.chain, scenes.initial_state(sc, "full"), 50.0, model="full", ts=ts)
+    fig = plotting.plot_time_series(full, title="four modules")
     axes = fig.axes
     assert len(axes) == 5
     labels = [ax.get_ylabel() for ax in axes]
     assert "p_3" in labels[0] and "absolute twist" in labels[1] and "gamma" in labels[1]
     assert "p_1" in labels[2] and "p_2" in labels[2] and "tilts" in labels[3]
-    assert "panel 3" in labels[2] and "panel 3" in labels[3] and "energy" in labels[4]
-    # Every curve: p3 and γ of the three panels, the top panel's p1, p2 and β, α, the energy.
-    assert [len(ax.get_lines()) for ax in axes] == [3, 3, 2, 2, 1]
+    assert "panel 4" in labels[2] and "panel 4" in labels[3] and "energy" in labels[4]
+    # Every curve: p3 and γ of the four panels, the top panel's p1, p2 and β, α, the energy.
+    assert [len(ax.get_lines()) for ax in axes] == [4, 4, 2, 2, 1]
     assert np.ptp(axes[3].get_lines()[0].get_ydata()) > 0.1  # the kick tilts the top panel
     # The twist is cumulative up the chain (no wrap into (-180°, 180°]): at t = 0 panel j sits
-    # at the sum of the initial relative twists below it (about 3 × 80° at the top).
+    # at the sum of the initial relative twists below it (about 4 × 90° at the top).
     start = [line.get_ydata()[0] for line in axes[1].get_lines()]
     np.testing.assert_allclose(start, np.degrees(np.cumsum(scenes.initial_twists(sc))),
                                atol=1e-6)
@@ -121,7 +122,7 @@ def test_full_model_time_series_panels():
             assert leg.get_bbox_to_anchor().x0 >= ax.get_window_extent().x1 - 1
 
     ya = scenes.initial_state(sc, "axial")
-    axial = kj.simulate(sc.chain, ya, 2.0, model="axial", ts=ts)
+    axial = kj.simulate(sc.chain, ya, 50.0, model="axial", ts=ts)
     fig = plotting.plot_time_series(axial)
     assert len(fig.axes) == 2 and "absolute twist" in fig.axes[1].get_ylabel()
     np.testing.assert_allclose([ln.get_ydata()[0] for ln in fig.axes[1].get_lines()], start,

@@ -48,7 +48,7 @@ from kresling_jax import statics
 
 base = kj.module(n=8, R0=0.917, delta0=math.radians(53.0))
 heights = np.linspace(0.0, 1.6, 41 if QUICK else 121)
-d_vals = np.radians(np.linspace(10.0, 85.0, 31 if QUICK else 151))
+d_vals = np.radians(np.linspace(10.0, 85.0, 61 if QUICK else 151))
 t0 = time.perf_counter()
 st_d = statics.stability_sweep("delta0", d_vals, base)
 rb_d = statics.region_boundaries("delta0", d_vals, base, sweep=st_d)

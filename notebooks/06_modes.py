@@ -50,7 +50,7 @@ import equinox as eqx
 from kresling_jax import modes, statics
 
 mod = kj.module(delta0=math.radians(55.0))
-vals = np.radians(np.linspace(20.0, 80.0, 13 if QUICK else 121))  # contains 55°
+vals = np.radians(np.linspace(20.0, 80.0, 61 if QUICK else 121))  # contains 55°
 st = statics.stability_sweep("delta0", vals, mod)
 ms = modes.modal_sweep("delta0", vals, mod, st)
 k55 = int(np.argmin(np.abs(vals - math.radians(55.0))))

@@ -86,8 +86,8 @@ for d in (22.0, 55.0):
 
 # %%
 mod = kj.module(delta0=math.radians(55.0))
-E2 = jax.vmap(jax.grad(jax.grad(lambda h: kj.energy.module_energy(
-    mod, h, kj.min_energy_twist(mod, h)[0]))))
+E2 = jax.jit(jax.vmap(jax.grad(jax.grad(lambda h: kj.energy.module_energy(
+    mod, h, kj.min_energy_twist(mod, h)[0])))))  # one compiled program (eager: op by op)
 hs = np.linspace(0.05, 1.0, 40 if QUICK else 96)
 fig = Figure(figsize=(10, 3.4))
 ax1, ax2 = fig.subplots(1, 2)

@@ -106,13 +106,10 @@ def _check_chirality(c) -> int:
     return int(c)
 
 
-def _as_float(x, dtype=None) -> Array:
-    """`x` as a floating array in `dtype` (default: its own floating dtype; integers take the
-    default float), never weakly typed: a parameter given as a Python float and the same value
-    given as a NumPy float build identical pytrees, so they share every compiled program."""
-    x = jnp.asarray(x)
-    if dtype is None:
-        dtype = x.dtype if jnp.issubdtype(x.dtype, jnp.floating) else jnp.result_type(float)
+def _as_float(x, dtype) -> Array:
+    """`x` as an array of the floating `dtype`, never weakly typed: a parameter given as a
+    Python float and the same value given as a NumPy float build identical pytrees, so they
+    share every compiled program."""
     return jnp.asarray(x, dtype)
 
 
@@ -407,10 +404,10 @@ class Chain(eqx.Module):
 def _broadcast_param(name: str, value, N: int, dtype) -> Array:
     arr = _as_float(value, dtype)
     if arr.ndim == 0:
-        return jnp.broadcast_to(arr, (N,)).astype(dtype)
+        return jnp.broadcast_to(arr, (N,))
     if arr.shape != (N,):
         raise ValueError(f"{name} must be a scalar or have shape ({N},), got shape {arr.shape}")
-    return arr.astype(dtype)
+    return arr
 
 
 def chain(
@@ -510,7 +507,7 @@ def chain(
         c_diagonal=ones,
         damping_scale=_broadcast_param("damping_scale", damping_scale, N, dtype),
         damping_rule=damping_rule,
-        mass=mass_arr.astype(dtype),
+        mass=mass_arr,
         contact_stiffness=_as_float(contact_stiffness, dtype),
         thickness=_as_float(thickness, dtype),
         inertia_factor=jnp.asarray(INERTIA_FACTORS[inertia], dtype),

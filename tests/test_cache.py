@@ -107,8 +107,18 @@ def test_package_import_is_lazy(tmp_path):
 
 
 _TRACED_TWICE = """
+import gc
 import sys
 from kresling_jax.cli import main
+
+
+def kresling(*argv):
+    # As the `kresling` program calls it: `main` reads sys.argv, and so freezes the objects
+    # alive once a computing command has imported what it needs (`gc.freeze`).
+    sys.argv = ["kresling", *argv]
+    assert main() == 0
+
+
 if sys.argv[1] == "second":
     # The second process must not trace the gradient's quantity, the design statics (of the
     # scene's outcome and of the basin map), the scene's run, the basin map's initial twists
@@ -129,10 +139,12 @@ if sys.argv[1] == "second":
 # CPU device per core. The second map differs in its tolerance only: its statics and initial
 # twists are read back (`_export.stored`), and its pool is the same program (tolerances are
 # traced arguments).
-main(["basin", "--start", "50", "--stop", "66", "--num", "3", "--compression-num", "4",
-      "--rtol", "1e-6" if sys.argv[1] == "first" else "1e-7", "--json", "--out", sys.argv[2]])
-main(["run", "single55", "--t1", "2", "--json", "--out", sys.argv[2] + "-run"])
-main(["grad", "stored_energy", "--compression", "0.6", "--json"])
+which, out = sys.argv[1:3]
+kresling("basin", "--start", "50", "--stop", "66", "--num", "3", "--compression-num", "4",
+         "--rtol", "1e-6" if which == "first" else "1e-7", "--json", "--out", out)
+kresling("run", "single55", "--t1", "2", "--json", "--out", out + "-run")
+kresling("grad", "stored_energy", "--compression", "0.6", "--json")
+assert gc.get_freeze_count() > 0
 """
 
 

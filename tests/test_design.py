@@ -4,6 +4,7 @@ Cost is compilation: every jitted function below is built once at module level a
 finite differences reuse the compiled function that gives the gradient (its `aux` values).
 """
 
+import gc
 import json
 import math
 from pathlib import Path
@@ -276,8 +277,10 @@ def test_cli_grad(capsys):
     lines = capsys.readouterr().out.splitlines()  # name, description, [unit]
     assert [line.split()[0] for line in lines] == list(kd.QUANTITIES)
     assert all(line.rstrip().endswith("]") for line in lines)
+    frozen = gc.get_freeze_count()
     assert main(["grad", "compaction_ratio", "--n", "8", "--R0", "0.917", "--delta0", "55",
                  "--json"]) == 0
+    assert gc.get_freeze_count() == frozen  # called with argv: the caller's collector is kept
     out = json.loads(capsys.readouterr().out)
     v, jac, _ = _static_jac(jnp.asarray((math.radians(55.0), 0.917, 1.0)))
     k = kd.STATIC_QUANTITIES.index("compaction_ratio")

@@ -14,6 +14,7 @@ name ``--xla_cpu_use_fusion_emitters`` keep the user's choice).
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import sys
 
@@ -62,7 +63,18 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, *, freeze_gc: bool | None = None) -> int:
+    """Run the ``kresling`` command line on `argv` (default: ``sys.argv[1:]``); returns the
+    exit code.
+
+    `freeze_gc`: once a computing command has imported what it needs, move every object alive
+    by then out of the garbage collector's way (`gc.freeze`), so that the collections made
+    while the command traces its programs scan only what the command creates (measured warm on
+    2 cores, `kresling run`: 3.8-4.0 s against 4.1-4.7 s; `kresling grad compaction_ratio`:
+    2.3-2.6 s against 2.9-3.3 s). The default, None, freezes only when `main` reads
+    ``sys.argv`` (the ``kresling`` program and ``python -m kresling_jax``): a caller that
+    passes `argv` from its own process keeps its collector as it was."""
+    freeze = argv is None if freeze_gc is None else freeze_gc
     argv = list(sys.argv[1:] if argv is None else argv)
     command = next((a for a in argv if not a.startswith("-")), "")
     command = command if command in SUMMARIES else ""
@@ -76,6 +88,8 @@ def main(argv: list[str] | None = None) -> int:
         enable_cache()
     parser = build_parser(only=command)
     args = parser.parse_args(argv)
+    if freeze and command and command not in _LIGHT:
+        gc.freeze()
     try:
         return int(args.func(args) or 0)
     except (ValueError, TypeError, OSError, KeyError) as err:

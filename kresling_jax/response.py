@@ -435,16 +435,20 @@ def _state_of(model: str, q, qd):
 
 
 class _Setup(eqx.Module):
+    """A nonlinear response's run configuration. The number of periods per run and the
+    tolerances are traced arrays (another value runs the same program); the rest shapes the
+    program and is static."""
+
     model: str = eqx.field(static=True)
     solver: str = eqx.field(static=True)
     max_steps: int = eqx.field(static=True)
-    cycles: int = eqx.field(static=True)
     measure: int = eqx.field(static=True)
     samples: int = eqx.field(static=True)
     sweep: str = eqx.field(static=True)
     start: str = eqx.field(static=True)
-    rtol: float = eqx.field(static=True)
-    atol: float = eqx.field(static=True)
+    cycles: Float[Array, ""]
+    rtol: Float[Array, ""]
+    atol: Float[Array, ""]
 
 
 def _segment(ch, lo, y0, w, a, e, setup: _Setup):
@@ -548,7 +552,8 @@ def nonlinear_response(
       leaves a small start-up transient; for a stepped sweep only the first run) or
       ``"rest"`` (the equilibrium, at rest relative to the base).
     - `cycles`: periods per run (default 10), the last `measure_cycles` (even, ``>= 2``,
-      default 2) measured with `samples_per_cycle` samples each (default 32).
+      default 2) measured with `samples_per_cycle` samples each (default 32). `cycles`,
+      `rtol` and `atol` are traced: another value runs the program already compiled.
     - `loads`: gravity and payload (a `kresling_jax.loads.Loads` without panel loads or base
       motion), or None.
     - `model`: ``"auto"`` (axial for axial excitation of a uniform chain, else full),
@@ -600,10 +605,11 @@ def nonlinear_response(
         raise ValueError(f"model must be one of ('auto', 'full', 'axial'), got {model!r}")
     sys = linear_system(ch, coords, loads)
     _check_system(sys)
-    setup = _Setup(model=model, solver=solver, max_steps=max_steps, cycles=cycles,
-                   measure=measure_cycles, samples=samples_per_cycle,
+    setup = _Setup(model=model, solver=solver, max_steps=max_steps, measure=measure_cycles,
+                   samples=samples_per_cycle,
                    sweep="independent" if sweep == "independent" else "stepped", start=start,
-                   rtol=float(rtol), atol=float(atol))
+                   cycles=jnp.asarray(cycles, dtype), rtol=jnp.asarray(rtol, dtype),
+                   atol=jnp.asarray(atol, dtype))
     order = np.argsort(np.asarray(w)) if sweep != "down" else np.argsort(-np.asarray(w))
     ratio, peak, drift, status, finals = _nonlinear(ch, loads, sys, coords, w,
                                                     jnp.asarray(amps, dtype),

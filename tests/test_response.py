@@ -78,6 +78,13 @@ def test_simulated_steady_state_agrees_with_the_linear_response_at_small_amplitu
     np.testing.assert_allclose(ratio, lin, rtol=0.02)  # measured: 0.2 % at the peak
     assert float(np.max(nl.drift)) < 0.01  # started on the linear orbit: steady at once
     np.testing.assert_allclose(nl.peak_ratio[0], ratio, rtol=0.02)  # hardly any distortion
+    # More periods and other tolerances: the same steady state, from the same program (the
+    # periods and the tolerances are traced).
+    programs = kr._nonlinear._cached._cache_size()
+    longer = kr.nonlinear_response(ch, coords, w, 1e-5, cycles=4, measure_cycles=2, rtol=1e-7,
+                                   atol=1e-9)
+    assert kr._nonlinear._cached._cache_size() == programs and bool(np.all(longer.ok))
+    np.testing.assert_allclose(longer.amplitude_ratio[0], lin, rtol=0.02)
 
 
 def test_cli_response_json_and_files(light, tmp_path, capsys):

@@ -45,6 +45,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._batching import bucket_size, pad_leading, take_leading
 from ._types import Array, Bool, Float, Int
 from .dynamics import full_state
 from .energy import dissipation
@@ -331,7 +332,10 @@ def transmissibility(
     w = _frequencies(frequencies, coords.dtype)
     sys = linear_system(ch, coords, loads) if system is None else system
     _check_system(sys)
-    mag, ph, X = _transmissibility(sys, w, jnp.asarray(e, w.dtype), ch.num_modules)
+    # Padded to a bucket size: nearby frequency counts run one compiled program.
+    padded = pad_leading(w, bucket_size(w.shape[0]))
+    mag, ph, X = take_leading(
+        _transmissibility(sys, padded, jnp.asarray(e, w.dtype), ch.num_modules), w.shape[0])
     return Transmissibility(frequencies=w, transmissibility=mag, phase=ph, response=X,
                             direction=direction, system=sys)
 

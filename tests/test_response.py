@@ -63,9 +63,14 @@ def test_linear_system_matches_the_closed_form_at_the_stress_free_state(light):
     np.testing.assert_allclose(sys.damping, 2.0 * float(ch.zeta[0]) * K, atol=1e-12)
     assert float(sys.residual) < 1e-12 and bool(sys.stable)
     w = jnp.asarray([0.05, 0.1847, 0.4])
+    three = kr.transmissibility(ch, coords, w, system=sys).transmissibility
     np.testing.assert_allclose(kr.stress_free_transmissibility(mod, w, damping_scale=DAMPING),
-                               kr.transmissibility(ch, coords, w, system=sys).transmissibility,
-                               rtol=1e-10)
+                               three, rtol=1e-10)
+    # Frequency counts of one bucket run one program, padded; the padding changes nothing.
+    programs = kr._transmissibility._cached._cache_size()
+    two = kr.transmissibility(ch, coords, w[:2], system=sys).transmissibility
+    assert kr._transmissibility._cached._cache_size() == programs and two.shape == (2,)
+    np.testing.assert_allclose(two, three[:2], rtol=1e-13)
 
 
 def test_simulated_steady_state_agrees_with_the_linear_response_at_small_amplitude(light):

@@ -8,7 +8,9 @@ Float policy: the CLI runs in float64 unless ``--precision f32`` is given (JAX's
 set once here, before anything is traced). Every command that computes turns on the persistent
 compilation cache (`kresling_jax.enable_cache`; ``KRESLING_CACHE_DIR=none`` disables it) and
 selects XLA's faster-compiling CPU emitters (`kresling_jax.prefer_fast_compile`; XLA_FLAGS that
-name ``--xla_cpu_use_fusion_emitters`` keep the user's choice).
+name ``--xla_cpu_use_fusion_emitters`` keep the user's choice). Run as the ``kresling`` program
+(`main` reading ``sys.argv``), a command that computes also freezes what it has imported
+(`gc.freeze`, see `main`).
 """
 
 from __future__ import annotations
@@ -63,22 +65,22 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None, *, freeze_gc: bool | None = None) -> int:
+def main(argv: list[str] | None = None) -> int:
     """Run the ``kresling`` command line on `argv` (default: ``sys.argv[1:]``); returns the
     exit code.
 
-    `freeze_gc`: once a computing command has imported what it needs, move every object alive
-    by then out of the garbage collector's way (`gc.freeze`), so that the collections made
-    while the command traces its programs scan only what the command creates (measured warm on
-    2 cores, `kresling run`: 3.8-4.0 s against 4.1-4.7 s; `kresling grad compaction_ratio`:
-    2.3-2.6 s against 2.9-3.3 s). The default, None, freezes only when `main` reads
-    ``sys.argv`` (the ``kresling`` program and ``python -m kresling_jax``): a caller that
-    passes `argv` from its own process keeps its collector as it was."""
-    freeze = argv is None if freeze_gc is None else freeze_gc
+    Run as the program (`argv` None: the ``kresling`` script and ``python -m kresling_jax``),
+    a command that computes moves every object alive once it has imported what it needs out of
+    the garbage collector's way (`gc.freeze`), so that the collections made while it traces its
+    programs scan only what it creates (measured warm on 2 cores, `kresling run`: 3.8-4.0 s
+    against 4.1-4.7 s; `kresling grad compaction_ratio`: 2.3-2.6 s against 2.9-3.3 s). A
+    caller that passes `argv` from its own process keeps its collector as it was."""
+    as_program = argv is None
     argv = list(sys.argv[1:] if argv is None else argv)
     command = next((a for a in argv if not a.startswith("-")), "")
     command = command if command in SUMMARIES else ""
-    if command and command not in _LIGHT:
+    computes = bool(command) and command not in _LIGHT
+    if computes:
         import jax
 
         from .._cache import enable_cache
@@ -88,7 +90,7 @@ def main(argv: list[str] | None = None, *, freeze_gc: bool | None = None) -> int
         enable_cache()
     parser = build_parser(only=command)
     args = parser.parse_args(argv)
-    if freeze and command and command not in _LIGHT:
+    if computes and as_program:
         gc.freeze()
     try:
         return int(args.func(args) or 0)

@@ -13,7 +13,9 @@ The suite compiles with the CPU emitters that the command line and `kj.enable_ca
 it through ``XLA_FLAGS``); `test_cache.py` checks a run with XLA's default emitters against it.
 """
 
+import atexit
 import os
+import sys
 from pathlib import Path
 
 from kresling_jax._xla import prefer_fast_compile
@@ -55,3 +57,23 @@ def pytest_collection_modifyitems(config, items):
         return 1 + next((k for k, key in enumerate(LATE) if key in item.nodeid), len(LATE))
 
     items.sort(key=rank)
+
+
+def _exit_now():
+    """A test worker's last exit handler: end the process without the interpreter's teardown.
+
+    By then the worker has sent its last report and its channel to the controller is closed;
+    what is left is freeing what the tests built (thousands of compiled programs, their traces
+    and JAX's backend), which took several seconds at the end of every run, with the controller
+    waiting. Output is flushed first; the persistent compilation cache and the serialized
+    programs are written when they are made, so nothing is lost."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
+
+
+def pytest_configure(config):
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        # Registered after jax's own exit handler, so it runs first (handlers run last-in
+        # first-out) and jax's teardown of its backends is skipped with the rest.
+        atexit.register(_exit_now)

@@ -20,21 +20,33 @@ from pathlib import Path
 
 from kresling_jax._xla import prefer_fast_compile
 
-prefer_fast_compile()
-
-import jax  # noqa: E402
+prefer_fast_compile()  # before any backend starts; no jax import
 
 _CACHE = os.environ.setdefault(
     "JAX_COMPILATION_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".jax_cache")
 )
-jax.config.update("jax_compilation_cache_dir", _CACHE)
 # Every program, however quick to compile: the suite's processes (two workers, notebook kernels,
 # command-line subprocesses) compile the same small programs many times over, and a cache read
 # is cheaper than the compile. The environment variable carries it into the subprocesses.
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-jax.config.update("jax_enable_x64", True)
 
+
+def pytest_configure(config):
+    """JAX's configuration for every process that runs tests. xdist's controller runs none
+    (with ``-n 2`` it only hands tests to the two workers), so it does not import jax at all
+    and starts the workers seconds sooner."""
+    worker = hasattr(config, "workerinput")
+    if getattr(config.option, "numprocesses", None) and not worker:
+        return
+    import jax
+
+    jax.config.update("jax_compilation_cache_dir", _CACHE)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_enable_x64", True)
+    if worker:
+        # Registered after jax's own exit handler, so it runs first (handlers run last-in
+        # first-out) and jax's teardown of its backends is skipped with the rest.
+        atexit.register(_exit_now)
 
 # The late tests, slowest first (the README's tour, then the QUICK-mode notebooks, kept
 # together so that a worker's notebooks share its kernel; measured on 2 cores: 18 s for the
@@ -71,9 +83,3 @@ def _exit_now():
     sys.stderr.flush()
     os._exit(0)
 
-
-def pytest_configure(config):
-    if os.environ.get("PYTEST_XDIST_WORKER"):
-        # Registered after jax's own exit handler, so it runs first (handlers run last-in
-        # first-out) and jax's teardown of its backends is skipped with the rest.
-        atexit.register(_exit_now)

@@ -43,9 +43,11 @@ def pytest_configure(config):
     jax.config.update("jax_compilation_cache_dir", _CACHE)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_enable_x64", True)
-    if worker:
+    if worker and "coverage" not in sys.modules:
         # Registered after jax's own exit handler, so it runs first (handlers run last-in
-        # first-out) and jax's teardown of its backends is skipped with the rest.
+        # first-out) and jax's teardown of its backends is skipped with the rest. Where
+        # coverage is measuring, the worker ends as usual: coverage saves its data in an exit
+        # handler of its own.
         atexit.register(_exit_now)
 
 # The late tests, slowest first (the README's tour, then the QUICK-mode notebooks, kept

@@ -74,9 +74,13 @@ def _environment(quick: bool) -> dict[str, str]:
 
 # The first cell of a notebook run in a shared kernel (`execute` with `km`): the previous
 # notebook's names are gone, jax's float policy is back to its default (every notebook sets
-# its own), and the working directory is notebooks/ again.
+# its own), and the working directory is notebooks/ again. The previous notebook's garbage is
+# collected and what lives on (imports, compiled programs) frozen (`gc.freeze`), so that the
+# collector's full passes during this notebook skip it (the kernel that ran most notebooks
+# spent 14 s in full passes in a cold suite, 7 s with the freeze).
 _RESET = ("%reset -f\nimport os\nos.chdir({here!r})\nimport jax\n"
-          "jax.config.update('jax_enable_x64', False)\ndel os, jax")
+          "jax.config.update('jax_enable_x64', False)\nimport gc\ngc.collect()\ngc.freeze()\n"
+          "del os, jax, gc")
 
 
 def start_kernel(*, quick: bool):

@@ -14,9 +14,12 @@ it through ``XLA_FLAGS``); `test_cache.py` checks a run with XLA's default emitt
 """
 
 import atexit
+import gc
 import os
 import sys
 from pathlib import Path
+
+import pytest
 
 from kresling_jax._xla import prefer_fast_compile
 
@@ -85,3 +88,20 @@ def _exit_now():
     sys.stderr.flush()
     os._exit(0)
 
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_teardown(item, nextitem):
+    """After each test's teardown: collect its garbage, then freeze what is left (`gc.freeze`).
+
+    A worker's heap grows over the run (every traced and compiled program stays cached), and
+    each of the garbage collector's full passes walked all of it: about 20 of them per worker,
+    0.8 s each on 2 cores. Frozen objects are skipped, so a full pass walks only what was made
+    since the last test; the collection before the freeze still finalizes the test's own
+    garbage (so unraisable exceptions in finalizers are reported, at the next test). Measured
+    with `gc.callbacks` over a cold run: 64 s of collections in all processes, 30 s with this
+    and the same freeze in the notebook kernels (`notebooks/run.py`'s reset cell). Cyclic
+    garbage of objects frozen earlier is not collected; a worker's memory grows a little."""
+    yield
+    gc.collect()
+    gc.freeze()

@@ -272,15 +272,17 @@ def test_chain_deployment_threshold_and_most_robust_design():
 # --------------------------------------------------------------------------------------------
 
 
-def test_cli_grad(capsys):
+def test_cli_grad(capsys, monkeypatch):
     assert main(["grad", "--list"]) == 0
     lines = capsys.readouterr().out.splitlines()  # name, description, [unit]
     assert [line.split()[0] for line in lines] == list(kd.QUANTITIES)
     assert all(line.rstrip().endswith("]") for line in lines)
-    frozen = gc.get_freeze_count()
+    freezes = []
+    monkeypatch.setattr(gc, "freeze", lambda: freezes.append(1))
     assert main(["grad", "compaction_ratio", "--n", "8", "--R0", "0.917", "--delta0", "55",
                  "--json"]) == 0
-    assert gc.get_freeze_count() == frozen  # called with argv: the caller's collector is kept
+    assert not freezes  # called with argv: the caller's collector is kept
+    monkeypatch.undo()
     out = json.loads(capsys.readouterr().out)
     v, jac, _ = _static_jac(jnp.asarray((math.radians(55.0), 0.917, 1.0)))
     k = kd.STATIC_QUANTITIES.index("compaction_ratio")

@@ -8,9 +8,10 @@ without error, at least one figure. Every source is executed in QUICK mode
 (``KRESLING_QUICK=1``: small grids, short runs) in a fresh kernel from ``notebooks/`` by the
 same runner, one after the other in one kernel per test worker, whose namespace, float policy
 and working directory are reset before each notebook (what the notebooks before it imported
-and compiled stays: 4 notebooks took 25 s instead of 39 s in fresh kernels); the kernels share
-the suite's persistent JAX compilation cache (the environment variable set by
-``tests/conftest.py``). ``python notebooks/run.py`` runs each in a fresh kernel.
+and compiled stays, frozen out of the garbage collector's passes: 4 notebooks took 25 s
+instead of 39 s in fresh kernels); the kernels share the suite's persistent JAX compilation
+cache (the environment variable set by ``tests/conftest.py``). ``python notebooks/run.py``
+runs each in a fresh kernel.
 """
 
 import importlib.util

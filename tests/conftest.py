@@ -53,6 +53,7 @@ def pytest_configure(config):
         # handler of its own.
         atexit.register(_exit_now)
 
+
 # The late tests, slowest first (the README's tour, then the QUICK-mode notebooks, kept
 # together so that a worker's notebooks share its kernel; measured on 2 cores: 18 s for the
 # tour, 23 s for 11_isolation down to 6 s for 03): the two workers then finish within a few
@@ -87,7 +88,6 @@ def _exit_now():
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(0)
-
 
 
 @pytest.hookimpl(hookwrapper=True)

@@ -278,11 +278,11 @@ def test_cli_grad(capsys, monkeypatch):
     assert [line.split()[0] for line in lines] == list(kd.QUANTITIES)
     assert all(line.rstrip().endswith("]") for line in lines)
     freezes = []
-    monkeypatch.setattr(gc, "freeze", lambda: freezes.append(1))
-    assert main(["grad", "compaction_ratio", "--n", "8", "--R0", "0.917", "--delta0", "55",
-                 "--json"]) == 0
+    with monkeypatch.context() as patch:
+        patch.setattr(gc, "freeze", lambda: freezes.append(1))
+        assert main(["grad", "compaction_ratio", "--n", "8", "--R0", "0.917", "--delta0",
+                     "55", "--json"]) == 0
     assert not freezes  # called with argv: the caller's collector is kept
-    monkeypatch.undo()
     out = json.loads(capsys.readouterr().out)
     v, jac, _ = _static_jac(jnp.asarray((math.radians(55.0), 0.917, 1.0)))
     k = kd.STATIC_QUANTITIES.index("compaction_ratio")

@@ -3,9 +3,7 @@
 JAX's own persistent cache (`jax_compilation_cache_dir`) in a per-user directory. Its keys hash
 the lowered program together with the jax and jaxlib versions, the backend and the compile
 options, so a new jax never loads a stale program; each jax version also gets its own
-subdirectory, so that old entries can simply be deleted. Entries are written whole under a file
-lock (the `filelock` package, used by JAX's cache when a size cap is set), so concurrent
-processes share one directory safely.
+subdirectory, so that old entries age out of the eviction order first.
 
 Where the cache lives:
 
@@ -18,16 +16,129 @@ The command line turns it on for every command; the Python API does so once a us
 its programs already traced (``exported/``, `kresling_jax._export`) and the few results whose
 inputs repeat between calls (``results/``, at most 256 MiB: the statics of the designs of a
 basin map or of a scene's chain, and the initial twists of a map's cells), beside JAX's entries.
+
+Concurrent processes share one directory safely: every file is written whole, to a temporary
+file renamed into place (`write_atomic`; JAX's entries through the package's store,
+`kresling_jax._filecache`), so a reader sees a whole file or none, and no lock is taken. The
+whole directory is held to `MAX_CACHE_BYTES` by `evict_if_due`, which deletes the least
+recently used entries and runs at most once an hour (`EVICT_EVERY_SECONDS`), when a process
+turns the cache on: a write costs the same however many entries the cache holds.
 """
 
 from __future__ import annotations
 
+import contextlib
+import importlib.util
 import os
+import tempfile
+import time
 from pathlib import Path
 
 _OFF = ("", "none", "off", "0", "false")
-# Size cap of the cache (bytes): JAX evicts least-recently-used entries beyond it.
+# Size cap of the cache directory's compiled programs and serialized programs (bytes, every
+# jax version's together; the stored results have their own cap, `_export.MAX_RESULT_BYTES`):
+# `evict_if_due` deletes the least recently used beyond it.
 MAX_CACHE_BYTES = 2 * 1024**3
+# How often a process that turns the cache on checks its size (seconds).
+EVICT_EVERY_SECONDS = 3600.0
+# The file whose modification time is the last check (in the cache directory).
+_EVICTED = ".last-eviction"
+# JAX's file names for an entry and for its last use (`kresling_jax._filecache`).
+CACHE_SUFFIX = "-cache"
+ATIME_SUFFIX = "-atime"
+# A temporary file this old is a writer's leftover (a process killed mid-write), not a write
+# in progress (seconds).
+_STALE_TMP_SECONDS = 3600.0
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write `data` to `path` whole: to a temporary file in the same folder, renamed into
+    place, so that a concurrent reader finds the old file, the new one or none, never part of
+    one. The folder is created if missing."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def evict_oldest(entries: list[tuple[float, int, tuple[str, ...]]], max_bytes: int) -> int:
+    """Delete entries, least recently used first, until the others hold at most `max_bytes`.
+
+    **Arguments:**
+
+    - `entries`: ``(last_use, size, paths)`` per entry: a time (any clock, only its order
+      counts; ``inf`` keeps an entry), its size in bytes, and its files, deleted in this
+      order (an entry's main file first).
+    - `max_bytes`: the size to get down to.
+
+    **Returns:** the number of entries deleted. A file another process removed meanwhile
+    counts as deleted."""
+    total = sum(size for _, size, _ in entries)
+    deleted = 0
+    for last_use, size, paths in sorted(entries):
+        if total <= max_bytes or last_use == float("inf"):
+            break
+        for name in paths:
+            with contextlib.suppress(OSError):
+                os.remove(name)
+        total -= size
+        deleted += 1
+    return deleted
+
+
+def _entries(root: Path, now: float) -> list[tuple[float, int, tuple[str, ...]]]:
+    """Every entry of the cache directory `root` (see `evict_oldest`): JAX's entries (their
+    last use is their access-time file's, else their own modification time) and the
+    serialized programs of each jax version's subdirectory. Stored results are left to their
+    own cap (`kresling_jax._export.stored`). Writers' leftover temporary files are deleted."""
+    out = []
+    for folder in sorted(root.glob("jax-*")):  # what `enable_cache` made, nothing else
+        for sub in (folder, folder / "exported"):
+            stats: dict[str, os.stat_result] = {}
+            with contextlib.suppress(OSError):
+                for e in os.scandir(sub):
+                    with contextlib.suppress(OSError):  # removed meanwhile
+                        if e.is_file(follow_symlinks=False):
+                            stats[e.name] = e.stat(follow_symlinks=False)
+            for name, st in stats.items():
+                path = os.path.join(sub, name)
+                if name.endswith(".tmp"):
+                    if now - st.st_mtime > _STALE_TMP_SECONDS:
+                        with contextlib.suppress(OSError):
+                            os.remove(path)
+                elif name.endswith(CACHE_SUFFIX):
+                    atime_name = name[: -len(CACHE_SUFFIX)] + ATIME_SUFFIX
+                    used = stats[atime_name].st_mtime if atime_name in stats else st.st_mtime
+                    out.append((used, st.st_size, (path, os.path.join(sub, atime_name))))
+                elif name.endswith(".bin"):
+                    out.append((st.st_mtime, st.st_size, (path,)))
+    return out
+
+
+def evict_if_due(root: str | os.PathLike, *, max_bytes: int = MAX_CACHE_BYTES,
+                 every: float = EVICT_EVERY_SECONDS) -> int | None:
+    """Hold the cache directory `root` to `max_bytes`, if its last check is older than
+    `every` seconds (a check lists every entry: milliseconds per thousand entries).
+
+    **Returns:** the number of entries deleted, or None when no check was due. The least
+    recently used go first (see `evict_oldest`), across every jax version's subdirectory, so
+    entries of a jax no longer installed go before any in use."""
+    root = Path(root)
+    stamp = root / _EVICTED
+    now = time.time()
+    with contextlib.suppress(OSError):
+        if now - stamp.stat().st_mtime < every:
+            return None
+    try:
+        stamp.touch()
+    except OSError:  # a read-only cache: nothing to evict either
+        return None
+    return evict_oldest(_entries(root, now), max_bytes)
 
 
 def cache_dir() -> Path | None:
@@ -60,9 +171,12 @@ def enable_cache(path: str | os.PathLike | None = None, *,
     is disabled (then nothing is written anywhere).
 
     Call it before the first compilation; a process whose programs were already compiled keeps
-    them in memory either way. An explicit ``JAX_COMPILATION_CACHE_DIR`` in the environment
-    takes precedence over both `path` and `cache_dir()`, and its settings are left as they are
-    (the test suite uses it for a cache of its own).
+    them in memory either way, and keeps JAX's own way of writing the cache if it was on by
+    then. An explicit ``JAX_COMPILATION_CACHE_DIR`` in the environment takes precedence over
+    both `path` and `cache_dir()`: its settings are left as they are and nothing in it is
+    evicted, but its entries are written whole too (the test suite uses it for a cache of its
+    own). Turning the cache on also deletes its least recently used entries beyond
+    `MAX_CACHE_BYTES` (`evict_if_due`, at most once an hour).
     """
     if fast_compile:
         from ._xla import prefer_fast_compile
@@ -70,11 +184,12 @@ def enable_cache(path: str | os.PathLike | None = None, *,
         prefer_fast_compile()
     import jax
 
-    if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
-        # A cache managed by whoever set it (jax reads the variable itself): leave its
-        # settings alone. Turning on eviction there would trip over entries written without
-        # access-time files.
-        return Path(os.environ["JAX_COMPILATION_CACHE_DIR"])
+    managed = os.environ.get("JAX_COMPILATION_CACHE_DIR")
+    if managed:
+        # A cache managed by whoever set it (jax reads the variable itself): its settings are
+        # theirs and nothing is evicted; only its writes go through the package's store.
+        _use_package_store(Path(managed))
+        return Path(managed)
     root = cache_dir() if path is None else Path(path).expanduser()
     if root is None:
         return None
@@ -83,6 +198,21 @@ def enable_cache(path: str | os.PathLike | None = None, *,
     jax.config.update("jax_compilation_cache_dir", str(sub))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", float(min_compile_time))
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
-    # With a size cap JAX locks every read and write of the cache (filelock, a dependency).
-    jax.config.update("jax_compilation_cache_max_size", MAX_CACHE_BYTES)
+    if _use_package_store(sub):
+        evict_if_due(root)
+    elif importlib.util.find_spec("filelock") is not None:
+        # JAX's own store: with a size cap it locks every read and write (with the `filelock`
+        # package) and evicts by itself. Without `filelock` it has no cap: it writes entries
+        # in place and never evicts.
+        jax.config.update("jax_compilation_cache_max_size", MAX_CACHE_BYTES)
     return sub
+
+
+def _use_package_store(folder: Path) -> bool:
+    """Whether JAX's compilation cache writes through the package's store
+    (`kresling_jax._filecache.install`) in this process."""
+    try:
+        from ._filecache import install
+    except ImportError:  # a jax laid out otherwise
+        return False
+    return install(folder)

@@ -44,12 +44,13 @@ import functools
 import hashlib
 import os
 import pickle
-import tempfile
 import threading
 from pathlib import Path
 
 import equinox as eqx
 import jax
+
+from ._cache import evict_oldest, write_atomic
 
 _SUBDIR = "exported"
 _RESULTS = "results"
@@ -92,18 +93,6 @@ def program_key(name: str, leaves, in_tree, static) -> str:
         bool(jax.config.jax_enable_x64),
     )
     return hashlib.sha256(repr(parts).encode()).hexdigest()[:32]
-
-
-def _write_atomic(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def is_traced(tree) -> bool:
@@ -210,6 +199,8 @@ def _program(name: str, fn, args):
             try:
                 blob, skeleton = pickle.loads(path.read_bytes())
                 loaded = jax.export.deserialize(blob), skeleton
+                with contextlib.suppress(OSError):
+                    os.utime(path)  # recently used: evicted last (`_cache.evict_if_due`)
             except Exception:  # a truncated or foreign file: export afresh and overwrite it
                 loaded = None
         if loaded is None:
@@ -221,7 +212,7 @@ def _program(name: str, fn, args):
                 # caller runs it the ordinary way, which raises any genuine error itself.
                 _LOADED[path] = None
                 return None
-            _write_atomic(path, blob)
+            write_atomic(path, blob)
         got = _LOADED[path] = (jax.jit(loaded[0].call), loaded[1])
     return got, leaves
 
@@ -302,7 +293,7 @@ def stored(name: str, fn, static, arrays: tuple):
         except Exception:  # a truncated or foreign file: compute afresh and overwrite it
             pass
     result = fn(*arrays)
-    _write_atomic(path, pickle.dumps(result))
+    write_atomic(path, pickle.dumps(result))
     _evict(path.parent, MAX_RESULT_BYTES, keep=path)
     return result
 
@@ -312,17 +303,8 @@ def _evict(folder: Path, max_bytes: int, keep: Path) -> None:
     than a quick succession of writes) until it holds at most `max_bytes`."""
     entries = []
     for e in os.scandir(folder):
-        if e.path == str(keep):
-            continue
         with contextlib.suppress(OSError):  # removed meanwhile by another process
             st = e.stat()
-            entries.append((st.st_mtime, st.st_size, e.path))
-    with contextlib.suppress(OSError):
-        entries.append((float("inf"), keep.stat().st_size, str(keep)))
-    total = sum(size for _, size, _ in entries)
-    for _, size, name in sorted(entries):
-        if total <= max_bytes:
-            break
-        with contextlib.suppress(OSError):
-            os.remove(name)
-        total -= size
+            used = float("inf") if e.path == str(keep) else st.st_mtime
+            entries.append((used, st.st_size, (e.path,)))
+    evict_oldest(entries, max_bytes)

@@ -163,7 +163,12 @@ def test_second_process_skips_tracing(tmp_path):
     # second reads every program back and stores nothing new.
     assert stored[0] and stored[1] == stored[0]
     assert all(p.is_relative_to(cache / f"jax-{jax.__version__}")
-               for p in cache.rglob("*") if p.is_file())
+               for p in cache.rglob("*") if p.is_file() and p.name != ".last-eviction")
+    # Every entry written whole by the package's store: JAX's own lock is never taken, and
+    # each entry has the access-time file that JAX's capped store needs to share the folder.
+    assert not list(cache.rglob("*lock*")) and (cache / ".last-eviction").exists()
+    compiled = [p for p in cache.rglob("*-cache") if p.parent.name != "exported"]
+    assert compiled and all(p.with_name(p.name[:-6] + "-atime").exists() for p in compiled)
     (basin1, run1, grad1), (basin2, run2, grad2) = (_json_objects(r.stdout) for r in runs)
     for key in ("final_heights", "outcome", "num_steps", "status"):
         assert run2[key] == run1[key]
@@ -274,3 +279,97 @@ def test_basin_statics_and_twists_are_read_back_across_damping_and_kicks(monkeyp
     # Another compression: new twists, the same statics.
     prepare(1.0, comps=np.array([0.3, 0.7]))
     assert stored() == ["basin_twists", "basin_twists", "design_statics"]
+
+
+def test_store_writes_entries_whole_in_jaxs_layout(tmp_path):
+    import threading
+
+    from jax._src.lru_cache import LRUCache
+
+    from kresling_jax._filecache import FileCache
+
+    store = FileCache(tmp_path / "c")
+    assert store.get("k") is None
+    store.put("k", b"first")
+    store.put("k", b"second")  # the same key is the same program: kept as it was
+    assert store.get("k") == b"first"
+    atime = tmp_path / "c" / "k-atime"
+    assert len(atime.read_bytes()) == 8  # JAX's access-time format
+    os.utime(atime, (0, 0))
+    store.get("k")  # a read is a use
+    assert atime.stat().st_mtime > 1e9
+    # A reader never finds part of an entry: one thread writes large entries while another
+    # reads each one as soon as its name appears (a file written in place is seen empty or
+    # short in between).
+    big = [bytes([k]) * (4 << 20) for k in range(24)]
+    seen, done = [], threading.Event()
+
+    def read():
+        while not done.is_set():
+            for k in range(len(big)):
+                got = store.get(f"big{k}")
+                if got is not None:
+                    seen.append(got == big[k])
+
+    reader = threading.Thread(target=read)
+    reader.start()
+    for k, value in enumerate(big):
+        store.put(f"big{k}", value)
+    done.set()
+    reader.join()
+    assert seen and all(seen)
+    assert not list((tmp_path / "c").glob("*.tmp"))
+    # JAX's own capped store shares the folder: it reads these entries, and evicts them
+    # (every entry has its access-time file) to make room.
+    jax_store = LRUCache(str(tmp_path / "c"), max_size=6 << 20)
+    assert jax_store.get("k") == b"first"
+    jax_store.put("new", b"x" * (5 << 20))
+    assert jax_store.get("new") is not None and store.get("big0") is None
+
+
+def test_eviction_holds_the_cap_least_recently_used_first(tmp_path):
+    from kresling_jax import _cache
+
+    root = tmp_path / "cache"
+
+    def entry(path, size, used):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(b"x" * size)
+        os.utime(path, (used, used))
+        return path
+
+    import time
+
+    now = time.time() - 100.0
+    old, cur = root / "jax-0.1.0", root / "jax-9.9.9"
+    stale = entry(old / "a-cache", 1000, now - 50)  # a jax no longer used: oldest
+    entry(old / "a-atime", 8, now - 50)
+    recent = entry(cur / "b-cache", 1000, now - 99)  # its access-time file says: used late
+    entry(cur / "b-atime", 8, now - 1)
+    unused = entry(cur / "exported" / "p-0.bin", 1000, now - 40)
+    kept = entry(cur / "exported" / "q-0.bin", 1000, now - 2)
+    results = entry(cur / "results" / "r-0.pkl", 5000, now - 90)  # its own cap
+    elsewhere = entry(root / "notes" / "z-cache", 5000, now - 90)  # not the package's
+    leftover = entry(cur / "c-cache0123.tmp", 10, now - 7200)  # a killed writer's
+    writing = entry(cur / "d-cache4567.tmp", 10, now)  # a write in progress
+    assert _cache.evict_if_due(root, max_bytes=2500) == 2
+    assert not stale.exists() and not (old / "a-atime").exists() and not unused.exists()
+    assert recent.exists() and (cur / "b-atime").exists() and kept.exists()
+    assert results.exists() and elsewhere.exists() and not leftover.exists()
+    assert writing.exists()
+    # The next check is due an hour later.
+    entry(cur / "e-cache", 1000, now)
+    assert _cache.evict_if_due(root, max_bytes=0) is None
+    assert _cache.evict_if_due(root, max_bytes=1500, every=0.0) == 2
+    assert {p.name for p in cur.rglob("*") if p.is_file()} == {
+        "e-cache", "r-0.pkl", "d-cache4567.tmp"}
+
+
+def test_suite_writes_through_the_package_store():
+    from jax._src import compilation_cache
+
+    from kresling_jax import _filecache
+
+    store = compilation_cache._cache
+    assert isinstance(store, _filecache.FileCache)
+    assert _filecache.install(store.path) and not _filecache.install(store.path / "other")

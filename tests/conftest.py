@@ -43,9 +43,16 @@ def pytest_configure(config):
         return
     import jax
 
+    from kresling_jax import enable_cache
+
     jax.config.update("jax_compilation_cache_dir", _CACHE)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_enable_x64", True)
+    # Writes through the package's store (each entry written whole, then renamed into place),
+    # as in every other process of the suite that compiles: the command-line subprocesses, the
+    # notebook kernels and the scripts the tests start. A worker never reads an entry that
+    # another process is still writing.
+    enable_cache()
     if worker and "coverage" not in sys.modules:
         # Registered after jax's own exit handler, so it runs first (handlers run last-in
         # first-out) and jax's teardown of its backends is skipped with the rest. Where

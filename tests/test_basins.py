@@ -243,7 +243,8 @@ def test_sharded_over_two_host_devices_equals_unsharded(bm, tmp_path):
     script = textwrap.dedent(f"""
         import dataclasses, jax, numpy as np
         jax.config.update("jax_enable_x64", True)
-        from kresling_jax import basins
+        from kresling_jax import basins, enable_cache
+        enable_cache()  # the suite's cache folder, written through the package's store
         assert jax.device_count() == 2
         f = np.load("{tmp_path}/prep.npz")
         st = {{k[3:]: f[k] for k in f.files if k.startswith("st_")}}

@@ -84,11 +84,12 @@ def install(path: str | Path) -> bool:
     """Make a `FileCache` at `path` the store of JAX's persistent compilation cache in this
     process.
 
-    **Returns:** True when it is in use (installed now, or already); False where JAX has set up
-    a store of its own (a program was compiled with a cache on before this call), where JAX is
-    asked to check cache contents against fresh compilations (its checking store wraps its
-    own), or where this JAX's compilation cache module is not laid out as expected. The caller
-    then keeps JAX's own store."""
+    **Returns:** True when it is in use (installed now, or already: a store of this package
+    installed earlier for another folder is moved to `path`, since it holds nothing but its
+    folder); False where JAX has set up a store of its own (a program was compiled with a cache
+    on before this call), where JAX is asked to check cache contents against fresh
+    compilations (its checking store wraps its own), or where this JAX's compilation cache
+    module is not laid out as expected. The caller then keeps JAX's own store."""
     import jax
 
     if getattr(jax.config, "jax_compilation_cache_check_contents", False):
@@ -97,8 +98,12 @@ def install(path: str | Path) -> bool:
     try:
         with _jax_cache._cache_initialized_mutex:
             current = _jax_cache._cache
+            if isinstance(current, FileCache):
+                if current.path != path:
+                    _jax_cache._cache = FileCache(path)
+                return True
             if current is not None or _jax_cache._cache_initialized:
-                return isinstance(current, FileCache) and current.path == path
+                return False
             _jax_cache._cache = FileCache(path)
             _jax_cache._cache_initialized = True
     except AttributeError:

@@ -365,11 +365,15 @@ def test_eviction_holds_the_cap_least_recently_used_first(tmp_path):
         "e-cache", "r-0.pkl", "d-cache4567.tmp"}
 
 
-def test_suite_writes_through_the_package_store():
+def test_suite_writes_through_the_package_store(tmp_path):
     from jax._src import compilation_cache
 
     from kresling_jax import _filecache
 
     store = compilation_cache._cache
     assert isinstance(store, _filecache.FileCache)
-    assert _filecache.install(store.path) and not _filecache.install(store.path / "other")
+    try:  # installed again for another folder: the store moves there
+        assert _filecache.install(tmp_path / "other")
+        assert compilation_cache._cache.path == tmp_path / "other"
+    finally:
+        assert _filecache.install(store.path) and compilation_cache._cache.path == store.path

@@ -20,9 +20,11 @@ basin map or of a scene's chain, and the initial twists of a map's cells), besid
 Concurrent processes share one directory safely: every file is written whole, to a temporary
 file renamed into place (`write_atomic`; JAX's entries through the package's store,
 `kresling_jax._filecache`), so a reader sees a whole file or none, and no lock is taken. The
-whole directory is held to `MAX_CACHE_BYTES` by `evict_if_due`, which deletes the least
-recently used entries and runs at most once an hour (`EVICT_EVERY_SECONDS`), when a process
-turns the cache on: a write costs the same however many entries the cache holds.
+compiled and serialized programs are held to `MAX_CACHE_BYTES` (the stored results have their
+own cap) by `evict_if_due`, which deletes the least recently used ones and runs at most once a
+day (`EVICT_EVERY_SECONDS`), when a process turns the cache on: a write costs the same however
+many entries the cache holds, and the check lists every entry (about 30 ms per thousand on
+2 cores).
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from __future__ import annotations
 import contextlib
 import importlib.util
 import os
+import re
 import tempfile
 import time
 from pathlib import Path
@@ -40,25 +43,37 @@ _OFF = ("", "none", "off", "0", "false")
 # `evict_if_due` deletes the least recently used beyond it.
 MAX_CACHE_BYTES = 2 * 1024**3
 # How often a process that turns the cache on checks its size (seconds).
-EVICT_EVERY_SECONDS = 3600.0
+EVICT_EVERY_SECONDS = 86400.0
 # The file whose modification time is the last check (in the cache directory).
 _EVICTED = ".last-eviction"
-# JAX's file names for an entry and for its last use (`kresling_jax._filecache`).
+# JAX's file names for an entry and for its last use (`kresling_jax._filecache`), and the lock
+# file of its own size-capped store.
 CACHE_SUFFIX = "-cache"
 ATIME_SUFFIX = "-atime"
+_JAX_LOCK = ".lockfile"
+# The subdirectories `enable_cache` makes (one per jax version), and the temporary files
+# `write_atomic` makes for an entry or a serialized program.
+_VERSION_DIR = re.compile(r"jax-\d+\.\d+\S*")
+_ENTRY_TMP = re.compile(r".*(-cache|\.bin).*\.tmp")
 # A temporary file this old is a writer's leftover (a process killed mid-write), not a write
-# in progress (seconds).
-_STALE_TMP_SECONDS = 3600.0
+# in progress, and an access-time file this old without its entry is an orphan (seconds).
+_STALE_SECONDS = 3600.0
+# The process's umask (read once, at import): files are created with the permissions an
+# ordinary `open` would give them, not `mkstemp`'s owner-only ones.
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)
 
 
 def write_atomic(path: Path, data: bytes) -> None:
     """Write `data` to `path` whole: to a temporary file in the same folder, renamed into
     place, so that a concurrent reader finds the old file, the new one or none, never part of
-    one. The folder is created if missing."""
+    one. The folder is created if missing; the file's permissions follow the umask, as for
+    `open`."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
+            os.fchmod(f.fileno(), 0o666 & ~_UMASK)
             f.write(data)
         os.replace(tmp, path)
     except BaseException:
@@ -91,13 +106,22 @@ def evict_oldest(entries: list[tuple[float, int, tuple[str, ...]]], max_bytes: i
     return deleted
 
 
+def _version_dirs(root: Path) -> list[Path]:
+    """The per-jax-version subdirectories of the cache directory `root`."""
+    with contextlib.suppress(OSError):
+        return sorted(p for p in root.iterdir()
+                      if _VERSION_DIR.fullmatch(p.name) and p.is_dir())
+    return []
+
+
 def _entries(root: Path, now: float) -> list[tuple[float, int, tuple[str, ...]]]:
     """Every entry of the cache directory `root` (see `evict_oldest`): JAX's entries (their
     last use is their access-time file's, else their own modification time) and the
     serialized programs of each jax version's subdirectory. Stored results are left to their
-    own cap (`kresling_jax._export.stored`). Writers' leftover temporary files are deleted."""
+    own cap (`kresling_jax._export.stored`). Writers' leftover temporary files and orphaned
+    access-time files are deleted."""
     out = []
-    for folder in sorted(root.glob("jax-*")):  # what `enable_cache` made, nothing else
+    for folder in _version_dirs(root):
         for sub in (folder, folder / "exported"):
             stats: dict[str, os.stat_result] = {}
             with contextlib.suppress(OSError):
@@ -107,27 +131,48 @@ def _entries(root: Path, now: float) -> list[tuple[float, int, tuple[str, ...]]]
                             stats[e.name] = e.stat(follow_symlinks=False)
             for name, st in stats.items():
                 path = os.path.join(sub, name)
-                if name.endswith(".tmp"):
-                    if now - st.st_mtime > _STALE_TMP_SECONDS:
-                        with contextlib.suppress(OSError):
-                            os.remove(path)
-                elif name.endswith(CACHE_SUFFIX):
+                stale = now - st.st_mtime > _STALE_SECONDS
+                if name.endswith(CACHE_SUFFIX):
                     atime_name = name[: -len(CACHE_SUFFIX)] + ATIME_SUFFIX
                     used = stats[atime_name].st_mtime if atime_name in stats else st.st_mtime
                     out.append((used, st.st_size, (path, os.path.join(sub, atime_name))))
                 elif name.endswith(".bin"):
                     out.append((st.st_mtime, st.st_size, (path,)))
+                elif stale and (_ENTRY_TMP.fullmatch(name) or (
+                        name.endswith(ATIME_SUFFIX)
+                        and name[: -len(ATIME_SUFFIX)] + CACHE_SUFFIX not in stats)):
+                    with contextlib.suppress(OSError):
+                        os.remove(path)
     return out
+
+
+@contextlib.contextmanager
+def _jax_locks(root: Path):
+    """Hold the lock of JAX's own capped store in every subdirectory where it has been used
+    (it lists its folder and reads every entry's access-time file before a write, and fails on
+    a pair deleted meanwhile). Without the `filelock` package no such store can have run."""
+    try:
+        import filelock
+    except ImportError:
+        yield
+        return
+    with contextlib.ExitStack() as stack:
+        for folder in _version_dirs(root):
+            if (folder / _JAX_LOCK).exists():
+                stack.enter_context(filelock.FileLock(folder / _JAX_LOCK, timeout=10))
+        yield
 
 
 def evict_if_due(root: str | os.PathLike, *, max_bytes: int = MAX_CACHE_BYTES,
                  every: float = EVICT_EVERY_SECONDS) -> int | None:
     """Hold the cache directory `root` to `max_bytes`, if its last check is older than
-    `every` seconds (a check lists every entry: milliseconds per thousand entries).
+    `every` seconds (default a day; a check lists every entry, about 30 ms per thousand on 2
+    cores).
 
-    **Returns:** the number of entries deleted, or None when no check was due. The least
-    recently used go first (see `evict_oldest`), across every jax version's subdirectory, so
-    entries of a jax no longer installed go before any in use."""
+    **Returns:** the number of entries deleted, or None when no check was due (or the cache is
+    read-only, or JAX's own store held its lock for 10 s). The least recently used go first
+    (see `evict_oldest`), across every jax version's subdirectory: entries of a jax no longer
+    installed are never used again, and age out."""
     root = Path(root)
     stamp = root / _EVICTED
     now = time.time()
@@ -136,9 +181,10 @@ def evict_if_due(root: str | os.PathLike, *, max_bytes: int = MAX_CACHE_BYTES,
             return None
     try:
         stamp.touch()
-    except OSError:  # a read-only cache: nothing to evict either
+        with _jax_locks(root):
+            return evict_oldest(_entries(root, now), max_bytes)
+    except (OSError, TimeoutError):  # read-only, or a lock held too long: next time
         return None
-    return evict_oldest(_entries(root, now), max_bytes)
 
 
 def cache_dir() -> Path | None:
@@ -175,8 +221,9 @@ def enable_cache(path: str | os.PathLike | None = None, *,
     then. An explicit ``JAX_COMPILATION_CACHE_DIR`` in the environment takes precedence over
     both `path` and `cache_dir()`: its settings are left as they are and nothing in it is
     evicted, but its entries are written whole too (the test suite uses it for a cache of its
-    own). Turning the cache on also deletes its least recently used entries beyond
-    `MAX_CACHE_BYTES` (`evict_if_due`, at most once an hour).
+    own), except where it is not a local folder or JAX has a size cap set for it (then JAX's
+    own store enforces the cap). Turning the cache on also deletes its least recently used
+    entries beyond `MAX_CACHE_BYTES` (`evict_if_due`, at most once a day).
     """
     if fast_compile:
         from ._xla import prefer_fast_compile
@@ -187,9 +234,12 @@ def enable_cache(path: str | os.PathLike | None = None, *,
     managed = os.environ.get("JAX_COMPILATION_CACHE_DIR")
     if managed:
         # A cache managed by whoever set it (jax reads the variable itself): its settings are
-        # theirs and nothing is evicted; only its writes go through the package's store.
-        _use_package_store(Path(managed))
-        return Path(managed)
+        # theirs and nothing is evicted. Its entries go through the package's store, unless it
+        # is not a local folder (JAX reaches remote ones through etils) or it has a size cap
+        # (JAX's store enforces it).
+        if "://" not in managed and jax.config.jax_compilation_cache_max_size == -1:
+            _use_package_store(Path(managed))
+        return _active_folder() or Path(managed)
     root = cache_dir() if path is None else Path(path).expanduser()
     if root is None:
         return None
@@ -200,12 +250,27 @@ def enable_cache(path: str | os.PathLike | None = None, *,
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     if _use_package_store(sub):
         evict_if_due(root)
-    elif importlib.util.find_spec("filelock") is not None:
-        # JAX's own store: with a size cap it locks every read and write (with the `filelock`
-        # package) and evicts by itself. Without `filelock` it has no cap: it writes entries
-        # in place and never evicts.
+        return sub
+    started = _active_folder()
+    if started is None and importlib.util.find_spec("filelock") is not None:
+        # JAX's own store, not started yet: with a size cap it locks every read and write
+        # (with the `filelock` package) and evicts by itself. Without `filelock` it has no
+        # cap: it writes entries in place and never evicts.
         jax.config.update("jax_compilation_cache_max_size", MAX_CACHE_BYTES)
-    return sub
+    return started or sub
+
+
+def _active_folder() -> Path | None:
+    """The folder of the store JAX's compilation cache has started with in this process, or
+    None before it has (or where it cannot be told)."""
+    try:
+        from jax._src import compilation_cache
+
+        store = compilation_cache._cache
+    except (ImportError, AttributeError):
+        return None
+    folder = getattr(store, "_path", None)
+    return None if folder is None else Path(str(folder))
 
 
 def _use_package_store(folder: Path) -> bool:

@@ -2,24 +2,26 @@
 
 JAX's own store (`jax._src.lru_cache.LRUCache`) either has no size cap, and then writes each
 entry in place (a process reading it meanwhile, another test worker or the other process of a
-distributed basin map, gets a torn entry: JAX warns and compiles the program again; a writer
-killed mid-write leaves a truncated entry that every later process reads, warns about and
-recompiles), or has a cap, and then takes a file lock around every read and write and, before
-each write, lists the whole folder and reads every entry's access-time file to decide what to
-evict: a write's cost grows with the number of entries (measured on 2 cores: 0.05 s per write
-at 1,000 entries, 0.3 s at 5,000; a cold command writes 10-20 programs, and the package's
-entries average about 12 kB, so a 2 GiB cap would allow some 170,000 of them).
+distributed basin map, gets a torn entry: JAX warns and compiles the program again), or has a
+cap, and then takes a file lock around every read and write and, before each write, lists the
+whole folder and reads every entry's access-time file to decide what to evict: a write's cost
+grows with the number of entries (`benchmarks/cache_store.py`, 2 cores: 36 ms per write at
+1,000 entries, 0.16 s at 5,000, 0.67 s at 20,000; a cold command writes 10-20 programs, and the
+package's entries average about 12 kB, so a 2 GiB cap would allow some 170,000 of them).
 
 `FileCache` keeps JAX's file layout (``<key>-cache``, and ``<key>-atime`` holding the last use
 in nanoseconds) so that JAX's own store, and older versions of this package, can share the
 folder, and changes how entries are written and evicted:
 
 - an entry is written to a temporary file and renamed into place (`kresling_jax._cache.
-  write_atomic`), so a reader sees the whole entry or none, and no lock is needed; its
-  access-time file is written first, so that every entry JAX's capped store may list has one;
-- a read refreshes the access-time file (what the eviction orders by);
-- eviction is not done here, per write, but by `kresling_jax._cache.evict_if_due`, once in a
-  while (`kresling_jax.enable_cache`).
+  write_atomic`), so a reader sees the whole entry or none, and no lock is needed; a write
+  replaces what is there (JAX writes only after a miss, or after an entry failed to load: a
+  truncated one, say, left by a writer killed mid-write, is replaced rather than kept);
+- its access-time file is written before the rename and again after it, so that an entry JAX's
+  capped store lists has one even where an eviction ran in between; a read refreshes it (what
+  eviction orders by);
+- eviction is not done here, per write, but by `kresling_jax._cache.evict_if_due`, once a day
+  (`kresling_jax.enable_cache`).
 
 JAX has no public interface for a custom store: `install` sets the store of JAX's compilation
 cache module, as JAX's own lazy initialisation does, and only where that has not happened yet.
@@ -54,8 +56,13 @@ class FileCache(CacheInterface):
     """
 
     def __init__(self, path: str | Path):
-        self._path = self.path = Path(path)
+        self._path = Path(path)  # the attribute JAX's cache module reads
         self._path.mkdir(parents=True, exist_ok=True)
+
+    @property
+    def path(self) -> Path:
+        """The folder."""
+        return self._path
 
     def get(self, key: str) -> bytes | None:
         """The entry stored under `key`, or None."""
@@ -69,15 +76,13 @@ class FileCache(CacheInterface):
         return value
 
     def put(self, key: str, value: bytes) -> None:
-        """Store `value` under `key`, whole; an entry already there is kept (the same key is
-        the same program)."""
+        """Store `value` under `key`, whole, replacing what is there (module docstring)."""
         if not key:
             raise ValueError("key cannot be empty")
-        path = self._path / f"{key}{CACHE_SUFFIX}"
-        if path.exists():
-            return
-        _stamp(self._path / f"{key}{ATIME_SUFFIX}")
-        write_atomic(path, value)
+        atime = self._path / f"{key}{ATIME_SUFFIX}"
+        _stamp(atime)
+        write_atomic(self._path / f"{key}{CACHE_SUFFIX}", value)
+        _stamp(atime)
 
 
 def install(path: str | Path) -> bool:

@@ -4,6 +4,7 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -291,10 +292,17 @@ def test_store_writes_entries_whole_in_jaxs_layout(tmp_path):
     store = FileCache(tmp_path / "c")
     assert store.get("k") is None
     store.put("k", b"first")
-    store.put("k", b"second")  # the same key is the same program: kept as it was
-    assert store.get("k") == b"first"
     atime = tmp_path / "c" / "k-atime"
-    assert len(atime.read_bytes()) == 8  # JAX's access-time format
+    assert len(atime.read_bytes()) == 8  # JAX's access-time format, written with the entry
+    mode = (tmp_path / "c" / "k-cache").stat().st_mode & 0o777
+    umask = os.umask(0o022)
+    os.umask(umask)
+    assert mode == 0o666 & ~umask  # as `open` would create it, not owner-only
+    # JAX writes after a miss or after an entry failed to load: a truncated entry (left by a
+    # writer killed mid-write) is replaced.
+    (tmp_path / "c" / "k-cache").write_bytes(b"fi")
+    store.put("k", b"first")
+    assert store.get("k") == b"first"
     os.utime(atime, (0, 0))
     store.get("k")  # a read is a use
     assert atime.stat().st_mtime > 1e9
@@ -349,31 +357,63 @@ def test_eviction_holds_the_cap_least_recently_used_first(tmp_path):
     unused = entry(cur / "exported" / "p-0.bin", 1000, now - 40)
     kept = entry(cur / "exported" / "q-0.bin", 1000, now - 2)
     results = entry(cur / "results" / "r-0.pkl", 5000, now - 90)  # its own cap
-    elsewhere = entry(root / "notes" / "z-cache", 5000, now - 90)  # not the package's
+    # Not the package's: a folder of another name, and one that only looks like a version's.
+    elsewhere = [entry(root / "notes" / "z-cache", 5000, now - 90),
+                 entry(root / "jax-notes" / "z-cache", 5000, now - 90)]
     leftover = entry(cur / "c-cache0123.tmp", 10, now - 7200)  # a killed writer's
     writing = entry(cur / "d-cache4567.tmp", 10, now)  # a write in progress
+    orphan = entry(cur / "f-atime", 8, now - 7200)  # its entry deleted under a reader
+    foreign = entry(cur / "draft.tmp", 10, now - 7200)  # not a temporary file of the cache
     assert _cache.evict_if_due(root, max_bytes=2500) == 2
     assert not stale.exists() and not (old / "a-atime").exists() and not unused.exists()
     assert recent.exists() and (cur / "b-atime").exists() and kept.exists()
-    assert results.exists() and elsewhere.exists() and not leftover.exists()
-    assert writing.exists()
-    # The next check is due an hour later.
+    assert results.exists() and all(p.exists() for p in elsewhere)
+    assert not leftover.exists() and not orphan.exists()
+    assert writing.exists() and foreign.exists()
+    # The next check is due a day later.
     entry(cur / "e-cache", 1000, now)
     assert _cache.evict_if_due(root, max_bytes=0) is None
     assert _cache.evict_if_due(root, max_bytes=1500, every=0.0) == 2
     assert {p.name for p in cur.rglob("*") if p.is_file()} == {
-        "e-cache", "r-0.pkl", "d-cache4567.tmp"}
+        "e-cache", "r-0.pkl", "d-cache4567.tmp", "draft.tmp"}
 
 
-def test_suite_writes_through_the_package_store(tmp_path):
+def test_store_installation(monkeypatch, tmp_path):
+    import jax
     from jax._src import compilation_cache
+    from jax._src.lru_cache import LRUCache
 
-    from kresling_jax import _filecache
+    from kresling_jax import _cache, _filecache
 
     store = compilation_cache._cache
-    assert isinstance(store, _filecache.FileCache)
+    assert isinstance(store, _filecache.FileCache)  # the suite's processes use the store
     try:  # installed again for another folder: the store moves there
         assert _filecache.install(tmp_path / "other")
         assert compilation_cache._cache.path == tmp_path / "other"
+        # Where JAX's own store has started, it stays, and is reported as the one in use.
+        with compilation_cache._cache_initialized_mutex:
+            compilation_cache._cache = LRUCache(str(tmp_path / "jax"), max_size=-1)
+        assert not _filecache.install(tmp_path / "mine")
+        assert _cache._active_folder() == tmp_path / "jax"
     finally:
-        assert _filecache.install(store.path) and compilation_cache._cache.path == store.path
+        with compilation_cache._cache_initialized_mutex:
+            compilation_cache._cache = store
+    # A cache another tool manages (`JAX_COMPILATION_CACHE_DIR`) keeps JAX's store where it is
+    # remote or capped: the package's store neither follows a URL nor enforces a cap.
+    import kresling_jax as kj
+
+    for managed, cap in (("gs://bucket/cache", -1), (str(tmp_path / "capped"), 1 << 30)):
+        monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", managed)
+        jax.config.update("jax_compilation_cache_max_size", cap)
+        try:
+            assert kj.enable_cache(fast_compile=False) == store.path
+            assert compilation_cache._cache is store
+        finally:
+            jax.config.update("jax_compilation_cache_max_size", -1)
+    assert not (tmp_path / "capped").exists() and not Path("gs:").exists()
+    # JAX's content check wraps a store of its own.
+    jax.config.update("jax_compilation_cache_check_contents", True)
+    try:
+        assert not _filecache.install(tmp_path / "checked")
+    finally:
+        jax.config.update("jax_compilation_cache_check_contents", False)

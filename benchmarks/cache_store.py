@@ -6,7 +6,7 @@ JAX's capped store (`jax._src.lru_cache.LRUCache`, with the package's 2 GiB cap)
 lock around every read and write and, before each write, lists the folder and reads every
 entry's access-time file. The package's store writes each entry whole (a temporary file renamed
 into place) with no lock and no listing, and leaves eviction to `kresling_jax._cache.
-evict_if_due`, which lists the folder at most once an hour.
+evict_if_due`, which lists the folder at most once a day.
 
 Part 1, in this process: a folder filled with N entries of 12 kB (the mean size of the
 package's compiled programs) and their access-time files; each store writes W new entries and
@@ -14,10 +14,11 @@ reads W existing ones; median per call. The eviction check is one `evict_if_due`
 folder (nothing to evict: the folder is below the cap).
 
 Part 2, subprocesses: a cold `kresling run` (the default scene, figure included: no programs of
-its own in the cache) with an empty cache and with one holding N entries, under each store (the
-baseline process is told to keep JAX's store), the arms alternating.
+its own in the cache) with an empty cache and with one holding 5,000 entries, under each store
+(the baseline process is told to keep JAX's store), the arms alternating; besides its wall time
+(which drifts by seconds on a shared machine) each process times its own calls of the store.
 
-    python benchmarks/cache_store.py [--quick] [--no-commands]
+    python benchmarks/cache_store.py [--quick] [--no-commands] [--repeats K]
 """
 
 from __future__ import annotations
@@ -43,10 +44,33 @@ WRITES = 20
 SIZES = (0, 1_000, 5_000, 20_000)
 QUICK_SIZES = (0, 1_000, 5_000)
 COMMAND_ENTRIES = 5_000
-# A process of the baseline arm: the command line with JAX's own (capped) store.
-_JAX_STORE = ("import sys\nfrom kresling_jax import _cache\n"
-              "_cache._use_package_store = lambda folder: False\n"
-              "from kresling_jax.cli import main\nsys.exit(main(sys.argv[1:]))\n")
+# A cold command in a process of its own, under one store (argv[1]: "jax" keeps JAX's capped
+# store, "package" the package's), timing every call of the store; the totals go to the file
+# named by $STORE_TIMES.
+_CHILD = """
+import json, os, sys, time
+from jax._src.lru_cache import LRUCache
+from kresling_jax import _cache, _filecache
+if sys.argv[1] == "jax":
+    _cache._use_package_store = lambda folder: False
+cls = LRUCache if sys.argv[1] == "jax" else _filecache.FileCache
+spent = {"put_s": 0.0, "get_s": 0.0, "puts": 0, "gets": 0}
+def timed(name, fn):
+    def call(self, *args):
+        t = time.perf_counter()
+        try:
+            return fn(self, *args)
+        finally:
+            spent[name + "_s"] += time.perf_counter() - t
+            spent[name + "s"] += 1
+    return call
+cls.put, cls.get = timed("put", cls.put), timed("get", cls.get)
+from kresling_jax.cli import main
+rc = main(sys.argv[2:])
+with open(os.environ["STORE_TIMES"], "w") as f:
+    json.dump(spent, f)
+sys.exit(rc)
+"""
 
 
 def fill(folder: Path, n: int, prefix: str = "jit_filler") -> None:
@@ -70,7 +94,9 @@ def per_call(fn, keys) -> float:
 
 
 def store_costs(root: Path, n: int) -> dict:
-    folder = root / "jax-bench"
+    import jax
+
+    folder = root / f"jax-{jax.__version__}"  # a folder the eviction check lists
     fill(folder, n)
     fill(folder, WRITES, prefix="jit_existing")
     value = os.urandom(ENTRY_BYTES)
@@ -89,25 +115,34 @@ def store_costs(root: Path, n: int) -> dict:
     return out
 
 
-def cold_command(root: Path, entries: int, package_store: bool) -> float:
-    """Wall seconds of a cold `kresling run` with a cache holding `entries` fillers."""
+def cold_command(root: Path, entries: int, store: str) -> dict:
+    """A cold `kresling run` with a cache holding `entries` fillers, under `store`: its wall
+    seconds and the time its process spent in the store's reads and writes."""
+    import json
+
     import jax
 
     shutil.rmtree(root, ignore_errors=True)
     fill(root / f"jax-{jax.__version__}", entries)
     env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
-    env["KRESLING_CACHE_DIR"] = str(root)
-    head = ["-m", "kresling_jax"] if package_store else ["-c", _JAX_STORE]
-    cmd = [sys.executable, *head, "run", "--out", str(root / "out")]
+    env.update(KRESLING_CACHE_DIR=str(root), STORE_TIMES=str(root / "times.json"))
+    cmd = [sys.executable, "-c", _CHILD, store, "run", "--out", str(root / "out")]
     t = time.perf_counter()
     subprocess.run(cmd, env=env, check=True, capture_output=True, timeout=900)
-    return time.perf_counter() - t
+    wall = time.perf_counter() - t
+    return dict(wall_s=wall, **json.loads((root / "times.json").read_text()))
+
+
+def _ratio(x: float):
+    return round(x) if x >= 100 else round(x, 1)
 
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="up to 5,000 entries, one call each")
     ap.add_argument("--no-commands", action="store_true", help="skip part 2 (cold commands)")
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="cold commands per arm (default 3; 1 with --quick)")
     args = ap.parse_args(argv)
     print(device_line())
     sizes = QUICK_SIZES if args.quick else SIZES
@@ -117,35 +152,38 @@ def main(argv=None) -> None:
             c = store_costs(Path(tmp) / f"n{n}", n)
             data["stores"].append(dict(entries=n, **c))
             rows.append([n, round(c["jax_write_ms"], 2), round(c["package_write_ms"], 2),
-                         round(c["jax_write_ms"] / c["package_write_ms"], 1),
+                         _ratio(c["jax_write_ms"] / c["package_write_ms"]),
                          round(c["jax_read_ms"], 2), round(c["package_read_ms"], 2),
                          round(c["eviction_check_ms"], 1)])
             print(md_table(STORE_HEADER, rows[-1:]))
         command_rows = []
         if not args.no_commands:
-            repeats = 1 if args.quick else 2
-            times = {}
+            repeats = 1 if args.quick else args.repeats
+            runs = {}
             for _ in range(repeats):
                 for store in ("jax", "package"):
                     for entries in (0, COMMAND_ENTRIES):
-                        wall = cold_command(Path(tmp) / "cmd", entries, store == "package")
-                        times.setdefault((store, entries), []).append(wall)
-            for store in ("jax", "package"):
-                empty = min(times[(store, 0)])
-                full = min(times[(store, COMMAND_ENTRIES)])
-                command_rows.append([store, round(empty, 2), round(full, 2),
-                                     round(full - empty, 2)])
-                data["commands"].append(dict(store=store, empty_s=times[(store, 0)],
-                                             filled_s=times[(store, COMMAND_ENTRIES)]))
+                        runs.setdefault((store, entries), []).append(
+                            cold_command(Path(tmp) / "cmd", entries, store))
+            for (store, entries), rs in runs.items():
+                med = {k: statistics.median(r[k] for r in rs) for k in rs[0]}
+                command_rows.append([store, f"{entries:,}", round(med["wall_s"], 1),
+                                     round(max(r["wall_s"] for r in rs)
+                                           - min(r["wall_s"] for r in rs), 1),
+                                     int(med["puts"]), round(med["put_s"], 3),
+                                     int(med["gets"]), round(med["get_s"], 3)])
+                data["commands"].append(dict(store=store, entries=entries, runs=rs))
     load = " ".join(f"{x:.1f}" for x in os.getloadavg())
     parts = ["## Compilation-cache store: JAX's capped store against the package's", "",
              f"Per call, median of {WRITES}; entries of {ENTRY_BYTES // 1000} kB.", "",
              md_table(STORE_HEADER, rows), ""]
     if command_rows:
-        parts += [f"Cold `kresling run` (default scene), empty cache against {COMMAND_ENTRIES:,} "
-                  "entries, best of the calls (arms alternating):", "",
-                  md_table(["store", "empty s", f"{COMMAND_ENTRIES:,} entries s", "extra s"],
-                           command_rows), ""]
+        parts += ["Cold `kresling run` (default scene) in a process of its own, with an empty "
+                  f"cache and with {COMMAND_ENTRIES:,} entries, under each store; medians of "
+                  "the calls (arms alternating), the wall time's spread (largest minus "
+                  "smallest) and the time the process spent in the store's writes and reads:",
+                  "", md_table(["store", "entries", "wall s", "wall spread s", "writes",
+                                "in writes s", "reads", "in reads s"], command_rows), ""]
     parts.append(f"Load average at the end: {load} (2 cores).")
     md = "\n".join(parts)
     print(md)
@@ -154,7 +192,7 @@ def main(argv=None) -> None:
 
 
 STORE_HEADER = ["entries", "write ms, JAX capped", "write ms, package", "write JAX / package",
-                "read ms, JAX capped", "read ms, package", "eviction check ms (hourly)"]
+                "read ms, JAX capped", "read ms, package", "eviction check ms (daily)"]
 
 
 if __name__ == "__main__":

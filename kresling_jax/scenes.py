@@ -280,27 +280,6 @@ def _frozen(idx: np.ndarray, N: int, hold_twist) -> Bool[Array, " F"]:
     return jnp.asarray(idx == 6 * (N - 1) + 3) & hold_twist
 
 
-def _descent_step(energy, grad, hess, eye):
-    """One step of `_descend` on ``(x, e, tau)``."""
-
-    def step(carry):
-        x, e, tau = carry
-        g, H = grad(x), hess(x)
-        lam_min = jnp.min(jnp.linalg.eigvalsh(H))
-        mu = jnp.maximum(1.0 / tau, -2.0 * lam_min)
-        x_new = x - jnp.linalg.solve(H + mu * eye, g)
-        e_new = energy(x_new)
-        # Accept within rounding of the energy too (near the minimum Newton steps change it by
-        # less than its last digit), as long as the gradient shrinks.
-        close = (e_new <= e + 1e-13 * (1.0 + jnp.abs(e))) & (
-            jnp.max(jnp.abs(grad(x_new))) < jnp.max(jnp.abs(g)))
-        better = jnp.isfinite(e_new) & ((e_new <= e) | close)
-        return (jnp.where(better, x_new, x), jnp.where(better, e_new, e),
-                jnp.where(better, jnp.minimum(1.25 * tau, 1e12), 0.25 * tau))
-
-    return step
-
-
 def _descend(energy, x0, num_iter: int, perturbation, frozen):
     """Damped Newton descent that follows the gradient flow ``ẋ = -∇U`` from ``x0``: backward
     Euler steps ``Δ = -(H + I/τ)⁻¹ ∇U`` with ``τ`` grown by 25 % after every step that lowers the
@@ -311,29 +290,47 @@ def _descend(energy, x0, num_iter: int, perturbation, frozen):
     After `num_iter` steps, a point stuck on a saddle (a symmetric start cannot leave it) is
     stepped off by `perturbation` along the most unstable direction (its largest entry made
     positive) and descended again for `num_iter` steps; the second end point is kept if the
-    first was a saddle and it lies lower. Both descents run in one loop (one compiled step).
+    first was a saddle and it lies lower. Both descents and the step between them run in one
+    loop: each iteration evaluates the Hessian once (its eigenpairs give both the shift and
+    the unstable direction) and the energy and gradient once, at the new point (the gradient
+    is carried to the next iteration), so the compiled program holds one copy of each.
     The `frozen` coordinates (on which `energy` does not depend: held ones) have a zero gradient
     and a zero Hessian row, so they do not move, and they are never the unstable direction."""
-    grad = jax.grad(energy)
+    value_and_grad = jax.value_and_grad(energy)
     hess = jax.hessian(energy)
-    step = _descent_step(energy, grad, hess, jnp.eye(x0.shape[0], dtype=x0.dtype))
+    eye = jnp.eye(x0.shape[0], dtype=x0.dtype)
     tau0 = jnp.asarray(0.1, x0.dtype)
 
-    def restart(carry):
-        x, _, _, _, _ = carry
-        lam, vec = jnp.linalg.eigh(_raise_frozen(hess(x), frozen))
-        v = vec[:, 0] * jnp.sign(vec[jnp.argmax(jnp.abs(vec[:, 0])), 0])
-        x2 = x + perturbation * v
-        return x2, energy(x2), tau0, x, lam[0]
-
     def body(i, carry):
-        carry = jax.lax.cond(i == num_iter, restart, lambda c: c, carry)
-        return (*step(carry[:3]), *carry[3:])
+        # (x, U(x), ∇U(x), τ) of the descent, and the first descent's end point, its energy
+        # and least Hessian eigenvalue (recorded at the step off it).
+        x, e, g, tau, x_first, e_first, lam_first = carry
+        H = hess(x)
+        # The frozen coordinates' eigenvalues raised out of the way: the least one is the free
+        # coordinates' (the shift is then what the zero eigenvalues of the frozen rows would
+        # give: they never undercut a negative one, and 1/τ > 0 wins over them otherwise).
+        lam, vec = jnp.linalg.eigh(_raise_frozen(H, frozen))
+        step_off = i == num_iter
+        mu = jnp.maximum(1.0 / tau, -2.0 * lam[0])
+        v = vec[:, 0] * jnp.sign(vec[jnp.argmax(jnp.abs(vec[:, 0])), 0])
+        x_new = jnp.where(step_off, x + perturbation * v, x - jnp.linalg.solve(H + mu * eye, g))
+        e_new, g_new = value_and_grad(x_new)
+        # Accept within rounding of the energy too (near the minimum Newton steps change it by
+        # less than its last digit), as long as the gradient shrinks.
+        close = (e_new <= e + 1e-13 * (1.0 + jnp.abs(e))) & (
+            jnp.max(jnp.abs(g_new)) < jnp.max(jnp.abs(g)))
+        better = step_off | (jnp.isfinite(e_new) & ((e_new <= e) | close))
+        tau = jnp.where(step_off, tau0,
+                        jnp.where(better, jnp.minimum(1.25 * tau, 1e12), 0.25 * tau))
+        return (jnp.where(better, x_new, x), jnp.where(better, e_new, e),
+                jnp.where(better, g_new, g), tau, jnp.where(step_off, x, x_first),
+                jnp.where(step_off, e, e_first), jnp.where(step_off, lam[0], lam_first))
 
+    e0, g0 = value_and_grad(x0)
     inf = jnp.asarray(jnp.inf, x0.dtype)
-    x2, _, _, x, lam0 = jax.lax.fori_loop(0, 2 * num_iter, body,
-                                          (x0, energy(x0), tau0, x0, inf))
-    return jnp.where((lam0 < 0) & (energy(x2) < energy(x)), x2, x)
+    x2, e2, _, _, x1, e1, lam1 = jax.lax.fori_loop(0, 2 * num_iter + 1, body,
+                                                   (x0, e0, g0, tau0, x0, e0, inf))
+    return jnp.where((lam1 < 0) & (e2 < e1), x2, x1)
 
 
 def _raise_frozen(H: Float[Array, "F F"], frozen: Bool[Array, " F"]) -> Float[Array, "F F"]:

@@ -33,7 +33,7 @@ import contextlib
 import importlib.util
 import os
 import re
-import tempfile
+import secrets
 import time
 from pathlib import Path
 
@@ -58,26 +58,22 @@ _ENTRY_TMP = re.compile(r".*(-cache|\.bin).*\.tmp")
 # A temporary file this old is a writer's leftover (a process killed mid-write), not a write
 # in progress, and an access-time file this old without its entry is an orphan (seconds).
 _STALE_SECONDS = 3600.0
-# The process's umask (read once, at import): files are created with the permissions an
-# ordinary `open` would give them, not `mkstemp`'s owner-only ones.
-_UMASK = os.umask(0o022)
-os.umask(_UMASK)
 
 
 def write_atomic(path: Path, data: bytes) -> None:
     """Write `data` to `path` whole: to a temporary file in the same folder, renamed into
     place, so that a concurrent reader finds the old file, the new one or none, never part of
-    one. The folder is created if missing; the file's permissions follow the umask, as for
-    `open`."""
+    one. The folder is created if missing; the file's permissions are those `open` gives (the
+    umask applies; `tempfile.mkstemp` would make it owner-only)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    tmp = path.with_name(f"{path.name}{os.getpid()}-{secrets.token_hex(6)}.tmp")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
     try:
         with os.fdopen(fd, "wb") as f:
-            os.fchmod(f.fileno(), 0o666 & ~_UMASK)
             f.write(data)
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
 
 

@@ -24,6 +24,7 @@ its own in the cache) with an empty cache and with one holding 5,000 entries, un
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
 import statistics
@@ -33,6 +34,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import jax
 from _common import device_line, md_table, write_results
 from jax._src.lru_cache import LRUCache
 
@@ -44,6 +46,8 @@ WRITES = 20
 SIZES = (0, 1_000, 5_000, 20_000)
 QUICK_SIZES = (0, 1_000, 5_000)
 COMMAND_ENTRIES = 5_000
+STORE_HEADER = ["entries", "write ms, JAX capped", "write ms, package", "write JAX / package",
+                "read ms, JAX capped", "read ms, package", "eviction check ms (daily)"]
 # A cold command in a process of its own, under one store (argv[1]: "jax" keeps JAX's capped
 # store, "package" the package's), timing every call of the store; the totals go to the file
 # named by $STORE_TIMES.
@@ -94,8 +98,6 @@ def per_call(fn, keys) -> float:
 
 
 def store_costs(root: Path, n: int) -> dict:
-    import jax
-
     folder = root / f"jax-{jax.__version__}"  # a folder the eviction check lists
     fill(folder, n)
     fill(folder, WRITES, prefix="jit_existing")
@@ -118,10 +120,6 @@ def store_costs(root: Path, n: int) -> dict:
 def cold_command(root: Path, entries: int, store: str) -> dict:
     """A cold `kresling run` with a cache holding `entries` fillers, under `store`: its wall
     seconds and the time its process spent in the store's reads and writes."""
-    import json
-
-    import jax
-
     shutil.rmtree(root, ignore_errors=True)
     fill(root / f"jax-{jax.__version__}", entries)
     env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
@@ -190,9 +188,6 @@ def main(argv=None) -> None:
     write_results("cache_store", md, dict(data, quick=args.quick, writes=WRITES,
                                           entry_bytes=ENTRY_BYTES))
 
-
-STORE_HEADER = ["entries", "write ms, JAX capped", "write ms, package", "write JAX / package",
-                "read ms, JAX capped", "read ms, package", "eviction check ms (daily)"]
 
 
 if __name__ == "__main__":

@@ -257,16 +257,13 @@ def enable_cache(path: str | os.PathLike | None = None, *,
 
 
 def _active_folder() -> Path | None:
-    """The folder of the store JAX's compilation cache has started with in this process, or
-    None before it has (or where it cannot be told)."""
+    """The folder of the store JAX's compilation cache has started with in this process
+    (`kresling_jax._filecache.active_folder`), or None."""
     try:
-        from jax._src import compilation_cache
-
-        store = compilation_cache._cache
-    except (ImportError, AttributeError):
+        from ._filecache import active_folder
+    except ImportError:  # a jax laid out otherwise
         return None
-    folder = getattr(store, "_path", None)
-    return None if folder is None else Path(str(folder))
+    return active_folder()
 
 
 def _use_package_store(folder: Path) -> bool:

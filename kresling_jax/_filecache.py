@@ -24,7 +24,8 @@ folder, and changes how entries are written and evicted:
   (`kresling_jax.enable_cache`).
 
 JAX has no public interface for a custom store: `install` sets the store of JAX's compilation
-cache module, as JAX's own lazy initialisation does, and only where that has not happened yet.
+cache module, as JAX's own lazy initialisation does, and only where that has not happened yet;
+`active_folder` reads it. Every use of that module's internals is in this file.
 """
 
 from __future__ import annotations
@@ -114,3 +115,10 @@ def install(path: str | Path) -> bool:
     except AttributeError:
         return False
     return True
+
+
+def active_folder() -> Path | None:
+    """The folder of the store JAX's compilation cache has started with in this process (this
+    package's or JAX's own), or None before it has."""
+    folder = getattr(getattr(_jax_cache, "_cache", None), "_path", None)
+    return None if folder is None else Path(str(folder))

@@ -313,11 +313,14 @@ def test_store_writes_entries_whole_in_jaxs_layout(tmp_path):
     seen, done = [], threading.Event()
 
     def read():
-        while not done.is_set():
+        while True:
+            last = done.is_set()  # one whole pass after the writer has finished
             for k in range(len(big)):
                 got = store.get(f"big{k}")
                 if got is not None:
                     seen.append(got == big[k])
+            if last:
+                return
 
     reader = threading.Thread(target=read)
     reader.start()

@@ -1,7 +1,6 @@
 #!/usr/bin/env bash
-# Run the scaling and basin benchmarks on a GPU machine (the `device` tool of a session that is
-# lent one) and keep the results in benchmarks/results/gpu/ (and under $OUT when set, so they
-# come back from the device machine).
+# Run the scaling and basin benchmarks on a GPU machine and keep the results in
+# benchmarks/results/gpu/ (and under $OUT when set, a folder that a remote runner copies back).
 #
 #   bash benchmarks/gpu.sh [--quick]
 #

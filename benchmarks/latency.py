@@ -3,6 +3,7 @@
     python benchmarks/latency.py              # every row, 3 repeats (6 to 7 minutes on 2 cores)
     python benchmarks/latency.py --quick      # a 5,000-cell basin map instead of 50,000
     python benchmarks/latency.py --repeat 1   # one cold and one warm call per row
+    python benchmarks/latency.py --no-suite   # without the test suite's row (about 6 minutes)
 
 Every command runs as a subprocess in a fresh process, with a compilation-cache directory of
 its own (``KRESLING_CACHE_DIR``): "cold" is a first call on an empty cache directory, "warm" a
@@ -12,14 +13,25 @@ because a shared 2-core machine varies by a second or two from call to call. The
 ``python -c "import jax, diffrax"``, measured at the start (median of as many calls, at least
 three) and again beside every row that imports jax (one floor call before each of the row's
 calls: the machine's speed drifts over minutes, the floor with it); each row's targets are
-stated beyond its own floor. Results go to
-``benchmarks/results/latency.md`` and ``latency.json``.
+stated beyond its own floor.
+
+The last row is the test suite: the README's test command (read from the README, so the two
+cannot drift apart), run once from the repository root on an empty compilation cache of its
+own, with its wall time, the CPU time of it and its subprocesses, and its pass count. The
+machine's throughput varies from hour to hour by up to a quarter, more than any one change to
+the suite, so a reference command is timed before and after it: ``kresling run single55 --t1
+1`` with the cache off (``KRESLING_CACHE_DIR=none``), which imports jax and compiles one
+simulation; the suite's time in units of that reference tells a slower suite from a slower
+machine. Results go to ``benchmarks/results/latency.md`` and ``latency.json``.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import re
+import resource
+import shlex
 import shutil
 import statistics
 import subprocess
@@ -75,6 +87,46 @@ ROWS = [
 ]
 
 
+ROOT = Path(__file__).resolve().parents[1]
+# The suite's target: seconds in all, cold (an empty compilation cache), on 2 cores.
+SUITE_TARGET = 360.0
+# The machine-speed reference timed beside the suite (cache off: it compiles every time).
+REFERENCE = ["-m", "kresling_jax", "run", "single55", "--t1", "1", "--json",
+             "--out", "{tmp}/reference-{call}"]
+
+
+def readme_test_command() -> list[str]:
+    """The README's test command, as arguments of this interpreter: the ``bash`` block after
+    "Run the tests" in the README's set-up section."""
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    found = re.search(r"^Run the tests.*?```bash\n(.+?)\n```", text, flags=re.S | re.M)
+    if found is None:
+        raise RuntimeError("README.md has no test command after 'Run the tests'")
+    argv = shlex.split(found.group(1))
+    if argv[0] not in ("python", "python3"):
+        raise RuntimeError(f"the README's test command does not start with python: {argv}")
+    return argv[1:]
+
+
+def timed_suite(env: dict, cache: Path) -> dict:
+    """One cold run of the README's test command from the repository root, its compilation
+    cache the empty folder `cache`: wall time, CPU time (user and system, of the run and every
+    process it waited for) and the pass count from pytest's summary line."""
+    cmd = [sys.executable, *readme_test_command()]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t = time.perf_counter()
+    proc = subprocess.run(cmd, cwd=ROOT, env=dict(env, JAX_COMPILATION_CACHE_DIR=str(cache)),
+                          capture_output=True, text=True)
+    wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if proc.returncode != 0:
+        raise RuntimeError(f"the test suite failed ({proc.returncode}):\n{proc.stdout[-3000:]}")
+    passed = re.search(r"(\d+) passed", proc.stdout)
+    return dict(command="python " + " ".join(cmd[1:]), wall=wall,
+                cpu=(after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime),
+                passed=int(passed.group(1)) if passed else None)
+
+
 def basin_args(quick: bool, rtol: str) -> list[str]:
     num, cnum = (50, 100) if quick else (250, 200)
     return ["-m", "kresling_jax", "basin", "--param", "delta0", "--start", "40", "--stop", "60",
@@ -102,6 +154,8 @@ def main(argv=None) -> None:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--repeat", type=int, default=3,
                     help="cold and warm calls per row, of which the median is reported")
+    ap.add_argument("--no-suite", dest="suite", action="store_false",
+                    help="leave out the test suite's row")
     args = ap.parse_args(argv)
     if args.repeat < 1:
         ap.error(f"--repeat must be >= 1, got {args.repeat}")
@@ -165,6 +219,19 @@ def main(argv=None) -> None:
                             floor=statistics.median(floors), cold_target=None, warm_target=3.0,
                             warms=news, floors=floors))
         print(f"basin, new rtol: {new:.2f} s (floor {statistics.median(floors):.2f} s)")
+        suite = None
+        if args.suite:
+            ref_env = dict(env, KRESLING_CACHE_DIR="none")
+            refs = [timed(REFERENCE, ref_env, tmp)]
+            suite = timed_suite(env, Path(tmp) / "suite-cache")
+            refs.append(timed(REFERENCE, ref_env, tmp))
+            suite.update(references=refs, reference=statistics.median(refs))
+            results.append(dict(name=f"test suite (`{suite['command']}`)", cold=suite["wall"],
+                                warm=None, floor=floor, cold_target=-SUITE_TARGET,
+                                warm_target=None))
+            print(f"test suite: {suite['wall']:.0f} s, CPU {suite['cpu']:.0f} s, "
+                  f"{suite['passed']} passed; reference {refs[0]:.1f} s before, "
+                  f"{refs[1]:.1f} s after")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -194,6 +261,18 @@ def main(argv=None) -> None:
             a, b = by_name[ours][when] - base["floor"], base[when] - base["floor"]
             ratios.append(f"- `{short}`, {when}, beyond the floor: {a:.2f} s against {b:.2f} s "
                           f"with XLA's default CPU emitters ({a / b:.2f}×).")
+    suite_md = []
+    if suite is not None:
+        suite_md = [
+            f"The test suite: {suite['passed']} passed in {suite['wall']:.0f} s "
+            f"({suite['wall'] / 60:.1f} min; target < {SUITE_TARGET / 60:g} min in all, cold, "
+            f"on {os.cpu_count()} cores), {suite['cpu']:.0f} s of CPU time (user and system, "
+            "its workers, notebook kernels and subprocesses), on an empty compilation cache. "
+            "The machine-speed reference `kresling run single55 --t1 1` with the cache off "
+            f"took {suite['references'][0]:.1f} s before it and {suite['references'][1]:.1f} s "
+            f"after: the suite took {suite['wall'] / suite['reference']:.0f} times the "
+            "reference. On this machine the same work varies by up to a quarter from hour to "
+            "hour; a slower suite with the same ratio is a slower machine.", ""]
     info = device_info()
     md = "\n".join([
         "# Latency of the command line (wall time of a fresh process)", "",
@@ -212,11 +291,12 @@ def main(argv=None) -> None:
         "XLA's default ones (`XLA_FLAGS=--xla_cpu_use_fusion_emitters=true`), each call "
         "alternating with one of the command's own:", "",
         *ratios, "",
+        *suite_md,
         f"Machine: {info.get('cpu_model', info['processor'])}, {info['cpu_count']} cores, "
         f"jax {info['jax']}; {time.strftime('%Y-%m-%d')}; load average at the end "
         f"{os.getloadavg()[0]:.1f}.", ""])
     write_results("latency", md, dict(floor=floor, rows=results, device=info, emitters=ratios,
-                                      quick=args.quick, repeat=args.repeat))
+                                      quick=args.quick, repeat=args.repeat, suite=suite))
 
 
 if __name__ == "__main__":

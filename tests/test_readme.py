@@ -1,4 +1,5 @@
-"""The README's Python tour runs as written (a README that drifts from the code fails here)."""
+"""The README's Python tour runs as written (a README that drifts from the code fails here), and
+its test command is the one CI runs."""
 
 import re
 from pathlib import Path
@@ -12,3 +13,21 @@ def test_readme_python_blocks_run():
     namespace: dict = {}
     for block in blocks:
         exec(compile(block, str(README), "exec"), namespace)
+
+
+def test_ci_and_the_latency_benchmark_run_the_readmes_test_command():
+    """CI (`.ci/run`, its last line) runs exactly the README's test command, and the latency
+    benchmark's suite row times the command it reads from the README."""
+    import shlex
+    import sys
+
+    root = README.parent
+    sys.path.insert(0, str(root / "benchmarks"))
+    try:
+        import latency
+    finally:
+        sys.path.remove(str(root / "benchmarks"))
+    argv = latency.readme_test_command()
+    assert argv[:2] == ["-m", "pytest"]
+    ci = (root / ".ci" / "run").read_text(encoding="utf-8").strip().splitlines()[-1]
+    assert shlex.split(ci) == ["python", *argv]

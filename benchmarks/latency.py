@@ -1,9 +1,9 @@
 """Latency of the command line and of the import, cold (empty compilation cache) and warm.
 
-    python benchmarks/latency.py              # every row, 3 repeats (6 to 7 minutes on 2 cores)
+    python benchmarks/latency.py              # every row, 3 repeats (12 to 14 minutes on 2 cores)
     python benchmarks/latency.py --quick      # a 5,000-cell basin map instead of 50,000
     python benchmarks/latency.py --repeat 1   # one cold and one warm call per row
-    python benchmarks/latency.py --no-suite   # without the test suite's row (about 6 minutes)
+    python benchmarks/latency.py --no-suite   # without the test suite's row (5 to 7 minutes less)
 
 Every command runs as a subprocess in a fresh process, with a compilation-cache directory of
 its own (``KRESLING_CACHE_DIR``): "cold" is a first call on an empty cache directory, "warm" a

@@ -189,6 +189,5 @@ def main(argv=None) -> None:
                                           entry_bytes=ENTRY_BYTES))
 
 
-
 if __name__ == "__main__":
     main()

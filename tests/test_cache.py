@@ -169,7 +169,8 @@ def test_second_process_skips_tracing(tmp_path):
     # each entry has the access-time file that JAX's capped store needs to share the folder.
     assert not list(cache.rglob("*lock*")) and (cache / ".last-eviction").exists()
     compiled = [p for p in cache.rglob("*-cache") if p.parent.name != "exported"]
-    assert compiled and all(p.with_name(p.name[:-6] + "-atime").exists() for p in compiled)
+    assert compiled and all(p.with_name(p.name.removesuffix("-cache") + "-atime").exists()
+                        for p in compiled)
     (basin1, run1, grad1), (basin2, run2, grad2) = (_json_objects(r.stdout) for r in runs)
     for key in ("final_heights", "outcome", "num_steps", "status"):
         assert run2[key] == run1[key]
@@ -339,6 +340,8 @@ def test_store_writes_entries_whole_in_jaxs_layout(tmp_path):
 
 
 def test_eviction_holds_the_cap_least_recently_used_first(tmp_path):
+    import time
+
     from kresling_jax import _cache
 
     root = tmp_path / "cache"
@@ -348,8 +351,6 @@ def test_eviction_holds_the_cap_least_recently_used_first(tmp_path):
         path.write_bytes(b"x" * size)
         os.utime(path, (used, used))
         return path
-
-    import time
 
     now = time.time() - 100.0
     old, cur = root / "jax-0.1.0", root / "jax-9.9.9"

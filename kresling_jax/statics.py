@@ -254,6 +254,46 @@ def _bracketed(h, args):
     return sign * q / jnp.where(deflate, h - 1.0, 1.0)
 
 
+@jax.custom_jvp
+def _stationary_points(mod: KreslingModule, heights, twists):
+    """Stationary points ``(h, φ)`` ``(P,)`` of a module's strain energy ``U(h, φ)``, located
+    with the design held constant (`jax.lax.stop_gradient`), returned as they are and
+    differentiable in the design of `mod` by the implicit function theorem: ``d(h, φ) =
+    -H⁻¹ d(∇U)``, with ``H`` the Hessian of ``U`` in ``(h, φ)`` at the point and ``d(∇U)`` the
+    change of its gradient with the design there (to every order: the rule differentiates
+    again). The last point is the flat state, whose height stays 0 (``U`` is even in ``h``);
+    only its twist moves.
+
+    One 2 × 2 solve per point replaces differentiating the searches that found them (height
+    bisections, each nesting a twist minimisation): the same derivatives from a program a
+    fraction of the size. Where ``H`` is singular (two stationary points merging) the point
+    carries no derivative."""
+    return heights, twists
+
+
+@_stationary_points.defjvp
+def _stationary_points_jvp(primals, tangents):
+    mod, heights, twists = primals
+    heights, twists = _stationary_points(mod, heights, twists)
+
+    def grad_u(m, h, p):
+        return jax.grad(module_energy, argnums=(1, 2))(m, h, p)
+
+    def at_points(m):
+        return jax.vmap(grad_u, in_axes=(None, 0, 0))(m, heights, twists)
+
+    _, (dg_h, dg_p) = jax.jvp(at_points, (mod,), (tangents[0],))
+    (u_hh, u_hp), (u_ph, u_pp) = jax.vmap(
+        jax.jacfwd(lambda h, p: grad_u(mod, h, p), argnums=(0, 1)))(heights, twists)
+    flat = jnp.arange(heights.shape[0]) == heights.shape[0] - 1
+    det = jnp.where(flat, u_pp, u_hh * u_pp - u_hp * u_ph)
+    safe = jnp.isfinite(det) & (det != 0)
+    det = jnp.where(safe, det, 1.0)
+    dh = jnp.where(flat | ~safe, 0.0, -(u_pp * dg_h - u_hp * dg_p) / det)
+    dp = jnp.where(safe, jnp.where(flat, -dg_p, -(u_hh * dg_p - u_ph * dg_h)) / det, 0.0)
+    return (heights, twists), (dh, dp)
+
+
 @eqx.filter_jit
 def stable_states(
     mod: KreslingModule,
@@ -271,7 +311,8 @@ def stable_states(
     minimum of ``E`` iff ``(h - 1) G'(h) > 0``. The flat state is a minimum iff
     ``d²E/dp3²(0) = ∂²U/∂h²(0, φ*(0)) > 0`` (envelope theorem; ``∂²U/∂h∂φ = 0`` there as U is
     even in h). Differentiable in the design (`R0`, `delta0`, `r_k`) by implicit
-    differentiation (of the bisection root and of the twist minimiser).
+    differentiation at the states found (each a stationary point of ``U(h, φ)``: one 2 × 2
+    solve per state, not derivatives through the searches).
 
     **Arguments:**
 
@@ -321,7 +362,7 @@ def stable_states(
 
     def refine(lo, hi, s, dfl):
         solver = optx.Bisection(rtol=tol, atol=tol, flip=False)  # s·G rises through 0
-        sol = optx.root_find(_bracketed, solver, 0.5 * (lo + hi), args=(mod, s, dfl, kw),
+        sol = optx.root_find(_bracketed, solver, 0.5 * (lo + hi), args=(const, s, dfl, kw),
                              options=dict(lower=lo, upper=hi), throw=False, max_steps=128)
         # Converged when the bracket has shrunk, even where round-off in G keeps |G| above atol
         # (very flat E near the merger of the two branches).
@@ -330,7 +371,8 @@ def stable_states(
 
     found, conv = jax.vmap(refine)(lower, upper, sign.astype(dtype), deflate)
     h_all = jnp.concatenate([found, jnp.zeros((1,), dtype)])  # ..., and the flat state
-    phi_all, ok_all = jax.vmap(lambda h: min_energy_twist(mod, h, **kw))(h_all)
+    phi_all, ok_all = jax.vmap(lambda h: min_energy_twist(const, h, **kw))(h_all)
+    h_all, phi_all = _stationary_points(mod, h_all, phi_all)
     e_all = module_energy(mod, h_all, phi_all)
     h_ext, phi_ext, e_ext = h_all[0], phi_all[0], e_all[0]
     roots, root_phi, root_e = h_all[1:-1], phi_all[1:-1], e_all[1:-1]

@@ -185,6 +185,24 @@ def test_gradients_vs_finite_differences(deg):
             np.testing.assert_allclose(float(tangent.other_height), dh, rtol=1e-7)
 
 
+def test_second_derivative_matches_closed_form():
+    # The states carry their derivatives by the implicit function theorem at each state, a rule
+    # that is differentiated in turn: reverse over reverse and forward over forward give the
+    # closed form's d²h2/dδ0² (region III at 55°: the other state is the second stress-free
+    # state, h2² = 1 + 2R0²(cos φ2 - cos δ0), φ2 = π - 2π/n - δ0).
+    d, R0 = math.radians(55.0), 0.917
+
+    def h(delta0):
+        return stable_states(module(delta0=delta0, R0=_f64(R0))).other_height
+
+    phi2 = math.pi - math.pi / 4 - d
+    h2 = math.sqrt(1 + 2 * R0**2 * (math.cos(phi2) - math.cos(d)))
+    dh = R0**2 * (math.sin(phi2) + math.sin(d)) / h2
+    d2h = R0**2 * (math.cos(d) - math.cos(phi2)) / h2 - dh**2 / h2
+    for second in (jax.grad(jax.grad(h)), jax.jacfwd(jax.jacfwd(h))):
+        np.testing.assert_allclose(float(jax.jit(second)(_f64(d))), d2h, rtol=1e-9)
+
+
 def test_reverse_mode_over_a_batch_matches_forward_mode():
     # grad∘vmap (what a design optimiser uses) against the finite-difference-checked jvp.
     ds = jnp.radians(jnp.array([40.0, 55.0]))

@@ -18,10 +18,10 @@ stated beyond its own floor.
 The last row is the test suite: the README's test command (read from the README, so the two
 cannot drift apart), run once from the repository root on an empty compilation cache of its
 own, with its wall time, the CPU time of it and its subprocesses, and its pass count. The
-machine's throughput varies from hour to hour by up to a third, more than any one change to
-the suite, so a reference command is timed before and after it: ``kresling run single55 --t1
-1`` with the cache off (``KRESLING_CACHE_DIR=none``), which imports jax and compiles one
-simulation; the suite's time in units of that reference tells a slower suite from a slower
+machine's throughput varies from hour to hour, by a third and at times by half, more than any
+one change to the suite, so a reference command is timed before and after it: ``kresling run
+single55 --t1 1`` with the cache off (``KRESLING_CACHE_DIR=none``), which imports jax and
+compiles one simulation; the suite's time in units of that reference tells a slower suite from a slower
 machine. Results go to ``benchmarks/results/latency.md`` and ``latency.json``.
 """
 
@@ -271,8 +271,8 @@ def main(argv=None) -> None:
             "The machine-speed reference `kresling run single55 --t1 1` with the cache off "
             f"took {suite['references'][0]:.1f} s before it and {suite['references'][1]:.1f} s "
             f"after: the suite took {suite['wall'] / suite['reference']:.0f} times the "
-            "reference. On this machine the same work varies by up to a third from hour to "
-            "hour; a slower suite with the same ratio is a slower machine.", ""]
+            "reference. On this machine the same work varies from hour to hour, by a third "
+            "and at times by half; a slower suite with the same ratio is a slower machine.", ""]
     info = device_info()
     md = "\n".join([
         "# Latency of the command line (wall time of a fresh process)", "",

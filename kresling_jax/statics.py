@@ -289,9 +289,9 @@ def _stationary_points_jvp(primals, tangents):
     det = jnp.where(flat, u_pp, u_hh * u_pp - u_hp * u_ph)
     safe = jnp.isfinite(det) & (det != 0)
     det = jnp.where(safe, det, 1.0)
-    dh = jnp.where(flat | ~safe, 0.0, -(u_pp * dg_h - u_hp * dg_p) / det)
-    dp = jnp.where(safe, jnp.where(flat, -dg_p, -(u_hh * dg_p - u_ph * dg_h)) / det, 0.0)
-    return (heights, twists), (dh, dp)
+    dh = jnp.where(flat, 0.0, -(u_pp * dg_h - u_hp * dg_p)) / det
+    dp = jnp.where(flat, -dg_p, -(u_hh * dg_p - u_ph * dg_h)) / det
+    return (heights, twists), (jnp.where(safe, dh, 0.0), jnp.where(safe, dp, 0.0))
 
 
 @eqx.filter_jit

@@ -168,6 +168,16 @@ def _fields(s):
                      s.barrier_collapse])
 
 
+def _h2_closed_form(d, R0):
+    """Region III's other state, the second stress-free state of n = 8: ``h2`` and its first
+    and second derivatives in δ0, from h2² = 1 + 2R0²(cos φ2 - cos δ0), φ2 = π - 2π/n - δ0."""
+    phi2 = math.pi - math.pi / 4 - d
+    h2 = math.sqrt(1 + 2 * R0**2 * (math.cos(phi2) - math.cos(d)))
+    dh = R0**2 * (math.sin(phi2) + math.sin(d)) / h2
+    d2h = R0**2 * (math.cos(d) - math.cos(phi2)) / h2 - dh**2 / h2
+    return h2, dh, d2h
+
+
 @pytest.mark.parametrize("deg", [40.0, 55.0])
 def test_gradients_vs_finite_differences(deg):
     d, R0, eps = math.radians(deg), 0.917, 1e-6
@@ -178,10 +188,7 @@ def test_gradients_vs_finite_differences(deg):
         np.testing.assert_allclose(_fields(tangent), (plus - minus) / (2 * eps), rtol=2e-5,
                                    atol=1e-9)
         if deg == 55.0 and td == 1.0:
-            # Closed form: h2² = 1 + 2R0²(cos(π - 2π/n - δ0) - cos δ0).
-            phi2 = math.pi - math.pi / 4 - d
-            h2 = math.sqrt(1 + 2 * R0**2 * (math.cos(phi2) - math.cos(d)))
-            dh = R0**2 * (math.sin(phi2) + math.sin(d)) / h2
+            _, dh, _ = _h2_closed_form(d, R0)
             np.testing.assert_allclose(float(tangent.other_height), dh, rtol=1e-7)
 
 
@@ -189,16 +196,13 @@ def test_second_derivative_matches_closed_form():
     # The states carry their derivatives by the implicit function theorem at each state, a rule
     # that is differentiated in turn: reverse over reverse and forward over forward give the
     # closed form's d²h2/dδ0² (region III at 55°: the other state is the second stress-free
-    # state, h2² = 1 + 2R0²(cos φ2 - cos δ0), φ2 = π - 2π/n - δ0).
+    # state).
     d, R0 = math.radians(55.0), 0.917
 
     def h(delta0):
         return stable_states(module(delta0=delta0, R0=_f64(R0))).other_height
 
-    phi2 = math.pi - math.pi / 4 - d
-    h2 = math.sqrt(1 + 2 * R0**2 * (math.cos(phi2) - math.cos(d)))
-    dh = R0**2 * (math.sin(phi2) + math.sin(d)) / h2
-    d2h = R0**2 * (math.cos(d) - math.cos(phi2)) / h2 - dh**2 / h2
+    _, _, d2h = _h2_closed_form(d, R0)
     for second in (jax.grad(jax.grad(h)), jax.jacfwd(jax.jacfwd(h))):
         np.testing.assert_allclose(float(jax.jit(second)(_f64(d))), d2h, rtol=1e-9)
 

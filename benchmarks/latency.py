@@ -21,8 +21,8 @@ own, with its wall time, the CPU time of it and its subprocesses, and its pass c
 machine's throughput varies from hour to hour, by a third and at times by half, more than any
 one change to the suite, so a reference command is timed before and after it: ``kresling run
 single55 --t1 1`` with the cache off (``KRESLING_CACHE_DIR=none``), which imports jax and
-compiles one simulation; the suite's time in units of that reference tells a slower suite from a slower
-machine. Results go to ``benchmarks/results/latency.md`` and ``latency.json``.
+compiles one simulation; the suite's time in units of that reference tells a slower suite from
+a slower machine. Results go to ``benchmarks/results/latency.md`` and ``latency.json``.
 """
 
 from __future__ import annotations

@@ -22,6 +22,14 @@ It is used only where it is safe and pays:
   checks are traced as NaN substitutions, `runtime_checks_as_nan`). A function that still
   cannot be exported is called the ordinary way.
 
+`compiled` compiles a program ahead of its call, on placeholder arguments of the right shapes,
+and with ``background=True`` in another thread: a command that needs two programs, the second
+taking the first one's results as inputs, traces the second, leaves XLA compiling it, and
+meanwhile traces, compiles and runs the first (Python's global interpreter lock serialises the
+tracing, not XLA's compilation). A scene's run overlaps its simulation program with its
+outcome criterion's statics, a basin map its chunk program with its cells' statics and
+initial twists: on 2 cores a first call is 2 to 3 s shorter.
+
 `stored` keeps a function's *results* the same way, for the few computations whose inputs
 repeat between commands and whose outputs are small next to their cost: the statics of a basin
 map's designs and the initial twists of its cells do not depend on the tolerances, the
@@ -93,6 +101,19 @@ def program_key(name: str, leaves, in_tree, static) -> str:
         bool(jax.config.jax_enable_x64),
     )
     return hashlib.sha256(repr(parts).encode()).hexdigest()[:32]
+
+
+def _flat_key(name: str, args) -> tuple[list, str]:
+    """The array leaves of `args` and the key of the program ``name`` would run on them."""
+    dyn, static = eqx.partition(args, eqx.is_array)
+    leaves, in_tree = jax.tree_util.tree_flatten(dyn)
+    return leaves, program_key(name, leaves, in_tree, static)
+
+
+def args_key(name: str, args) -> str:
+    """The key of the program `name` for arguments `args` (`program_key`): arguments with
+    equal keys run on one program, whatever their array values."""
+    return _flat_key(name, args)[1]
 
 
 def is_traced(tree) -> bool:
@@ -246,25 +267,83 @@ def serialized(name: str, fn):
     return lambda *args: call(name, lambda a: fn(*a), args)
 
 
-def compiled(name: str, fn, args, *, compiler_options: dict | None = None):
+class Compiled:
+    """A serialized program compiled for arguments like the ones it was made for (`compiled`):
+    ``f(args)`` returns what ``fn(args)`` would. Arguments of another structure, static
+    configuration, shape or dtype take the ordinary `call` (with the same XLA options)."""
+
+    def __init__(self, name, fn, args_like, program, compiler_options, background):
+        (run, self._skeleton), leaves = program
+        self._name, self._fn, self._options = name, fn, compiler_options
+        self._key = self._spec(args_like)[1]
+        lowered = run.lower(*leaves)
+        self._result: dict = {}
+
+        def compile_():
+            try:
+                self._result["exe"] = lowered.compile(compiler_options=compiler_options)
+            except BaseException as err:  # re-raised in the caller's thread (`wait`)
+                self._result["error"] = err
+
+        self._worker = None
+        if background:
+            self._worker = threading.Thread(target=compile_, name=f"compile {name}",
+                                            daemon=True)
+            self._worker.start()
+        else:
+            compile_()
+
+    def _spec(self, args):
+        return _flat_key(self._name, args)
+
+    def wait(self) -> Compiled:
+        """Wait for a compilation in the background to end (raising its error, if any)."""
+        if self._worker is not None:
+            self._worker.join()
+        if "error" in self._result:
+            raise self._result["error"]
+        return self
+
+    def __call__(self, args):
+        xs, key = self._spec(args)
+        if key != self._key:
+            if self._options is None:
+                return call(self._name, self._fn, args)
+            return compiled(self._name, self._fn, args,
+                            compiler_options=self._options)(args)
+        return _fill(self._skeleton, self.wait()._result["exe"](*xs))
+
+
+def compiled(name: str, fn, args, *, compiler_options: dict | None = None,
+             background: bool = False) -> Compiled | None:
     """Ahead-of-time `call`: the serialized program of ``fn(args)`` compiled for arguments
-    like `args`, as a function ``f(args_like)`` that returns what ``fn(args_like)`` would (for
-    arguments with the same structure, static configuration, shapes and dtypes); or None where
-    `call` would call `fn` itself (no cache on, traced arguments, not exportable). It lets a
-    caller time compilation apart from the work, as ``jax.jit(fn).lower(args).compile()``
-    does. `compiler_options` go to that compilation (XLA options, e.g.
-    `kresling_jax._xla.split_invariant_options`)."""
+    like `args`, a `Compiled` ``f(args_like)`` that returns what ``fn(args_like)`` would (for
+    arguments with the same structure, static configuration, shapes and dtypes: the array
+    values of `args` are not used, placeholders of the right shapes and dtypes will do); or
+    None where `call` would call `fn` itself (no cache on, traced arguments, not exportable).
+    It lets a caller time compilation apart from the work, as
+    ``jax.jit(fn).lower(args).compile()`` does. `compiler_options` go to that compilation (XLA
+    options, e.g. `kresling_jax._xla.split_invariant_options`).
+
+    With ``background=True`` this thread traces and lowers the program (or reads it back),
+    and XLA compiles it in another thread while the caller goes on with other work: tracing
+    and compiling the program whose results the first takes as its inputs, say
+    (`kresling_jax.scenes.run_scene`: its outcome criterion's statics; a basin map: its
+    designs' statics and initial twists). Tracing holds Python's global interpreter lock,
+    XLA's compilation does not, so on two cores the compilations overlap with each other and
+    with the other tracing. The first call (or ``f.wait()``) waits for the compilation."""
     got = _program(name, fn, args)
     if got is None:
         return None
-    (run, skeleton), leaves = got
-    exe = run.lower(*leaves).compile(compiler_options=compiler_options)
+    return Compiled(name, fn, args, got, compiler_options, background)
 
-    def f(args_like):
-        return _fill(skeleton, exe(*jax.tree_util.tree_leaves(eqx.filter(args_like,
-                                                                          eqx.is_array))))
 
-    return f
+def compile_ahead(name: str, fn, args_like):
+    """``f(args) = call(name, fn, args)``, compiled in the background for arguments like
+    `args_like` (``compiled(..., background=True)``); where nothing can be compiled ahead
+    (no cache on, traced arguments, not exportable), `call` itself."""
+    ahead = compiled(name, fn, args_like, background=True)
+    return ahead if ahead is not None else (lambda args: call(name, fn, args))
 
 
 def stored(name: str, fn, static, arrays: tuple):

@@ -69,7 +69,7 @@ from .rotations import euler_rate_matrix, euler_to_matrix
 from . import _export
 from .simulation import MODELS, SOLVERS, Solution, Status, _check_options, simulate, state_rate
 from . import _design_batch
-from .statics import min_energy_twist, well_criterion
+from .statics import WellCriterion, min_energy_twist, well_criterion
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -553,6 +553,16 @@ def _chain_criterion(ch: Chain):
     return wc, jnp.asarray(factor)
 
 
+def _criterion_like(ch: Chain):
+    """Zeros with the structure, shapes and dtypes of ``_chain_criterion(ch)``: its stand-in
+    while the scene's program is traced before the criterion is computed (`run_scene`)."""
+    N, dtype = ch.num_modules, ch.R0.dtype
+    zeros, false = np.zeros(N, dtype), np.zeros(N, bool)  # NumPy: nothing to compile
+    wc = WellCriterion(saddle_height=zeros, barrier=zeros, other_energy=zeros,
+                       extended_above=false, ok=false)
+    return wc, np.zeros(N, ch.k_vertical.dtype)
+
+
 @eqx.filter_jit
 def _chain_criterion_traced(ch: Chain):
     def one(delta0, r_k, r_c):
@@ -782,17 +792,23 @@ def run_scene(
     # statics program that every chain and basin map of the same side count and dtype shares.
     # The scene's own program is then about half the size: for fig10a on 2 cores, tracing and
     # lowering 1.5 s instead of 3.5 s, compiling 2.8 s instead of 4.7 s.
+    #
+    # One program (initial state, solve, classification), traced once per scene structure and
+    # kept serialized between processes when the compilation cache is on (`_export`). The name
+    # and description do not enter the computation, and the steady-state threshold travels in
+    # `options`: scenes that differ only in them (and in array values) share the program. It
+    # is traced first and compiled in the background while the criterion's statics are traced
+    # and compiled here (`_export.compile_ahead`; on 2 cores a first run of fig10a takes
+    # about 5 s for both instead of 8).
+    def anonymous(sc):
+        return dataclasses.replace(sc, name="", description="",
+                                   settle_tol=None if sc.settle_tol is None else 1.0)
+
+    program = _export.compile_ahead("run_scene", _run_program,
+                                    (anonymous(sc), options, _criterion_like(sc.chain)))
     criterion = _chain_criterion(sc.chain)
     while True:
-        # One program (initial state, solve, classification), traced once per scene structure
-        # and kept serialized between processes when the compilation cache is on (`_export`).
-        # The name and description do not enter the computation, and the steady-state
-        # threshold travels in `options`: scenes that differ only in them (and in array
-        # values) share the program.
-        anonymous = dataclasses.replace(sc, name="", description="",
-                                        settle_tol=None if sc.settle_tol is None else 1.0)
-        sol, codes, decided_at, rate = _export.call("run_scene", _run_program,
-                                                    (anonymous, options, criterion))
+        sol, codes, decided_at, rate = program((anonymous(sc), options, criterion))
         longer = 2.0 * float(sc.t1)
         # A periodically driven scene never settles, so its outcome never becomes final.
         periodic = sc.loads is not None and sc.loads.periodic

@@ -213,6 +213,28 @@ def test_exported_call_composes_with_transforms():
     assert jnp.allclose(slope, 2.0 * jnp.cos(0.3))
 
 
+def test_compile_ahead_returns_what_call_does():
+    import jax.numpy as jnp
+    import numpy as np
+
+    from kresling_jax import _export
+
+    def f(args):
+        x, scale = args
+        return {"y": scale * jnp.cos(x), "n": x.shape[0]}
+
+    x = jnp.linspace(0.0, 1.0, 4)
+    # Compiled on placeholders (NumPy zeros of the same shape and dtype), called on the data.
+    ahead = _export.compile_ahead("toy_ahead", f, (np.zeros(4, x.dtype), 3.0))
+    out = ahead((x, 3.0))
+    assert out["n"] == 4 and jnp.allclose(out["y"], 3.0 * jnp.cos(x))
+    assert list(_export.program_dir().glob("toy_ahead-*.bin"))
+    # Arguments unlike the placeholders (another shape, another static value) take `call`.
+    longer = jnp.linspace(0.0, 1.0, 6)
+    assert jnp.allclose(ahead((longer, 3.0))["y"], 3.0 * jnp.cos(longer))
+    assert jnp.allclose(ahead((x, 2.0))["y"], 2.0 * jnp.cos(x))
+
+
 def test_stored_results_are_keyed_by_the_input_bytes(monkeypatch, tmp_path):
     import numpy as np
 

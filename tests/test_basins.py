@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 import kresling_jax as kj
-from kresling_jax import basins, dynamics, rotations
+from kresling_jax import _export, basins, dynamics, rotations
 from kresling_jax.simulation import simulate
 from kresling_jax.statics import min_energy_twist
 
@@ -238,6 +238,9 @@ def test_sharded_over_two_host_devices_equals_unsharded(bm, tmp_path):
     # subprocess, which then only compiles the sharded pool.
     st, cells = basins._prepare(kj.module(), 1.0, VALUES[:, None], ("delta0",), COMPS, 1,
                                 np.float64)
+    # A map's chunk program compiles ahead on a stand-in of the cells' structure.
+    like = basins._solve._cells_like(len(VALUES) * len(COMPS), 1, 4, np.float64)
+    assert _export.args_key("chunk", like) == _export.args_key("chunk", cells)
     np.savez(tmp_path / "prep.npz", **{f"st_{k}": v for k, v in st.items()},
              **{f"c_{f.name}": getattr(cells, f.name) for f in dataclasses.fields(cells)})
     script = textwrap.dedent(f"""

@@ -33,7 +33,7 @@ from ._partition import (
 )
 from ._progress import _Progress
 from ._result import DEFAULT_T_MAX, BasinMap
-from ._solve import _Config, _pool, _Scalars
+from ._solve import _cells_like, _Config, _pool, _Scalars
 from ._store import _ChunkStore, _fingerprint
 
 BASIN_PARAMS = ("delta0", "R0", "r_k", "damping", "omega2")
@@ -286,20 +286,7 @@ def basin_map(
         if np.any(on_disk):
             outs = _broadcast(layout, outs)
 
-    # Statics and initial states of every cell (one compiled, vmapped computation; with
-    # several processes process 0 computes the statics and twists and hands them out, and
-    # every process builds all cells from them). Looked up on the package, so that a caller
-    # can hand in precomputed statics.
-    t_prep = time.perf_counter()
     contact = (float(contact_stiffness), float(thickness)) if contact_stiffness > 0 else None
-    prepare = sys.modules[__package__]._prepare
-    share = ((layout.writer, lambda arrays: _broadcast(layout, arrays))
-             if layout.multiprocess else None)
-    st, cells = prepare(base, damping_scale, grid, params, comps, N, dtype, model=model,
-                        kick_velocity=kick_velocity, kick_omega=kick_omega, contact=contact,
-                        share=share)
-    prep_time = time.perf_counter() - t_prep
-
     padded, interleave, deinterleave = _chunk_order(csize, layout.ndev)
     width = int(min(lanes, padded // layout.ndev))
     cfg = _Config(model=model, solver=solver, n=base.n, lanes=width,
@@ -311,6 +298,28 @@ def basin_map(
                        thickness=np.asarray(thickness, dtype))
     runner = _compiled_runner(cfg, partition, layout.devices, layout.multiprocess)
 
+    # The chunk program is traced first and compiled in the background (in one process, with
+    # a cache on: `_compile`) on a stand-in chunk of the same shapes, while the statics and
+    # initial states of every cell are computed here (one compiled, vmapped computation; with
+    # several processes process 0 computes the statics and twists and hands them out, and
+    # every process builds all cells from them). On 2 cores a first map's compilations then
+    # overlap: about 2 s less. The statics are looked up on the package, so that a caller can
+    # hand in precomputed ones.
+    t_prep = time.perf_counter()
+    compiled = None
+    if not np.all(on_disk):
+        stand_in = _put(layout, _cells_like(padded, N, S, dtype), scalars)
+        compiled = _compile(runner, cfg, layout, stand_in, partition, background=True)
+    prepare = sys.modules[__package__]._prepare
+    share = ((layout.writer, lambda arrays: _broadcast(layout, arrays))
+             if layout.multiprocess else None)
+    st, cells = prepare(base, damping_scale, grid, params, comps, N, dtype, model=model,
+                        kick_velocity=kick_velocity, kick_omega=kick_omega, contact=contact,
+                        share=share)
+    if compiled is not None:
+        compiled.wait()
+    prep_time = time.perf_counter() - t_prep  # statics, and the compilation if ahead
+
     bar = _Progress(total, bool(progress) and not callable(progress) and layout.writer)
 
     def report(done, computed, wall):
@@ -319,7 +328,6 @@ def basin_map(
         bar(done, computed, wall)
 
     compile_time, wall, computed, done = 0.0, 0.0, 0, 0
-    compiled = None
     for ci, (start, stop) in enumerate(ranges):
         if on_disk[ci]:
             done += stop - start
@@ -380,26 +388,42 @@ def basin_map(
     return bm
 
 
-def _compile(runner, cfg: _Config, layout, args, partition: str):
+def _compile(runner, cfg: _Config, layout, args, partition: str, background: bool = False):
     """The chunk program compiled for `args` (placed on the layout's devices): in one process
     on the default backend through `kresling_jax._export` (a later process skips tracing the
     pool, seconds; with no cache on it is the jitted runner's own compilation), else the
     runner's. A program over several devices is kept under a name of its own that says how
     many and how it splits the chunk (an exported program runs on as many devices as it was
-    exported for)."""
+    exported for). With `background`, an exported program compiles in another thread
+    (`kresling_jax._export.compiled`) and None is returned where there is none."""
     options = split_invariant_options()  # the same bits on every layout
     if not layout.multiprocess and all(d.platform == jax.default_backend()
                                        for d in layout.devices):
         if layout.ndev == 1:
             fn = _export.compiled("basin_pool", lambda a: _pool(*a), (cfg, *args),
-                                  compiler_options=options)
+                                  compiler_options=options, background=background)
         else:
             fn = _export.compiled(f"basin_pool_{partition}{layout.ndev}",
                                   lambda a: runner(*a[1:]), (cfg, *args),
-                                  compiler_options=options)
+                                  compiler_options=options, background=background)
         if fn is not None:
-            return lambda *xs: fn((cfg, *xs))
+            return _Chunks(fn, cfg)
+    if background:
+        return None
     return runner.lower(*args).compile(compiler_options=options)
+
+
+class _Chunks:
+    """An exported chunk program called on ``(cells, scalars)`` (`_compile`)."""
+
+    def __init__(self, fn, cfg):
+        self.fn, self.cfg = fn, cfg
+
+    def wait(self):
+        self.fn.wait()
+
+    def __call__(self, *xs):
+        return self.fn((self.cfg, *xs))
 
 
 def _choose_pool(pool: str, model: str, width: int, cells: int) -> str:

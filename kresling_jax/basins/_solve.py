@@ -8,6 +8,7 @@ import functools
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 
 from .._types import Array, Bool, Float, Int
 from ._axial import _axial_augment, _axial_energy, _axial_reduce, _axial_rhs
@@ -32,6 +33,16 @@ class _Cells(eqx.Module):
     ext_above: Array  # bool: the stress-free well is on the side |p3| > h_s
     y0: Array  # (C, N, S)
     ok: Array  # bool: statics succeeded
+
+
+def _cells_like(C: int, N: int, S: int, dtype) -> _Cells:
+    """Zeros with the structure, shapes and dtypes of a chunk of `C` cells of `N` modules with
+    states of `S` entries (`kresling_jax.basins._designs._prepare`): the stand-in on which a
+    map's chunk program compiles while its cells are computed."""
+    zeros, false = np.zeros(C, dtype), np.zeros(C, bool)
+    return _Cells(R0=zeros, delta0=zeros, r_k=zeros, r_c=zeros, damping=zeros, a0=zeros,
+                  b0=zeros, zeta=zeros, h_s=zeros, e_s=zeros, e_o=zeros, ext_above=false,
+                  y0=np.zeros((C, N, S), dtype), ok=false)
 
 
 class _Config(eqx.Module):

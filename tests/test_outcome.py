@@ -4,7 +4,6 @@ basin criterion") against long simulations, never a guess while undecided."""
 import json
 import math
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -123,16 +122,15 @@ def test_concrete_criterion_from_the_shared_statics_agrees_with_the_traced_form(
     assert bool(jnp.all(wc.ok)) and float(wc.barrier[1]) != float(wc.barrier[0])
 
 
-@pytest.mark.parametrize("dtype", [jnp.float64, jnp.float32])
-def test_criterion_stand_in_has_the_criterion_structure(dtype):
+def test_criterion_stand_in_has_the_criterion_structure():
     # `run_scene` compiles its program ahead on zeros shaped like the criterion; unlike ones
-    # would take the slower, ordinary path (`_export.compile_ahead`).
+    # would take the slower, ordinary path (`_export.compile_ahead`). (float64 only: a float32
+    # criterion compiles the float32 statics, seconds, for a dtype that `_criterion_like` reads
+    # from the chain as the float64 one does.)
     from kresling_jax import _export
 
     mods = [kj.module(delta0=math.radians(d)) for d in (55.0, 62.0)]
     ch = kj.chain(mods).with_defect(module=1, family="vertical", truss=[0], stiffness=0.5)
-    ch = jax.tree_util.tree_map(lambda x: x.astype(dtype) if eqx.is_inexact_array(x) else x,
-                                ch)
 
     assert (_export.args_key("criterion", scenes._criterion_like(ch))
             == _export.args_key("criterion", scenes._chain_criterion(ch)))

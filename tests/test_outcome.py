@@ -137,20 +137,27 @@ def test_criterion_stand_in_has_the_criterion_structure():
 
 
 def test_outcome_vmaps_over_runs():
+    # A vmapped run and classification (the criterion's statics traced) gives each run's
+    # `run_scene` outcome (its statics from the shared program): the same scene, saved times
+    # and initial state.
     sc = _single(0.3, 100.0)
     comps = jnp.array([0.225, 0.5])
 
     def run(c):
         phi, _ = kj.min_energy_twist(sc.chain.module(0), c)
         sol = kj.simulate(sc.chain, jnp.stack([c, phi, 0.0, 0.0])[None], 100.0, model="axial",
-                          ts=jnp.linspace(0.0, 100.0, 101))
+                          ts=jnp.linspace(0.0, 100.0, 201))
         return scenes.outcome_of(sc.chain, sol)
 
     codes, when = jax.jit(jax.vmap(run))(comps)
     for c, code, t in zip(comps, np.asarray(codes), np.asarray(when)):
-        single, t_single = jax.jit(run)(c)
-        assert int(single[0]) == int(code[0])
-        np.testing.assert_allclose(float(t_single), t)
+        single = scenes.run_scene(_single(float(c), 100.0))
+        phi, _ = kj.min_energy_twist(sc.chain.module(0), c)
+        np.testing.assert_allclose(scenes.initial_state(single.scene, "axial"),
+                                   [[float(c), float(phi), 0.0, 0.0]], rtol=1e-12)
+        assert single.model == "axial" and single.decided
+        assert int(single.outcome_codes[0]) == int(code[0])
+        np.testing.assert_allclose(float(single.decided_at), t, rtol=1e-12)
 
 
 def test_cli_run_reports_outcome(tmp_path, capsys):

@@ -269,13 +269,16 @@ def serialized(name: str, fn):
 
 class Compiled:
     """A serialized program compiled for arguments like the ones it was made for (`compiled`):
-    ``f(args)`` returns what ``fn(args)`` would. Arguments of another structure, static
-    configuration, shape or dtype take the ordinary `call` (with the same XLA options)."""
+    ``f(args)`` returns what ``fn(args)`` would. Arguments it does not fit (another structure,
+    static configuration, shape or dtype, or arrays committed to other devices or shardings
+    than it was compiled for) take another program: `call`'s, or with XLA options one compiled
+    for them with the same options, kept for later calls like them."""
 
     def __init__(self, name, fn, args_like, program, compiler_options, background):
         (run, self._skeleton), leaves = program
         self._name, self._fn, self._options = name, fn, compiler_options
-        self._key = self._spec(args_like)[1]
+        self._key = _flat_key(name, args_like)[1]
+        self._others: dict[str, Compiled] = {}
         lowered = run.lower(*leaves)
         self._result: dict = {}
 
@@ -287,14 +290,12 @@ class Compiled:
 
         self._worker = None
         if background:
-            self._worker = threading.Thread(target=compile_, name=f"compile {name}",
-                                            daemon=True)
+            # Not a daemon: a process that exits (after an error, say) while XLA compiles
+            # waits for the compilation instead of tearing the backend down under it.
+            self._worker = threading.Thread(target=compile_, name=f"compile {name}")
             self._worker.start()
         else:
             compile_()
-
-    def _spec(self, args):
-        return _flat_key(self._name, args)
 
     def wait(self) -> Compiled:
         """Wait for a compilation in the background to end (raising its error, if any)."""
@@ -304,14 +305,23 @@ class Compiled:
             raise self._result["error"]
         return self
 
+    def _fits(self, xs) -> bool:
+        """Whether every committed array of `xs` is placed as the program's input is."""
+        shardings = self._result["exe"].input_shardings[0]
+        return all(not (isinstance(x, jax.Array) and x.committed)
+                   or x.sharding.is_equivalent_to(s, x.ndim) for x, s in zip(xs, shardings))
+
     def __call__(self, args):
-        xs, key = self._spec(args)
-        if key != self._key:
-            if self._options is None:
-                return call(self._name, self._fn, args)
-            return compiled(self._name, self._fn, args,
-                            compiler_options=self._options)(args)
-        return _fill(self._skeleton, self.wait()._result["exe"](*xs))
+        xs, key = _flat_key(self._name, args)
+        if key == self._key and self.wait()._fits(xs):
+            return _fill(self._skeleton, self._result["exe"](*xs))
+        if self._options is None:
+            return call(self._name, self._fn, args)
+        placed = key + repr([getattr(x, "sharding", None) for x in xs])
+        if placed not in self._others:
+            self._others[placed] = compiled(self._name, self._fn, args,
+                                            compiler_options=self._options)
+        return self._others[placed](args)
 
 
 def compiled(name: str, fn, args, *, compiler_options: dict | None = None,
@@ -331,7 +341,9 @@ def compiled(name: str, fn, args, *, compiler_options: dict | None = None,
     (`kresling_jax.scenes.run_scene`: its outcome criterion's statics; a basin map: its
     designs' statics and initial twists). Tracing holds Python's global interpreter lock,
     XLA's compilation does not, so on two cores the compilations overlap with each other and
-    with the other tracing. The first call (or ``f.wait()``) waits for the compilation."""
+    with the other tracing. The first call (or ``f.wait()``) waits for the compilation. The
+    compiling thread does not see thread-local jax settings of the caller's (such as
+    ``jax.log_compiles()`` as a context manager)."""
     got = _program(name, fn, args)
     if got is None:
         return None

@@ -798,8 +798,8 @@ def run_scene(
     # and description do not enter the computation, and the steady-state threshold travels in
     # `options`: scenes that differ only in them (and in array values) share the program. It
     # is traced first and compiled in the background while the criterion's statics are traced
-    # and compiled here (`_export.compile_ahead`; on 2 cores a first run of fig10a takes
-    # about 5 s for both instead of 8).
+    # and compiled here (`_export.compile_ahead`; on 2 cores a first `kresling run` of fig10a
+    # took 8.2-9.3 s in all instead of 10.7-12.8 s).
     def anonymous(sc):
         return dataclasses.replace(sc, name="", description="",
                                    settle_tol=None if sc.settle_tol is None else 1.0)

@@ -257,6 +257,14 @@ def test_sharded_over_two_host_devices_equals_unsharded(bm, tmp_path):
                              partition="shard_map", t1=600.0, rtol=1e-6, atol=1e-8, lanes=8,
                              chunk_size=24)
         np.savez("{tmp_path}/sharded.npz", labels=m.labels, y=m.final_states)
+        # A program compiled ahead for the default device runs arguments committed to
+        # another device through a program of their own, there.
+        from kresling_jax import _export
+        ahead = _export.compiled("toy_placed", lambda a: a[0] * 2.0, (np.zeros(3),),
+                                 background=True)
+        x = jax.device_put(np.arange(3.0), jax.devices()[1])
+        assert ahead((x,)).devices() == {{jax.devices()[1]}}
+        assert np.array_equal(ahead((np.arange(3.0),)), [0.0, 2.0, 4.0])
     """)
     # Two host devices, and the suite's own XLA flags (its CPU emitters) kept: same compiler.
     flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=2"

@@ -307,7 +307,7 @@ def basin_map(
     # hand in precomputed ones.
     t_prep = time.perf_counter()
     compiled = None
-    if not np.all(on_disk):
+    if not np.all(on_disk) and _exported(layout):
         stand_in = _put(layout, _cells_like(padded, N, S, dtype), scalars)
         compiled = _compile(runner, cfg, layout, stand_in, partition, background=True)
     prepare = sys.modules[__package__]._prepare
@@ -395,10 +395,10 @@ def _compile(runner, cfg: _Config, layout, args, partition: str, background: boo
     runner's. A program over several devices is kept under a name of its own that says how
     many and how it splits the chunk (an exported program runs on as many devices as it was
     exported for). With `background`, an exported program compiles in another thread
-    (`kresling_jax._export.compiled`) and None is returned where there is none."""
+    (`kresling_jax._export.compiled`), and None is returned where no program is exported
+    (`_exported`; or the pool cannot be exported, which does not happen)."""
     options = split_invariant_options()  # the same bits on every layout
-    if not layout.multiprocess and all(d.platform == jax.default_backend()
-                                       for d in layout.devices):
+    if _exported(layout):
         if layout.ndev == 1:
             fn = _export.compiled("basin_pool", lambda a: _pool(*a), (cfg, *args),
                                   compiler_options=options, background=background)
@@ -411,6 +411,13 @@ def _compile(runner, cfg: _Config, layout, args, partition: str, background: boo
     if background:
         return None
     return runner.lower(*args).compile(compiler_options=options)
+
+
+def _exported(layout) -> bool:
+    """Whether the chunk program goes through `kresling_jax._export`: one process, devices of
+    the default backend, a compilation cache on."""
+    return (not layout.multiprocess and _export.program_dir() is not None
+            and all(d.platform == jax.default_backend() for d in layout.devices))
 
 
 class _Chunks:

@@ -56,8 +56,10 @@ class BasinMap(eqx.Module):
       before it was recorded): the design the parameters vary around; `damping_scale` (static):
       the damping scale where ``damping`` is not a parameter.
     - `wall_time_s`: solve time of the chunks computed by this call (seconds, compilation
-      excluded); `compile_time_s`: compilation time; `cells_computed`: cells solved by this
-      call (the rest came from disk).
+      excluded); `compile_time_s`: seconds to compute the cells' statics and initial states
+      and to compile the chunk program (overlapped where the program compiles in the
+      background, so the two are not told apart); `cells_computed`: cells solved by this call
+      (the rest came from disk).
     """
 
     param: str = eqx.field(static=True)

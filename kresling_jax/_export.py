@@ -103,10 +103,16 @@ def program_key(name: str, leaves, in_tree, static) -> str:
     return hashlib.sha256(repr(parts).encode()).hexdigest()[:32]
 
 
-def _flat_key(name: str, args) -> tuple[list, str]:
-    """The array leaves of `args` and the key of the program ``name`` would run on them."""
+def _flat(args) -> tuple[list, object, object]:
+    """`args` as a program takes them: its array leaves, their tree, and the static rest."""
     dyn, static = eqx.partition(args, eqx.is_array)
     leaves, in_tree = jax.tree_util.tree_flatten(dyn)
+    return leaves, in_tree, static
+
+
+def _flat_key(name: str, args) -> tuple[list, str]:
+    """The array leaves of `args` and the key of the program ``name`` would run on them."""
+    leaves, in_tree, static = _flat(args)
     return leaves, program_key(name, leaves, in_tree, static)
 
 
@@ -202,15 +208,16 @@ _LOADED: dict[Path, tuple | None] = {}
 
 
 def _program(name: str, fn, args):
-    """``((run, skeleton), leaves)`` for ``fn(args)``: `run` a jitted call of the serialized
-    program on the array `leaves` of `args`, `skeleton` its output structure; or None where no
-    program is used (no cache on, traced arguments, or `fn` cannot be exported)."""
+    """``((run, skeleton), leaves, key)`` for ``fn(args)``: `run` a jitted call of the
+    serialized program on the array `leaves` of `args`, `skeleton` its output structure, `key`
+    the program's (`program_key`); or None where no program is used (no cache on, traced
+    arguments, or `fn` cannot be exported)."""
     folder = program_dir()
-    dyn, static = eqx.partition(args, eqx.is_array)
-    leaves, in_tree = jax.tree_util.tree_flatten(dyn)
+    leaves, in_tree, static = _flat(args)
     if folder is None or is_traced(leaves):
         return None
-    path = folder / f"{name}-{program_key(name, leaves, in_tree, static)}.bin"
+    key = program_key(name, leaves, in_tree, static)
+    path = folder / f"{name}-{key}.bin"
     if path in _LOADED and _LOADED[path] is None:
         return None
     got = _LOADED.get(path)
@@ -235,7 +242,7 @@ def _program(name: str, fn, args):
                 return None
             write_atomic(path, blob)
         got = _LOADED[path] = (jax.jit(loaded[0].call), loaded[1])
-    return got, leaves
+    return got, leaves, key
 
 
 def call(name: str, fn, args):
@@ -257,7 +264,7 @@ def call(name: str, fn, args):
     got = _program(name, fn, args)
     if got is None:
         return fn(args)
-    (run, skeleton), leaves = got
+    (run, skeleton), leaves, _ = got
     return _fill(skeleton, run(*leaves))
 
 
@@ -274,10 +281,9 @@ class Compiled:
     than it was compiled for) take another program: `call`'s, or with XLA options one compiled
     for them with the same options, kept for later calls like them."""
 
-    def __init__(self, name, fn, args_like, program, compiler_options, background):
-        (run, self._skeleton), leaves = program
+    def __init__(self, name, fn, program, compiler_options, background):
+        (run, self._skeleton), leaves, self._key = program
         self._name, self._fn, self._options = name, fn, compiler_options
-        self._key = _flat_key(name, args_like)[1]
         self._others: dict[str, Compiled] = {}
         lowered = run.lower(*leaves)
         self._result: dict = {}
@@ -321,7 +327,8 @@ class Compiled:
         if placed not in self._others:
             self._others[placed] = compiled(self._name, self._fn, args,
                                             compiler_options=self._options)
-        return self._others[placed](args)
+        other = self._others[placed]
+        return call(self._name, self._fn, args) if other is None else other(args)
 
 
 def compiled(name: str, fn, args, *, compiler_options: dict | None = None,
@@ -347,7 +354,7 @@ def compiled(name: str, fn, args, *, compiler_options: dict | None = None,
     got = _program(name, fn, args)
     if got is None:
         return None
-    return Compiled(name, fn, args, got, compiler_options, background)
+    return Compiled(name, fn, got, compiler_options, background)
 
 
 def compile_ahead(name: str, fn, args_like):

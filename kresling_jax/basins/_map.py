@@ -395,8 +395,8 @@ def _compile(runner, cfg: _Config, layout, args, partition: str, background: boo
     runner's. A program over several devices is kept under a name of its own that says how
     many and how it splits the chunk (an exported program runs on as many devices as it was
     exported for). With `background`, an exported program compiles in another thread
-    (`kresling_jax._export.compiled`), and None is returned where no program is exported
-    (`_exported`; or the pool cannot be exported, which does not happen)."""
+    (`kresling_jax._export.compiled`); where none is exported (`_exported`, or the pool
+    could not be), None, and the caller compiles in its loop."""
     options = split_invariant_options()  # the same bits on every layout
     if _exported(layout):
         if layout.ndev == 1:

@@ -154,8 +154,8 @@ def _runner(model, solver, rtol, atol):
                                   ts=jnp.linspace(0.0, t1, NUM_SAVES), solver=solver,
                                   rtol=rtol, atol=atol, max_steps=MAX_STEPS,
                                   settle_tol=SETTLE_TOL)
-                codes, decided_at = scenes.outcome_of(ch, sol)
-                return (codes, decided_at, sol.final_module_heights, sol.num_steps,
+                outcomes, decided_at = scenes.outcome_of(ch, sol)
+                return (scenes.outcome_codes(outcomes), decided_at, sol.final_module_heights, sol.num_steps,
                         sol.t_final, sol.y_final)
 
             return jax.vmap(one)(chains, y0s)

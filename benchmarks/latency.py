@@ -46,8 +46,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import device_info, md_table, write_results  # noqa: E402
 
 PYTHON_SIMULATE = """
-import jax, numpy as np
 import kresling_jax as kj
+kj.prefer_fast_compile()  # before jax starts its backend
+import jax, numpy as np
 kj.enable_cache()
 jax.config.update("jax_enable_x64", True)
 from kresling_jax import scenes

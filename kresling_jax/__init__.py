@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import importlib
 
-from ._cache import cache_dir as cache_dir
-from ._cache import enable_cache as enable_cache
-from ._xla import prefer_fast_compile as prefer_fast_compile
+from ._runtime.cache import cache_dir as cache_dir
+from ._runtime.cache import enable_cache as enable_cache
+from ._runtime.xla import prefer_fast_compile as prefer_fast_compile
+from ._version import __version__ as __version__
 
-__version__ = "0.1.0"
 
 _SUBMODULES = (
     "basins", "compression", "design", "dynamics", "energy", "geometry", "loads", "modes",

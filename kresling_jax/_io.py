@@ -16,30 +16,33 @@ import io
 import json
 import math
 import os
-import tempfile
+import secrets
 from pathlib import Path
 
 import numpy as np
 
+from ._version import __version__
 
-def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
-    """Write `data` to `path` atomically (same-directory temporary file + `os.replace`)."""
+
+def atomic_write_bytes(path: str | Path, data: bytes, *, durable: bool = True) -> Path:
+    """Write `data` to `path` whole: to a temporary file in the same folder, renamed into place,
+    so that a concurrent reader finds the old file, the new one or none, never part of one, and
+    an interrupted write leaves no half-written file. The folder is created if missing; the
+    file gets the permissions `open` gives (the umask applies). With `durable` (default) the
+    data reach the disk before the rename (`os.fsync`); caches, which can be rebuilt, skip it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}-{secrets.token_hex(6)}.tmp")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        # mkstemp creates the file 0600; give results the permissions of an ordinary file.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
+            if durable:
+                f.flush()
+                os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        tmp.unlink(missing_ok=True)
         raise
     return path
 
@@ -108,8 +111,6 @@ FULL_STATE_LAYOUT = ("per free panel j = 1..N (bottom first), 13 entries: [p (3)
 
 def package_info() -> dict:
     """``{"package": "kresling_jax", "version": ...}``."""
-    from . import __version__
-
     return {"package": "kresling_jax", "version": __version__}
 
 

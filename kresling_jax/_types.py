@@ -8,6 +8,7 @@ Shape names used across the package:
 - ``B``: a batch axis.
 """
 
+from collections.abc import Sequence
 from typing import Any
 
 import jax
@@ -19,6 +20,18 @@ ScalarLike = float | int | ArrayLike
 PyTree = Any
 RealLike = float | int | np.floating | jax.Array
 
+
+
+def member_names(enumeration, names: Sequence[str], item) -> np.ndarray:
+    """The member names of a concrete `equinox.Enumeration` item, elementwise for a batched one
+    (shape of the batch; a string array). `names` lists the enumeration's members in their
+    order (each result-code enumeration of the package keeps such a tuple beside it)."""
+    hits = np.stack([np.asarray(item == getattr(enumeration, n)) for n in names], axis=-1)
+    if not np.all(np.any(hits, axis=-1)):
+        raise ValueError(f"{names} does not list every member of {enumeration.__name__}")
+    return np.asarray(names)[np.argmax(hits, axis=-1)]
+
+
 __all__ = [
     "Array",
     "ArrayLike",
@@ -29,4 +42,5 @@ __all__ = [
     "RealLike",
     "Scalar",
     "ScalarLike",
+    "member_names",
 ]

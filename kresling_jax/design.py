@@ -26,8 +26,19 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from . import _export
+from ._format import (
+    DIMENSIONLESS,
+    ENERGY,
+    FREQUENCY,
+    LENGTH,
+    batch_shape,
+    concrete,
+    gradient_unit,
+    pretty_repr,
+)
+from ._runtime import programs
 from ._types import Array, Bool, Float
 from .energy import module_energy
 from .geometry import KreslingModule, chain
@@ -49,9 +60,7 @@ class Quantity(eqx.Module):
     defined: Bool[Array, ""]
 
     def __repr__(self) -> str:
-        from ._pretty import repr_quantity
-
-        return repr_quantity(self)
+        return _repr_quantity(self)
 
 
 def _flag(value, defined) -> Quantity:
@@ -287,9 +296,7 @@ class DesignJacobian(eqx.Module):
     grad: Float[Array, "Q 3"]
 
     def __repr__(self) -> str:
-        from ._pretty import repr_design_jacobian
-
-        return repr_design_jacobian(self)
+        return _repr_design_jacobian(self)
 
 
 ALL_PARAMS = ("delta0", "R0", "r_k")
@@ -374,9 +381,7 @@ class QuantityGrad(eqx.Module):
     defined: Bool[Array, ""]
 
     def __repr__(self) -> str:
-        from ._pretty import repr_quantity_grad
-
-        return repr_quantity_grad(self)
+        return _repr_quantity_grad(self)
 
 
 class _GradOptions(eqx.Module):
@@ -451,8 +456,8 @@ def value_and_grad(name: str, mod: KreslingModule, *, params: Sequence[str] = ("
         rtol=jnp.asarray(options.get("rtol", 1e-10), dtype),
         atol=jnp.asarray(options.get("atol", 1e-12), dtype))
     # One program per quantity and parameter set, kept serialized between processes when the
-    # compilation cache is on (`kresling_jax._export`).
-    value, jac, defined = _export.call("value_and_grad", _value_and_jacobian, (mod, opts))
+    # compilation cache is on (`kresling_jax._runtime.programs`).
+    value, jac, defined = programs.call("value_and_grad", _value_and_jacobian, (mod, opts))
     if throw and not bool(defined):
         raise ValueError(
             f"quantity {name!r} is undefined at delta0 = {math.degrees(float(mod.delta0)):.6g} "
@@ -477,6 +482,72 @@ def _why_undefined(name: str) -> str:
 def quantity_names() -> list[str]:
     """Names of `QUANTITIES`, in registry order."""
     return list(QUANTITIES)
+
+
+# Readable summaries (`__repr__` of the result classes above)
+
+# Design quantities of `kresling_jax.design.QUANTITIES`: (one-line description, unit of value).
+QUANTITY_INFO: dict[str, tuple[str, str]] = {
+    "compaction_ratio": (
+        "compaction ratio h_c/h_d: lower over higher stable height (bistable designs)",
+        DIMENSIONLESS),
+    "energy_barrier_deploy": (
+        "energy barrier from the compressed to the deployed stable state", ENERGY),
+    "energy_barrier_collapse": (
+        "energy barrier from the deployed to the compressed stable state", ENERGY),
+    "stable_height_compressed": ("height of the lower stable state (bistable designs)", LENGTH),
+    "stable_height_deployed": ("height of the higher stable state", LENGTH),
+    "stored_energy": (
+        "strain energy on the minimum-energy path at height = compression", ENERGY),
+    "axial_frequency": (
+        "lowest axial angular frequency (rad per time unit) at the stress-free state",
+        FREQUENCY),
+    "off_axis_frequency": (
+        "lowest off-axis angular frequency (rad per time unit) at the stress-free state",
+        FREQUENCY),
+    "axial_frequency_other": (
+        "lowest axial angular frequency (rad per time unit) at the other stable state",
+        FREQUENCY),
+    "off_axis_frequency_other": (
+        "lowest off-axis angular frequency (rad per time unit) at the other stable state",
+        FREQUENCY),
+    "deployed_height": (
+        "height at t1 of one module released from rest at height = compression", LENGTH),
+}
+
+
+def _repr_quantity(q) -> str:
+    return pretty_repr(q, [("value", None), ("defined", None)],
+                       notes=["(the unit is the quantity's: see kresling_jax.design)"])
+
+
+def _repr_quantity_grad(g) -> str:
+    desc, unit = QUANTITY_INFO.get(g.name, ("", None))
+    fields = [("value", unit)]
+    for i, p in enumerate(g.params):
+        fields.append((f"d/d({p})", gradient_unit(unit, p),
+                       lambda i=i: np.asarray(concrete(g.grad))[..., i]
+                       if concrete(g.grad) is not None else g.grad))
+    fields.append(("defined", None))
+    batch = batch_shape(g.value)
+    title = f"QuantityGrad {g.name}" + (f", batch {batch}" if batch else "")
+    d = concrete(g.defined)
+    if d is not None and not bool(np.all(d)):
+        title += " (UNDEFINED where defined is False: value NaN, gradient 0)"
+    return pretty_repr(g, fields, title=title, notes=[desc] if desc else [])
+
+
+def _repr_design_jacobian(dj) -> str:
+    params = ("delta0", "R0", "r_k")
+    fields = []
+    for k, name in enumerate(dj.names):
+        unit = QUANTITY_INFO.get(name, ("", None))[1]
+        fields.append((name, unit, lambda k=k: np.asarray(concrete(dj.value))[..., k]))
+        for i, p in enumerate(params):
+            fields.append((f"  d/d({p})", gradient_unit(unit, p),
+                           lambda k=k, i=i: np.asarray(concrete(dj.grad))[..., k, i]))
+        fields.append(("  defined", None, lambda k=k: np.asarray(concrete(dj.defined))[..., k]))
+    return pretty_repr(dj, fields, title="DesignJacobian (value, then its gradient)")
 
 
 __all__ = [

@@ -49,10 +49,10 @@ import math
 from collections.abc import Sequence
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._checks import is_traced
 from ._types import Array, Float, Int, RealLike
 
 DAMPING_RULES = ("critical", "upright", "axial_mode", "folding_mode", "absolute")
@@ -67,13 +67,9 @@ TRUSS_FAMILIES = ("vertical", "diagonal")
 # --------------------------------------------------------------------------------------------
 
 
-def _is_concrete(x) -> bool:
-    return not isinstance(x, jax.core.Tracer)
-
-
 def _check_real(name: str, value, *, low=None, high=None, low_open=False, allow_array=True):
     """Raise a ValueError naming ``name`` if a concrete value is non-finite or out of range."""
-    if not _is_concrete(value):
+    if is_traced(value):
         return
     try:
         arr = np.asarray(value, dtype=float)
@@ -321,7 +317,7 @@ class Chain(eqx.Module):
     def inertia(self) -> str:
         """Name of the inertia rule (``"disk"``, ``"ring"``, or ``"custom"`` for another
         factor; concrete check, ``"custom"`` under tracing)."""
-        if _is_concrete(self.inertia_factor):
+        if not is_traced(self.inertia_factor):
             for name, f in INERTIA_FACTORS.items():
                 if np.all(np.asarray(self.inertia_factor) == f):
                     return name
@@ -335,7 +331,7 @@ class Chain(eqx.Module):
         Under tracing the answer cannot be known and ``False`` is returned.
         """
         arrays = (self.k_vertical, self.k_diagonal, self.c_vertical, self.c_diagonal)
-        if not all(_is_concrete(a) for a in arrays):
+        if is_traced(arrays):
             return False
         return all(bool(np.all(np.asarray(a) == np.asarray(a)[:, :1])) for a in arrays)
 
@@ -391,7 +387,7 @@ class Chain(eqx.Module):
                 raise ValueError(f"truss index must be an integer in [0, {self.n - 1}], got {i!r}")
         for name, factor in (("stiffness", stiffness), ("damping", damping)):
             _check_real(name, factor, low=0.0)
-            if _is_concrete(factor) and np.ndim(factor) not in (0,) and np.shape(factor) != (
+            if not is_traced(factor) and np.ndim(factor) not in (0,) and np.shape(factor) != (
                     len(idx),):
                 raise ValueError(f"{name} must be a scalar or have one entry per truss "
                                  f"({len(idx)}), got shape {np.shape(factor)}")
@@ -469,7 +465,7 @@ def chain(
                 f"modules[{j}] has n={m.n} but modules[{j - 1}] has n={modules[j - 1].n}: "
                 "neighbouring modules share a panel, so n must match"
             )
-        if _is_concrete(m.R0) and _is_concrete(first.R0) and not np.allclose(m.R0, first.R0):
+        if not is_traced(m.R0) and not is_traced(first.R0) and not np.allclose(m.R0, first.R0):
             raise ValueError(
                 f"modules[{j}] has R0={float(m.R0)} but modules[0] has R0={float(first.R0)}: "
                 "neighbouring modules share a panel, so R0 must match"

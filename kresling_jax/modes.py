@@ -15,9 +15,9 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from . import _export
-from ._batching import bucket_size, pad_leading, take_leading
+from ._format import EIGENVALUE, ENERGY, FREQUENCY, LENGTH, batch_shape, pretty_repr, safe
 from ._types import Array, Bool, Float
 from .energy import potential_energy, safe_norm
 from .geometry import Chain, KreslingModule, chain, panel_nodes
@@ -107,9 +107,7 @@ class Modes(eqx.Module):
     stable: Bool[Array, "..."]
 
     def __repr__(self) -> str:
-        from ._pretty import repr_modes
-
-        return repr_modes(self)
+        return _repr_modes(self)
 
 
 def generalized_modes(K: Float[Array, "D D"], M: Float[Array, "D D"]):
@@ -217,9 +215,7 @@ class ModalSweep(eqx.Module):
     height_B: Float[Array, " B"]
 
     def __repr__(self) -> str:
-        from ._pretty import repr_modal_sweep
-
-        return repr_modal_sweep(self)
+        return _repr_modal_sweep(self)
 
 
 @eqx.filter_jit
@@ -239,11 +235,6 @@ def _modal_sweep(base, which, values, states):
                          states.other_height, states.other_phi, states.has_other, states.ok)
 
 
-# A serialized program where the arguments are concrete (`kresling_jax._export`): a later
-# process skips the tracing as well as the compilation.
-_modal_sweep_serialized = _export.serialized("modal_sweep", _modal_sweep)
-
-
 def modal_sweep(
     param: str, values: Float[Array, " B"], base: KreslingModule, states: StableStates
 ) -> ModalSweep:
@@ -261,10 +252,40 @@ def modal_sweep(
             f"states must hold one design per value: got {states.region.shape} for "
             f"values of shape {values.shape}"
         )
-    size = bucket_size(values.shape[0])  # nearby sweep lengths share one program
-    aa, oa, va, sa, ab, ob, vb, sb = take_leading(_modal_sweep_serialized(
-        base, jnp.asarray(DESIGN_PARAMS.index(param)), pad_leading(values, size),
-        pad_leading(states, size)), values.shape[0])
+    aa, oa, va, sa, ab, ob, vb, sb = _modal_sweep(
+        base, jnp.asarray(DESIGN_PARAMS.index(param)), values, states)
     return ModalSweep(values=values, axial_A=aa, off_axis_A=oa, valid_A=va, stable_A=sa,
                       axial_B=ab, off_axis_B=ob, valid_B=vb, stable_B=sb,
                       height_B=states.other_height)
+
+
+# Readable summaries (`__repr__` of the result classes above)
+
+def _repr_modes(m) -> str:
+    D = safe(lambda: str(np.shape(m.eigenvalues)[-1]), "?")
+    batch = batch_shape(m.residual)
+    title = f"Modes ({D} coordinates" + (f", batch {batch})" if batch else ")")
+
+    def low(k):
+        return lambda: lowest_frequencies(m)[k]
+
+    fields = [("lowest axial frequency", FREQUENCY, low(0)),
+              ("lowest off-axis frequency", FREQUENCY, low(1)),
+              ("frequencies", FREQUENCY), ("eigenvalues", EIGENVALUE),
+              ("is_axial", None), ("stable", None), ("residual", ENERGY + " per coordinate unit"),
+              ("shapes", None), ("stiffness", None), ("mass", None)]
+    notes = ["frequencies are angular (rad per time unit); cycles per time unit = / 2π",
+             "coordinates per panel: (p1, p2, p3, γ, β, α)"]
+    return pretty_repr(m, fields, title=title, notes=notes)
+
+
+def _repr_modal_sweep(ms) -> str:
+    B = safe(lambda: str(np.shape(ms.values)[-1]), "?")
+    fields = [("values", "(rad for delta0, h0 for R0)")]
+    for branch in ("A", "B"):
+        fields += [(f"axial_{branch}", FREQUENCY), (f"off_axis_{branch}", FREQUENCY),
+                   (f"valid_{branch}", None), (f"stable_{branch}", None)]
+    fields.append(("height_B", LENGTH))
+    notes = ["branch A: stress-free state; branch B: the other stable state (NaN: none or "
+             "unstable)", "frequencies are angular (rad per time unit); cycles = / 2π"]
+    return pretty_repr(ms, fields, title=f"ModalSweep ({B} designs)", notes=notes)

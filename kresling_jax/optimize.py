@@ -24,6 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from ._format import ANGLE, DIMENSIONLESS, LENGTH, concrete, pretty_repr
 from ._types import Array, Bool, Float
 from .design import check_params, with_params
 from .geometry import KreslingModule
@@ -72,9 +73,7 @@ class OptimizeResult(eqx.Module):
         return int(self.history_x.shape[0] - 1)
 
     def __repr__(self) -> str:
-        from ._pretty import repr_optimize_result
-
-        return repr_optimize_result(self)
+        return _repr_optimize_result(self)
 
 
 def _to_x(z, lo, hi):
@@ -222,3 +221,20 @@ def optimize(
         history_x=jnp.asarray(np.stack(hx)), history_objective=jnp.asarray(np.stack(hf)),
         history_constraints=jnp.asarray(np.stack(hg)), converged=jnp.asarray(done),
         num_inner_steps=jnp.asarray(steps_total), best=best, message=message)
+
+
+# Readable summaries (`__repr__` of the result classes above)
+
+def _repr_optimize_result(r) -> str:
+    title = f"OptimizeResult (params {', '.join(r.params)}): {r.message}"
+    fields = []
+    for i, p in enumerate(r.params):
+        fields.append((f"x[{p}]", ANGLE if p == "delta0" else
+                       (LENGTH if p == "R0" else DIMENSIONLESS),
+                       lambda i=i: np.asarray(concrete(r.x))[..., i]))
+    fields += [("objective", None), ("constraints", "(<= 0 feasible)"), ("multipliers", None),
+               ("converged", None), ("best", None, lambda: r.best),
+               ("num_iterations", None, lambda: int(np.shape(r.history_x)[0]) - 1),
+               ("num_inner_steps", None)]
+    notes = ["one row per starting point"]
+    return pretty_repr(r, fields, title=title, notes=notes)

@@ -45,7 +45,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._batching import bucket_size, pad_leading, take_leading
 from ._types import Array, Bool, Float, Int
 from .dynamics import full_state
 from .energy import dissipation
@@ -56,11 +55,11 @@ from .modes import (
     AXIAL_COORDS,
     _poses,
     axisymmetric_coords,
-    stress_free_length_jacobian,
     coordinate_energy,
     generalized_modes,
     mass_matrix,
     stiffness_matrix,
+    stress_free_length_jacobian,
 )
 from .rotations import euler_rate_matrix, euler_to_matrix
 from .simulation import SOLVERS, STATUS_NAMES, Solution, Status, simulate
@@ -332,10 +331,7 @@ def transmissibility(
     w = _frequencies(frequencies, coords.dtype)
     sys = linear_system(ch, coords, loads) if system is None else system
     _check_system(sys)
-    # Padded to a bucket size: nearby frequency counts run one compiled program.
-    padded = pad_leading(w, bucket_size(w.shape[0]))
-    mag, ph, X = take_leading(
-        _transmissibility(sys, padded, jnp.asarray(e, w.dtype), ch.num_modules), w.shape[0])
+    mag, ph, X = _transmissibility(sys, w, jnp.asarray(e, w.dtype), ch.num_modules)
     return Transmissibility(frequencies=w, transmissibility=mag, phase=ph, response=X,
                             direction=direction, system=sys)
 

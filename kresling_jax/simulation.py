@@ -15,8 +15,6 @@ With ``loads`` (a `kresling_jax.loads.Loads`) it integrates the loaded vector fi
 
 from __future__ import annotations
 
-import contextlib
-
 import diffrax
 import equinox as eqx
 import jax
@@ -24,7 +22,8 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from . import _export
+from ._checks import is_traced
+from ._format import ANGLE, ENERGY, LENGTH, TIME, UNITS_LEGEND, concrete, pretty_repr, safe
 from ._types import Array, Bool, Float, Int
 from .dynamics import (
     AXIAL_STATE_SIZE,
@@ -139,9 +138,7 @@ class Solution(eqx.Module):
                          "not traced)")
 
     def __repr__(self) -> str:
-        from ._pretty import repr_solution
-
-        return repr_solution(self)
+        return _repr_solution(self)
 
 
 
@@ -187,8 +184,7 @@ def check_loads(loads, ch: Chain, model: str) -> None:
             raise ValueError(f"loads.panel_loads[{k}].panel must be in [1, {ch.num_modules}] "
                              f"(free panels of this chain), got {p.panel}")
     # Traced loads (inside a caller's program) were checked by that caller (`choose_model`).
-    traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(loads))
-    if model == "axial" and not traced and not loads.axisymmetric:
+    if model == "axial" and not is_traced(loads) and not loads.axisymmetric:
         raise ValueError("loads: model='axial' needs axial loads (forces along E3, torques "
                          "about E3, base motion along E3); these have off-axis components: "
                          "use model='full'")
@@ -238,7 +234,7 @@ def _option_value(v):
     """A scalar option as `_check_options` judges it: `_TRACED` for a traced 0-d array (one
     program for all values: its caller checked it), a concrete 0-d array as a Python float,
     anything else as it is."""
-    if isinstance(v, jax.core.Tracer) and v.shape == ():
+    if is_traced(v) and v.shape == ():
         return _TRACED
     if isinstance(v, jax.Array) and v.shape == ():
         return float(v)
@@ -337,17 +333,13 @@ def simulate(
     if ts is not None:
         _check_saved_times(ts, t1, dtype)
         ts = jnp.asarray(ts, dtype)
-    # diffrax's own checks of the saved times are traced without a host callback, so that
-    # later processes read the program back (`_export.runtime_checks_as_nan`); `throw=True`
-    # asks for a raising check and keeps equinox's default.
-    checks = contextlib.nullcontext() if throw else _export.runtime_checks_as_nan()
-    with checks:  # tolerances travel as arrays: one compiled program serves every tolerance
-        return _simulate(ch, y0, jnp.asarray(t1, dtype), ts, jnp.asarray(rtol, dtype),
-                         jnp.asarray(atol, dtype),
-                         None if settle_tol is None else jnp.asarray(settle_tol, dtype),
-                         None if dt0 is None else jnp.asarray(dt0, dtype), model=model,
-                         solver=solver, max_steps=max_steps, adjoint=adjoint, throw=throw,
-                         loads=loads)
+    # Tolerances travel as arrays: one compiled program serves every tolerance.
+    return _simulate(ch, y0, jnp.asarray(t1, dtype), ts, jnp.asarray(rtol, dtype),
+                     jnp.asarray(atol, dtype),
+                     None if settle_tol is None else jnp.asarray(settle_tol, dtype),
+                     None if dt0 is None else jnp.asarray(dt0, dtype), model=model,
+                     solver=solver, max_steps=max_steps, adjoint=adjoint, throw=throw,
+                     loads=loads)
 
 
 def _check_saved_times(ts, t1, dtype) -> None:
@@ -356,7 +348,7 @@ def _check_saved_times(ts, t1, dtype) -> None:
     shape = jnp.shape(ts)
     if len(shape) != 1 or shape[0] < 1:
         raise ValueError(f"ts must be a non-empty 1-D array of times, got shape {shape}")
-    if _export.is_traced((ts, t1)):
+    if is_traced((ts, t1)):
         return
     t = np.asarray(ts, dtype)
     end = np.asarray(t1, dtype)
@@ -482,3 +474,37 @@ def _simulate(ch, y0, t1, ts, rtol, atol, settle_tol, dt0, *, model, solver, max
         out = eqx.error_if(out, ~ok, "simulate: the run did not complete (see Solution.status)")
     return out
 
+
+# Readable summaries (`__repr__` of the result classes above)
+
+def _status_text(status, enum) -> str:
+    parts = []
+    for name in STATUS_NAMES:
+        hit = concrete(status == getattr(enum, name))
+        if hit is None:
+            return "traced"
+        if hit.ndim == 0:
+            if bool(hit):
+                return f"{name} ({enum[getattr(enum, name)]})"
+        elif hit.any():
+            parts.append(f"{name}: {int(hit.sum())}")
+    return ", ".join(parts) if parts else "unknown"
+
+
+def _repr_solution(sol) -> str:
+    batch = tuple(np.shape(sol.t_final))
+    N = safe(lambda: str(np.shape(sol.final_module_heights)[-1]), "?")
+    T = safe(lambda: str(np.shape(sol.ts)[-1]), "?")
+    title = (f"Solution ({sol.model} model, {N} module(s), {T} saved times"
+             + (f", batch {batch})" if batch else ")"))
+    fields = [
+        ("status", None, lambda: _status_text(sol.status, Status)),
+        ("t_final", TIME), ("num_steps", None), ("num_accepted_steps", None),
+        ("num_rejected_steps", None), ("num_function_evals", None),
+        ("final_module_heights", LENGTH), ("final_module_twists", ANGLE), ("inverted", None),
+        ("final energy", ENERGY, lambda: sol.energy[..., -1]),
+        ("ts", TIME), ("ys", None),
+    ]
+    state = ("[z, twist, z rate, twist rate] per panel" if sol.model == "axial" else
+             "[p (3), quaternion (4, scalar first), v (3), body-frame omega (3)] per panel")
+    return pretty_repr(sol, fields, title=title, notes=[f"ys: {state}", UNITS_LEGEND])

@@ -21,8 +21,21 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from . import _export
-from ._batching import bucket_size, pad_leading, take_leading
+from ._checks import is_traced
+from ._format import (
+    ANGLE,
+    DIMENSIONLESS,
+    ENERGY,
+    LENGTH,
+    MAX_LIST,
+    STIFFNESS,
+    UNITS_LEGEND,
+    batch_shape,
+    concrete,
+    counts,
+    pretty_repr,
+    safe,
+)
 from ._types import Array, Bool, Float, Int
 from .energy import axial_lengths, module_energy
 from .geometry import KreslingModule
@@ -109,9 +122,7 @@ class PathPoint(eqx.Module):
     ok: Bool[Array, "..."]
 
     def __repr__(self) -> str:
-        from ._pretty import repr_path_point
-
-        return repr_path_point(self)
+        return _repr_path_point(self)
 
 
 def energy_path(mod: KreslingModule, heights: Float[Array, "..."], **kwargs) -> PathPoint:
@@ -240,9 +251,7 @@ class StableStates(eqx.Module):
     ok: Bool[Array, "..."]
 
     def __repr__(self) -> str:
-        from ._pretty import repr_stable_states
-
-        return repr_stable_states(self)
+        return _repr_stable_states(self)
 
 
 def _bracketed(h, args):
@@ -452,9 +461,7 @@ class WellCriterion(eqx.Module):
     ok: Bool[Array, "..."]
 
     def __repr__(self) -> str:
-        from ._pretty import repr_well_criterion
-
-        return repr_well_criterion(self)
+        return _repr_well_criterion(self)
 
 
 @eqx.filter_jit
@@ -497,7 +504,7 @@ def _check_values(values, dtype, param: str | None = None) -> Float[Array, " B"]
     values = jnp.asarray(values, dtype=dtype)
     if values.ndim != 1 or values.shape[0] < 1:
         raise ValueError(f"values must be a non-empty 1-D array, got shape {values.shape}")
-    if not isinstance(values, jax.core.Tracer):
+    if not is_traced(values):
         if not bool(jnp.all(jnp.isfinite(values))):
             raise ValueError(f"values must be finite, got {values}")
         # A radius <= 0 is no design (the energy is even in R0, so it would pass for one).
@@ -522,12 +529,6 @@ def _sweep_program(base, which, values, num_heights, num_grid):
     )(values)
 
 
-# Through a serialized program (`kresling_jax._export`) where the arguments are concrete and a
-# compilation cache is on: a later process with a sweep of the same bucket size skips the
-# tracing too (several seconds: a bisection around a Newton solve per design).
-_sweep = _export.serialized("stability_sweep", _sweep_program)
-
-
 def stability_sweep(
     param: str,
     values: Float[Array, " B"],
@@ -544,11 +545,8 @@ def stability_sweep(
     if param not in DESIGN_PARAMS:
         raise ValueError(f"param must be one of {DESIGN_PARAMS}, got {param!r}")
     values = _check_values(values, jnp.result_type(getattr(base, param)), param)
-    # Padded to a bucket size: nearby sweep lengths share one compiled program.
-    size = bucket_size(values.shape[0])
-    out = _sweep(base, jnp.asarray(DESIGN_PARAMS.index(param)), pad_leading(values, size),
-                 num_heights, num_grid)
-    return take_leading(out, values.shape[0])
+    return _sweep_program(base, jnp.asarray(DESIGN_PARAMS.index(param)), values, num_heights,
+                          num_grid)
 
 
 class RegionBoundaries(eqx.Module):
@@ -567,9 +565,7 @@ class RegionBoundaries(eqx.Module):
     width: Float[Array, " K"]
 
     def __repr__(self) -> str:
-        from ._pretty import repr_region_boundaries
-
-        return repr_region_boundaries(self)
+        return _repr_region_boundaries(self)
 
 
 def _merge_at_merger(lo, hi, r_lo, r_hi, n: int):
@@ -630,7 +626,7 @@ def region_boundaries(
         raise ValueError(f"tol must be > 0, got {tol}")
     which = jnp.asarray(DESIGN_PARAMS.index(param))
     if sweep is None:
-        sweep = _sweep(base, which, values, num_heights, num_grid)
+        sweep = _sweep_program(base, which, values, num_heights, num_grid)
     regions = np.asarray(sweep.region)
     if regions.shape != values.shape:
         raise ValueError(f"sweep holds {regions.shape} designs for values of shape "
@@ -651,8 +647,8 @@ def region_boundaries(
             break
         pts = lo[:, None] + (hi - lo)[:, None] * frac[None, :]  # (K, per)
         batch = np.concatenate([pts.ravel(), np.full(B - K * per, pts[-1, -1])])
-        reg = np.asarray(_sweep(base, which, jnp.asarray(batch, dtype), num_heights,
-                                num_grid).region)[: K * per].reshape(K, per)
+        reg = np.asarray(_sweep_program(base, which, jnp.asarray(batch, dtype), num_heights,
+                                        num_grid).region)[: K * per].reshape(K, per)
         changed = reg != r_lo[:, None]
         j = np.argmax(changed, axis=1)
         found = changed[rows, j]
@@ -677,9 +673,6 @@ def _energy_map_program(base, which, values, heights, num_grid):
     )(values)
 
 
-_energy_map = _export.serialized("energy_map", _energy_map_program)
-
-
 def energy_map(
     param: str,
     values: Float[Array, " B"],
@@ -694,7 +687,71 @@ def energy_map(
         raise ValueError(f"param must be one of {DESIGN_PARAMS}, got {param!r}")
     values = _check_values(values, jnp.result_type(getattr(base, param)), param)
     heights = _check_values(heights, values.dtype)
-    size = bucket_size(values.shape[0])
-    out = _energy_map(base, jnp.asarray(DESIGN_PARAMS.index(param)), pad_leading(values, size),
-                      heights, num_grid)
-    return take_leading(out, values.shape[0])
+    return _energy_map_program(base, jnp.asarray(DESIGN_PARAMS.index(param)), values, heights,
+                               num_grid)
+
+
+# Readable summaries (`__repr__` of the result classes above)
+
+def _region_names(region):
+    arr = concrete(region)
+    if arr is None:
+        return region
+    names = np.asarray(["?", *REGION_NAMES])[np.clip(arr.astype(int), 0, 4)]
+    return names.item() if names.ndim == 0 else (
+        ", ".join(names.tolist()) if names.size <= MAX_LIST else
+        "counts " + counts(names))
+
+
+def _repr_stable_states(s) -> str:
+    batch = batch_shape(s.region)
+    title = "StableStates" + (f", batch {batch}" if batch else "")
+    region = concrete(s.region)
+    if region is not None and region.ndim == 0:
+        title += f" (region {_region_names(region)}"
+        has = concrete(s.has_other)
+        title += ", bistable)" if has is not None and bool(has) else ", monostable)"
+    fields = [
+        ("region", None, lambda: _region_names(s.region)), ("has_other", None),
+        ("extended_height", LENGTH), ("extended_phi", ANGLE), ("extended_energy", ENERGY),
+        ("other_height", LENGTH), ("other_phi", ANGLE), ("other_energy", ENERGY),
+        ("saddle_height", LENGTH), ("saddle_phi", ANGLE), ("saddle_energy", ENERGY),
+        ("barrier_deploy", ENERGY), ("barrier_collapse", ENERGY),
+        ("compaction_ratio", DIMENSIONLESS),
+        ("flat_stiffness", STIFFNESS + " (d²E/dp3² at p3 = 0)"),
+        ("flat_energy", ENERGY + " (E at p3 = 0)"),
+        ("num_stationary", None), ("ok", None),
+    ]
+    notes = ["other_*, saddle_* and barriers are placeholders where has_other is False",
+             UNITS_LEGEND]
+    return pretty_repr(s, fields, title=title, notes=notes)
+
+
+def _repr_well_criterion(w) -> str:
+    batch = batch_shape(w.saddle_height)
+    title = "WellCriterion (energy criterion of the outcome)" + (f", batch {batch}" if batch
+                                                                 else "")
+    fields = [("saddle_height", LENGTH), ("barrier", ENERGY), ("other_energy", ENERGY),
+              ("extended_above", None), ("ok", None)]
+    return pretty_repr(w, fields, title=title,
+                       notes=['see docs/model.md, "Outcome and basin criterion"'])
+
+
+def _repr_path_point(p) -> str:
+    batch = batch_shape(p.height)
+    title = "PathPoint (minimum-energy path)" + (f", shape {batch}" if batch else "")
+    fields = [("height", LENGTH), ("phi", ANGLE), ("gamma", ANGLE), ("energy", ENERGY),
+              ("strain_vertical", DIMENSIONLESS), ("strain_diagonal", DIMENSIONLESS),
+              ("ok", None)]
+    return pretty_repr(p, fields, title=title, notes=[UNITS_LEGEND])
+
+
+def _repr_region_boundaries(b) -> str:
+    fields = [("value", "rad if delta0 was swept, h0 if R0", lambda: b.value),
+              ("value in degrees", "deg (if delta0 was swept)",
+               lambda: np.round(np.degrees(concrete(b.value)), 4) + 0.0),
+              ("from_region", None, lambda: _region_names(b.from_region)),
+              ("to_region", None, lambda: _region_names(b.to_region)),
+              ("width", "(bracket: error bound on value, same unit)")]
+    n = safe(lambda: str(int(np.shape(b.value)[0])), "?")
+    return pretty_repr(b, fields, title=f"RegionBoundaries ({n} boundaries)")

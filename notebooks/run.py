@@ -77,9 +77,8 @@ def _environment(quick: bool) -> dict[str, str]:
 # its own), and the working directory is notebooks/ again. The previous notebook's garbage is
 # collected and what lives on (imports, compiled programs) frozen (`gc.freeze`), so that the
 # collector's full passes during this notebook skip it (the kernel that ran most notebooks
-# spent 14 s in full passes in a cold suite, 7 s with the freeze). The kernel's compilation cache
-# writes through the package's store (`kresling_jax.enable_cache`: each entry written whole),
-# as the test workers' does, since they share the folder.
+# spent twice as long in full passes without the freeze). The kernel's compilation cache is
+# the test workers' folder.
 _RESET = ("%reset -f\nimport os\nos.chdir({here!r})\nimport jax\n"
           "jax.config.update('jax_enable_x64', False)\nimport gc\ngc.collect()\ngc.freeze()\n"
           "import kresling_jax\nkresling_jax.enable_cache()\ndel os, jax, gc, kresling_jax")

@@ -4,13 +4,14 @@ JIT compilation dominates the suite's time, and the same programs (statics sweep
 integrators, simulations of one shape) are compiled by several test files in several xdist
 workers and notebook kernels. A persistent compilation cache shared by all of them (a folder in
 the checkout, ignored by git; override with ``JAX_COMPILATION_CACHE_DIR``) turns every compile
-after the first into a disk read, and the programs `kresling_jax._export` serializes there spare
-the later processes their tracing too. It changes no result: the cache key is the compiled
-program.
+after the first into a disk read, and the programs `kresling_jax._runtime.programs` serializes
+there spare the later processes their tracing too. It changes no result: the cache key is the
+compiled program. JAX's store writes entries in place, so a process may read one another is
+still writing: JAX then warns and compiles the program again (the warning is filtered).
 
-The suite compiles with the CPU emitters that the command line and `kj.enable_cache` select
+The suite compiles with the CPU emitters that the command line selects
 (`kresling_jax.prefer_fast_compile`, set before any backend starts; the subprocesses inherit
-it through ``XLA_FLAGS``); `test_cache.py` checks a run with XLA's default emitters against it.
+it through ``XLA_FLAGS``); `test_runtime.py` checks a run with XLA's default emitters against it.
 """
 
 import atexit
@@ -21,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from kresling_jax._xla import prefer_fast_compile
+from kresling_jax import prefer_fast_compile
 
 prefer_fast_compile()  # before any backend starts; no jax import
 
@@ -48,10 +49,6 @@ def pytest_configure(config):
     jax.config.update("jax_compilation_cache_dir", _CACHE)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_enable_x64", True)
-    # Writes through the package's store (each entry written whole, then renamed into place),
-    # as in every other process of the suite that compiles: the command-line subprocesses, the
-    # notebook kernels and the scripts the tests start. A worker never reads an entry that
-    # another process is still writing.
     enable_cache()
     if worker and "coverage" not in sys.modules:
         # Registered after jax's own exit handler, so it runs first (handlers run last-in

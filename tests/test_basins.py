@@ -21,7 +21,8 @@ import numpy as np
 import pytest
 
 import kresling_jax as kj
-from kresling_jax import _export, basins, dynamics, rotations
+from kresling_jax import basins, dynamics, rotations
+from kresling_jax._runtime import programs
 from kresling_jax.simulation import simulate
 from kresling_jax.statics import min_energy_twist
 
@@ -234,34 +235,26 @@ def test_save_load_roundtrip(bm, tmp_path):
 
 
 def test_sharded_over_two_host_devices_equals_unsharded(bm, tmp_path):
-    # The design statics do not depend on the partition: computed here once and handed to the
-    # subprocess, which then only compiles the sharded pool.
     st, cells = basins._prepare(kj.module(), 1.0, VALUES[:, None], ("delta0",), COMPS, 1,
                                 np.float64)
     # A map's chunk program compiles ahead on a stand-in of the cells' structure.
     like = basins._solve._cells_like(len(VALUES) * len(COMPS), 1, 4, np.float64)
-    assert _export.args_key("chunk", like) == _export.args_key("chunk", cells)
-    np.savez(tmp_path / "prep.npz", **{f"st_{k}": v for k, v in st.items()},
-             **{f"c_{f.name}": getattr(cells, f.name) for f in dataclasses.fields(cells)})
+    assert programs.program_key("chunk", like) == programs.program_key("chunk", cells)
     script = textwrap.dedent(f"""
-        import dataclasses, jax, numpy as np
+        import jax, numpy as np
         jax.config.update("jax_enable_x64", True)
         from kresling_jax import basins, enable_cache
-        enable_cache()  # the suite's cache folder, written through the package's store
+        from kresling_jax._runtime import programs
+        enable_cache()  # the suite's cache folder
         assert jax.device_count() == 2
-        f = np.load("{tmp_path}/prep.npz")
-        st = {{k[3:]: f[k] for k in f.files if k.startswith("st_")}}
-        cells = basins._Cells(**{{k[2:]: f[k] for k in f.files if k.startswith("c_")}})
-        basins._prepare = lambda *args, **kw: (st, cells)
         m = basins.basin_map("delta0", np.radians({DEG.tolist()}), np.linspace(0.05, 0.95, 8),
                              partition="shard_map", t1=600.0, rtol=1e-6, atol=1e-8, lanes=8,
                              chunk_size=24)
         np.savez("{tmp_path}/sharded.npz", labels=m.labels, y=m.final_states)
         # A program compiled ahead for the default device runs arguments committed to
         # another device through a program of their own, there.
-        from kresling_jax import _export
-        ahead = _export.compiled("toy_placed", lambda a: a[0] * 2.0, (np.zeros(3),),
-                                 background=True)
+        ahead = programs.compiled("toy_placed", lambda a: a[0] * 2.0, (np.zeros(3),),
+                                  background=True)
         x = jax.device_put(np.arange(3.0), jax.devices()[1])
         assert ahead((x,)).devices() == {{jax.devices()[1]}}
         assert np.array_equal(ahead((np.arange(3.0),)), [0.0, 2.0, 4.0])
@@ -273,6 +266,7 @@ def test_sharded_over_two_host_devices_equals_unsharded(bm, tmp_path):
     with np.load(tmp_path / "sharded.npz") as f:
         np.testing.assert_array_equal(f["labels"], bm.labels)
         np.testing.assert_allclose(f["y"], bm.final_states, rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(st["region"], bm.region.ravel())
 
 
 def test_cli_basin_json(bm, tmp_path, capsys):

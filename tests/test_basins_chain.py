@@ -6,7 +6,8 @@ import jax.numpy as jnp
 import numpy as np
 
 import kresling_jax as kj
-from kresling_jax import _export, basins, scenes
+from kresling_jax import basins, scenes
+from kresling_jax._runtime import programs
 
 
 def test_four_module_labels_agree_with_simulate():
@@ -52,7 +53,7 @@ def test_kick_parameter_agrees_with_simulate_of_the_same_state():
                                kick_velocity=(0.0, 0.0, 0.1), contact=(100.0, 0.02))
     # The full model's chunk program compiles ahead on a stand-in of the cells' structure.
     like = basins._solve._cells_like(len(omegas), 4, 13, np.float64)
-    assert _export.args_key("chunk", like) == _export.args_key("chunk", cells)
+    assert programs.program_key("chunk", like) == programs.program_key("chunk", cells)
     for k, name in enumerate(("fig12a", "fig12b")):
         sc = scenes.get_scene(name)
         y0 = scenes.initial_state(sc, "full")

@@ -211,7 +211,7 @@ _scalars = st.one_of(
 _values = st.recursive(_scalars, lambda inner: st.one_of(
     st.lists(inner, max_size=4), st.dictionaries(st.text(max_size=4), inner, max_size=3)),
     max_leaves=8)
-_keys = st.sampled_from(sorted(scenes._TOML_KEYS) + ["bogus", "delta0", "panel"])
+_keys = st.sampled_from(sorted(scenes._toml._TOML_KEYS) + ["bogus", "delta0", "panel"])
 _table = st.dictionaries(st.sampled_from(["panel", "velocity", "omega", "module", "family",
                                           "trusses", "stiffness", "damping", "x"]), _values,
                          max_size=4)

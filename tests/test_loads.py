@@ -108,8 +108,8 @@ def test_gravity_and_payload_settle_where_the_quasi_static_force_carries_the_wei
                                ok=jnp.ones(1, bool))
 
     def outcome(ch, sol):
-        codes, when = scenes.settled_outcome(ch, sol, wc)
-        return [scenes.OUTCOMES[int(c)] for c in codes], float(when)
+        outcomes, when = scenes.settled_outcome(ch, sol, wc)
+        return list(scenes.outcome_names(outcomes)), float(when)
 
     assert outcome(sc.chain, sol) == (["deployed"], float(sol.t_final))
     # ... pressed onto its panel contact it is "other" (crushed), unsettled it is undecided.

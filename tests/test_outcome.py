@@ -11,6 +11,7 @@ import pytest
 
 import kresling_jax as kj
 from kresling_jax import scenes
+from kresling_jax._types import member_names
 from kresling_jax.cli import main
 
 
@@ -88,7 +89,8 @@ def test_mirror_side_is_inverted():
 def test_threshold_of_a_damaged_module_is_scaled_by_its_weakest_truss():
     ch = kj.chain(kj.module(delta0=math.radians(55.0)), num_modules=2)
     ch = ch.with_defect(module=1, family="vertical", truss=[0, 1], stiffness=0.5, damping=0.5)
-    wc, factor = scenes._chain_criterion(ch)
+    crit = scenes.chain_criterion(ch)
+    wc, factor = crit.wells, crit.factor
     np.testing.assert_allclose(np.asarray(factor), [1.0, 0.5])
     st = kj.stable_states(kj.module(delta0=math.radians(55.0)))
     np.testing.assert_allclose(np.asarray(wc.barrier), float(st.saddle_energy), rtol=1e-12)
@@ -103,37 +105,35 @@ def test_threshold_of_a_damaged_module_is_scaled_by_its_weakest_truss():
     assert 0.5 * e_intact <= e_bad <= e_intact
 
 
-def test_concrete_criterion_from_the_shared_statics_agrees_with_the_traced_form():
-    # A concrete chain's distinct designs run through the basin maps' statics program (padded
-    # batches, duplicates computed once); under jit the chain is traced and takes the vmapped
-    # form. Both must give the same criterion, module by module, defects and mirror modules
-    # included (the statics ignore chirality).
-    mods = [kj.module(delta0=math.radians(d), r_k=rk, chirality=c) for d, rk, c in
-            ((55.0, 1.0, 1), (62.0, 1.2, -1), (55.0, 1.0, -1))]
+def test_criterion_is_each_modules_own_and_ignores_chirality():
+    # Module by module, defects and mirror modules included (the statics ignore chirality):
+    # the chain's criterion is each module's `well_criterion`, scaled by its weakest truss.
+    designs = ((55.0, 1.0, 1), (62.0, 1.2, -1), (55.0, 1.0, -1))
+    mods = [kj.module(delta0=math.radians(d), r_k=rk, chirality=c) for d, rk, c in designs]
     ch = kj.chain(mods).with_defect(module=2, family="diagonal", truss=[3], stiffness=0.25)
-    wc, factor = scenes._chain_criterion(ch)
-    wc_t, factor_t = jax.jit(scenes._chain_criterion)(ch)
-    for got, want in zip(jax.tree_util.tree_leaves((wc, factor)),
-                         jax.tree_util.tree_leaves((wc_t, factor_t))):
-        assert got.shape == want.shape == (3,)
-        np.testing.assert_allclose(np.asarray(got, float), np.asarray(want, float), rtol=1e-12,
-                                   atol=1e-14)
-    np.testing.assert_allclose(np.asarray(factor), [1.0, 1.0, 0.25])
-    assert bool(jnp.all(wc.ok)) and float(wc.barrier[1]) != float(wc.barrier[0])
+    crit = scenes.chain_criterion(ch)
+    for j, (d, rk, _) in enumerate(designs):
+        own = kj.statics.well_criterion(kj.module(delta0=math.radians(d), r_k=rk))
+        for got, want in zip(jax.tree_util.tree_leaves(crit.wells),
+                             jax.tree_util.tree_leaves(own)):
+            assert got.shape == (3,)
+            np.testing.assert_allclose(np.asarray(got[j], float), np.asarray(want, float),
+                                       rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(np.asarray(crit.factor), [1.0, 1.0, 0.25])
+    assert bool(jnp.all(crit.wells.ok)) and float(crit.wells.barrier[1]) != float(
+        crit.wells.barrier[0])
 
 
-def test_criterion_stand_in_has_the_criterion_structure():
-    # `run_scene` compiles its program ahead on zeros shaped like the criterion; unlike ones
-    # would take the slower, ordinary path (`_export.compile_ahead`). (float64 only: a float32
-    # criterion compiles the float32 statics, seconds, for a dtype that `_criterion_like` reads
-    # from the chain as the float64 one does.)
-    from kresling_jax import _export
+def test_criterion_placeholder_has_the_criterion_program_key():
+    # `run_scene` compiles its program ahead on the criterion's shapes (`jax.eval_shape`);
+    # unlike ones would take the ordinary path.
+    from kresling_jax._runtime import programs
 
     mods = [kj.module(delta0=math.radians(d)) for d in (55.0, 62.0)]
     ch = kj.chain(mods).with_defect(module=1, family="vertical", truss=[0], stiffness=0.5)
-
-    assert (_export.args_key("criterion", scenes._criterion_like(ch))
-            == _export.args_key("criterion", scenes._chain_criterion(ch)))
+    like = jax.eval_shape(scenes.chain_criterion, ch)
+    assert (programs.program_key("criterion", like)
+            == programs.program_key("criterion", scenes.chain_criterion(ch)))
 
 
 def test_outcome_vmaps_over_runs():
@@ -149,14 +149,15 @@ def test_outcome_vmaps_over_runs():
                           ts=jnp.linspace(0.0, 100.0, 201))
         return scenes.outcome_of(sc.chain, sol)
 
-    codes, when = jax.jit(jax.vmap(run))(comps)
-    for c, code, t in zip(comps, np.asarray(codes), np.asarray(when)):
+    outcomes, when = jax.jit(jax.vmap(run))(comps)
+    names = member_names(scenes.Outcome, scenes.OUTCOMES, outcomes)  # (runs, modules)
+    for c, code, t in zip(comps, names, np.asarray(when)):
         single = scenes.run_scene(_single(float(c), 100.0))
         phi, _ = kj.min_energy_twist(sc.chain.module(0), c)
         np.testing.assert_allclose(scenes.initial_state(single.scene, "axial"),
                                    [[float(c), float(phi), 0.0, 0.0]], rtol=1e-12)
         assert single.model == "axial" and single.decided
-        assert int(single.outcome_codes[0]) == int(code[0])
+        assert single.outcome == tuple(code)
         np.testing.assert_allclose(float(single.decided_at), t, rtol=1e-12)
 
 

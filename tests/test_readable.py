@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import kresling_jax as kj
-from kresling_jax import _io, _pretty, design, scenes
+from kresling_jax import _io, design, scenes
 from kresling_jax.basins import CELL_STATUS, BasinMap
 from kresling_jax.cli import build_parser, main
 from kresling_jax.cli import run as cli_run
@@ -140,8 +140,8 @@ def test_modes_repr_frequency_is_the_angular_closed_form():
 
 
 def test_every_design_quantity_has_a_description_and_unit():
-    assert set(_pretty.QUANTITY_INFO) == set(design.QUANTITIES)
-    assert all(d and u for d, u in _pretty.QUANTITY_INFO.values())
+    assert set(design.QUANTITY_INFO) == set(design.QUANTITIES)
+    assert all(d and u for d, u in design.QUANTITY_INFO.values())
 
 
 # --------------------------------------------------------------------------------------------

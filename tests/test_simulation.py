@@ -127,21 +127,18 @@ def test_step_limit_is_reported_not_hidden():
                     max_steps=20, throw=True)
 
 
-def test_saved_times_are_checked_without_a_host_callback():
-    """diffrax checks the saved times inside the program; `simulate` checks concrete ones on
-    the host and has those checks traced as NaN substitutions, so its program holds no host
-    callback (a callback's address enters the persistent compilation cache's key: no later
-    process could read the program back). Times that fail under the caller's `jax.jit` are
-    reported as non-finite, never returned as numbers."""
+def test_saved_times_traced_by_the_caller_are_checked_in_the_program():
+    """`simulate` checks concrete saved times on the host (a ValueError before compiling, see
+    below); times traced by the caller's `jax.jit` are checked by diffrax inside the program:
+    a runtime error by default, a non-finite result under ``EQX_ON_ERROR=nan`` (the command
+    line's mode), never a number."""
     sc = scenes.get_scene("single55")
     y0 = scenes.initial_state(sc, "axial")
     status = jax.jit(lambda ts: kj.simulate(sc.chain, y0, 2.0, model="axial", ts=ts).status)
-    lowered = status.lower(jnp.linspace(0.0, 2.0, 3))
-    assert "callback" not in lowered.as_text()
-    program = lowered.compile()
-    assert program(jnp.linspace(0.0, 2.0, 3)) == kj.Status.completed
-    assert program(jnp.array([0.0, 1.5, 1.0])) == kj.Status.nonfinite  # not in order
-    assert program(jnp.array([0.0, 1.0, 3.0])) == kj.Status.nonfinite  # past t1
+    assert status(jnp.linspace(0.0, 2.0, 3)) == kj.Status.completed
+    for bad in (jnp.array([0.0, 1.5, 1.0]), jnp.array([0.0, 1.0, 3.0])):  # unordered, past t1
+        with pytest.raises(Exception, match="saveat.ts must"):
+            jax.block_until_ready(status(bad))
 
 
 @pytest.mark.parametrize(

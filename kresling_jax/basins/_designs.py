@@ -12,21 +12,63 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import _design_batch
-from .._design_batch import batched
+from .._runtime.batching import in_batches
 from ..dynamics import axial_to_full
-from ..geometry import KreslingModule
+from ..geometry import KreslingModule, rest_lengths
 from ..rotations import quat_to_matrix
-from ..statics import min_energy_twist
+from ..statics import min_energy_twist, stable_states, well_criterion
 from ._solve import _Cells
 
+# Columns of a design row (`design_rows`): the first four enter the statics and the initial
+# twists; each cell's damping scale and initial E2 angular velocity ride in the last two.
+DESIGN_COLUMNS = ("R0", "delta0", "r_k", "r_c", "damping", "omega2")
+# Designs per compiled statics call: fixed, so that every map size shares one program.
+_STATICS_BATCH = 8
 _INIT_BATCH = 1024  # cells per compiled initial-state call
 
 
-@functools.partial(jax.jit, static_argnames=("n",))
-def _initial_twists(designs, comps, *, n):
-    """Minimum-energy twist (radians) and its flag of cells ``(C, 4)`` (the
-    `_design_batch.geometry_of` columns of their design rows) at heights ``(C,)``."""
+def design_rows(n_rows: int, dtype, **columns) -> np.ndarray:
+    """Design rows ``(n_rows, len(DESIGN_COLUMNS))`` of `dtype`: each column named in
+    `columns` set to its value (a scalar or ``(n_rows,)``; ``delta0`` in radians), the others
+    zero."""
+    rows = np.zeros((n_rows, len(DESIGN_COLUMNS)), dtype)
+    for name, value in columns.items():
+        rows[:, DESIGN_COLUMNS.index(name)] = value
+    return rows
+
+
+def _geometry(rows: np.ndarray) -> np.ndarray:
+    """The columns ``(R0, delta0, r_k, r_c)`` of design rows that enter the statics and the
+    initial twists: rows differing in damping or kick share a program's input."""
+    return rows[..., :4]
+
+
+@functools.partial(jax.jit, static_argnums=1)
+def design_statics(designs, n: int):
+    """Criterion inputs of designs ``(D, 4)`` (`_geometry` columns, ``delta0`` in radians) with
+    `n` polygon sides: a dict of ``(D,)`` arrays ``h_s``, ``e_s``, ``e_o``, ``ext_above``,
+    ``ok`` (the `WellCriterion` fields), ``region``, ``other_height`` (`StableStates`) and the
+    rest lengths ``a0``, ``b0``."""
+
+    def one(d):
+        mod = KreslingModule(n=n, R0=d[0], delta0=d[1], r_k=d[2], r_c=d[3])
+        st = stable_states(mod)
+        wc = well_criterion(mod, st)
+        a0, b0 = rest_lengths(n, d[0], d[1])
+        return dict(h_s=wc.saddle_height, e_s=wc.barrier, e_o=wc.other_energy,
+                    ext_above=wc.extended_above, ok=wc.ok, region=st.region, a0=a0, b0=b0,
+                    other_height=st.other_height)
+
+    # One design after another (`jax.lax.map`), not `jax.vmap`: batching the statics' root
+    # finds (while loops under a custom JVP) is most of their tracing, and the designs of a
+    # batch gain nothing from running in lockstep.
+    return jax.lax.map(one, designs)
+
+
+@functools.partial(jax.jit, static_argnums=2)
+def _initial_twists(designs, comps, n: int):
+    """Minimum-energy twist (radians) and its flag of cells ``(C, 4)`` (`_geometry` columns)
+    at heights ``(C,)``."""
 
     def one(d, c):
         return min_energy_twist(KreslingModule(n=n, R0=d[0], delta0=d[1], r_k=d[2], r_c=d[3]), c)
@@ -52,23 +94,23 @@ def _prepare(base: KreslingModule, damping0, grid, params, comps, N: int, dtype,
     shapes stand in elsewhere). The rest is cheap NumPy, done everywhere: only ``~2`` numbers
     per cell travel, and no other process compiles the statics."""
     D, M = grid.shape[0], comps.shape[0]
-    designs = _design_batch.design_rows(
+    designs = design_rows(
         D, dtype, R0=float(base.R0), delta0=float(base.delta0), r_k=float(base.r_k),
         r_c=float(base.r_c), damping=float(damping0), omega2=float(kick_omega[1]))
     for k, name in enumerate(params):
-        designs[:, _design_batch.DESIGN_COLUMNS.index(name)] = grid[:, k]
+        designs[:, DESIGN_COLUMNS.index(name)] = grid[:, k]
     rows = np.repeat(designs, M, axis=0)
     hs = np.tile(comps, D)
-    geometry = _design_batch.geometry_of(rows)
-    statics = functools.partial(_design_batch.design_statics, n=base.n)
-    twists = functools.partial(_initial_twists, n=base.n)
+    geometry = _geometry(rows)
     if share is None or share[0]:
-        st = _design_batch.statics_of(designs, base.n)
-        phi, okp = batched("basin_twists", _initial_twists, base.n, D * M, _INIT_BATCH,
-                           geometry, hs)
+        st = in_batches("design_statics", design_statics, base.n, _STATICS_BATCH,
+                        _geometry(designs))
+        phi, okp = in_batches("basin_twists", _initial_twists, base.n, _INIT_BATCH, geometry, hs)
     else:  # shapes only (traced, not compiled); the values come from `exchange`
         zeros = lambda s, n: np.zeros((n, *s.shape[1:]), s.dtype)  # noqa: E731
-        one = _design_batch.geometry_of(designs[:1])
+        one = _geometry(designs[:1])
+        statics = functools.partial(design_statics, n=base.n)
+        twists = functools.partial(_initial_twists, n=base.n)
         st = {k: zeros(v, D) for k, v in jax.eval_shape(statics, one).items()}
         phi, okp = (zeros(v, D * M) for v in jax.eval_shape(twists, geometry[:1], hs[:1]))
     if share is not None:

@@ -14,8 +14,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import _export
-from .._xla import split_invariant_options
+from .._runtime import programs
+from .._runtime.xla import split_invariant_options
 from ..geometry import KreslingModule, module
 from ._designs import _check_param_values, _check_values, _check_vector
 from ._lanes import _TABLEAUX, POOLS, _pool_widths
@@ -390,20 +390,20 @@ def basin_map(
 
 def _compile(runner, cfg: _Config, layout, args, partition: str, background: bool = False):
     """The chunk program compiled for `args` (placed on the layout's devices): in one process
-    on the default backend through `kresling_jax._export` (a later process skips tracing the
+    on the default backend through `kresling_jax._runtime.programs` (a later process skips tracing the
     pool, seconds; with no cache on it is the jitted runner's own compilation), else the
     runner's. A program over several devices is kept under a name of its own that says how
     many and how it splits the chunk (an exported program runs on as many devices as it was
     exported for). With `background`, an exported program compiles in another thread
-    (`kresling_jax._export.compiled`); where none is exported (`_exported`, or the pool
+    (`kresling_jax._runtime.programs.compiled`); where none is exported (`_exported`, or the pool
     could not be), None, and the caller compiles in its loop."""
     options = split_invariant_options()  # the same bits on every layout
     if _exported(layout):
         if layout.ndev == 1:
-            fn = _export.compiled("basin_pool", lambda a: _pool(*a), (cfg, *args),
+            fn = programs.compiled("basin_pool", lambda a: _pool(*a), (cfg, *args),
                                   compiler_options=options, background=background)
         else:
-            fn = _export.compiled(f"basin_pool_{partition}{layout.ndev}",
+            fn = programs.compiled(f"basin_pool_{partition}{layout.ndev}",
                                   lambda a: runner(*a[1:]), (cfg, *args),
                                   compiler_options=options, background=background)
         if fn is not None:
@@ -414,9 +414,9 @@ def _compile(runner, cfg: _Config, layout, args, partition: str, background: boo
 
 
 def _exported(layout) -> bool:
-    """Whether the chunk program goes through `kresling_jax._export`: one process, devices of
+    """Whether the chunk program goes through `kresling_jax._runtime.programs`: one process, devices of
     the default backend, a compilation cache on."""
-    return (not layout.multiprocess and _export.program_dir() is not None
+    return (not layout.multiprocess and programs.program_dir() is not None
             and all(d.platform == jax.default_backend() for d in layout.devices))
 
 

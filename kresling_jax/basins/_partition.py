@@ -26,7 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._batching import bucket_size
+from .._runtime.batching import bucket_size
 from ._solve import _pool
 
 PARTITIONS = ("shard_map", "auto", "none")
@@ -84,7 +84,7 @@ def _layout(devices, partition: str) -> _Layout:
 
 def _chunk_order(csize: int, ndev: int) -> tuple[int, np.ndarray, np.ndarray]:
     """A chunk of `csize` cells padded to `ndev` equal shares, each of a bucket size
-    (`kresling_jax._batching.bucket_size`: 16 rows or at most 25 % more, so that nearby map sizes
+    (`kresling_jax._runtime.batching.bucket_size`: 16 rows or at most 25 % more, so that nearby map sizes
     share one compiled program; the caller marks the padding rows as cells that never enter the
     pool, so they cost no integration): ``(padded size, interleave, deinterleave)``; row
     ``d * share + k`` of the interleaved chunk is cell ``k * ndev + d`` (rows past `csize` are

@@ -11,6 +11,21 @@ import equinox as eqx
 import numpy as np
 
 from .. import _io
+from .._format import (
+    ANGULAR_RATE,
+    DIMENSIONLESS,
+    FRACTION,
+    LENGTH,
+    MAX_LIST,
+    SECONDS,
+    STIFFNESS,
+    TIME,
+    concrete,
+    counts,
+    format_number,
+    pretty_repr,
+    safe,
+)
 from .._types import Array, Bool, Float, Int
 from . import _lanes
 
@@ -99,9 +114,7 @@ class BasinMap(eqx.Module):
     damping_scale: float = eqx.field(static=True, default=1.0)
 
     def __repr__(self) -> str:
-        from .._pretty import repr_basin_map
-
-        return repr_basin_map(self)
+        return _repr_basin_map(self)
 
     @property
     def num_cells(self) -> int:
@@ -219,3 +232,56 @@ def load(path: str | Path) -> BasinMap:
         if meta.get(k) is not None:
             meta[k] = tuple(meta[k])
     return BasinMap(**arrays, **meta)
+
+
+# Readable summaries (`__repr__` of the result classes above)
+
+def _repr_basin_map(bm) -> str:
+    shape = safe(lambda: str(tuple(np.shape(bm.labels))), "?")
+    grid = f"{bm.param}" + (f" × {bm.param2}" if bm.param2 else "") + " × compression"
+    title = f"BasinMap {grid} {shape}, {bm.model} model, {bm.solver}"
+
+    def vals(name, param):
+        def get():
+            v = concrete(getattr(bm, name))
+            if v is None:
+                return getattr(bm, name)
+            v = np.degrees(v) if param == "delta0" else v
+            return v if v.size <= MAX_LIST else (
+                f"{v.size} values {format_number(v.min())} .. {format_number(v.max())}")
+        return get
+
+    def unit(param):
+        return {"delta0": "deg", "damping": "(scale of the critical damping)", "R0": LENGTH,
+                "omega2": "rad per time unit"}.get(param, DIMENSIONLESS)
+
+    N = bm.num_modules
+    label_names = {-1: "-1 (undecided/failed)"}
+    if N == 1:
+        label_names.update({1: "1 (deployed)", 0: "0 (other stable state)"})
+    else:
+        label_names.update({k: f"{k} deployed" for k in range(N + 1)})
+    fields = [(bm.param, unit(bm.param), vals("values", bm.param))]
+    if bm.param2:
+        fields.append((bm.param2, unit(bm.param2), vals("values2", bm.param2)))
+    fields += [
+        ("compressions", FRACTION, vals("compressions", None)),
+        ("labels", None, lambda: counts(bm.labels, label_names)),
+        ("undecided", None, lambda: int(np.sum(np.asarray(bm.labels) < 0))),
+        ("status", None, lambda: counts(bm.status, dict(enumerate(CELL_STATUS)))),
+        ("inverted", None, lambda: int(np.sum(np.asarray(bm.inverted)))),
+        ("num_modules", None, lambda: N), ("t1", TIME, lambda: bm.t1),
+        *[(name, unit_, (lambda name=name: getattr(bm, name)))
+          for name, unit_ in (("t_max", TIME), ("contact_stiffness", STIFFNESS),
+                              ("thickness", LENGTH), ("kick_velocity", "h0 per time unit"),
+                              ("kick_omega", ANGULAR_RATE + " (space frame)"))
+          if hasattr(bm, name)],
+        ("rtol", None, lambda: bm.rtol), ("atol", None, lambda: bm.atol),
+        ("cells_computed", None, lambda: bm.cells_computed),
+        ("wall_time_s", SECONDS, lambda: bm.wall_time_s),
+        ("compile_time_s", SECONDS, lambda: bm.compile_time_s),
+        ("cells_per_second", "decided cells per second", lambda: bm.cells_per_second),
+    ]
+    return pretty_repr(bm, fields, title=title,
+                       notes=["labels: modules on the stress-free side when decided; -1 "
+                              "undecided by the horizon or failed (never guessed)"])

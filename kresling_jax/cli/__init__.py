@@ -5,12 +5,12 @@ Each subcommand lives in its own module of this package and exposes
 called with the parsed arguments and returns the exit code. Angles at the CLI are **degrees**.
 
 Float policy: the CLI runs in float64 unless ``--precision f32`` is given (JAX's x64 flag is
-set once here, before anything is traced). Every command that computes turns on the persistent
-compilation cache (`kresling_jax.enable_cache`; ``KRESLING_CACHE_DIR=none`` disables it) and
-selects XLA's faster-compiling CPU emitters (`kresling_jax.prefer_fast_compile`; XLA_FLAGS that
-name ``--xla_cpu_use_fusion_emitters`` keep the user's choice). Run as the ``kresling`` program
-(`main` reading ``sys.argv``), a command that computes also freezes what it has imported
-(`gc.freeze`, see `main`).
+set once here, before anything is traced). Every command that computes applies the runtime wing
+(`kresling_jax._runtime`) first: XLA's faster-compiling CPU emitters, equinox's runtime checks
+as NaN results (``EQX_ON_ERROR=nan``, so that its programs can be serialized; every result
+reports a non-finite value in its status) and the persistent compilation cache
+(``KRESLING_CACHE_DIR=none`` turns it off). A choice already made in ``XLA_FLAGS`` or
+``EQX_ON_ERROR`` is kept.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import gc
 import importlib
+import os
 import sys
 
 # Subcommand modules, in the order `kresling --help` lists them, with their one-line summaries
@@ -65,6 +66,22 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+def _runtime_setup(precision: str) -> None:
+    """Before a computing command imports jax: the emitters and the error mode (both read when
+    XLA and equinox start, so only where they have not started in this process), the float
+    policy and the compilation cache."""
+    from .._runtime import enable_cache, prefer_fast_compile
+
+    if "jax" not in sys.modules:
+        prefer_fast_compile()
+    if "equinox" not in sys.modules:
+        os.environ.setdefault("EQX_ON_ERROR", "nan")
+    import jax
+
+    jax.config.update("jax_enable_x64", precision != "f32")
+    enable_cache()
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the ``kresling`` command line on `argv` (default: ``sys.argv[1:]``); returns the
     exit code.
@@ -72,22 +89,15 @@ def main(argv: list[str] | None = None) -> int:
     Run as the program (`argv` None: the ``kresling`` script and ``python -m kresling_jax``),
     a command that computes moves every object alive once it has imported what it needs out of
     the garbage collector's way (`gc.freeze`), so that the collections made while it traces its
-    programs scan only what it creates (measured warm on 2 cores, `kresling run`: 3.8-4.0 s
-    against 4.1-4.7 s; `kresling grad compaction_ratio`: 2.3-2.6 s against 2.9-3.3 s). A
-    caller that passes `argv` from its own process keeps its collector as it was."""
+    programs scan only what it creates. A caller that passes `argv` from its own process keeps
+    its collector as it was."""
     as_program = argv is None
     argv = list(sys.argv[1:] if argv is None else argv)
     command = next((a for a in argv if not a.startswith("-")), "")
     command = command if command in SUMMARIES else ""
     computes = bool(command) and command not in _LIGHT
     if computes:
-        import jax
-
-        from .._cache import enable_cache
-
-        jax.config.update("jax_enable_x64", _precision_from_argv(argv) != "f32")
-        # Also selects the faster-compiling CPU emitters: no backend has started yet.
-        enable_cache()
+        _runtime_setup(_precision_from_argv(argv))
     parser = build_parser(only=command)
     args = parser.parse_args(argv)
     if computes and as_program:

@@ -15,8 +15,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import _io
+from .._runtime.batching import sweep
 from ..geometry import module
-from ..statics import REGION_NAMES
+from ..modes import ModalSweep, modal_sweep
+from ..statics import REGION_NAMES, StableStates, energy_map, stability_sweep
 from ._common import add_design_options, warn, warn_if_radians
 
 DEFAULT_RANGES = {"delta0": (10.0, 85.0), "R0": (0.6, 1.8)}
@@ -71,6 +73,37 @@ def sweep_setup(args):
         base = jax.tree_util.tree_map(lambda x: x.astype(dtype), base)
     values = np.radians(shown) if args.param == "delta0" else shown
     return base, jnp.asarray(values, dtype), shown
+
+
+# The sweeps of the commands, each through one serialized program per bucket of sweep lengths
+# (`kresling_jax._runtime.batching.sweep`): nearby --num values and later processes share it.
+
+def _states(values, param, base):
+    return stability_sweep(param, values, base)
+
+
+def _energies(values, param, base, heights):
+    return energy_map(param, values, base, heights)
+
+
+def _modes(batch, param, base):
+    values, states = batch
+    return modal_sweep(param, values, base, states)
+
+
+def states_of(param: str, values, base) -> StableStates:
+    """`kresling_jax.statics.stability_sweep` of the sweep."""
+    return sweep("stability_sweep", _states, values, param, base)
+
+
+def energies_of(param: str, values, base, heights):
+    """`kresling_jax.statics.energy_map` of the sweep at `heights`."""
+    return sweep("energy_map", _energies, values, param, base, heights)
+
+
+def modes_of(param: str, values, base, states: StableStates) -> ModalSweep:
+    """`kresling_jax.modes.modal_sweep` of the sweep on its stable `states`."""
+    return sweep("modal_sweep", _modes, (values, states), param, base)
 
 
 def shown_value(x, param: str) -> float:

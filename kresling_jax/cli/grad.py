@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from .._pretty import QUANTITY_INFO, gradient_unit
-from ..design import QUANTITIES, USES_COMPRESSION, value_and_grad
+from .._format import gradient_unit
+from ..design import QUANTITIES, QUANTITY_INFO, USES_COMPRESSION, value_and_grad
 from ..geometry import module
 from . import SUMMARIES
 from ._common import print_json, warn_if_radians

@@ -9,11 +9,17 @@ from __future__ import annotations
 import numpy as np
 
 from .. import _io
-from ..modes import modal_sweep
-from ..statics import stability_sweep
 from . import SUMMARIES
 from ._common import print_json, to_jsonable
-from ._sweep import add_sweep_parser, out_dir, region_names, sweep_setup, warn_if_undefined
+from ._sweep import (
+    add_sweep_parser,
+    modes_of,
+    out_dir,
+    region_names,
+    states_of,
+    sweep_setup,
+    warn_if_undefined,
+)
 
 FREQUENCY_UNIT = ("angular frequency omega (rad per time unit) in units of sqrt(k_a/m), "
                   "nondimensional; cycles per time unit = omega / (2 pi)")
@@ -35,8 +41,8 @@ def _branch(freq, valid):
 
 def _run(args) -> int:
     base, values, shown = sweep_setup(args)
-    states = stability_sweep(args.param, values, base)
-    ms = modal_sweep(args.param, values, base, states)
+    states = states_of(args.param, values, base)
+    ms = modes_of(args.param, values, base, states)
     va, vb = np.asarray(ms.valid_A), np.asarray(ms.valid_B)
     warn_if_undefined(args, va, "stable-state search or modal analysis")
     data = {

@@ -18,8 +18,14 @@ import numpy as np
 
 from .. import _io
 from . import SUMMARIES
-from ._common import (add_design_options, add_solver_options, print_json, to_jsonable, warn,
-                      warn_if_radians)
+from ._common import (
+    add_design_options,
+    add_solver_options,
+    print_json,
+    to_jsonable,
+    warn,
+    warn_if_radians,
+)
 
 FREQUENCY_UNIT = ("angular frequency Omega (rad per time unit) in units of sqrt(k_a/m), "
                   "nondimensional; cycles per time unit = Omega / (2 pi)")

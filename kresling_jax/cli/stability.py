@@ -8,14 +8,16 @@ import jax
 import numpy as np
 
 from .. import _io
-from ..statics import energy_map, region_boundaries, stability_sweep
+from ..statics import region_boundaries
 from . import SUMMARIES
 from ._common import print_json, to_jsonable, warn
 from ._sweep import (
     add_sweep_parser,
+    energies_of,
     out_dir,
     region_names,
     shown_value,
+    states_of,
     sweep_setup,
     warn_if_undefined,
 )
@@ -33,7 +35,7 @@ def summary(args):
     """The sweep, its boundaries and the JSON-ready summary."""
     base, values, shown = sweep_setup(args)
     t0 = time.perf_counter()
-    states = stability_sweep(args.param, values, base)
+    states = states_of(args.param, values, base)
     jax.block_until_ready(states)
     wall = time.perf_counter() - t0
     bounds = region_boundaries(args.param, values, base, sweep=states)
@@ -89,7 +91,7 @@ def _run(args) -> int:
     out = out_dir(args, "stability")
     hmax = max(2.0, 1.2 * float(np.max(np.asarray(states.other_height))))
     heights = np.linspace(0.0, hmax, 81)
-    energies = energy_map(args.param, values, base, heights)
+    energies = energies_of(args.param, values, base, heights)
     _io.save_json(out / "stability.json", to_jsonable(data))
     arrays = dict(values=values, heights=heights, energies=energies,
                   **{k: getattr(states, k) for k in states.__dataclass_fields__})

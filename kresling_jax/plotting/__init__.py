@@ -1,24 +1,7 @@
 """Matplotlib figures. Every function returns the `matplotlib.figure.Figure` it drew, so that
 notebooks can compose and save them; none calls `plt.show()`."""
 
-from ._dynamics import cumulative_twist as cumulative_twist
-from ._dynamics import draw_energy as draw_energy
-from ._dynamics import draw_heights as draw_heights
-from ._dynamics import draw_lateral as draw_lateral
-from ._dynamics import draw_tilts as draw_tilts
-from ._dynamics import draw_twists as draw_twists
-from ._dynamics import plot_time_series as plot_time_series
-from ._statics import plot_compaction as plot_compaction
-from ._statics import plot_energy_vs_design as plot_energy_vs_design
-from ._statics import plot_landscape as plot_landscape
-from ._statics import plot_modal as plot_modal
-from ._statics import plot_strains as plot_strains
 from ._basins import plot_basin_map as plot_basin_map
-from ._paper import plot_deployment as plot_deployment
-from ._paper import plot_energy_curves as plot_energy_curves
-from ._paper import plot_modal_branches as plot_modal_branches
-from ._paper import plot_panel_motion as plot_panel_motion
-from ._paper import tile_figures as tile_figures
 from ._chain3d import ChainArtists as ChainArtists
 from ._chain3d import animate as animate
 from ._chain3d import chain_poses as chain_poses
@@ -27,5 +10,22 @@ from ._chain3d import plot_chain as plot_chain
 from ._chain3d import plot_snapshots as plot_snapshots
 from ._chain3d import solution_poses as solution_poses
 from ._chain3d import truss_strains as truss_strains
-from ._response import plot_response as plot_response
 from ._compression import plot_compression as plot_compression
+from ._dynamics import cumulative_twist as cumulative_twist
+from ._dynamics import draw_energy as draw_energy
+from ._dynamics import draw_heights as draw_heights
+from ._dynamics import draw_lateral as draw_lateral
+from ._dynamics import draw_tilts as draw_tilts
+from ._dynamics import draw_twists as draw_twists
+from ._dynamics import plot_time_series as plot_time_series
+from ._paper import plot_deployment as plot_deployment
+from ._paper import plot_energy_curves as plot_energy_curves
+from ._paper import plot_modal_branches as plot_modal_branches
+from ._paper import plot_panel_motion as plot_panel_motion
+from ._paper import tile_figures as tile_figures
+from ._response import plot_response as plot_response
+from ._statics import plot_compaction as plot_compaction
+from ._statics import plot_energy_vs_design as plot_energy_vs_design
+from ._statics import plot_landscape as plot_landscape
+from ._statics import plot_modal as plot_modal
+from ._statics import plot_strains as plot_strains

@@ -10,14 +10,14 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..compression import LIMIT_KINDS
+from ..compression import LIMIT_KINDS, PathEvent
 
 
 def _pieces(path):
     """Index ranges of the path between snaps (the curve is drawn broken at each)."""
-    event = np.asarray(path.event)
-    cuts = [i for i in range(1, event.size) if event[i] == 1]
-    edges = [0, *cuts, event.size]
+    snap = np.asarray(path.event_kind == PathEvent.snap)
+    cuts = [i for i in range(1, snap.size) if snap[i]]
+    edges = [0, *cuts, snap.size]
     return [(a, b) for a, b in zip(edges[:-1], edges[1:])]
 
 
@@ -43,21 +43,22 @@ def plot_compression(test, *, title: str | None = None) -> Figure:
     fig = Figure(figsize=(7.0, 2.3 * rows + 0.6), layout="constrained")
     axes = fig.subplots(rows, 1, sharex=True)
     ax_f, ax_h, ax_e = axes[:3]
-    event = np.asarray(path.event)
+    snap = np.asarray(path.event_kind == PathEvent.snap)
+    bifurcation = np.asarray(path.event_kind == PathEvent.bifurcation)
 
     def series(get, a, b):
         """A quantity on points a..b-1, with the event ends that bound the piece."""
         hs, ys = [], []
-        if a > 0 and event[a] == 1:  # starts with the new branch of a snap
+        if a > 0 and snap[a]:  # starts with the new branch of a snap
             hs.append(float(after.height[a]))
             ys.append(np.asarray(get(after))[a])
         for i in range(a, b):
-            if i > a and event[i] == 2:  # a bifurcation inside the piece: its end is a point
+            if i > a and bifurcation[i]:  # a bifurcation inside the piece: its end is a point
                 hs.append(float(before.height[i]))
                 ys.append(np.asarray(get(before))[i])
             hs.append(H[i])
             ys.append(np.asarray(get(pts))[i])
-        if b < event.size and event[b] == 1:  # ends with the old branch of a snap
+        if b < snap.size and snap[b]:  # ends with the old branch of a snap
             hs.append(float(before.height[b]))
             ys.append(np.asarray(get(before))[b])
         return np.asarray(hs), np.asarray(ys)

@@ -6,6 +6,7 @@ the evaluation are compiled once per size and dtype (both fixtures share a progr
 import json
 import math
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -13,7 +14,16 @@ import pytest
 
 from kresling_jax import _io, chain, module
 from kresling_jax.cli import main
-from kresling_jax.compression import compression_path, compression_test, path_events
+from kresling_jax.compression import (
+    EVENT_KINDS,
+    LIMIT_KINDS,
+    LimitKind,
+    PathEvent,
+    compression_path,
+    compression_test,
+    path_events,
+)
+from kresling_jax.compression._system import energy, equilibrium_system, free_mask
 from kresling_jax.energy import module_energy
 from kresling_jax.statics import second_stress_free_state
 
@@ -224,6 +234,8 @@ def test_bad_paths_and_chains_are_refused():
     (["--start", "1", "--stop", "1"], "--start and --stop"),
     (["--stop", "0"], "--stop"),
     (["--modules", "2", "--start", "4.5"], "--start"),
+    (["--no-contact", "--contact-stiffness", "5"], "--no-contact"),
+    (["--contact-stiffness", "-1"], "contact_stiffness"),
 ])
 def test_cli_bad_input_names_the_option(capsys, argv, option):
     assert main(["compress", *argv, "--json"]) == 2
@@ -254,3 +266,94 @@ def test_cli_json_and_out(single, tmp_path, capsys):
         np.testing.assert_allclose(f["force"], data["force"])
     assert meta["twist"] == "free" and meta["chain"]["num_modules"] == 1
     assert (out / "compress.png").stat().st_size > 10_000
+
+
+def test_path_events_are_typed_and_their_codes_agree(pair, single):
+    # The enumerations name what the codes (npz files, `EVENT_KINDS`, `LIMIT_KINDS`) number.
+    assert len(PathEvent) == len(EVENT_KINDS) and EVENT_KINDS == ("none", "snap", "bifurcation")
+    assert len(LimitKind) == len(LIMIT_KINDS)
+    p = pair.path
+    for code, member in enumerate((PathEvent.none, PathEvent.snap, PathEvent.bifurcation)):
+        np.testing.assert_array_equal(np.asarray(p.event == code),
+                                      np.asarray(p.event_kind == member))
+    # One snap and one bifurcation without a jump on this path, where the events say.
+    assert int(np.sum(np.asarray(p.event_kind == PathEvent.snap))) == pair.snaps.height.shape[0]
+    assert int(np.sum(np.asarray(p.event_kind == PathEvent.bifurcation))) == 1
+    assert int(p.event[int(pair.snaps.interval[0])]) == EVENT_KINDS.index("snap")
+    lp = single.limit_points
+    through = np.asarray(lp.limit_kind == LimitKind.snap_through)
+    np.testing.assert_array_equal(through, np.asarray(lp.kind) == 1)
+    assert lp.kind_names() == ["snap-through", "snap-back", "snap-through"]
+
+
+def test_equilibrium_system_matches_finite_differences():
+    """The equilibrium system the continuation is built on: gradient, Hessian and mixed
+    derivatives of U(x, H) over the free coordinates agree with central differences of the
+    energy, with panel contact active (the bottom module thinner than t0) and the top twist
+    free or held."""
+    ch = chain(module(), 2, contact_stiffness=100.0, thickness=0.02)
+    x = jnp.asarray([0.015, 0.9, 1.7])  # z_1, γ_1, γ_2: module 1 in contact
+    H = jnp.asarray(0.6)
+    f = eqx.filter_jit(equilibrium_system)
+    eps = 1e-6
+    fx = jax.jit(energy)
+    for locked in (False, True):
+        mask = free_mask(2, locked, x.dtype)
+        sys = f(ch, mask, x, H)
+        assert float(sys.energy) == pytest.approx(float(fx(ch, x, H)), rel=1e-14)
+        e = np.eye(3) * eps
+        grad_fd = np.array([(fx(ch, x + e[i], H) - fx(ch, x - e[i], H)) / (2 * eps)
+                            for i in range(3)])
+        np.testing.assert_allclose(np.asarray(sys.gradient_all), grad_fd, rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(np.asarray(sys.gradient), grad_fd * np.asarray(mask),
+                                   rtol=1e-6, atol=1e-9)
+        dU_dH = (fx(ch, x, H + eps) - fx(ch, x, H - eps)) / (2 * eps)
+        assert float(sys.dU_dH) == pytest.approx(float(dU_dH), rel=1e-6)
+        grad = jax.jit(jax.grad(energy, argnums=(1, 2)))
+        hess_fd = np.array([(np.asarray(grad(ch, x + e[i], H)[0])
+                             - np.asarray(grad(ch, x - e[i], H)[0])) / (2 * eps)
+                            for i in range(3)])
+        cross_fd = (np.asarray(grad(ch, x, H + eps)[0]) - np.asarray(grad(ch, x, H - eps)[0])) / (
+            2 * eps)
+        free = np.asarray(mask) > 0
+        K = np.asarray(sys.hessian)
+        np.testing.assert_allclose(K[np.ix_(free, free)], hess_fd[np.ix_(free, free)],
+                                   rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(np.asarray(sys.cross), cross_fd * np.asarray(mask), rtol=1e-5,
+                                   atol=1e-6)
+        hh_fd = (grad(ch, x, H + eps)[1] - grad(ch, x, H - eps)[1]) / (2 * eps)
+        assert float(sys.d2U_dH2) == pytest.approx(float(hh_fd), rel=1e-5)
+        if locked:
+            # The held twist: decoupled, and its eigenvalue above every free one.
+            assert np.all(K[-1, :-1] == 0) and np.all(K[:-1, -1] == 0)
+            assert K[-1, -1] > np.max(np.linalg.eigvalsh(K[:-1, :-1]))
+
+
+def test_cli_default_press_keeps_every_module_above_the_flat_state(capsys):
+    """`kresling compress --modules 3` with its defaults has panel contact (k_c = 100,
+    t0 = 0.02, as the paper presets): no module height reaches 0, and the chain ends
+    compacted. The bare truss model (`--no-contact`) presses a module through the flat state
+    and finds the second stable state of one module there, which only an inverted module
+    reaches."""
+
+    def run(*extra):
+        assert main(["compress", "--modules", "3", "--num", "41", "--json", *extra]) == 0
+        return json.loads(capsys.readouterr().out)
+
+    data = run()
+    assert data["contact"] and data["design"]["contact_stiffness"] == 100.0
+    assert data["design"]["thickness"] == 0.02
+    H, heights = np.asarray(data["height"]), np.asarray(data["module_heights"])
+    assert H[0] == 3.0 and H[-1] == pytest.approx(0.1 + 2 * 0.02)  # the default --stop
+    ends = [e[k] for e in data["snaps"] if e["kind"] == "snap"
+            for k in ("module_heights_before", "module_heights_after")]
+    assert data["ok"] and not data["inverted"]
+    assert float(np.min(heights)) > 0 and float(np.min(ends)) > 0
+    # Compacted: two modules pressed against the contact (an overlap of k_c-scale forces
+    # only), the last at 0.1 h0.
+    np.testing.assert_allclose(np.sort(heights[-1]), [0.02, 0.02, 0.1], atol=1e-4)
+    h2 = math.sqrt(float(second_stress_free_state(module())[1]))
+    assert all(abs(z["height"] - h2) > 1e-2 for z in data["force_free"])
+    bare = run("--no-contact")
+    assert not bare["contact"] and bare["inverted"] and np.min(bare["module_heights"]) < 0
+    assert any(abs(z["height"] - h2) < 1e-4 for z in bare["force_free"])

@@ -2,7 +2,8 @@
 
 The top panel is moved from ``--start`` to ``--stop`` (top-panel heights in stress-free module
 heights ``h0``) under displacement control, its twist free or locked (docs/model.md,
-"Quasi-static analysis", "Compression tests"). Angles are **degrees** here. ``--json`` prints
+"Quasi-static analysis", "Compression tests"), with panel contact as the paper presets have it
+(``--no-contact``: the bare truss model). Angles are **degrees** here. ``--json`` prints
 one JSON object; files (``compress.npz``, self-describing, ``compress.json`` and the figure
 ``compress.png``) go to ``--out`` (default ``runs/compress/TIMESTAMP`` when ``--json`` is not
 given).
@@ -19,7 +20,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import _io
-from ..compression import LIMIT_KINDS, TWIST_FIXTURES, compression_test
+from .._presets import _CONTACT
+from ..compression import TWIST_FIXTURES, compression_test, default_stop
 from ..geometry import chain, module
 from . import SUMMARIES
 from ._common import add_design_options, print_json, to_jsonable, warn, warn_if_radians
@@ -39,6 +41,8 @@ FIELD_UNITS = {
     "snaps.energy_released": "k_a h0^2",
     "snaps.module": "1-based module number (1 = bottom)",
     "snaps.tie": "alike modules in the same state: which one snaps is chosen (the lowest)",
+    "design.contact_stiffness": "k_a (panel-contact stiffness k_c; 0: the bare truss model)",
+    "design.thickness": "h0 (panel-contact thickness t0)",
 }
 NPZ_UNITS = {
     "height": "h0, shape (K,): prescribed top-panel heights",
@@ -80,8 +84,10 @@ def register(sub) -> None:
         "following the stable branch), with the axial force and torque on the top panel, the "
         "stored energy, every module's height, the snaps where the chain jumps (and which "
         "module), and the snap-through and snap-back points under force control (limit "
-        "points of the force). Heights in stress-free module heights h0, forces in k_a h0, "
-        "angles in degrees.")
+        "points of the force). Panel contact is on by default, as in the paper presets "
+        "(k_c = 100, t0 = 0.02: a module stops at the flat state instead of passing through "
+        "it); --no-contact gives the bare truss model. Heights in stress-free module heights "
+        "h0, forces in k_a h0, angles in degrees.")
     p.add_argument("--modules", type=int, default=1, help="modules in the chain (default 1)")
     add_design_options(p)
     p.add_argument("--twist", choices=TWIST_FIXTURES, default="free",
@@ -91,12 +97,18 @@ def register(sub) -> None:
                    help="first top-panel height in h0 (default: the number of modules, every "
                    "module stress-free)")
     p.add_argument("--stop", type=float, default=None,
-                   help="last top-panel height in h0 (default 0.1 per module)")
+                   help="last top-panel height in h0 (default 0.1 + (N - 1) t0: every module "
+                   "but one pressed to the contact thickness, the last to 0.1; with "
+                   "--no-contact 0.1 per module)")
     p.add_argument("--num", type=int, default=201, help="number of heights (default 201)")
-    p.add_argument("--contact-stiffness", type=float, default=0.0,
-                   help="panel-contact stiffness k_c (default 0: the bare truss model)")
-    p.add_argument("--thickness", type=float, default=0.02,
-                   help="panel-contact thickness t0 in h0 (default 0.02)")
+    p.add_argument("--contact-stiffness", type=float, default=None, metavar="K",
+                   help=f"panel-contact stiffness k_c (default {_CONTACT['contact_stiffness']:g}, "
+                   "as the paper presets: the panels never pass through each other)")
+    p.add_argument("--thickness", type=float, default=_CONTACT["thickness"], metavar="T0",
+                   help=f"panel-contact thickness t0 in h0 (default {_CONTACT['thickness']:g})")
+    p.add_argument("--no-contact", action="store_true",
+                   help="no panel contact (k_c = 0): the bare truss model, in which a module "
+                   "can be pressed through the flat state")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object (files only with --out)")
     p.add_argument("--out", default=None,
@@ -117,14 +129,26 @@ def build_chain(args):
     mod = module(n=args.n, R0=args.R0, delta0=math.radians(args.delta0), r_k=args.rk)
     if args.precision == "f32":
         mod = jax.tree_util.tree_map(lambda x: x.astype(jnp.float32), mod)
-    return chain(mod, args.modules, contact_stiffness=args.contact_stiffness,
+    return chain(mod, args.modules, contact_stiffness=contact_stiffness(args),
                  thickness=args.thickness)
 
 
-def _check_heights(args) -> tuple[float, float]:
+def contact_stiffness(args) -> float:
+    """``k_c`` of the arguments: ``--contact-stiffness``, 0 with ``--no-contact``, else the
+    paper presets' value."""
+    if args.no_contact:
+        if args.contact_stiffness is not None:
+            raise ValueError("--no-contact and --contact-stiffness exclude each other (give "
+                             "--contact-stiffness 0 or leave it out)")
+        return 0.0
+    return _CONTACT["contact_stiffness"] if args.contact_stiffness is None \
+        else args.contact_stiffness
+
+
+def _check_heights(args, ch) -> tuple[float, float]:
     N = args.modules
     start = float(N) if args.start is None else args.start
-    stop = 0.1 * N if args.stop is None else args.stop
+    stop = default_stop(ch) if args.stop is None else args.stop
     top = 2.0 * N
     for name, v in (("--start", start), ("--stop", stop)):
         if not math.isfinite(v) or not 0.0 < v <= top:
@@ -139,8 +163,8 @@ def _check_heights(args) -> tuple[float, float]:
 def summary(args):
     """``(chain, CompressionTest, JSON-ready dict)`` for the arguments."""
     warn_if_radians(args.command, "--delta0", args.delta0)
-    start, stop = _check_heights(args)
     ch = build_chain(args)
+    start, stop = _check_heights(args, ch)
     t0 = time.perf_counter()
     test = compression_test(ch, start, stop, args.num, twist=args.twist)
     jax.block_until_ready(test.path)
@@ -158,7 +182,7 @@ def summary(args):
                        "module_heights_after": np.asarray(s.module_heights_after[i])})
     for i in range(len(np.asarray(lp.height))):
         events.append({"height": float(lp.height[i]), "force": float(lp.force[i]),
-                       "module": int(lp.module[i]) + 1, "kind": LIMIT_KINDS[int(lp.kind[i])],
+                       "module": int(lp.module[i]) + 1, "kind": lp.kind_names()[i],
                        "control": "force"})
     # In the order the press meets them.
     events.sort(key=lambda e: (abs(e["height"] - start), e["control"] != "displacement"))
@@ -166,7 +190,9 @@ def summary(args):
     data = {
         "modules": args.modules,
         "design": {"n": args.n, "R0": args.R0, "delta0_deg": args.delta0, "r_k": args.rk,
-                   "contact_stiffness": args.contact_stiffness, "thickness": args.thickness},
+                   "contact_stiffness": float(ch.contact_stiffness),
+                   "thickness": float(ch.thickness)},
+        "contact": bool(float(ch.contact_stiffness) > 0),
         "twist": args.twist,
         "locked_top_twist_deg": math.degrees(float(p.top_twist[0])) if locked else None,
         "precision": args.precision,
@@ -200,8 +226,8 @@ def _warnings(args, data) -> None:
              f"of {len(data['height'])} heights; try a larger --num (smaller steps)")
     if data["inverted"]:
         warn(args.command, "--stop", "a module passed through the flat state (height <= 0; the "
-             "bare truss model lets it invert): give --contact-stiffness (e.g. 100) to keep the "
-             "panels apart, or stop higher")
+             "bare truss model lets it invert): leave out --no-contact (or give a positive "
+             "--contact-stiffness) to keep the panels apart, or stop higher")
 
 
 def _save(args, ch, test, data) -> Path:
@@ -237,6 +263,12 @@ def _save(args, ch, test, data) -> Path:
     return out
 
 
+def _contact_words(data) -> str:
+    d = data["design"]
+    return (f"panel contact k_c = {d['contact_stiffness']:g}, t0 = {d['thickness']:g}"
+            if data["contact"] else "no panel contact")
+
+
 def _run(args) -> int:
     ch, test, data = summary(args)
     _warnings(args, data)
@@ -248,7 +280,8 @@ def _run(args) -> int:
         return 0 if data["ok"] else 1
     h = data["height"]
     print(f"compression test: {args.modules} module(s), n = {args.n}, R0 = {args.R0:g}, "
-          f"delta0 = {args.delta0:g} deg, r_k = {args.rk:g}, top twist {args.twist}; "
+          f"delta0 = {args.delta0:g} deg, r_k = {args.rk:g}, top twist {args.twist}, "
+          f"{_contact_words(data)}; "
           f"H = {h[0]:g} -> {h[-1]:g} h0 in {len(h)} points ({data['seconds']:.2f} s) -> {out}")
     print("forces in k_a h0, heights in h0; modules 1-based (1 = bottom)")
     if data["snaps"]:

@@ -9,6 +9,7 @@ force-free states and the work of the press (concrete). Angles in **radians**.
 
 from ._checks import MAX_HEIGHT_PER_MODULE as MAX_HEIGHT_PER_MODULE
 from ._events import compression_test as compression_test
+from ._events import default_stop as default_stop
 from ._events import path_events as path_events
 from ._path import compression_path as compression_path
 from ._results import EVENT_KINDS as EVENT_KINDS
@@ -26,5 +27,5 @@ from ._results import Snaps as Snaps
 __all__ = [
     "EVENT_KINDS", "LIMIT_KINDS", "MAX_HEIGHT_PER_MODULE", "TWIST_FIXTURES", "CompressionPath",
     "CompressionTest", "EquilibriumPoints", "ForceFreeStates", "LimitKind", "LimitPoints",
-    "PathEvent", "Snaps", "compression_path", "compression_test", "path_events",
+    "PathEvent", "Snaps", "compression_path", "compression_test", "default_stop", "path_events",
 ]

@@ -27,6 +27,18 @@ from ._results import (
 )
 from ._system import tolerances
 
+STOP_PER_MODULE = 0.1  # h0: the default stop height per module (one module: 0.1)
+
+
+def default_stop(ch: Chain) -> float:
+    """The default last top height of `compression_test`: ``0.1 N``; with panel contact
+    (``k_c > 0``) ``0.1 + (N - 1) t0``, every module but one pressed to the contact thickness
+    ``t0`` and the last to ``0.1``, as one module is (the chain compacted)."""
+    N = ch.num_modules
+    if float(ch.contact_stiffness) > 0:
+        return STOP_PER_MODULE + (N - 1) * float(ch.thickness)
+    return STOP_PER_MODULE * N
+
 
 def _hermite(h0, h1, y0, y1, d0, d1):
     """The cubic Hermite interpolant on ``[h0, h1]`` of values ``y`` and derivatives ``d``."""
@@ -187,7 +199,9 @@ def compression_test(
 
     - `ch`: the `Chain` (uniform trusses in each module).
     - `start`: first top-panel height (default ``N``: every module stress-free).
-    - `stop`: last top-panel height (default ``0.1 N``); both in ``(0, 2N]`` and different.
+    - `stop`: last top-panel height (default ``0.1 N``; with panel contact ``0.1 + (N - 1) t0``:
+      every module but the last pressed to the contact thickness); both in ``(0, 2N]`` and
+      different.
     - `num`: number of heights, ``>= 2`` (default 201).
     - `twist`: ``"free"`` (default) or ``"locked"`` (`TWIST_FIXTURES`).
 
@@ -199,7 +213,7 @@ def compression_test(
     N = ch.num_modules
     num = check_num(num)
     start = check_height("start", float(N) if start is None else start, N)
-    stop = check_height("stop", 0.1 * N if stop is None else stop, N)
+    stop = check_height("stop", default_stop(ch) if stop is None else stop, N)
     if start == stop:
         raise ValueError(f"start and stop must differ (the press must move), got {start:g} for "
                          "both")

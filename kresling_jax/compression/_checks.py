@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import math
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._checks import is_traced
 from .._types import Array, Float
 from ..geometry import Chain
 from ._results import TWIST_FIXTURES
@@ -16,15 +16,11 @@ from ._results import TWIST_FIXTURES
 MAX_HEIGHT_PER_MODULE = 2.0  # top heights are accepted in (0, 2N]
 
 
-def _concrete(*xs) -> bool:
-    return not any(isinstance(x, jax.core.Tracer) for x in xs)
-
-
 def check_chain(ch) -> None:
     if not isinstance(ch, Chain):
         raise TypeError(f"ch must be a kresling_jax Chain, got {type(ch).__name__}")
     arrays = (ch.k_vertical, ch.k_diagonal)
-    if _concrete(*arrays) and not all(
+    if not is_traced(arrays) and not all(
             bool(np.all(np.asarray(a) == np.asarray(a)[:, :1])) for a in arrays):
         raise ValueError("ch must have uniform trusses within each module (a defect on all n "
                          "trusses of a family or none): a one-sided defect tilts the panels, "
@@ -49,7 +45,7 @@ def check_height(name: str, value, N: int) -> float:
 
 
 def check_heights(heights, N: int, dtype) -> Float[Array, " K"]:
-    if _concrete(heights):
+    if not is_traced(heights):
         arr = np.asarray(heights, dtype=float)
         if arr.ndim != 1 or arr.size < 2:
             raise ValueError(f"heights must be a 1-D array of at least 2 top heights, got shape "

@@ -16,7 +16,6 @@ from ._runtime.cache import enable_cache as enable_cache
 from ._runtime.xla import prefer_fast_compile as prefer_fast_compile
 from ._version import __version__ as __version__
 
-
 _SUBMODULES = (
     "basins", "compression", "design", "dynamics", "energy", "geometry", "loads", "modes",
     "optimize", "plotting", "problems", "response", "rotations", "scenes", "simulation",

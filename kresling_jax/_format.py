@@ -57,7 +57,7 @@ def concrete(x):
         return None
     try:
         return np.asarray(x)
-    except Exception:  # noqa: BLE001 - anything without values
+    except Exception:  # noqa: BLE001 - a repr must not raise (anything without values)
         return None
 
 
@@ -169,7 +169,7 @@ def pretty_repr(obj, fields: Sequence[tuple], *, title: str | None = None,
 def safe(fn: Callable[[], str], default: str = "") -> str:
     try:
         return fn()
-    except Exception:  # noqa: BLE001
+    except Exception:  # noqa: BLE001 - a repr must not raise
         return default
 
 

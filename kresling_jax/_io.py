@@ -41,7 +41,7 @@ def atomic_write_bytes(path: str | Path, data: bytes, *, durable: bool = True) -
                 f.flush()
                 os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException:  # re-raised once the temporary file is gone
         tmp.unlink(missing_ok=True)
         raise
     return path
@@ -148,20 +148,14 @@ def _derived_program():
     import equinox as eqx
 
     def derived(ch):
-        out = {}
-        for name in ("zeta", "inertia_body"):
-            try:
-                out[name] = getattr(ch, name)
-            except Exception:  # noqa: BLE001 - a derived value the chain cannot give
-                pass
-        return out
+        return {"zeta": ch.zeta, "inertia_body": ch.inertia_body}
 
     return eqx.filter_jit(derived)
 
 
 def _derived_chain_values(ch) -> dict:
-    """The chain's damping coefficients ``zeta`` and panel inertia ``inertia_body`` (those it
-    can give), as NumPy arrays, computed in one compiled program (operation by operation, each
+    """The chain's damping coefficients ``zeta`` and panel inertia ``inertia_body``, as NumPy
+    arrays, computed in one compiled program (operation by operation, each
     would compile on its own on a cold cache)."""
     import jax
 

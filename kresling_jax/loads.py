@@ -40,6 +40,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from ._checks import is_traced
 from ._types import Array, Float
 from .geometry import Chain
 
@@ -159,10 +160,9 @@ class Loads(eqx.Module):
                                                              self.panel_loads]
         if self.base is not None:
             arrays.append(self.base.amplitude[:2])
-        try:
-            return all(not np.any(np.asarray(a)) for a in arrays)
-        except Exception:  # noqa: BLE001 - a traced array has no concrete value
+        if is_traced(arrays):
             return False
+        return all(not np.any(np.asarray(a)) for a in arrays)
 
     @property
     def periodic(self) -> bool:
@@ -364,16 +364,14 @@ def describe(lo: Loads) -> str:
     """One readable line per load (numbers and units), for reprs and file metadata."""
 
     def vec(x):
-        try:
-            return "(" + ", ".join(f"{v:.6g}" for v in np.asarray(x, float)) + ")"
-        except Exception:  # noqa: BLE001 - traced
-            return "(traced)"
+        if is_traced(x) or np.ndim(x) != 1:
+            return "(traced or batched)"
+        return "(" + ", ".join(f"{v:.6g}" for v in np.asarray(x, float)) + ")"
 
     def num(x):
-        try:
-            return f"{float(x):.6g}"
-        except Exception:  # noqa: BLE001 - traced or batched
+        if is_traced(x) or np.ndim(x) != 0:
             return "(traced or batched)"
+        return f"{float(x):.6g}"
 
     parts = [f"gravity g = {num(lo.gravity)} along -E3 (k_a h0/m)",
              f"payload m_p = {num(lo.payload_mass)} m on the top panel, inertia "

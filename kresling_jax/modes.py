@@ -22,7 +22,9 @@ from ._types import Array, Bool, Float
 from .energy import potential_energy, safe_norm
 from .geometry import Chain, KreslingModule, chain, panel_nodes
 from .rotations import euler_rate_matrix, euler_to_matrix
-from .statics import DESIGN_PARAMS, StableStates, _check_values, _set_design, _strong
+from .statics import DESIGN_PARAMS, StableStates
+from .statics._path import _strong
+from .statics._sweeps import _check_values, _set_design
 
 COORDS = ("p1", "p2", "p3", "gamma", "beta", "alpha")
 AXIAL_COORDS = (2, 3)  # p3 and γ

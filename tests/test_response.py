@@ -66,10 +66,9 @@ def test_linear_system_matches_the_closed_form_at_the_stress_free_state(light):
     three = kr.transmissibility(ch, coords, w, system=sys).transmissibility
     np.testing.assert_allclose(kr.stress_free_transmissibility(mod, w, damping_scale=DAMPING),
                                three, rtol=1e-10)
-    # Frequency counts of one bucket run one program, padded; the padding changes nothing.
-    programs = kr._transmissibility._cached._cache_size()
+    # Every frequency is computed on its own: a shorter sweep gives the same numbers.
     two = kr.transmissibility(ch, coords, w[:2], system=sys).transmissibility
-    assert kr._transmissibility._cached._cache_size() == programs and two.shape == (2,)
+    assert two.shape == (2,)
     np.testing.assert_allclose(two, three[:2], rtol=1e-13)
 
 
@@ -85,10 +84,10 @@ def test_simulated_steady_state_agrees_with_the_linear_response_at_small_amplitu
     np.testing.assert_allclose(nl.peak_ratio[0], ratio, rtol=0.02)  # hardly any distortion
     # More periods and other tolerances: the same steady state, from the same program (the
     # periods and the tolerances are traced).
-    programs = kr._nonlinear._cached._cache_size()
+    programs = kr._nonlinear._nonlinear._cached._cache_size()
     longer = kr.nonlinear_response(ch, coords, w, 1e-5, cycles=4, measure_cycles=2, rtol=1e-7,
                                    atol=1e-9)
-    assert kr._nonlinear._cached._cache_size() == programs and bool(np.all(longer.ok))
+    assert kr._nonlinear._nonlinear._cached._cache_size() == programs and bool(np.all(longer.ok))
     np.testing.assert_allclose(longer.amplitude_ratio[0], lin, rtol=0.02)
 
 

@@ -292,9 +292,9 @@ def test_one_program_serves_every_height_however_given():
 
     mod = module(delta0=math.radians(55.0))
     heights = (0.31, 0.42, np.float64(0.53), jnp.asarray(0.64), 0.75)
-    before = programs(statics._min_energy_twist)
+    before = programs(statics._path._min_energy_twist)
     twists = [float(min_energy_twist(mod, h)[0]) for h in heights]
-    assert programs(statics._min_energy_twist) - before <= 1
+    assert programs(statics._path._min_energy_twist) - before <= 1
     # The same numbers as a batch under vmap.
     np.testing.assert_allclose(twists, jax.vmap(lambda h: min_energy_twist(mod, h)[0])(
         jnp.asarray([float(h) for h in heights])), rtol=1e-12)

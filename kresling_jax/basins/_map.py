@@ -279,7 +279,7 @@ def basin_map(
                         for k in keys:
                             outs[k][start:stop] = got[k]
                         on_disk[ci] = True
-            except Exception as err:  # raised on every process below
+            except Exception as err:  # re-raised on every process below
                 error = err
         _raise_together(layout, error)
         on_disk = _broadcast(layout, dict(on_disk=on_disk))["on_disk"]
@@ -354,7 +354,7 @@ def basin_map(
             if layout.writer:
                 try:
                     store.write(ci, start, stop, dict(zip(keys, res)))
-                except Exception as err:  # raised on every process below
+                except Exception as err:  # re-raised on every process below
                     error = err
             _raise_together(layout, error)
         computed += stop - start

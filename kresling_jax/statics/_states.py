@@ -1,19 +1,8 @@
-"""Quasi-static analysis (docs/model.md, "Quasi-static analysis").
-
-- the minimum-energy deployment path ``φ*(p3)``, ``E(p3)`` (`min_energy_twist`, `energy_path`)
-  and the energy landscape over ``(p3, φ)`` (`energy_landscape`, `energy_map` over designs);
-- the stable states of a design with barriers, region I-IV and compaction ratio
-  (`stable_states`, fixed-size results that `vmap` and differentiate);
-- one-parameter design sweeps (`stability_sweep`) and their region boundaries
-  (`region_boundaries`).
-
-Twists here are **radians**. ``φ`` is a module's relative twist (upper panel relative to lower,
-``φ = χ δ0`` at rest); docs/model.md's ``γ`` is ``φ - χ δ0`` (zero at the stress-free state).
-"""
+"""The stable states of one design: stationary points of the path energy, barriers, region
+I-IV and compaction ratio (`stable_states`), and the energy criterion's inputs
+(`well_criterion`)."""
 
 from __future__ import annotations
-
-import math
 
 import equinox as eqx
 import jax
@@ -21,8 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from ._checks import is_traced
-from ._format import (
+from .._format import (
     ANGLE,
     DIMENSIONLESS,
     ENERGY,
@@ -34,119 +22,11 @@ from ._format import (
     concrete,
     counts,
     pretty_repr,
-    safe,
 )
-from ._types import Array, Bool, Float, Int
-from .energy import axial_lengths, module_energy
-from .geometry import KreslingModule
-
-DEFAULT_TWIST_GRID = 361
-
-
-def _as_positive(mod: KreslingModule) -> KreslingModule:
-    # E(φ; χ) = E(χ φ; +1): solve in the right-handed convention and map back.
-    return KreslingModule(n=mod.n, R0=mod.R0, delta0=mod.delta0, r_k=mod.r_k, r_c=mod.r_c,
-                          chirality=1)
-
-
-def _strong(x, like):
-    """`x` as a strongly typed array of ``result_type(like, x)``: a Python number, a NumPy
-    scalar and an array of one value then reach a jitted function alike (equinox's
-    `filter_jit` keeps Python numbers static, so each value would compile a program of its
-    own, and a weak type another). The dtype is the one the function computes in anyway."""
-    return jnp.asarray(x, dtype=jnp.result_type(like, x))
-
-
-def min_energy_twist(
-    mod: KreslingModule, height, *, num_grid: int = DEFAULT_TWIST_GRID, rtol: float | None = None
-) -> tuple[Float[Array, ""], Bool[Array, ""]]:
-    """Relative twist ``φ*`` (radians) minimising a module's strain energy at height ``h``.
-
-    A global search on a grid of `num_grid` twists over ``(-π, π]`` picks the deepest well (the
-    energy can have several local minima in ``φ``), then Newton's method on ``∂E/∂φ = 0``
-    (optimistix) refines it. Differentiable in the design and in ``h`` by implicit
-    differentiation. Scalar `height`; `jax.vmap` it for many heights.
-
-    **Returns:** ``(phi, ok)``: the twist and whether the refinement converged to a minimum in the
-    grid cell's neighbourhood (``ok = False`` means ``phi`` is not to be trusted).
-
-    One compiled program serves every height (Python number, NumPy scalar or array).
-    """
-    return _min_energy_twist(mod, _strong(height, mod.R0), num_grid=num_grid, rtol=rtol)
-
-
-@eqx.filter_jit
-def _min_energy_twist(mod: KreslingModule, height, *, num_grid: int, rtol: float | None):
-    pos = _as_positive(mod)
-    height = jnp.asarray(height, dtype=jnp.result_type(mod.R0, height))
-    dtype = height.dtype
-    if rtol is None:
-        rtol = 1e-12 if dtype == jnp.float64 else 1e-6
-    grid = jnp.linspace(-jnp.pi, jnp.pi, num_grid, dtype=dtype)
-    e_grid = module_energy(jax.lax.stop_gradient(pos), jax.lax.stop_gradient(height), grid)
-    psi0 = jax.lax.stop_gradient(grid[jnp.argmin(e_grid)])
-
-    def dE(psi, args):
-        m, h = args
-        return jax.grad(module_energy, argnums=2)(m, h, psi)
-
-    sol = optx.root_find(dE, optx.Newton(rtol=rtol, atol=rtol), psi0, args=(pos, height),
-                         throw=False, max_steps=64)
-    psi = sol.value
-    spacing = 2 * jnp.pi / (num_grid - 1)
-    curvature = jax.grad(jax.grad(module_energy, argnums=2), argnums=2)(pos, height, psi)
-    ok = (sol.result == optx.RESULTS.successful) & (jnp.abs(psi - psi0) <= 2 * spacing)
-    ok = ok & (curvature >= 0) & jnp.isfinite(psi)
-    return mod.chirality * psi, ok
-
-
-class PathPoint(eqx.Module):
-    """A point (or, batched, points) of the minimum-energy path of one module.
-
-    **Fields** (shape ``(...)`` of the heights given):
-
-    - `height`: prescribed height ``p3``.
-    - `phi`: minimising relative twist ``φ*`` (radians).
-    - `gamma`: ``φ* - χ δ0`` (radians; docs/model.md's ``γ``, 0 at the stress-free state).
-    - `energy`: strain energy ``E(p3)``.
-    - `strain_vertical`, `strain_diagonal`: ``Δa/a0`` and ``Δb/b0``.
-    - `ok`: the minimisation converged.
-    """
-
-    height: Float[Array, "..."]
-    phi: Float[Array, "..."]
-    gamma: Float[Array, "..."]
-    energy: Float[Array, "..."]
-    strain_vertical: Float[Array, "..."]
-    strain_diagonal: Float[Array, "..."]
-    ok: Bool[Array, "..."]
-
-    def __repr__(self) -> str:
-        return _repr_path_point(self)
-
-
-def energy_path(mod: KreslingModule, heights: Float[Array, "..."], **kwargs) -> PathPoint:
-    """The minimum-energy path ``φ*(p3)``, ``E(p3)`` and truss strains at the given heights
-    (any shape). Keyword arguments go to `min_energy_twist`."""
-    heights = jnp.asarray(heights)
-    flat = heights.reshape(-1)
-    phi, ok = jax.vmap(lambda h: min_energy_twist(mod, h, **kwargs))(flat)
-    phi, ok = phi.reshape(heights.shape), ok.reshape(heights.shape)
-    La, Lb = axial_lengths(mod.n, mod.R0, mod.chirality, heights, phi)
-    return PathPoint(
-        height=heights,
-        phi=phi,
-        gamma=phi - mod.chirality * mod.delta0,
-        energy=module_energy(mod, heights, phi),
-        strain_vertical=La / mod.a0 - 1.0,
-        strain_diagonal=Lb / mod.b0 - 1.0,
-        ok=ok,
-    )
-
-
-# --------------------------------------------------------------------------------------------
-# Energy landscape, stable states, regions (docs/model.md, "Quasi-static analysis")
-# --------------------------------------------------------------------------------------------
+from .._types import Array, Bool, Float, Int
+from ..energy import axial_lengths, module_energy
+from ..geometry import KreslingModule
+from ._path import DEFAULT_TWIST_GRID, min_energy_twist
 
 DEFAULT_HEIGHT_GRID = 96
 NUM_NEAR_ONE = 16
@@ -159,7 +39,8 @@ def energy_landscape(
     mod: KreslingModule, heights: Float[Array, " H"], twists: Float[Array, " T"]
 ) -> Float[Array, "H T"]:
     """Strain energy of a module on the grid ``heights × twists`` (relative twists ``φ``,
-    radians; docs/model.md, "The paper's scenes", scene 1). ``result[i, j] = E(heights[i], twists[j])``."""
+    radians; docs/model.md, "The paper's scenes", scene 1).
+    ``result[i, j] = E(heights[i], twists[j])``."""
     heights, twists = jnp.asarray(heights), jnp.asarray(twists)
     if heights.ndim != 1 or twists.ndim != 1:
         raise ValueError(
@@ -491,208 +372,6 @@ def classify_region(mod: KreslingModule, **kwargs) -> Int[Array, ""]:
     return stable_states(mod, **kwargs).region
 
 
-def with_design(base: KreslingModule, param: str, value) -> KreslingModule:
-    """`base` with its design parameter `param` (``"delta0"`` in radians, or ``"R0"``) set to
-    `value` (a scalar; traced values allowed)."""
-    if param not in DESIGN_PARAMS:
-        raise ValueError(f"param must be one of {DESIGN_PARAMS}, got {param!r}")
-    value = jnp.asarray(value, dtype=jnp.result_type(getattr(base, param)))
-    return eqx.tree_at(lambda m: getattr(m, param), base, value)
-
-
-def _check_values(values, dtype, param: str | None = None) -> Float[Array, " B"]:
-    values = jnp.asarray(values, dtype=dtype)
-    if values.ndim != 1 or values.shape[0] < 1:
-        raise ValueError(f"values must be a non-empty 1-D array, got shape {values.shape}")
-    if not is_traced(values):
-        if not bool(jnp.all(jnp.isfinite(values))):
-            raise ValueError(f"values must be finite, got {values}")
-        # A radius <= 0 is no design (the energy is even in R0, so it would pass for one).
-        if param == "R0" and not bool(jnp.all(values > 0)):
-            raise ValueError(f"values for R0 must be > 0, got {values}")
-    return values
-
-
-def _set_design(base: KreslingModule, which, value) -> KreslingModule:
-    # `which` is traced (0: δ0, 1: R0) so that sweeps over either parameter share one
-    # compilation.
-    delta0 = jnp.where(which == 0, value, base.delta0)
-    R0 = jnp.where(which == 1, value, base.R0)
-    return eqx.tree_at(lambda m: (m.delta0, m.R0), base, (delta0, R0))
-
-
-@eqx.filter_jit
-def _sweep_program(base, which, values, num_heights, num_grid):
-    return jax.vmap(
-        lambda v: stable_states(_set_design(base, which, v), num_heights=num_heights,
-                                num_grid=num_grid)
-    )(values)
-
-
-def stability_sweep(
-    param: str,
-    values: Float[Array, " B"],
-    base: KreslingModule,
-    *,
-    num_heights: int = DEFAULT_HEIGHT_GRID,
-    num_grid: int = DEFAULT_TWIST_GRID,
-) -> StableStates:
-    """`stable_states` of the designs ``base`` with `param` (``"delta0"``, radians, or
-    ``"R0"``) set to each of `values`, as one jitted, vmapped computation.
-
-    **Returns:** a `StableStates` whose fields have shape ``(B,)``.
-    """
-    if param not in DESIGN_PARAMS:
-        raise ValueError(f"param must be one of {DESIGN_PARAMS}, got {param!r}")
-    values = _check_values(values, jnp.result_type(getattr(base, param)), param)
-    return _sweep_program(base, jnp.asarray(DESIGN_PARAMS.index(param)), values, num_heights,
-                          num_grid)
-
-
-class RegionBoundaries(eqx.Module):
-    """Boundaries between regions along a one-parameter sweep (``K`` of them, concrete).
-
-    **Fields:** `value` ``(K,)`` (design parameter at the boundary, radians for ``delta0``),
-    `from_region`, `to_region` ``(K,)`` (1..4 of the sweep values below and above it), `width`
-    ``(K,)`` (final bracket, an error bound on `value`). `value` is where the region first
-    stops being `from_region` (at ``δ0 = π/2 - π/n`` the III/IV boundary passes through the
-    degenerate, single-state merger point).
-    """
-
-    value: Float[Array, " K"]
-    from_region: Int[Array, " K"]
-    to_region: Int[Array, " K"]
-    width: Float[Array, " K"]
-
-    def __repr__(self) -> str:
-        return _repr_region_boundaries(self)
-
-
-def _merge_at_merger(lo, hi, r_lo, r_hi, n: int):
-    """One III/IV boundary at the merger point ``δ* = π/2 - π/n`` instead of two around it.
-
-    At ``δ*`` the closed-form second stress-free state reaches ``p3 = 1`` for every ``R0`` and
-    ``r_k``: regions III and IV meet there, with one degenerate (zero-stiffness) state at the
-    point itself. Within a few thousandths of a degree of it the second state is closer to
-    ``p3 = 1`` than the height grid resolves, so the sweep sees region I in a sliver around
-    ``δ*``; a III→I→IV (or IV→I→III) pair of boundaries around ``δ*`` is that sliver, and it is
-    replaced by one boundary at ``δ*`` exactly (width 0)."""
-    merger = math.pi / 2 - math.pi / n
-    keep = np.ones(lo.size, bool)
-    lo, hi, r_lo, r_hi = lo.copy(), hi.copy(), r_lo.copy(), r_hi.copy()
-    for k in range(lo.size - 1):
-        pair = {int(r_lo[k]), int(r_hi[k + 1])}
-        sliver = (int(r_hi[k]) == 1 and int(r_lo[k + 1]) == 1 and pair == {3, 4}
-                  and min(lo[k], hi[k]) - 1e-3 <= merger <= max(lo[k + 1], hi[k + 1]) + 1e-3
-                  and abs(0.5 * (lo[k + 1] + hi[k + 1] - lo[k] - hi[k])) < math.radians(0.1))
-        if keep[k] and sliver:
-            lo[k] = hi[k] = merger
-            r_hi[k] = r_hi[k + 1]
-            keep[k + 1] = False
-    return lo[keep], hi[keep], r_lo[keep], r_hi[keep]
-
-
-def region_boundaries(
-    param: str,
-    values: Float[Array, " B"],
-    base: KreslingModule,
-    *,
-    sweep: StableStates | None = None,
-    tol: float | None = None,
-    num_heights: int = DEFAULT_HEIGHT_GRID,
-    num_grid: int = DEFAULT_TWIST_GRID,
-) -> RegionBoundaries:
-    """Region boundaries along a sweep, each located by bisection on the design parameter
-    between the two neighbouring `values` whose regions differ.
-
-    All brackets are refined together, and each step re-uses the sweep's own compiled batch:
-    with ``B`` values and ``K`` brackets, one step classifies ``B // K`` interior points per
-    bracket (multisection: bisection with ``B // K + 1`` sub-intervals), so a step shrinks every
-    bracket by that factor and nothing new is compiled.
-
-    **Arguments:** as `stability_sweep`; `sweep` reuses its result; `tol` is the final bracket
-    width (default ``0.01°`` in radians for ``delta0``, ``0.001`` for ``R0``).
-
-    **Returns:** a `RegionBoundaries` (concrete arrays; not jittable, the number of boundaries
-    is data-dependent).
-    """
-    if param not in DESIGN_PARAMS:
-        raise ValueError(f"param must be one of {DESIGN_PARAMS}, got {param!r}")
-    dtype = jnp.result_type(getattr(base, param))
-    values = _check_values(values, dtype, param)
-    if tol is None:
-        tol = math.radians(0.01) if param == "delta0" else 1e-3
-    if not tol > 0:
-        raise ValueError(f"tol must be > 0, got {tol}")
-    which = jnp.asarray(DESIGN_PARAMS.index(param))
-    if sweep is None:
-        sweep = _sweep_program(base, which, values, num_heights, num_grid)
-    regions = np.asarray(sweep.region)
-    if regions.shape != values.shape:
-        raise ValueError(f"sweep holds {regions.shape} designs for values of shape "
-                         f"{values.shape}")
-    vals = np.asarray(values)
-    idx = np.nonzero(regions[:-1] != regions[1:])[0]
-    if idx.size == 0:
-        empty = jnp.zeros((0,), dtype)
-        return RegionBoundaries(empty, empty.astype(jnp.int32), empty.astype(jnp.int32), empty)
-    B, K = vals.size, idx.size
-    per = B // K
-    frac = np.arange(1, per + 1) / (per + 1)
-    lo, hi = vals[idx].astype(float), vals[idx + 1].astype(float)
-    r_lo, r_hi = regions[idx], regions[idx + 1]
-    rows = np.arange(K)
-    for _ in range(64):
-        if np.max(np.abs(hi - lo)) <= tol:
-            break
-        pts = lo[:, None] + (hi - lo)[:, None] * frac[None, :]  # (K, per)
-        batch = np.concatenate([pts.ravel(), np.full(B - K * per, pts[-1, -1])])
-        reg = np.asarray(_sweep_program(base, which, jnp.asarray(batch, dtype), num_heights,
-                                        num_grid).region)[: K * per].reshape(K, per)
-        changed = reg != r_lo[:, None]
-        j = np.argmax(changed, axis=1)
-        found = changed[rows, j]
-        new_hi = np.where(found, pts[rows, j], hi)
-        new_lo = np.where(found, np.where(j > 0, pts[rows, np.maximum(j - 1, 0)], lo),
-                          pts[:, -1])
-        lo, hi = new_lo, new_hi
-    if param == "delta0":
-        lo, hi, r_lo, r_hi = _merge_at_merger(lo, hi, r_lo, r_hi, base.n)
-    return RegionBoundaries(
-        value=jnp.asarray(0.5 * (lo + hi), dtype),
-        from_region=jnp.asarray(r_lo, jnp.int32),
-        to_region=jnp.asarray(r_hi, jnp.int32),
-        width=jnp.asarray(np.abs(hi - lo), dtype),
-    )
-
-
-@eqx.filter_jit
-def _energy_map_program(base, which, values, heights, num_grid):
-    return jax.vmap(
-        lambda v: energy_path(_set_design(base, which, v), heights, num_grid=num_grid).energy
-    )(values)
-
-
-def energy_map(
-    param: str,
-    values: Float[Array, " B"],
-    base: KreslingModule,
-    heights: Float[Array, " H"],
-    *,
-    num_grid: int = DEFAULT_TWIST_GRID,
-) -> Float[Array, "B H"]:
-    """Energy ``E(p3)`` along the minimum-energy path for every design of a sweep of `param`
-    (``"delta0"`` radians, or ``"R0"``) at the given heights: ``(B, H)`` (docs/model.md, "The paper's scenes", scene 2)."""
-    if param not in DESIGN_PARAMS:
-        raise ValueError(f"param must be one of {DESIGN_PARAMS}, got {param!r}")
-    values = _check_values(values, jnp.result_type(getattr(base, param)), param)
-    heights = _check_values(heights, values.dtype)
-    return _energy_map_program(base, jnp.asarray(DESIGN_PARAMS.index(param)), values, heights,
-                               num_grid)
-
-
-# Readable summaries (`__repr__` of the result classes above)
-
 def _region_names(region):
     arr = concrete(region)
     if arr is None:
@@ -735,23 +414,3 @@ def _repr_well_criterion(w) -> str:
               ("extended_above", None), ("ok", None)]
     return pretty_repr(w, fields, title=title,
                        notes=['see docs/model.md, "Outcome and basin criterion"'])
-
-
-def _repr_path_point(p) -> str:
-    batch = batch_shape(p.height)
-    title = "PathPoint (minimum-energy path)" + (f", shape {batch}" if batch else "")
-    fields = [("height", LENGTH), ("phi", ANGLE), ("gamma", ANGLE), ("energy", ENERGY),
-              ("strain_vertical", DIMENSIONLESS), ("strain_diagonal", DIMENSIONLESS),
-              ("ok", None)]
-    return pretty_repr(p, fields, title=title, notes=[UNITS_LEGEND])
-
-
-def _repr_region_boundaries(b) -> str:
-    fields = [("value", "rad if delta0 was swept, h0 if R0", lambda: b.value),
-              ("value in degrees", "deg (if delta0 was swept)",
-               lambda: np.round(np.degrees(concrete(b.value)), 4) + 0.0),
-              ("from_region", None, lambda: _region_names(b.from_region)),
-              ("to_region", None, lambda: _region_names(b.to_region)),
-              ("width", "(bracket: error bound on value, same unit)")]
-    n = safe(lambda: str(int(np.shape(b.value)[0])), "?")
-    return pretty_repr(b, fields, title=f"RegionBoundaries ({n} boundaries)")

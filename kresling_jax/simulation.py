@@ -50,6 +50,16 @@ SOLVERS = {
     "kvaerno5": diffrax.Kvaerno5,
 }
 IMPLICIT_SOLVERS = ("kvaerno5",)
+# Default step-size tolerances ``(rtol, atol)`` per float dtype: float32 gets ones it can reach
+# (its unit roundoff is 6e-8, so 1e-8 would only exhaust the step budget).
+DEFAULT_TOLERANCES = {"float64": (1e-8, 1e-10), "float32": (1e-5, 1e-7)}
+
+
+def default_tolerances(dtype) -> tuple[float, float]:
+    """The default ``(rtol, atol)`` of a run in `dtype` (`DEFAULT_TOLERANCES`)."""
+    return DEFAULT_TOLERANCES[jnp.dtype(dtype).name]
+
+
 # New vector-field evaluations per attempted step of the explicit solvers (FSAL tableaus).
 _EVALS_PER_STEP = {"tsit5": 6, "dopri5": 6, "dopri8": 13, "bosh3": 3}
 
@@ -269,8 +279,8 @@ def simulate(
     model: str = "full",
     ts: Float[Array, " T"] | None = None,
     solver: str = "tsit5",
-    rtol: float = 1e-8,
-    atol: float = 1e-10,
+    rtol: float | None = None,
+    atol: float | None = None,
     max_steps: int = 16384,
     settle_tol: float | None = None,
     dt0: float | None = None,
@@ -294,7 +304,8 @@ def simulate(
       the caller's `jax.jit` a violation gives ``Status.nonfinite``.
     - `solver`: ``"tsit5"`` (default), ``"dopri5"``, ``"dopri8"``, ``"bosh3"`` or ``"kvaerno5"``
       (implicit, for stiff chains such as large ``r_k``).
-    - `rtol`, `atol`: step-size controller tolerances (defaults ``1e-8``, ``1e-10``).
+    - `rtol`, `atol`: step-size controller tolerances (default `default_tolerances` of the run's
+      dtype: ``1e-8``, ``1e-10`` in float64; ``1e-5``, ``1e-7`` in float32).
     - `max_steps`: step budget (default 16384); reaching it is reported as ``Status.max_steps``.
     - `settle_tol`: if given, stop as soon as ``max |dy/dt| < settle_tol`` (velocities *and*
       accelerations small: the structure is at rest in an equilibrium); saved times after that
@@ -316,10 +327,14 @@ def simulate(
 
     **Returns:** a `Solution`.
     """
+    y0 = jnp.asarray(y0)
+    if jnp.issubdtype(y0.dtype, jnp.floating) and (rtol is None or atol is None):
+        rtol0, atol0 = default_tolerances(y0.dtype)
+        rtol = rtol0 if rtol is None else rtol
+        atol = atol0 if atol is None else atol
     _check_options(model, solver, rtol, atol, max_steps, settle_tol)
     check_loads(loads, ch, model)
     size = FULL_STATE_SIZE if model == "full" else AXIAL_STATE_SIZE
-    y0 = jnp.asarray(y0)
     if y0.shape != (ch.num_modules, size):
         raise ValueError(
             f"y0 must have shape ({ch.num_modules}, {size}) for model={model!r} with "

@@ -87,11 +87,23 @@ _RESET = ("%reset -f\nimport os\nos.chdir({here!r})\nimport jax\n"
 def start_kernel(*, quick: bool):
     """A started ``python3`` kernel in ``notebooks/`` for `execute`'s `km`, to run several
     notebooks one after the other (the caller shuts it down: ``km.shutdown_kernel()``)."""
-    from jupyter_client.manager import KernelManager
-
-    km = KernelManager(kernel_name="python3")
+    km = _kernel_manager()
     km.start_kernel(cwd=str(HERE), env={**os.environ, **_environment(quick)})
     return km
+
+
+def _kernel_manager():
+    """A kernel manager whose kernel talks over local sockets in a private temporary folder
+    (IPC transport), not unencrypted TCP."""
+    import atexit
+    import shutil
+    import tempfile
+
+    from jupyter_client.manager import KernelManager
+
+    folder = tempfile.mkdtemp(prefix="kresling-kernel-")
+    atexit.register(shutil.rmtree, folder, True)
+    return KernelManager(kernel_name="python3", transport="ipc", ip=os.path.join(folder, "k"))
 
 
 def execute(path: Path, *, quick: bool, timeout: int | None,
@@ -119,9 +131,13 @@ def execute(path: Path, *, quick: bool, timeout: int | None,
     saved = {k: env.get(k) for k in _environment(quick)}
     env.update(_environment(quick))
     try:
-        client = NotebookClient(nb, timeout=timeout, kernel_name="python3",
-                                resources=resources)
-        client.execute()
+        km = _kernel_manager()
+        client = NotebookClient(nb, timeout=timeout, km=km, resources=resources)
+        try:
+            client.execute()
+        finally:
+            if km.has_kernel:
+                km.shutdown_kernel(now=True)
     finally:
         for k, v in saved.items():
             if v is None:

@@ -162,9 +162,14 @@ def test_outcome_vmaps_over_runs():
 
 
 def test_cli_run_reports_outcome(tmp_path, capsys):
-    assert main(["run", "single55", "--out", str(tmp_path / "a"), "--json", "--t1", "5"]) == 0
+    assert main(["run", "single55", "--out", str(tmp_path / "a"), "--json", "--t1", "5",
+                 "--no-until-decided"]) == 0
     s = json.loads(capsys.readouterr().out)
     assert s["outcome"] == ["undecided"] and s["decided_at"] is None and s["deployed"] == [False]
+    # By default the run goes on until the outcome is decided, and says how far it ran.
+    assert main(["run", "single55", "--out", str(tmp_path / "c"), "--t1", "5"]) == 0
+    text = capsys.readouterr().out
+    assert "ran on to t1 = 160 to decide it (the scene's t1 = 5" in text
     assert main(["run", "single55", "--out", str(tmp_path / "b"), "--json"]) == 0
     s = json.loads(capsys.readouterr().out)
     run = scenes.run_scene(scenes.get_scene("single55"))

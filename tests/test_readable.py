@@ -162,7 +162,8 @@ def test_described_npz_names_a_unit_for_every_array(tmp_path):
 
 def test_cli_run_trajectory_is_self_describing_and_unsettled_run_warns(tmp_path, capsys):
     out = tmp_path / "run"
-    assert main(["run", "single55", "--t1", "5", "--json", "--out", str(out)]) == 0
+    assert main(["run", "single55", "--t1", "5", "--no-until-decided", "--json",
+                 "--out", str(out)]) == 0
     captured = capsys.readouterr()
     summary = json.loads(captured.out)
     (line,) = [ln for ln in captured.err.splitlines() if "did not settle" in ln]

@@ -58,8 +58,8 @@ def test_disabled_cache_writes_nothing_and_default_emitters_agree(tmp_path):
     # The command runs with XLA's default CPU emitters (its XLA_FLAGS name the choice, so the
     # command keeps it); the suite compiles with the faster-compiling ones. Same physics.
     env = _env(tmp_path, KRESLING_CACHE_DIR="none", XLA_FLAGS=f"{xla.FLAG}=true")
-    cmd = [sys.executable, "-m", "kresling_jax", "run", "single55", "--t1", "1", "--json",
-           "--out", str(tmp_path / "run")]
+    cmd = [sys.executable, "-m", "kresling_jax", "run", "single55", "--t1", "1",
+           "--no-until-decided", "--json", "--out", str(tmp_path / "run")]
     out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True, timeout=600)
     assert not list(tmp_path.rglob("kresling_jax"))
     assert not [p for p in tmp_path.rglob("*-cache") if p.is_file()]  # no JAX cache entry
@@ -143,7 +143,7 @@ if sys.argv[1] == "second":
 which, out = sys.argv[1:3]
 kresling("basin", "--start", "50", "--stop", "66", "--num", "3", "--compression-num", "4",
          "--rtol", "1e-6" if which == "first" else "1e-7", "--json", "--out", out)
-kresling("run", "single55", "--t1", "2", "--json", "--out", out + "-run")
+kresling("run", "single55", "--t1", "2", "--no-until-decided", "--json", "--out", out + "-run")
 kresling("grad", "stored_energy", "--compression", "0.6", "--json")
 assert gc.get_freeze_count() > 0
 """

@@ -111,7 +111,7 @@ def test_cli_scenes_lists_presets(capsys):
 def test_cli_run_json_and_files(tmp_path, capsys):
     out_dir = tmp_path / "run"
     code = main(["run", "single55", "--out", str(out_dir), "--json", "--t1", "20",
-                 "--rtol", "1e-6", "--atol", "1e-8"])
+                 "--no-until-decided", "--rtol", "1e-6", "--atol", "1e-8"])
     assert code == 0
     rep = json.loads(capsys.readouterr().out)
     for key in ("model", "final_heights", "final_twists", "deployed", "t_final", "num_steps",

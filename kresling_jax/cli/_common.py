@@ -9,14 +9,20 @@ import sys
 
 import numpy as np
 
-from ..simulation import SOLVERS
+from ..simulation import DEFAULT_TOLERANCES, SOLVERS
 
 
-def add_solver_options(p: argparse.ArgumentParser, *, rtol: float = 1e-8, atol: float = 1e-10):
+def add_solver_options(p: argparse.ArgumentParser, *, rtol: float | None = None,
+                       atol: float | None = None):
+    """``--solver``, ``--rtol``, ``--atol`` and ``--precision``; without `rtol`/`atol` the
+    tolerances default per precision (`kresling_jax.simulation.DEFAULT_TOLERANCES`)."""
+    f64, f32 = DEFAULT_TOLERANCES["float64"], DEFAULT_TOLERANCES["float32"]
     p.add_argument("--solver", choices=sorted(SOLVERS), default="tsit5",
                    help="ODE solver (default tsit5)")
-    p.add_argument("--rtol", type=float, default=rtol, help=f"relative tolerance (default {rtol})")
-    p.add_argument("--atol", type=float, default=atol, help=f"absolute tolerance (default {atol})")
+    p.add_argument("--rtol", type=float, default=rtol, help="relative tolerance (default "
+                   + (f"{rtol:g}" if rtol else f"{f64[0]:g} in f64, {f32[0]:g} in f32") + ")")
+    p.add_argument("--atol", type=float, default=atol, help="absolute tolerance (default "
+                   + (f"{atol:g}" if atol else f"{f64[1]:g} in f64, {f32[1]:g} in f32") + ")")
     p.add_argument("--precision", choices=("f64", "f32"), default="f64",
                    help="floating-point precision (default f64)")
 

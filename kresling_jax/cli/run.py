@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 import time
 from pathlib import Path
@@ -31,9 +32,10 @@ def register(sub) -> None:
     p.add_argument("--t1", type=float, default=None,
                    help="override the scene's duration (time units sqrt(m/k_a))")
     p.add_argument("--max-steps", type=int, default=65536, help="solver step budget")
-    p.add_argument("--until-decided", action="store_true",
+    p.add_argument("--until-decided", action=argparse.BooleanOptionalAction, default=True,
                    help="if the outcome is still undecided at t1, run again with the duration "
-                   "doubled until it is decided or the duration would pass --t-max")
+                   "doubled until it is decided or the duration would pass --t-max (default "
+                   "on; --no-until-decided stops at t1)")
     p.add_argument("--t-max", type=float, default=1e4,
                    help="cap on the duration with --until-decided (default 10000)")
     p.add_argument("--animate", action="store_true",
@@ -74,13 +76,16 @@ def _run(args) -> int:
         "deployed": np.asarray(res.deployed),
         "inverted": facts["inverted"],
         "t_final": float(sol.t_final),
+        "t1": float(res.scene.t1),
+        "scene_t1": float(sc.t1 if args.t1 is None else args.t1),
         "num_steps": int(sol.num_steps),
         "num_accepted_steps": int(sol.num_accepted_steps),
         "num_rejected_steps": int(sol.num_rejected_steps),
         "solver": args.solver,
-        "rtol": args.rtol,
-        "atol": args.atol,
+        "rtol": res.rtol,
+        "atol": res.atol,
         "precision": args.precision,
+        "until_decided": bool(args.until_decided),
         "wall_time_s": wall,
         "out": str(out),
     }
@@ -115,9 +120,25 @@ def _run(args) -> int:
         _print_summary(summary)
     _warn_unsettled(args, res, rate)
     if not summary["ok"]:
-        print(f"kresling run: error: {summary['status']}", file=sys.stderr)
+        print(f"kresling run: error: {_failure_advice(summary, args)}", file=sys.stderr)
         return 1
     return 0
+
+
+def _failure_advice(s: dict, args) -> str:
+    """What a failed run's status means and which option can help."""
+    at = f"at t = {s['t_final']:.4g} after {s['num_steps']} steps"
+    if s["status"] == "max_steps":
+        tol = (f"--rtol {s['rtol']:g}/--atol {s['atol']:g}"
+               + (" (float32 cannot resolve tolerances much below 1e-6)"
+                  if args.precision == "f32" else ""))
+        return (f"max_steps: the solver used its --max-steps {args.max_steps} {at}; raise "
+                f"--max-steps or loosen {tol}")
+    if s["status"] == "nonfinite":
+        return (f"nonfinite: the state became NaN or Inf {at} (a kick or load too large for "
+                "the model, or a tolerance too loose: try a smaller --rtol)")
+    return (f"{s['status']}: the solver failed {at} (its step size collapsed); try "
+            "--solver kvaerno5 for a stiff design or a smaller --rtol")
 
 
 def _print_summary(s: dict) -> None:
@@ -132,8 +153,13 @@ def _print_summary(s: dict) -> None:
         when = ("undecided: a loaded scene is decided only once it has settled (driven scenes "
                 "never are)")
     else:
-        when = "undecided: the energy criterion has not decided it yet (try --until-decided)"
+        when = ("undecided: the energy criterion has not decided it by --t-max (try a larger "
+                "--t-max)" if s["until_decided"] else "undecided: the energy criterion has not "
+                "decided it yet (drop --no-until-decided)")
     print(f"outcome {when}")
+    if s["t1"] > s["scene_t1"]:
+        print(f"ran on to t1 = {s['t1']:g} to decide it (the scene's t1 = {s['scene_t1']:g}; "
+              "--no-until-decided stops there)")
     print("module  height   twist(deg)  outcome")
     for j, (h, g, o) in enumerate(zip(s["final_heights"], s["final_twists"], s["outcome"]),
                                   start=1):
@@ -196,7 +222,7 @@ def _trajectory_metadata(args, res, summary: dict) -> dict:
         states_layout=layout,
         euler_angles=_io.CONVENTIONS["euler_angles"],
         conventions=_io.CONVENTIONS,
-        solver=dict(name=args.solver, rtol=args.rtol, atol=args.atol,
+        solver=dict(name=args.solver, rtol=res.rtol, atol=res.atol,
                     precision=args.precision, max_steps=args.max_steps,
                     settle_tol=res.scene.settle_tol),
         status=summary["status"], status_message=Status[sol.status],
@@ -244,5 +270,7 @@ def _warn_unsettled(args, res, rate: float) -> None:
         # which `final_max_rate` in the summary reports. Nothing for the user to fix.
         return
     decided = ", and the outcome is still undecided"
+    advice = ("a larger --t-max" if args.until_decided
+              else "dropping --no-until-decided, or a longer --t1")
     warn("run", "--t1", f"the run did not settle: still moving at t1 = {t:g} ({why}){decided}; "
-         f"try --until-decided or a longer --t1 (e.g. --t1 {4 * t:g})")
+         f"try {advice} (e.g. --t-max {4 * t:g})")

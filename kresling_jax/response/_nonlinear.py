@@ -16,7 +16,7 @@ from ..geometry import Chain, KreslingModule, chain
 from ..loads import BaseMotion, Loads
 from ..loads import loads as make_loads
 from ..rotations import euler_rate_matrix
-from ..simulation import SOLVERS, STATUS_NAMES, Solution, Status, simulate
+from ..simulation import SOLVERS, STATUS_NAMES, Solution, Status, default_tolerances, simulate
 from ._linear import (
     STARTS,
     SWEEPS,
@@ -175,8 +175,8 @@ def nonlinear_response(
     loads: Loads | None = None,
     model: str = "auto",
     solver: str = "tsit5",
-    rtol: float = 1e-8,
-    atol: float = 1e-10,
+    rtol: float | None = None,
+    atol: float | None = None,
     max_steps: int = 65536,
 ) -> NonlinearResponse:
     """Steady-state amplitude ratio under harmonic base motion, from batched simulations.
@@ -221,10 +221,13 @@ def nonlinear_response(
         raise ValueError(f"cycles must be >= measure_cycles = {measure_cycles}, got {cycles}")
     if solver not in SOLVERS:
         raise ValueError(f"solver must be one of {tuple(SOLVERS)}, got {solver!r}")
+    coords = jnp.asarray(coords)
+    rtol0, atol0 = default_tolerances(coords.dtype)
+    rtol = rtol0 if rtol is None else rtol
+    atol = atol0 if atol is None else atol
     for name, v in (("rtol", rtol), ("atol", atol)):
         if not isinstance(v, (int, float)) or not 0 < v < 1:
             raise ValueError(f"{name} must be a number in (0, 1), got {v!r}")
-    coords = jnp.asarray(coords)
     if coords.shape != (ch.num_modules, 6):
         raise ValueError(f"coords must have shape ({ch.num_modules}, 6), got {coords.shape}")
     dtype = coords.dtype

@@ -13,7 +13,15 @@ import numpy as np
 
 from .._runtime import programs
 from .._types import Array, Bool, Float
-from ..simulation import MODELS, SOLVERS, Solution, _check_options, simulate, state_rate
+from ..simulation import (
+    MODELS,
+    SOLVERS,
+    Solution,
+    _check_options,
+    default_tolerances,
+    simulate,
+    state_rate,
+)
 from ._initial import _with_kicks, choose_model, initial_pose
 from ._outcome import ChainCriterion, Outcome, chain_criterion, outcome_names, outcome_of
 from ._scene import Scene
@@ -104,8 +112,8 @@ def run_scene(
     *,
     model: str = "auto",
     solver: str = "tsit5",
-    rtol: float = 1e-8,
-    atol: float = 1e-10,
+    rtol: float | None = None,
+    atol: float | None = None,
     precision: str | None = None,
     max_steps: int = 65536,
     t1: float | None = None,
@@ -118,7 +126,8 @@ def run_scene(
 
     - `sc`: the `Scene`.
     - `model`: ``"auto"`` (default), ``"axial"`` or ``"full"``; see `choose_model`.
-    - `solver`, `rtol`, `atol`, `max_steps`: passed to `kresling_jax.simulate`.
+    - `solver`, `rtol`, `atol`, `max_steps`: passed to `kresling_jax.simulate` (default tolerances
+      per precision: `kresling_jax.simulation.default_tolerances`).
     - `precision`: ``"f64"``, ``"f32"`` or None (default: the scene's dtype). ``"f64"`` needs
       ``jax_enable_x64``.
     - `t1`: override the scene's duration.
@@ -151,10 +160,13 @@ def run_scene(
         dtype = jnp.float64 if precision == "f64" else jnp.float32
         sc = jax.tree_util.tree_map(
             lambda x: x.astype(dtype) if eqx.is_inexact_array(x) else x, sc)
+    dtype = sc.compression.dtype
+    rtol0, atol0 = default_tolerances(dtype)
+    rtol = rtol0 if rtol is None else rtol
+    atol = atol0 if atol is None else atol
     _check_options(model if model in MODELS else "full", solver, rtol, atol, max_steps,
                    sc.settle_tol)
     chosen, reason = choose_model(sc, model)
-    dtype = sc.compression.dtype
     options = _RunOptions(model=chosen, solver=solver, max_steps=int(max_steps),
                           axisymmetric=bool(sc.chain.is_uniform),
                           rtol=jnp.asarray(rtol, dtype), atol=jnp.asarray(atol, dtype),

@@ -11,6 +11,7 @@ degrees).
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import io
 import json
@@ -64,15 +65,44 @@ def save_figure(path: str | Path, fig, **kwargs) -> Path:
     return atomic_write_bytes(path, buf.getvalue())
 
 
-def prepare_out_dir(out: str | Path, force: bool) -> Path:
-    """Create an output directory; refuse to reuse a non-empty one unless `force`."""
+def prepare_out_dir(out: str | Path, force: bool, *, resume: bool = False) -> Path:
+    """Create the output directory `out` (``--out``) and check that it takes files: one probe
+    file is written and deleted, so that a directory that cannot be written is found before
+    any computation, not after it. A directory that already holds files is refused unless
+    `force` (overwrite them) or `resume` (a computation that picks up what is there). Errors
+    are `ValueError`s naming ``--out``; a directory this call created is removed again when
+    the probe fails."""
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} exists and is not a directory")
-    if out.is_dir() and any(out.iterdir()) and not force:
+    if out.is_dir() and any(out.iterdir()) and not (force or resume):
         raise ValueError(f"--out {out} already holds results; pass --force to overwrite them")
-    out.mkdir(parents=True, exist_ok=True)
+    made = not out.exists()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ValueError(f"--out {out} cannot be created: {err.strerror or err}") from None
+    probe = out / f".kresling-write-probe-{os.getpid()}"
+    try:
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as err:
+        if made:
+            with contextlib.suppress(OSError):
+                out.rmdir()
+        raise ValueError(f"--out {out} is not writable ({err.strerror or err}); choose "
+                         "another directory") from None
     return out
+
+
+def remove_if_empty(out: str | Path) -> bool:
+    """Remove the directory `out` if it exists and is empty; **returns** whether it did."""
+    out = Path(out)
+    try:
+        out.rmdir()
+    except OSError:  # absent, not empty, or not ours to remove
+        return False
+    return True
 
 
 # --------------------------------------------------------------------------------------------

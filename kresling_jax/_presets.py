@@ -46,9 +46,9 @@ PRESETS: dict[str, dict] = {
                    description=("fig10a with a larger kick of the top panel: "
                                 "ṗ3 = 0.1, ω2 = 0.4 (the paper's Fig. 12)")),
     "fig12c": dict(_PAPER, delta0_deg=55.0, compression=0.225,
-                   defects=[dict(module=m, family="vertical", trusses=[0, 1], stiffness=0.5,
+                   defects=[dict(module=m, family="vertical", trusses=[1, 2], stiffness=0.5,
                                  damping=0.5) for m in range(1, 5)],
-                   description=("fig10a, no kick, vertical trusses 0 and 1 (one side) of every "
+                   description=("fig10a, no kick, vertical trusses 1 and 2 (one side) of every "
                                 "module at 50 % stiffness and damping (the paper's Fig. 12; the "
                                 "damaged side runs the height of the tube: our choice)")),
     "single55": dict(_PAPER, modules=1, delta0_deg=55.0, compression=0.225,

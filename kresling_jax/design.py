@@ -38,6 +38,7 @@ from ._format import (
     gradient_unit,
     pretty_repr,
 )
+from ._checks import check_compression, check_duration, check_tolerance
 from ._runtime import programs
 from ._types import Array, Bool, Float
 from .energy import module_energy
@@ -437,16 +438,16 @@ def value_and_grad(name: str, mod: KreslingModule, *, params: Sequence[str] = ("
             raise ValueError(f"unknown option {key!r} for quantity {name!r}")
     if "compression" in options and name not in USES_COMPRESSION:
         raise ValueError(f"quantity {name!r} takes no compression")
-    if "compression" in options and not float(options["compression"]) > 0:
-        raise ValueError(f"compression must be > 0, got {options['compression']!r}")
+    if "compression" in options:
+        check_compression("compression", options["compression"])
     if name != "deployed_height" and ("t1" in options or "rtol" in options
                                       or "atol" in options):
         raise ValueError(f"quantity {name!r} takes no t1/rtol/atol")
     for key in ("rtol", "atol"):
-        if key in options and not 0 < float(options[key]) < 1:
-            raise ValueError(f"{key} must be a number in (0, 1), got {options[key]!r}")
-    if "t1" in options and not float(options["t1"]) > 0:
-        raise ValueError(f"t1 must be > 0, got {options['t1']!r}")
+        if key in options:
+            check_tolerance(key, options[key])
+    if "t1" in options:
+        check_duration("t1", options["t1"])
     mod = _canonical(mod)
     dtype = mod.R0.dtype
     opts = _GradOptions(

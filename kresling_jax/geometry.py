@@ -52,7 +52,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from ._checks import is_traced
+from ._checks import check_delta0, check_real, check_sides, is_traced
 from ._types import Array, Float, Int, RealLike
 
 DAMPING_RULES = ("critical", "upright", "axial_mode", "folding_mode", "absolute")
@@ -69,31 +69,7 @@ TRUSS_FAMILIES = ("vertical", "diagonal")
 
 def _check_real(name: str, value, *, low=None, high=None, low_open=False, allow_array=True):
     """Raise a ValueError naming ``name`` if a concrete value is non-finite or out of range."""
-    if is_traced(value):
-        return
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise TypeError(f"{name} must be a real number, got {value!r}") from None
-    if not allow_array and arr.ndim != 0:
-        raise ValueError(f"{name} must be a scalar, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    if low is not None:
-        bad = arr <= low if low_open else arr < low
-        if np.any(bad):
-            rng = f"> {low}" if low_open else f">= {low}"
-            raise ValueError(f"{name} must be {rng}, got {value!r}")
-    if high is not None and np.any(arr > high):
-        raise ValueError(f"{name} must be <= {high}, got {value!r}")
-
-
-def _check_n(n) -> int:
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)):
-        raise TypeError(f"n (number of polygon sides) must be an integer >= 3, got {n!r}")
-    if n < 3:
-        raise ValueError(f"n (number of polygon sides) must be an integer >= 3, got {n}")
-    return int(n)
+    check_real(name, value, low=low, high=high, low_open=low_open, scalar=not allow_array)
 
 
 def _check_chirality(c) -> int:
@@ -159,12 +135,14 @@ def module(
 
     **Arguments:** (defaults: the paper's tote, ``n = 8``, ``R0 = 0.917``, ``δ0 = 55°``)
 
-    - `n`: number of polygon sides, integer ``>= 3``.
-    - `R0`: panel circumradius (in stress-free heights), ``> 0``.
-    - `delta0`: stress-free twist in **radians**; any finite value (``0 < δ0 < π - 2π/n`` is the
-      physically meaningful range, values outside it are allowed for studies).
-    - `r_k`: stiffness ratio ``k_b/k_a``, ``> 0``.
-    - `r_c`: damping ratio ``c_b/c_a``, ``>= 0``.
+    - `n`: number of polygon sides, integer in ``[3, 1024]``.
+    - `R0`: panel circumradius (in stress-free heights), finite, ``> 0``.
+    - `delta0`: stress-free twist in **radians**, in ``[0, π − 2π/n)`` (``[0, 135°)`` for
+      ``n = 8``): 0 is the untwisted prism; at ``π − 2π/n`` a diagonal truss spans the panels'
+      diameter (docs/model.md, "Allowed ranges"); the sign of the twist is `chirality`. A value
+      beyond ``π`` is refused as degrees given for radians (pass ``np.radians(55.0)``).
+    - `r_k`: stiffness ratio ``k_b/k_a``, finite, ``> 0``.
+    - `r_c`: damping ratio ``c_b/c_a``, finite, ``>= 0`` (0: undamped diagonals).
     - `chirality`: ``+1`` (default) or ``-1``.
 
     **Returns:** a `KreslingModule` whose parameters share one dtype, that of the floating
@@ -172,9 +150,9 @@ def module(
     a float32 module), never weakly typed, so a design given as Python or as NumPy numbers
     compiles the same programs. Raises `ValueError`/`TypeError` naming the bad parameter.
     """
-    n = _check_n(n)
+    n = check_sides("n", n)
     _check_real("R0", R0, low=0.0, low_open=True)
-    _check_real("delta0", delta0)
+    check_delta0("delta0", delta0, n)
     _check_real("r_k", r_k, low=0.0, low_open=True)
     _check_real("r_c", r_c, low=0.0)
     chirality = _check_chirality(chirality)
@@ -362,16 +340,20 @@ class Chain(eqx.Module):
 
         **Arguments:**
 
-        - `module`: module index, ``0 <= module < N`` (0 is the bottom module).
+        - `module`: module index, **0-based**, ``0 <= module < N`` (0 is the bottom module; TOML
+          scenes count from 1).
         - `family`: ``"vertical"`` or ``"diagonal"``.
-        - `truss`: truss index or indices, ``0 <= i < n``.
+        - `truss`: truss index or indices, **0-based**, ``0 <= i < n`` (truss ``i`` starts at
+          lower node ``i``; TOML scenes count from 1).
         - `stiffness`, `damping`: factors applied to those trusses (``>= 0``).
         """
         N = self.num_modules
         if isinstance(module, bool) or not isinstance(module, (int, np.integer)):
-            raise TypeError(f"module must be an integer index, got {module!r}")
+            raise TypeError(f"module must be an integer index (0-based: 0 is the bottom module), "
+                            f"got {module!r}")
         if not 0 <= module < N:
-            raise ValueError(f"module must be in [0, {N - 1}], got {module}")
+            raise ValueError(f"module must be in [0, {N - 1}] (0-based: 0 is the bottom "
+                             f"module), got {module}")
         if family not in TRUSS_FAMILIES:
             raise ValueError(f"family must be one of {TRUSS_FAMILIES}, got {family!r}")
         if isinstance(truss, (int, np.integer)):
@@ -384,7 +366,8 @@ class Chain(eqx.Module):
             raise ValueError("truss must name at least one truss index, got an empty sequence")
         for i in idx:
             if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < self.n:
-                raise ValueError(f"truss index must be an integer in [0, {self.n - 1}], got {i!r}")
+                raise ValueError(f"truss index must be an integer in [0, {self.n - 1}] (0-based),"
+                                 f" got {i!r}")
         for name, factor in (("stiffness", stiffness), ("damping", damping)):
             _check_real(name, factor, low=0.0)
             if not is_traced(factor) and np.ndim(factor) not in (0,) and np.shape(factor) != (
@@ -433,7 +416,7 @@ def chain(
     - `mass`: panel mass (default 1, the paper's). Give at most one of `mass` or `density`.
     - `density`: planar density ``ρ/ρ0``; then ``m = ρ/ρ0 · π R0²``.
     - `contact_stiffness`: panel-contact stiffness ``k_c >= 0`` (0 = no contact, default).
-    - `thickness`: panel-contact thickness ``t0 > 0`` (default 0.02).
+    - `thickness`: panel-contact thickness ``t0`` in ``(0, 1)`` (default 0.02).
     - `inertia`: ``"disk"`` (default, ``I_B = m R0²/4 · diag(1, 1, 2)``) or ``"ring"`` (mass
       at the rim, ``m R0²/2 · diag(1, 1, 2)``).
     """
@@ -476,7 +459,8 @@ def chain(
         raise ValueError(f"inertia must be one of {INERTIA_RULES}, got {inertia!r}")
     _check_real("damping_scale", damping_scale, low=0.0)
     _check_real("contact_stiffness", contact_stiffness, low=0.0)
-    _check_real("thickness", thickness, low=0.0, low_open=True)
+    check_real("thickness", thickness, low=0.0, high=1.0, low_open=True, high_open=True,
+               why="a module at its stress-free height 1 is clear of contact")
     if mass is not None and density is not None:
         raise ValueError("give at most one of mass and density")
     R0 = first.R0

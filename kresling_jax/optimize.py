@@ -24,6 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from ._checks import check_delta0, check_real
 from ._format import ANGLE, DIMENSIONLESS, LENGTH, concrete, pretty_repr
 from ._types import Array, Bool, Float
 from .design import check_params, with_params
@@ -135,7 +136,9 @@ def optimize(
       `mod` (the `base` with `params` set). Pass problem data through `args` (a pytree of
       arrays), not by closure, so that one compilation serves every value.
     - `x0`: ``(S, P)`` starting points (or ``(P,)`` for one), strictly inside `bounds`.
-    - `bounds`: ``P`` pairs ``(lo, hi)`` with ``lo < hi`` (radians for ``delta0``).
+    - `bounds`: ``P`` pairs ``(lo, hi)`` with ``lo < hi`` (radians for ``delta0``), within the
+      parameter's allowed range (docs/model.md, "Allowed ranges": ``δ0`` in ``[0, π − 2π/n)``,
+      ``R0``, ``r_k`` ``> 0``, ``r_c >= 0``).
     - `base`: the module whose other fields are held fixed (``n`` is always fixed).
     - `params`: names of the design parameters, default ``("delta0", "R0")``.
     - `rtol`, `atol`: BFGS tolerances (inner solve); `ctol`: feasibility tolerance on ``g``;
@@ -156,6 +159,13 @@ def optimize(
     x0 = np.atleast_2d(np.asarray(x0, dtype=float))
     if x0.shape[1] != P:
         raise ValueError(f"x0 must have {P} columns (params {params}), got shape {x0.shape}")
+    for i, name in enumerate(params):  # the box within each parameter's allowed range
+        if name == "delta0":
+            check_delta0("bounds (delta0)", b[i], base.n)
+        elif name in ("R0", "r_k"):
+            check_real(f"bounds ({name})", b[i], low=0.0, low_open=True)
+        elif name == "r_c":
+            check_real(f"bounds ({name})", b[i], low=0.0)
     if np.any(x0 <= b[:, 0]) or np.any(x0 >= b[:, 1]):
         raise ValueError(f"x0 must lie strictly inside bounds {b.tolist()}, got {x0.tolist()}")
     for name, v in (("rtol", rtol), ("atol", atol), ("ctol", ctol), ("xtol", xtol),

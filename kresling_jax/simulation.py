@@ -301,7 +301,8 @@ def simulate(
       hold the final state. Default ``None`` (integrate to ``t1``).
     - `dt0`: initial step (default: chosen by diffrax).
     - `adjoint`: diffrax adjoint (default ``RecursiveCheckpointAdjoint``, reverse mode for
-      `jax.grad`). For gradients with respect to a few design parameters prefer
+      `jax.grad` only: `jax.jacfwd` or `jax.jvp` through it is a `TypeError` that names
+      ``adjoint=diffrax.ForwardMode()``). For gradients with respect to a few design parameters prefer
       ``diffrax.ForwardMode()`` with `jax.jacfwd`: it is cheaper and exact to the solver's
       accuracy, whereas reverse mode through the adaptive step controller drifts at very tight
       tolerances (measured with Tsit5 on one module: 6e-10 relative error at ``rtol = 1e-8``,
@@ -334,12 +335,24 @@ def simulate(
         _check_saved_times(ts, t1, dtype)
         ts = jnp.asarray(ts, dtype)
     # Tolerances travel as arrays: one compiled program serves every tolerance.
-    return _simulate(ch, y0, jnp.asarray(t1, dtype), ts, jnp.asarray(rtol, dtype),
-                     jnp.asarray(atol, dtype),
-                     None if settle_tol is None else jnp.asarray(settle_tol, dtype),
-                     None if dt0 is None else jnp.asarray(dt0, dtype), model=model,
-                     solver=solver, max_steps=max_steps, adjoint=adjoint, throw=throw,
-                     loads=loads)
+    try:
+        return _simulate(ch, y0, jnp.asarray(t1, dtype), ts, jnp.asarray(rtol, dtype),
+                         jnp.asarray(atol, dtype),
+                         None if settle_tol is None else jnp.asarray(settle_tol, dtype),
+                         None if dt0 is None else jnp.asarray(dt0, dtype), model=model,
+                         solver=solver, max_steps=max_steps, adjoint=adjoint, throw=throw,
+                         loads=loads)
+    except TypeError as err:
+        # Forward mode (jax.jvp, jax.jacfwd) meets the checkpointed loop of the default
+        # reverse-mode adjoint, a custom_vjp, while it traces: say what to pass instead.
+        if "custom_vjp" not in str(err) or not isinstance(
+                adjoint, (type(None), diffrax.RecursiveCheckpointAdjoint)):
+            raise
+        raise TypeError(
+            "simulate: forward-mode differentiation (jax.jvp, jax.jacfwd) needs "
+            "adjoint=diffrax.ForwardMode(); the default adjoint, "
+            "diffrax.RecursiveCheckpointAdjoint(), serves reverse mode (jax.grad, jax.vjp) only"
+        ) from None
 
 
 def _check_saved_times(ts, t1, dtype) -> None:

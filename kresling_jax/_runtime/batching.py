@@ -21,6 +21,10 @@ import numpy as np
 from . import programs
 
 MIN_BUCKET = 16
+# Entries per program call of `sweep`: a longer sweep runs in batches of this size, so that its
+# working arrays stay within memory and within XLA's index range (2**31 - 1 elements: a
+# stability sweep scatters into ~128 entries per design, past it above ~16.7M designs).
+MAX_BATCH = 2**16
 
 
 def bucket_size(n: int, minimum: int = MIN_BUCKET) -> int:
@@ -53,13 +57,22 @@ def sweep(name: str, fn, batched, *rest):
     """``fn(batched, *rest)`` for a `fn` whose every output leaf runs along the leading axis of
     `batched` (a pytree of arrays ``(B, ...)``): computed on `batched` padded to
     ``bucket_size(B)`` through the serialized program `name`
-    (`kresling_jax._runtime.programs.call`), and cut back to ``B``. `rest` holds the other
-    arguments: arrays, and static configuration as Python values (part of the program's key).
+    (`kresling_jax._runtime.programs.call`), and cut back to ``B``; above `MAX_BATCH` entries, in
+    batches of `MAX_BATCH` (one program), concatenated. `rest` holds the other arguments:
+    arrays, and static configuration as Python values (part of the program's key).
     """
     n = jax.tree_util.tree_leaves(batched)[0].shape[0]
-    out = programs.call(name, lambda a: fn(a[0], *a[1:]),
-                        (pad_leading(batched, bucket_size(n)), *rest))
-    return take_leading(out, n)
+    run = lambda a: fn(a[0], *a[1:])  # noqa: E731
+    if n <= MAX_BATCH:
+        return take_leading(programs.call(name, run, (pad_leading(batched, bucket_size(n)),
+                                                      *rest)), n)
+    parts = []
+    for s0 in range(0, n, MAX_BATCH):
+        part = jax.tree_util.tree_map(lambda x: x[s0:s0 + MAX_BATCH], batched)
+        size = min(MAX_BATCH, n - s0)
+        parts.append(take_leading(programs.call(name, run, (pad_leading(part, MAX_BATCH),
+                                                            *rest)), size))
+    return jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs), *parts)
 
 
 def in_batches(name: str, fn, static, batch: int, *arrays: np.ndarray):

@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._checks import check_compression, check_delta0, check_grid
 from .._runtime import programs
 from .._runtime.xla import split_invariant_options
 from ..geometry import KreslingModule, module
@@ -92,7 +93,7 @@ def basin_map(
       space-frame angular velocity of the top panel about E2, rad per unit time: an off-axis
       kick, full model; it replaces the E2 component of `kick_omega`).
     - `values`: ``(K,)`` its values. `compressions`: ``(M,)`` initial heights, fractions of the
-      stress-free height, in ``(0, 3]``.
+      stress-free height, in ``(0, 2]`` (docs/model.md, "Allowed ranges").
     - `base`: the design the parameters vary around (default `kresling_jax.module()`: ``n = 8``,
       ``R0 = 0.917``, ``δ0 = 55°``, ``r_k = r_c = 1``; chirality is irrelevant to the labels, the
       map is computed right-handed). `param2`, `values2`: optional second design axis.
@@ -218,12 +219,15 @@ def basin_map(
 
     vals = _check_values("values", values, dtype)
     _check_param_values("values", param, vals)
+    if param == "delta0":
+        check_delta0("values", vals, base.n)
     comps = _check_values("compressions", compressions, dtype)
-    if np.any(comps <= 0) or np.any(comps > 3):
-        raise ValueError(f"compressions must be in (0, 3], got {comps}")
+    check_compression("compressions", comps)
     if param2 is not None:
         vals2 = _check_values("values2", values2, dtype)
         _check_param_values("values2", param2, vals2)
+        if param2 == "delta0":
+            check_delta0("values2", vals2, base.n)
         params = (param, param2)
         grid = np.stack(np.meshgrid(vals, vals2, indexing="ij"), -1).reshape(-1, 2)
     else:
@@ -236,6 +240,9 @@ def basin_map(
     if lanes is None:
         lanes = _DEFAULT_LANES[model]
     total = K * K2 * M
+    # Initial states of every cell in one program, the results in memory: refused before.
+    check_grid("values x values2 x compressions", total, per_item_elements=N * S,
+               per_item_bytes=24 * N * S + 128, what="cells")
 
     config = dict(param=param, param2=param2, values=vals.tolist(), values2=vals2.tolist(),
                   compressions=comps.tolist(), N=N, model=model, solver=solver, rtol=rtol,

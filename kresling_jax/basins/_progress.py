@@ -16,11 +16,14 @@ class _Progress:
     def __call__(self, done: int, computed: int, wall: float) -> None:
         if not self.enabled:
             return
-        rate = computed / wall if wall > 0 and computed else float("nan")
-        left = (self.total - done) / rate if rate == rate and rate > 0 else float("nan")
         k = int(30 * done / self.total)
+        if wall > 0 and computed:  # else no rate yet (nothing solved, or read back from disk)
+            rate = computed / wall
+            speed = f"{rate:8.0f} cells/s  {(self.total - done) / rate:6.1f} s left"
+        else:
+            speed = f"{'-':>8} cells/s  {'-':>6} s left"
         sys.stderr.write(f"\rbasin [{'#' * k}{'-' * (30 - k)}] {done}/{self.total} cells  "
-                         f"{rate:8.0f} cells/s  {left:6.1f} s left")
+                         f"{speed}")
         if done >= self.total:
             sys.stderr.write("\n")
         sys.stderr.flush()

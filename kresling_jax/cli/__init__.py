@@ -20,6 +20,7 @@ import gc
 import importlib
 import os
 import sys
+import threading
 
 # Subcommand modules, in the order `kresling --help` lists them, with their one-line summaries
 # (kept here, free of jax, so that `kresling --help` and `kresling scenes` never import it).
@@ -84,29 +85,93 @@ def _runtime_setup(precision: str) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the ``kresling`` command line on `argv` (default: ``sys.argv[1:]``); returns the
-    exit code.
+    exit code: 0, 1 (the command ran and reports a failure), 2 (bad input: one line
+    ``kresling CMD: error: ...``, and nothing created) or 130 (interrupted: one line saying what
+    was saved and how to resume).
 
     Run as the program (`argv` None: the ``kresling`` script and ``python -m kresling_jax``),
     a command that computes moves every object alive once it has imported what it needs out of
     the garbage collector's way (`gc.freeze`), so that the collections made while it traces its
-    programs scan only what it creates. A caller that passes `argv` from its own process keeps
-    its collector as it was."""
+    programs scan only what it creates; and it runs in a worker thread while the main thread
+    waits for it, so that Ctrl-C is acted on at once, even while XLA compiles or runs a program
+    (calls that cannot be interrupted): the line is printed and the process exits at once
+    (`os._exit`) without waiting for them. A caller that passes `argv` from its own process
+    keeps its collector as it was, and the command runs in its thread (a Ctrl-C is then acted
+    on once the XLA call in progress returns)."""
     as_program = argv is None
     argv = list(sys.argv[1:] if argv is None else argv)
-    command = next((a for a in argv if not a.startswith("-")), "")
-    command = command if command in SUMMARIES else ""
-    computes = bool(command) and command not in _LIGHT
-    if computes:
-        _runtime_setup(_precision_from_argv(argv))
-    parser = build_parser(only=command)
-    args = parser.parse_args(argv)
-    if computes and as_program:
-        gc.freeze()
+    args = None
+    try:
+        command = next((a for a in argv if not a.startswith("-")), "")
+        command = command if command in SUMMARIES else ""
+        computes = bool(command) and command not in _LIGHT
+        if computes:
+            _runtime_setup(_precision_from_argv(argv))
+        parser = build_parser(only=command)
+        args = parser.parse_args(argv)  # bad options: status 2, before anything is computed
+        if computes and as_program:
+            gc.freeze()
+            return _in_worker(args)
+        return _call(args)
+    except KeyboardInterrupt:
+        return _interrupted(args, as_program)
+
+
+def _call(args) -> int:
     try:
         return int(args.func(args) or 0)
     except (ValueError, TypeError, OSError, KeyError) as err:
+        _discard_empty_out(args)
         print(f"kresling {args.command}: error: {err}", file=sys.stderr)
         return 2
+
+
+def _in_worker(args) -> int:
+    """`_call` in a worker thread, the main thread waiting (and taking Ctrl-C) meanwhile."""
+    result: dict = {}
+
+    def work():
+        try:
+            result["code"] = _call(args)
+        except BaseException as err:  # re-raised in the main thread
+            result["error"] = err
+
+    worker = threading.Thread(target=work, name=f"kresling {args.command}")
+    worker.start()
+    while worker.is_alive():
+        worker.join(0.1)
+    if "error" in result:
+        raise result["error"]
+    return result["code"]
+
+
+def _discard_empty_out(args) -> None:
+    """Remove the ``--out`` directory a failed or interrupted command created, if it is still
+    empty (`kresling_jax.cli._common.output_dir` records it)."""
+    from .._io import remove_if_empty
+
+    made = getattr(args, "created_out", None)
+    if made is not None:
+        remove_if_empty(made)
+
+
+def _interrupted(args, as_program: bool) -> int:
+    """One line on stderr for a Ctrl-C: what was saved and how to resume; exit status 130."""
+    if args is None:
+        print("kresling: interrupted", file=sys.stderr)
+    else:
+        _discard_empty_out(args)
+        note = getattr(args, "interrupt_note", None)
+        saved = note() if callable(note) else (
+            "nothing was saved (results are written when the command completes)")
+        print(f"kresling {args.command}: interrupted: {saved}", file=sys.stderr)
+    if as_program:
+        # Without waiting for XLA calls in progress (they cannot be interrupted) or for the
+        # threads that compile in the background.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(130)
+    return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

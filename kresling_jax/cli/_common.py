@@ -6,17 +6,78 @@ import argparse
 import json
 import math
 import sys
+import time
+from pathlib import Path
 
 import numpy as np
 
+from .. import _io
+from .._checks import MAX_SIDES, check_delta0, range_text
 from ..simulation import SOLVERS
+
+# --------------------------------------------------------------------------------------------
+# Option types that check their range while the command line is parsed (argparse then prints
+# ``kresling CMD: error: argument --OPTION: must be ..., got ...`` and exits with status 2,
+# before anything is imported or computed)
+# --------------------------------------------------------------------------------------------
+
+
+def number(low=None, high=None, *, low_open=False, high_open=False):
+    """An argparse type: a finite float in the range given (docs/model.md, "Allowed ranges")."""
+    rng = range_text(low, high, low_open=low_open, high_open=high_open)
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a number {rng}, got {text!r}") from None
+        if not math.isfinite(v) or (low is not None and (v <= low if low_open else v < low)) \
+                or (high is not None and (v >= high if high_open else v > high)):
+            raise argparse.ArgumentTypeError(f"must be a finite number {rng}, got {text!r}")
+        return v
+
+    parse.__name__ = "number"
+    return parse
+
+
+def integer(low=None, high=None):
+    """An argparse type: an integer in ``[low, high]``."""
+    rng = range_text(low, high)
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer {rng}, got {text!r}") from None
+        if (low is not None and v < low) or (high is not None and v > high):
+            raise argparse.ArgumentTypeError(f"must be an integer {rng}, got {text!r}")
+        return v
+
+    parse.__name__ = "integer"
+    return parse
+
+
+FINITE = number()
+POSITIVE = number(0.0, low_open=True)
+NONNEGATIVE = number(0.0)
+TOLERANCE = number(0.0, 1.0, low_open=True, high_open=True)
+THICKNESS = number(0.0, 1.0, low_open=True, high_open=True)
+COMPRESSION = number(0.0, 2.0, low_open=True)
+SIDES = integer(3, MAX_SIDES)
+
+
+def count(low: int = 1):
+    """An argparse type: a count ``>= low``."""
+    return integer(low)
 
 
 def add_solver_options(p: argparse.ArgumentParser, *, rtol: float = 1e-8, atol: float = 1e-10):
     p.add_argument("--solver", choices=sorted(SOLVERS), default="tsit5",
                    help="ODE solver (default tsit5)")
-    p.add_argument("--rtol", type=float, default=rtol, help=f"relative tolerance (default {rtol})")
-    p.add_argument("--atol", type=float, default=atol, help=f"absolute tolerance (default {atol})")
+    p.add_argument("--rtol", type=TOLERANCE, default=rtol,
+                   help=f"relative tolerance, in (0, 1) (default {rtol})")
+    p.add_argument("--atol", type=TOLERANCE, default=atol,
+                   help=f"absolute tolerance, in (0, 1) (default {atol})")
     p.add_argument("--precision", choices=("f64", "f32"), default="f64",
                    help="floating-point precision (default f64)")
 
@@ -24,13 +85,40 @@ def add_solver_options(p: argparse.ArgumentParser, *, rtol: float = 1e-8, atol: 
 def add_design_options(p: argparse.ArgumentParser, *, delta0: float = 55.0,
                        delta0_help: str = "stress-free twist delta0 in degrees") -> None:
     """The module design: ``--n``, ``--R0``, ``--delta0`` (degrees) and ``--rk``, defaults of
-    the paper's module (n = 8, R0 = 0.917, r_k = 1)."""
-    p.add_argument("--n", type=int, default=8, help="polygon sides (default 8)")
-    p.add_argument("--R0", type=float, default=0.917,
-                   help="panel radius in stress-free heights (default 0.917)")
-    p.add_argument("--delta0", type=float, default=delta0,
-                   help=f"{delta0_help} (default {delta0:g})")
-    p.add_argument("--rk", type=float, default=1.0, help="stiffness ratio k_b/k_a (default 1)")
+    the paper's module (n = 8, R0 = 0.917, r_k = 1). ``--delta0`` is checked against ``--n``
+    by `check_design`."""
+    p.add_argument("--n", type=SIDES, default=8,
+                   help=f"polygon sides, 3 .. {MAX_SIDES} (default 8)")
+    p.add_argument("--R0", type=POSITIVE, default=0.917,
+                   help="panel radius in stress-free heights, > 0 (default 0.917)")
+    p.add_argument("--delta0", type=FINITE, default=delta0,
+                   help=f"{delta0_help}, in [0, 180 - 360/n) (default {delta0:g})")
+    p.add_argument("--rk", type=POSITIVE, default=1.0,
+                   help="stiffness ratio k_b/k_a, > 0 (default 1)")
+
+
+def check_design(args) -> None:
+    """``--delta0`` within ``[0, 180 - 360/n)`` degrees for ``--n`` (before anything runs)."""
+    check_delta0("--delta0", args.delta0, args.n, degrees=True, n_name="--n")
+
+
+def output_dir(args, default: Path | str, *, resume: bool = False) -> Path:
+    """The command's ``--out`` (`default` when not given), prepared by
+    `kresling_jax._io.prepare_out_dir` (created, probed for writing; one that holds files is
+    refused unless ``--force`` or `resume`). Call it once the arguments are validated and
+    before computing. A directory it creates is recorded, so that the command line removes it
+    again if the command then fails or is interrupted while it is still empty."""
+    out = Path(default if getattr(args, "out", None) is None else args.out)
+    existed = out.exists()
+    out = _io.prepare_out_dir(out, bool(getattr(args, "force", False)), resume=resume)
+    if not existed:
+        args.created_out = out
+    return out
+
+
+def timestamped(command: str) -> Path:
+    """The default ``--out`` of `command`: ``runs/COMMAND/TIMESTAMP``."""
+    return Path("runs") / command / time.strftime("%Y%m%d-%H%M%S")
 
 
 def to_jsonable(x):

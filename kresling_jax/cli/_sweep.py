@@ -7,21 +7,36 @@ from __future__ import annotations
 
 import argparse
 import math
-import time
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import _io
+from .._checks import check_delta0, check_grid, check_real
 from .._runtime.batching import sweep
 from ..geometry import module
 from ..modes import ModalSweep, modal_sweep
 from ..statics import REGION_NAMES, StableStates, energy_map, stability_sweep
-from ._common import add_design_options, warn, warn_if_radians
+from ._common import (
+    FINITE,
+    add_design_options,
+    check_design,
+    count,
+    output_dir,
+    timestamped,
+    warn,
+    warn_if_radians,
+)
 
 DEFAULT_RANGES = {"delta0": (10.0, 85.0), "R0": (0.6, 1.8)}
+ENERGY_HEIGHTS = 81  # heights of the energy map of `kresling stability`
+# Memory per design of a sweep, an upper estimate: its results (about 20 numbers of
+# StableStates or the modes, the energy map over ENERGY_HEIGHTS heights: 0.8 KiB) and its
+# summary as Python objects and JSON text (about 2 KiB). A sweep computes in batches of
+# `kresling_jax._runtime.batching.MAX_BATCH` designs (16 KiB of working memory per design of a
+# batch, measured: the peak memory of `kresling stability --json` from 2048 to 8192 designs).
+SWEEP_DESIGN_BYTES = 4 * 2**10
 
 
 def add_sweep_parser(sub, name: str, help: str, description: str, func) -> None:
@@ -35,11 +50,12 @@ def add_sweep_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--param", choices=("delta0", "R0"), default="delta0",
                    help="design parameter swept: delta0 (degrees, the default) or R0 "
                    "(stress-free heights)")
-    p.add_argument("--start", type=float, default=None,
+    p.add_argument("--start", type=FINITE, default=None,
                    help="first value (default 10 deg for delta0, 0.6 for R0)")
-    p.add_argument("--stop", type=float, default=None,
+    p.add_argument("--stop", type=FINITE, default=None,
                    help="last value (default 85 deg for delta0, 1.8 for R0)")
-    p.add_argument("--num", type=int, default=300, help="number of designs (default 300)")
+    p.add_argument("--num", type=count(2), default=300,
+                   help="number of designs, >= 2 (default 300)")
     add_design_options(p, delta0=53.0,
                        delta0_help="stress-free twist in degrees when sweeping R0")
     p.add_argument("--json", action="store_true", help="print one JSON object, write no files")
@@ -62,6 +78,13 @@ def sweep_setup(args):
     stop = stop if args.stop is None else args.stop
     if not (math.isfinite(start) and math.isfinite(stop)) or not start < stop:
         raise ValueError(f"--start must be finite and below --stop, got {start} and {stop}")
+    check_design(args)
+    for name, v in (("--start", start), ("--stop", stop)):
+        if args.param == "delta0":
+            check_delta0(f"{name} (delta0)", v, args.n, degrees=True, n_name="--n")
+        else:
+            check_real(f"{name} (R0)", v, low=0.0, low_open=True)
+    check_grid("--num", args.num, per_item_bytes=SWEEP_DESIGN_BYTES, what="designs")
     shown = np.linspace(start, stop, args.num)
     if args.param == "delta0":
         warn_if_radians(_command(args), "--start/--stop (delta0)", shown)
@@ -126,6 +149,5 @@ def warn_if_undefined(args, ok, what: str = "stable-state search") -> bool:
 
 
 def out_dir(args, command: str) -> Path:
-    out = Path("runs") / command / time.strftime("%Y%m%d-%H%M%S") if args.out is None \
-        else Path(args.out)
-    return _io.prepare_out_dir(out, args.force)
+    """``--out`` of a sweep (default ``runs/COMMAND/TIMESTAMP``), prepared (`output_dir`)."""
+    return output_dir(args, timestamped(command))

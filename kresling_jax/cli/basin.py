@@ -26,6 +26,7 @@ processes keep theirs. The labels do not depend on the count.
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import os
 import sys
@@ -35,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import _io
+from .._checks import check_delta0, check_grid, check_real
 from ..basins import (
     BASIN_PARAMS,
     BASIN_POOLS,
@@ -43,8 +45,22 @@ from ..basins import (
     DEFAULT_T_MAX,
     basin_map,
 )
+from ..basins._store import _ChunkStore
 from . import SUMMARIES
-from ._common import print_json, warn_if_radians
+from ._common import (
+    COMPRESSION,
+    FINITE,
+    NONNEGATIVE,
+    POSITIVE,
+    THICKNESS,
+    TOLERANCE,
+    add_design_options,
+    check_design,
+    count,
+    output_dir,
+    print_json,
+    warn_if_radians,
+)
 
 DEFAULT_COORDINATOR_TIMEOUT = 120.0  # seconds every process may take to reach the coordinator
 
@@ -58,36 +74,34 @@ def register(sub) -> None:
                    help="design parameter swept (default delta0): delta0 (degrees), R0 "
                    "(stress-free heights), r_k, damping (scale of the default damping) or "
                    "omega2 (W2 of --kick-omega, rad per unit time)")
-    p.add_argument("--start", type=float, required=True,
+    p.add_argument("--start", type=FINITE, required=True,
                    help="first parameter value (degrees for delta0)")
-    p.add_argument("--stop", type=float, required=True,
+    p.add_argument("--stop", type=FINITE, required=True,
                    help="last parameter value (degrees for delta0)")
-    p.add_argument("--num", type=int, required=True, help="number of parameter values")
-    p.add_argument("--compression-start", type=float, default=0.05,
-                   help="first initial height, fraction of the stress-free one (default 0.05)")
-    p.add_argument("--compression-stop", type=float, default=0.95,
+    p.add_argument("--num", type=count(1), required=True, help="number of parameter values")
+    p.add_argument("--compression-start", type=COMPRESSION, default=0.05,
+                   help="first initial height, fraction of the stress-free one, in (0, 2] "
+                   "(default 0.05)")
+    p.add_argument("--compression-stop", type=COMPRESSION, default=0.95,
                    help="last initial height (default 0.95)")
-    p.add_argument("--compression-num", type=int, default=100,
+    p.add_argument("--compression-num", type=count(1), default=100,
                    help="number of initial heights (default 100)")
-    p.add_argument("--modules", type=int, default=1, help="modules in the chain (default 1)")
-    p.add_argument("--n", type=int, default=8, help="polygon sides (default 8)")
-    p.add_argument("--R0", type=float, default=0.917, help="panel radius (default 0.917)")
-    p.add_argument("--delta0", type=float, default=55.0,
-                   help="stress-free twist in degrees when not swept (default 55)")
-    p.add_argument("--rk", type=float, default=1.0, help="stiffness ratio (default 1)")
-    p.add_argument("--t1", type=float, default=1000.0,
+    p.add_argument("--modules", type=count(1), default=1,
+                   help="modules in the chain (default 1)")
+    add_design_options(p, delta0_help="stress-free twist in degrees when not swept")
+    p.add_argument("--t1", type=POSITIVE, default=1000.0,
                    help="first horizon (default 1000); cells undecided there carry on")
-    p.add_argument("--t-max", type=float, default=None,
+    p.add_argument("--t-max", type=POSITIVE, default=None,
                    help="cap of the adaptive horizon: cells undecided at --t1 run on up to it "
                    f"(default max({DEFAULT_T_MAX:g}, --t1); --t-max equal to --t1 turns it off)")
-    p.add_argument("--contact-stiffness", type=float, default=0.0,
+    p.add_argument("--contact-stiffness", type=NONNEGATIVE, default=0.0,
                    help="panel-contact stiffness k_c (default 0: off; the paper presets use 100)")
-    p.add_argument("--thickness", type=float, default=0.02,
-                   help="panel-contact thickness t0 (default 0.02)")
-    p.add_argument("--kick-velocity", type=float, nargs=3, default=(0.0, 0.0, 0.0),
+    p.add_argument("--thickness", type=THICKNESS, default=0.02,
+                   help="panel-contact thickness t0, in (0, 1) (default 0.02)")
+    p.add_argument("--kick-velocity", type=FINITE, nargs=3, default=(0.0, 0.0, 0.0),
                    metavar=("V1", "V2", "V3"),
                    help="initial velocity of the top panel (default 0 0 0)")
-    p.add_argument("--kick-omega", type=float, nargs=3, default=(0.0, 0.0, 0.0),
+    p.add_argument("--kick-omega", type=FINITE, nargs=3, default=(0.0, 0.0, 0.0),
                    metavar=("W1", "W2", "W3"),
                    help="initial space-frame angular velocity of the top panel, rad per unit "
                    "time (default 0 0 0; --param omega2 sweeps W2; off-axis kicks use the "
@@ -97,12 +111,14 @@ def register(sub) -> None:
                    "kick), axial or full")
     p.add_argument("--solver", choices=BASIN_SOLVERS, default="tsit5",
                    help="explicit Runge-Kutta solver (default tsit5)")
-    p.add_argument("--rtol", type=float, default=1e-6, help="relative tolerance (default 1e-6)")
-    p.add_argument("--atol", type=float, default=1e-8, help="absolute tolerance (default 1e-8)")
+    p.add_argument("--rtol", type=TOLERANCE, default=1e-6,
+                   help="relative tolerance, in (0, 1) (default 1e-6)")
+    p.add_argument("--atol", type=TOLERANCE, default=1e-8,
+                   help="absolute tolerance, in (0, 1) (default 1e-8)")
     p.add_argument("--precision", choices=("f64", "f32"), default="f64",
                    help="floating-point precision (default f64)")
-    p.add_argument("--chunk-size", type=int, default=65536, help="cells per chunk")
-    p.add_argument("--lanes", type=int, default=None,
+    p.add_argument("--chunk-size", type=count(1), default=65536, help="cells per chunk")
+    p.add_argument("--lanes", type=count(1), default=None,
                    help="integrator lanes per device (default 512 axial, 64 full)")
     p.add_argument("--pool", choices=BASIN_POOLS, default="auto",
                    help="lane-pool strategy: auto (default: single below 524288 cells per "
@@ -111,7 +127,7 @@ def register(sub) -> None:
                    "the results are the same")
     p.add_argument("--partition", choices=("shard_map", "auto", "none"), default="shard_map",
                    help="how chunks are split over the JAX devices (default shard_map)")
-    p.add_argument("--devices", type=int, default=None, metavar="K",
+    p.add_argument("--devices", type=count(1), default=None, metavar="K",
                    help="CPU devices (one core each) to split the map over (default: one per "
                    "core this process may use, unless XLA_FLAGS sets a count or the run has "
                    "several processes)")
@@ -287,6 +303,70 @@ def _linspace(name, start, stop, num):
     return np.linspace(start, stop, num)
 
 
+# Bytes per cell of a map in memory: the per-cell results and initial states (three arrays of
+# N x S floats) and about 128 bytes of labels, flags, times, counters and design rows.
+CELL_FLOATS, CELL_BYTES = 3, 128
+
+
+def _check_grid(args, shown, comps) -> None:
+    """The map's arguments that `basin_map` does not see by their option names: the swept
+    values, the fixed design, and the size of the grid (XLA's index range and memory)."""
+    check_design(args)
+    for name, v in (("--start", args.start), ("--stop", args.stop)):
+        if args.param == "delta0":
+            check_delta0(f"{name} (delta0)", v, args.n, degrees=True, n_name="--n")
+        elif args.param in ("R0", "r_k"):
+            check_real(f"{name} ({args.param})", v, low=0.0, low_open=True)
+        elif args.param == "damping":
+            check_real(f"{name} (damping scale)", v, low=0.0)
+    off_axis = args.param == "omega2" or any(args.kick_velocity[:2]) or any(args.kick_omega[:2])
+    S = 13 if args.model == "full" or (args.model == "auto" and off_axis) else 4
+    state = args.modules * S
+    # Every cell's initial state is computed in one program, its results kept in memory.
+    check_grid("--num x --compression-num", len(shown) * len(comps),
+               per_item_elements=state, per_item_bytes=8 * CELL_FLOATS * state + CELL_BYTES,
+               what="cells")
+    check_grid("--chunk-size", args.chunk_size, per_item_elements=state, what="cells per chunk")
+
+
+def _num_chunks(args, total: int) -> int:
+    return -(-total // min(args.chunk_size, total))
+
+
+def _chunk_files(out: Path, num_chunks: int) -> int:
+    """Finished chunk files of a map of `num_chunks` chunks in `out`."""
+    store = _ChunkStore(out, "", {})
+    return sum(store.path(i).is_file() for i in range(num_chunks))
+
+
+def _say_resuming(args, out: Path, total: int) -> None:
+    """``resuming: K of M chunks already in DIR`` on stderr when `out` holds chunks of a map of
+    this size (`basin_map` checks that they are this map's)."""
+    try:
+        config = json.loads((out / "manifest.json").read_text())["config"]
+        size = len(config["values"]) * len(config["values2"]) * len(config["compressions"])
+        same = size == total and config["chunk_size"] == args.chunk_size
+    except (OSError, ValueError, KeyError, TypeError):
+        return
+    num = _num_chunks(args, total)
+    found = _chunk_files(out, num) if same else 0
+    if found:
+        print(f"kresling basin: resuming: {found} of {num} chunks already in {out}",
+              file=sys.stderr)
+
+
+def _interrupt_note(args, out: Path, total: int):
+    def note() -> str:
+        num = _num_chunks(args, total)
+        done = _chunk_files(out, num)
+        again = "rerun the same command to resume (finished chunks are not recomputed)"
+        if done:
+            return f"{done} of {num} chunks saved in {out}; {again}"
+        return f"no chunk was finished (none of {num} saved in {out}); {again}"
+
+    return note
+
+
 def _run(args) -> int:
     _use_cores(args)
     several, rank = _start_processes(args)
@@ -301,20 +381,24 @@ def _compute(args, several: bool, quiet: bool):
     from ..geometry import module
 
     shown = _linspace("", args.start, args.stop, args.num)
+    comps = _linspace("compression-", args.compression_start, args.compression_stop,
+                      args.compression_num)
+    _check_grid(args, shown, comps)
     if not quiet:
         warn_if_radians("basin", *(("--start/--stop (delta0)", shown)
                                    if args.param == "delta0" else ("--delta0", args.delta0)))
-    comps = _linspace("compression-", args.compression_start, args.compression_stop,
-                      args.compression_num)
     values = np.radians(shown) if args.param == "delta0" else shown
     dtype = np.float32 if args.precision == "f32" else np.float64
     base = module(n=args.n, R0=dtype(args.R0), delta0=dtype(math.radians(args.delta0)),
                   r_k=dtype(args.rk))
     out = Path(args.out)
+    total = len(shown) * len(comps)
     # With several processes only process 0 touches --out (basin_map reports its errors in
     # every process).
-    if not several and out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out} exists and is not a directory")
+    if not several:
+        out = output_dir(args, out, resume=True)
+        _say_resuming(args, out, total)
+        args.interrupt_note = _interrupt_note(args, out, total)
     bm = basin_map(args.param, values, comps, base=base, num_modules=args.modules,
                    model=args.model, solver=args.solver, rtol=args.rtol, atol=args.atol,
                    t1=args.t1, t_max=args.t_max, contact_stiffness=args.contact_stiffness,
@@ -323,6 +407,17 @@ def _compute(args, several: bool, quiet: bool):
                    lanes=args.lanes, pool=args.pool, partition=args.partition, out_dir=out,
                    progress=args.progress, dtype=dtype)
     return bm, shown, comps, out
+
+
+def _rate_words(bm, out) -> str:
+    """How the map's cells were had: computed (and how fast), or read back from `out`."""
+    read = bm.num_cells - bm.cells_computed
+    back = f"; {read} read back from {out}" if read else ""
+    if bm.cells_computed == 0:
+        return f"no cell computed: all {bm.num_cells} read back from {out}"
+    return (f"{bm.cells_computed} cells computed in {bm.wall_time_s:.2f} s "
+            f"({bm.cells_per_second:.0f} decided cells/s; compilation and statics "
+            f"{bm.compile_time_s:.2f} s){back}")
 
 
 def _report(args, bm, shown, comps, out) -> int:
@@ -344,9 +439,7 @@ def _report(args, bm, shown, comps, out) -> int:
         print(f"basin map {args.param} {shown[0]:g}..{shown[-1]:g}{unit} ({args.num}) x "
               f"compression {comps[0]:g}..{comps[-1]:g} ({args.compression_num}): "
               f"{bm.num_cells} cells, labels {counts}")
-        print(f"{bm.cells_computed} cells computed in {bm.wall_time_s:.2f} s "
-              f"({bm.cells_per_second:.0f} decided cells/s; compilation and statics "
-              f"{bm.compile_time_s:.2f} s); model {bm.model}, solver {bm.solver}")
+        print(f"{_rate_words(bm, out)}; model {bm.model}, solver {bm.solver}")
         print(f"{int(np.sum(bm.decided_after_t1))} cells decided after t1 = {bm.t1:g} "
               f"(adaptive horizon, cap t_max = {bm.t_max:g}); {undecided} undecided")
         print(f"wrote basin.npz, basin.png to {out}")

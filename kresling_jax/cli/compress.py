@@ -24,7 +24,20 @@ from .._presets import _CONTACT
 from ..compression import TWIST_FIXTURES, compression_test, default_stop
 from ..geometry import chain, module
 from . import SUMMARIES
-from ._common import add_design_options, print_json, to_jsonable, warn, warn_if_radians
+from ._common import (
+    FINITE,
+    NONNEGATIVE,
+    THICKNESS,
+    add_design_options,
+    check_design,
+    count,
+    output_dir,
+    print_json,
+    timestamped,
+    to_jsonable,
+    warn,
+    warn_if_radians,
+)
 
 FIELD_UNITS = {
     "height": "h0 (top-panel height, stress-free module heights)",
@@ -88,23 +101,24 @@ def register(sub) -> None:
         "(k_c = 100, t0 = 0.02: a module stops at the flat state instead of passing through "
         "it); --no-contact gives the bare truss model. Heights in stress-free module heights "
         "h0, forces in k_a h0, angles in degrees.")
-    p.add_argument("--modules", type=int, default=1, help="modules in the chain (default 1)")
+    p.add_argument("--modules", type=count(1), default=1,
+                   help="modules in the chain (default 1)")
     add_design_options(p)
     p.add_argument("--twist", choices=TWIST_FIXTURES, default="free",
                    help="top-panel fixture: free (it turns freely, default) or locked (its "
                    "twist held at its value at the start height)")
-    p.add_argument("--start", type=float, default=None,
+    p.add_argument("--start", type=FINITE, default=None,
                    help="first top-panel height in h0 (default: the number of modules, every "
                    "module stress-free)")
-    p.add_argument("--stop", type=float, default=None,
+    p.add_argument("--stop", type=FINITE, default=None,
                    help="last top-panel height in h0 (default 0.1 + (N - 1) t0: every module "
                    "but one pressed to the contact thickness, the last to 0.1; with "
                    "--no-contact 0.1 per module)")
-    p.add_argument("--num", type=int, default=201, help="number of heights (default 201)")
-    p.add_argument("--contact-stiffness", type=float, default=None, metavar="K",
+    p.add_argument("--num", type=count(2), default=201, help="number of heights (default 201)")
+    p.add_argument("--contact-stiffness", type=NONNEGATIVE, default=None, metavar="K",
                    help=f"panel-contact stiffness k_c (default {_CONTACT['contact_stiffness']:g}, "
                    "as the paper presets: the panels never pass through each other)")
-    p.add_argument("--thickness", type=float, default=_CONTACT["thickness"], metavar="T0",
+    p.add_argument("--thickness", type=THICKNESS, default=_CONTACT["thickness"], metavar="T0",
                    help=f"panel-contact thickness t0 in h0 (default {_CONTACT['thickness']:g})")
     p.add_argument("--no-contact", action="store_true",
                    help="no panel contact (k_c = 0): the bare truss model, in which a module "
@@ -126,6 +140,7 @@ def build_chain(args):
         raise ValueError(f"--modules must be >= 1, got {args.modules}")
     if args.num < 2:
         raise ValueError(f"--num must be >= 2, got {args.num}")
+    check_design(args)
     mod = module(n=args.n, R0=args.R0, delta0=math.radians(args.delta0), r_k=args.rk)
     if args.precision == "f32":
         mod = jax.tree_util.tree_map(lambda x: x.astype(jnp.float32), mod)
@@ -230,12 +245,9 @@ def _warnings(args, data) -> None:
              "--contact-stiffness) to keep the panels apart, or stop higher")
 
 
-def _save(args, ch, test, data) -> Path:
+def _save(args, out: Path, ch, test, data) -> Path:
     from ..plotting import plot_compression
 
-    out = Path("runs") / "compress" / time.strftime("%Y%m%d-%H%M%S") if args.out is None \
-        else Path(args.out)
-    out = _io.prepare_out_dir(out, args.force)
     p = test.path.points
     s, lp, ff = test.snaps, test.limit_points, test.force_free
     arrays = dict(
@@ -270,11 +282,14 @@ def _contact_words(data) -> str:
 
 
 def _run(args) -> int:
-    ch, test, data = summary(args)
-    _warnings(args, data)
+    _check_heights(args, build_chain(args))  # the arguments, before --out is made
     out = None
     if args.out is not None or not args.json:
-        out = _save(args, ch, test, data)
+        out = output_dir(args, timestamped("compress"))
+    ch, test, data = summary(args)
+    _warnings(args, data)
+    if out is not None:
+        _save(args, out, ch, test, data)
     if args.json:
         print_json(data)
         return 0 if data["ok"] else 1

@@ -10,7 +10,14 @@ from .._format import gradient_unit
 from ..design import QUANTITIES, QUANTITY_INFO, USES_COMPRESSION, value_and_grad
 from ..geometry import module
 from . import SUMMARIES
-from ._common import print_json, warn_if_radians
+from ._common import (
+    COMPRESSION,
+    POSITIVE,
+    add_design_options,
+    check_design,
+    print_json,
+    warn_if_radians,
+)
 
 # Gradient units at the CLI (which speaks degrees): d(value)/d(param) per unit of the parameter.
 GRAD_UNITS = {"delta0": "per_degree", "R0": "per_unit_R0", "r_k": "per_unit_r_k"}
@@ -37,17 +44,13 @@ def register(sub) -> None:
     p.add_argument("quantity", nargs="?", help="quantity name (see --list)")
     p.add_argument("--list", action="store_true",
                    help="print one line per quantity (name, description, unit) and exit")
-    p.add_argument("--n", type=int, default=8, help="polygon sides (default 8)")
-    p.add_argument("--R0", type=float, default=0.917, help="panel radius (default 0.917)")
-    p.add_argument("--delta0", type=float, default=55.0, help="stress-free twist, degrees "
-                   "(default 55)")
-    p.add_argument("--rk", type=float, default=1.0, help="stiffness ratio r_k (default 1)")
+    add_design_options(p)
     p.add_argument("--wrt-rk", action="store_true", help="also differentiate w.r.t. r_k")
-    p.add_argument("--compression", type=float, default=None,
-                   help=f"initial/prescribed height fraction for {', '.join(USES_COMPRESSION)} "
-                   "(default 0.5)")
-    p.add_argument("--t1", type=float, default=None, help="deployed_height: final time "
-                   "(default 30)")
+    p.add_argument("--compression", type=COMPRESSION, default=None,
+                   help=f"initial/prescribed height fraction for {', '.join(USES_COMPRESSION)}, "
+                   "in (0, 2] (default 0.5)")
+    p.add_argument("--t1", type=POSITIVE, default=None, help="deployed_height: final time, "
+                   "> 0 (default 30)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--precision", choices=("f64", "f32"), default="f64",
                    help="floating-point precision (default f64)")
@@ -68,6 +71,7 @@ def _run(args) -> int:
         raise ValueError("give a QUANTITY (or --list)")
     if args.quantity not in QUANTITIES:
         raise ValueError(f"unknown quantity {args.quantity!r}; known: {', '.join(QUANTITIES)}")
+    check_design(args)
     warn_if_radians(args.command, "--delta0", args.delta0)
     mod = module(n=args.n, R0=args.R0, delta0=math.radians(args.delta0), r_k=args.rk)
     opts = {}

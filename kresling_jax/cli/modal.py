@@ -41,6 +41,7 @@ def _branch(freq, valid):
 
 def _run(args) -> int:
     base, values, shown = sweep_setup(args)
+    out = None if args.json else out_dir(args, "modal")
     states = states_of(args.param, values, base)
     ms = modes_of(args.param, values, base, states)
     va, vb = np.asarray(ms.valid_A), np.asarray(ms.valid_B)
@@ -64,7 +65,6 @@ def _run(args) -> int:
         return 0
     from ..plotting import plot_modal
 
-    out = out_dir(args, "modal")
     _io.save_json(out / "modal.json", to_jsonable(data))
     arrays = {k: getattr(ms, k) for k in ms.__dataclass_fields__}
     units = {k: ("bool" if k.startswith(("valid", "stable")) else

@@ -25,6 +25,14 @@ import sys
 import numpy as np
 
 from .. import problems
+from .._checks import (
+    COMPRESSION_MAX,
+    check_compression,
+    check_delta0,
+    check_int,
+    check_real,
+    check_sides,
+)
 from ..geometry import module
 from . import SUMMARIES
 from ._common import plain, print_json, warn
@@ -73,7 +81,82 @@ def load_problem(path) -> dict:
         if key not in KEYS[name]:
             raise ValueError(f"unknown key {key!r} for problem {name!r}; allowed: "
                              f"{', '.join(KEYS[name])}")
+    check_problem(data)
     return data
+
+
+# Ranges of the numeric keys of a problem file (docs/model.md, "Allowed ranges"):
+# (low, high, low open, high open).
+_RANGES = {
+    "R0": (0.0, None, True, False), "r_k": (0.0, None, True, False),
+    "r_c": (0.0, None, False, False), "rtol": (0.0, 1.0, True, True),
+    "atol": (0.0, 1.0, True, True), "ctol": (0.0, 1.0, True, True),
+    "barrier_max": (0.0, None, True, False), "min_height": (0.0, COMPRESSION_MAX, True, False),
+    "ratio_max": (0.0, None, True, False), "target_frequency": (0.0, None, True, False),
+    "transmissibility_max": (0.0, None, True, False), "damping_scale": (0.0, None, False, False),
+    "payload_mass": (0.0, None, False, False), "tol_deg": (0.0, None, True, False),
+    "t1": (0.0, None, True, False),
+}
+
+
+def _key(name: str) -> str:
+    return f"problem key {name!r}"
+
+
+def _pair_in(name: str, v, check) -> None:
+    """`v` is ``[lo, hi]``, two numbers with ``lo < hi``, each passing `check(name, x)`."""
+    if not (isinstance(v, list) and len(v) == 2):
+        raise ValueError(f"{_key(name)} must be a list [lo, hi] of two numbers, got {v!r}")
+    for x in v:
+        check(_key(name), x)
+    if not v[0] < v[1]:
+        raise ValueError(f"{_key(name)} must have lo < hi, got {v!r}")
+
+
+def check_problem(data: dict) -> None:
+    """The values of a problem file's keys: types and ranges, each error naming its key (the
+    keys themselves are checked by `load_problem`). Angles are in degrees (``*_deg``)."""
+    n = check_sides(_key("n"), data.get("n", 8))
+
+    def delta0(name, x):
+        check_delta0(name, x, n, degrees=True)
+
+    def positive(name, x):
+        check_real(name, x, low=0.0, low_open=True, scalar=True)
+
+    def height(name, x):
+        check_compression(name, x)
+
+    for key, (low, high, low_open, high_open) in _RANGES.items():
+        if key in data:
+            check_real(_key(key), data[key], low=low, high=high, low_open=low_open,
+                       high_open=high_open, scalar=True)
+    if "max_outer" in data:
+        check_int(_key("max_outer"), data["max_outer"], low=1, high=10_000)
+    if "num_modules" in data:
+        check_int(_key("num_modules"), data["num_modules"], low=1, high=4096)
+    if "delta0_bounds_deg" in data:
+        _pair_in("delta0_bounds_deg", data["delta0_bounds_deg"], delta0)
+    if "R0_bounds" in data:
+        _pair_in("R0_bounds", data["R0_bounds"], positive)
+    if "compression_bracket" in data:
+        _pair_in("compression_bracket", data["compression_bracket"], height)
+    if "brackets_deg" in data:
+        brackets = data["brackets_deg"]
+        if not isinstance(brackets, list) or not brackets:
+            raise ValueError(f"{_key('brackets_deg')} must be a non-empty list of [lo, hi], "
+                             f"got {brackets!r}")
+        for b in brackets:
+            _pair_in("brackets_deg", b, delta0)
+    if "starts" in data:
+        starts = data["starts"]
+        if not isinstance(starts, list) or not starts or not all(
+                isinstance(x, list) and len(x) == 2 for x in starts):
+            raise ValueError(f"{_key('starts')} must be a non-empty list of [delta0_deg, R0], "
+                             f"got {starts!r}")
+        for d, r in starts:
+            delta0(_key("starts") + " delta0_deg", d)
+            positive(_key("starts") + " R0", r)
 
 
 def _pair(data, key, default, deg=False):

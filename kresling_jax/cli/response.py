@@ -21,6 +21,8 @@ from . import SUMMARIES
 from ._common import (
     add_design_options,
     add_solver_options,
+    check_design,
+    output_dir,
     print_json,
     to_jsonable,
     warn,
@@ -111,7 +113,9 @@ def _run(args) -> int:
     )
 
     _check(args)
+    check_design(args)
     warn_if_radians("response", "--delta0", args.delta0)
+    out = None if args.out is None else output_dir(args, args.out)
     mod = module(n=args.n, R0=args.R0, delta0=math.radians(args.delta0), r_k=args.rk)
     ch = module_chain(mod, damping_scale=args.damping)
     if args.precision == "f32":
@@ -180,8 +184,8 @@ def _run(args) -> int:
                  "changes by more than 1 % between the halves of the measuring window: raise "
                  "--cycles for a steady state")
     data["wall_time_s"] = time.perf_counter() - t0
-    if args.out is not None:
-        _write(Path(args.out), args, data, tr, nl, mod)
+    if out is not None:
+        _write(out, args, data, tr, nl, mod)
         data["out"] = args.out
     if args.json:
         if nl is not None:
@@ -195,7 +199,6 @@ def _run(args) -> int:
 def _write(out: Path, args, data: dict, tr, nl, mod) -> None:
     from ..plotting import plot_response
 
-    out = _io.prepare_out_dir(out, args.force)
     arrays = {"frequency": data["frequency"], "transmissibility": data["transmissibility"],
               "phase_rad": np.asarray(tr.phase),
               "natural_frequencies": np.asarray(tr.system.natural_frequencies),

@@ -12,7 +12,15 @@ import numpy as np
 from .. import _io
 from ..scenes import DEFAULT_SCENE, MODEL_CHOICES, get_scene, run_scene
 from . import SUMMARIES
-from ._common import add_solver_options, print_json, warn, warn_if_radians
+from ._common import (
+    POSITIVE,
+    add_solver_options,
+    count,
+    output_dir,
+    print_json,
+    warn,
+    warn_if_radians,
+)
 
 
 def register(sub) -> None:
@@ -28,13 +36,13 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--model", choices=MODEL_CHOICES, default="auto",
                    help="auto (default: axial when the scene is axisymmetric), axial or full")
-    p.add_argument("--t1", type=float, default=None,
-                   help="override the scene's duration (time units sqrt(m/k_a))")
-    p.add_argument("--max-steps", type=int, default=65536, help="solver step budget")
+    p.add_argument("--t1", type=POSITIVE, default=None,
+                   help="override the scene's duration, > 0 (time units sqrt(m/k_a))")
+    p.add_argument("--max-steps", type=count(1), default=65536, help="solver step budget")
     p.add_argument("--until-decided", action="store_true",
                    help="if the outcome is still undecided at t1, run again with the duration "
                    "doubled until it is decided or the duration would pass --t-max")
-    p.add_argument("--t-max", type=float, default=1e4,
+    p.add_argument("--t-max", type=POSITIVE, default=1e4,
                    help="cap on the duration with --until-decided (default 10000)")
     p.add_argument("--animate", action="store_true",
                    help="also write animation.gif, a 3D animation of the trajectory (at most "
@@ -46,11 +54,7 @@ def register(sub) -> None:
 def _run(args) -> int:
     sc = get_scene(args.scene)
     _warn_scene(args, sc)
-    if args.out is None:
-        out = Path("runs") / sc.name / time.strftime("%Y%m%d-%H%M%S")
-    else:
-        out = Path(args.out)
-    out = _io.prepare_out_dir(out, args.force)
+    out = output_dir(args, Path("runs") / sc.name / time.strftime("%Y%m%d-%H%M%S"))
     t0 = time.perf_counter()
     res = run_scene(sc, model=args.model, solver=args.solver, rtol=args.rtol, atol=args.atol,
                     precision=args.precision, max_steps=args.max_steps, t1=args.t1,

@@ -12,6 +12,7 @@ from ..statics import region_boundaries
 from . import SUMMARIES
 from ._common import print_json, to_jsonable, warn
 from ._sweep import (
+    ENERGY_HEIGHTS,
     add_sweep_parser,
     energies_of,
     out_dir,
@@ -31,9 +32,10 @@ def register(sub) -> None:
                      _run)
 
 
-def summary(args):
-    """The sweep, its boundaries and the JSON-ready summary."""
-    base, values, shown = sweep_setup(args)
+def summary(args, setup=None):
+    """The sweep, its boundaries and the JSON-ready summary (`setup`: what `sweep_setup`
+    returned for `args`, when it has run)."""
+    base, values, shown = sweep_setup(args) if setup is None else setup
     t0 = time.perf_counter()
     states = states_of(args.param, values, base)
     jax.block_until_ready(states)
@@ -81,16 +83,17 @@ def _warnings(args, states, data) -> None:
 
 
 def _run(args) -> int:
-    base, values, states, bounds, data = summary(args)
+    setup = sweep_setup(args)
+    out = None if args.json else out_dir(args, "stability")
+    base, values, states, bounds, data = summary(args, setup)
     _warnings(args, states, data)
     if args.json:
         print_json(data)
         return 0
     from ..plotting import plot_compaction, plot_energy_vs_design
 
-    out = out_dir(args, "stability")
     hmax = max(2.0, 1.2 * float(np.max(np.asarray(states.other_height))))
-    heights = np.linspace(0.0, hmax, 81)
+    heights = np.linspace(0.0, hmax, ENERGY_HEIGHTS)
     energies = energies_of(args.param, values, base, heights)
     _io.save_json(out / "stability.json", to_jsonable(data))
     arrays = dict(values=values, heights=heights, energies=energies,

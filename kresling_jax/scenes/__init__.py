@@ -9,6 +9,7 @@ kick's angular velocity (`KICK_FRAMES`, default ``"space"``) and the chain's dam
 (default ``"critical"``).
 """
 
+from .._checks import MAX_SIDES as MAX_SIDES
 from .._presets import DEFAULT_SCENE as DEFAULT_SCENE
 from .._presets import PAPER_OUTCOMES as PAPER_OUTCOMES
 from .._presets import PRESET_CONVENTIONS as PRESET_CONVENTIONS
@@ -35,7 +36,6 @@ from ._run import SceneRun as SceneRun
 from ._run import run_scene as run_scene
 from ._scene import KICK_FRAMES as KICK_FRAMES
 from ._scene import MAX_SAVES as MAX_SAVES
-from ._scene import MAX_SIDES as MAX_SIDES
 from ._scene import TWIST_RULES as TWIST_RULES
 from ._scene import Scene as Scene
 from ._scene import scene as scene

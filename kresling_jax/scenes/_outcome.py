@@ -152,7 +152,7 @@ def settled_outcome(ch: Chain, sol: Solution,
                                                                       jnp.nan)
 
 
-def outcome_codes(outcomes: Outcome) -> Int[Array, "..."]:
+def outcome_codes(outcomes: Outcome) -> Int[Array, ...]:
     """The positions in `OUTCOMES` of `Outcome` items, elementwise (int32; traceable): for
     storing many runs' outcomes as one integer array."""
     hits = jnp.stack([outcomes == getattr(Outcome, n) for n in OUTCOMES], axis=-1)

@@ -10,6 +10,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from .._checks import check_compression, check_duration
 from .._types import Array, Float
 from ..geometry import Chain
 from ..loads import Loads
@@ -17,9 +18,9 @@ from ..loads import loads as make_loads
 
 TWIST_RULES = ("min_energy", "stress_free", "constrained_free", "constrained_held")
 KICK_FRAMES = ("space", "body", "euler")
-# Bounds that keep a scene's arrays in memory (a typo in a TOML file must not exhaust it).
+# Bounds that keep a scene's arrays in memory (a typo in a TOML file must not exhaust it;
+# `kresling_jax._checks.MAX_SIDES` bounds n everywhere).
 MAX_SAVES = 1_000_000
-MAX_SIDES = 1024
 
 
 class Scene(eqx.Module):
@@ -85,7 +86,7 @@ def scene(
 
     - `ch`: the `Chain` (apply defects first with `Chain.with_defect`).
     - `compression`: initial module height(s) as fraction(s) of the stress-free height, scalar
-      or one per module, each in ``(0, 3]``.
+      or one per module, each in ``(0, 2]`` (docs/model.md, "Allowed ranges").
     - `twist_rule`: one of `TWIST_RULES`: ``"min_energy"`` (default), ``"stress_free"``,
       ``"constrained_free"``, ``"constrained_held"`` (module docstring).
     - `kicks`: dicts ``{"panel": j, "velocity": (3,), "omega": (3,)}`` with ``1 <= j <= N`` (the
@@ -110,14 +111,14 @@ def scene(
     comp = np.broadcast_to(comp, (N,)) if comp.ndim == 0 else comp
     if comp.shape != (N,):
         raise ValueError(f"compression must be a scalar or have {N} entries, got {comp.shape}")
-    if not np.all(np.isfinite(comp)) or np.any(comp <= 0) or np.any(comp > 3):
-        raise ValueError(f"compression must be in (0, 3] (fraction of height), got {comp}")
+    check_compression("compression", comp)
     if twist_rule not in TWIST_RULES:
         raise ValueError(f"twist_rule must be one of {TWIST_RULES}, got {twist_rule!r}")
     if kick_frame not in KICK_FRAMES:
         raise ValueError(f"kick_frame must be one of {KICK_FRAMES}, got {kick_frame!r}")
-    if not (isinstance(t1, (int, float)) and math.isfinite(t1) and t1 > 0):
+    if isinstance(t1, bool) or not isinstance(t1, (int, float)):
         raise ValueError(f"t1 must be a finite number > 0, got {t1!r}")
+    check_duration("t1", t1)
     if (isinstance(num_saves, bool) or not isinstance(num_saves, int)
             or not 2 <= num_saves <= MAX_SAVES):
         raise ValueError(f"num_saves must be an integer in [2, {MAX_SAVES}], got {num_saves!r}")

@@ -8,9 +8,10 @@ from pathlib import Path
 
 import tomllib
 
+from .._checks import check_compression, check_delta0, check_duration, check_real, check_sides
 from .._presets import PRESETS
 from ..geometry import DAMPING_RULES, INERTIA_RULES, TRUSS_FAMILIES, chain, module
-from ._scene import MAX_SIDES, Scene, scene
+from ._scene import Scene, scene
 
 _TOML_KEYS = {
     "name": str, "description": str, "modules": int, "n": int, "R0": float,
@@ -23,6 +24,24 @@ _TOML_KEYS = {
     "panel_loads": list, "base_motion": dict,
 }
 _DEFECT_KEYS = {"module", "family", "trusses", "stiffness", "damping"}
+# Ranges of the numeric keys (docs/model.md, "Allowed ranges"): (low, high, low open, high open).
+_RANGES = {
+    "R0": (0.0, None, True, False), "r_k": (0.0, None, True, False),
+    "r_c": (0.0, None, False, False), "damping_scale": (0.0, None, False, False),
+    "mass": (0.0, None, True, False), "contact_stiffness": (0.0, None, False, False),
+    "thickness": (0.0, 1.0, True, True), "settle_tol": (0.0, None, True, False),
+}
+# Angles of the tables: degrees under `KEY_deg`; the bare key is refused.
+_ANGLE_KEYS = ("phase",)
+
+
+def _key(name) -> str:
+    return f"scene key {name!r}"
+
+
+def _check_range(name, value):
+    low, high, low_open, high_open = _RANGES[name]
+    check_real(_key(name), value, low=low, high=high, low_open=low_open, high_open=high_open)
 
 
 def _per_module(name, value, N):
@@ -64,9 +83,7 @@ def scene_from_dict(data: dict, *, default_name: str = "custom") -> Scene:
     N = data.get("modules", 1)
     if N < 1 or N > 4096:
         raise ValueError(f"scene key 'modules' must be in [1, 4096], got {N}")
-    n = data.get("n", 8)
-    if not 3 <= n <= MAX_SIDES:
-        raise ValueError(f"scene key 'n' must be an integer in [3, {MAX_SIDES}], got {n}")
+    n = check_sides(_key("n"), data.get("n", 8))
     deltas = _per_module("delta0_deg", data.get("delta0_deg", 55.0), N)
     rks = _per_module("r_k", data.get("r_k", 1.0), N)
     rcs = _per_module("r_c", data.get("r_c", 1.0), N)
@@ -74,6 +91,16 @@ def scene_from_dict(data: dict, *, default_name: str = "custom") -> Scene:
     for key, vals in (("delta0_deg", deltas), ("r_k", rks), ("r_c", rcs)):
         for v in vals:
             _check_type(key, v, float)
+    check_delta0(_key("delta0_deg"), deltas, n, degrees=True)
+    for key, vals in (("r_k", rks), ("r_c", rcs)):
+        _check_range(key, vals)
+    for key in _RANGES:
+        if key in data and key not in ("r_k", "r_c"):
+            _check_range(key, data[key])
+    if "compression" in data:
+        check_compression(_key("compression"), data["compression"])
+    if "t1" in data:
+        check_duration(_key("t1"), data["t1"])
     mods = [
         module(n=n, R0=float(data.get("R0", 0.917)), delta0=math.radians(d),
                r_k=float(rk), r_c=float(rc), chirality=chi)
@@ -101,18 +128,20 @@ def scene_from_dict(data: dict, *, default_name: str = "custom") -> Scene:
             raise ValueError(f"defects[{k}].family must be one of {TRUSS_FAMILIES}, got {fam!r}")
         mod_idx = d.get("module", 1)
         if isinstance(mod_idx, bool) or not isinstance(mod_idx, int) or not 1 <= mod_idx <= N:
-            raise ValueError(f"defects[{k}].module must be an integer in [1, {N}] (1 = bottom), "
-                             f"got {mod_idx!r}")
-        ch = ch.with_defect(mod_idx - 1, fam, d.get("trusses", [0]), d.get("stiffness", 1.0),
+            raise ValueError(f"defects[{k}].module must be an integer in [1, {N}] (1-based: 1 "
+                             f"is the bottom module), got {mod_idx!r}")
+        trusses = _trusses(f"defects[{k}].trusses", d.get("trusses", [1]), n)
+        ch = ch.with_defect(mod_idx - 1, fam, trusses, d.get("stiffness", 1.0),
                             d.get("damping", 1.0))
     kicks = data.get("kicks", [])
     for k, kick in enumerate(kicks):
         if not isinstance(kick, dict):
             raise ValueError(f"kicks[{k}] must be a table")
-    panel_loads = data.get("panel_loads", [])
-    for k, load in enumerate(panel_loads):
-        if not isinstance(load, dict):
-            raise ValueError(f"panel_loads[{k}] must be a table")
+    panel_loads = [_angles_in_degrees(f"panel_loads[{k}]", load)
+                   for k, load in enumerate(data.get("panel_loads", []))]
+    base_motion = data.get("base_motion")
+    if base_motion is not None:
+        base_motion = _angles_in_degrees("base_motion", base_motion)
     return scene(
         ch, data.get("compression", 0.225), name=name,
         description=data.get("description", ""), twist_rule=data.get("twist_rule", "min_energy"),
@@ -120,8 +149,40 @@ def scene_from_dict(data: dict, *, default_name: str = "custom") -> Scene:
         settle_tol=data.get("settle_tol"), kick_frame=data.get("kick_frame", "space"),
         gravity=data.get("gravity", 0.0), payload_mass=data.get("payload_mass", 0.0),
         payload_inertia=data.get("payload_inertia"), panel_loads=panel_loads,
-        base_motion=data.get("base_motion"),
+        base_motion=base_motion,
     )
+
+
+def _trusses(name: str, value, n: int) -> list[int]:
+    """TOML truss numbers (1-based: truss ``i`` starts at lower node ``i - 1``) as the 0-based
+    indices of `kresling_jax.Chain.with_defect`."""
+    items = value if isinstance(value, list) else [value]
+    if not items:
+        raise ValueError(f"{name} must name at least one truss, got an empty list")
+    for i in items:
+        if isinstance(i, bool) or not isinstance(i, int) or not 1 <= i <= n:
+            raise ValueError(f"{name} must be integers in [1, {n}] (1-based: truss 1 starts "
+                             f"at node 1 of the lower panel; {n} trusses per family), got "
+                             f"{i!r}")
+    return [i - 1 for i in items]
+
+
+def _angles_in_degrees(name: str, table):
+    """A load table with its angles read from ``KEY_deg`` (degrees) into ``KEY`` (radians,
+    as `kresling_jax.loads.loads` takes them); a bare ``KEY`` is an error."""
+    if not isinstance(table, dict):
+        raise ValueError(f"{name} must be a table")
+    out = dict(table)
+    for key in _ANGLE_KEYS:
+        if key in out:
+            raise ValueError(f"{name}.{key} is no TOML key: angles in TOML files are in "
+                             f"degrees, under keys ending in _deg; write {key}_deg (degrees, "
+                             f"e.g. {key}_deg = 90 for a quarter period)")
+        if f"{key}_deg" in out:
+            deg = out.pop(f"{key}_deg")
+            check_real(f"{name}.{key}_deg", deg, scalar=True, unit="degrees")
+            out[key] = math.radians(float(deg))
+    return out
 
 
 def load_scene(path: str | Path) -> Scene:
@@ -136,14 +197,15 @@ def load_scene(path: str | Path) -> Scene:
     "constrained_free", "constrained_held"), ``t1`` (150), ``num_saves`` (601), ``settle_tol``,
     ``kick_frame`` ("space", "body" or "euler": how every kick's ``omega`` is read), and arrays
     of tables ``[[kicks]]`` (``panel``, ``velocity``, ``omega``) and ``[[defects]]`` (``module``
-    1-based, ``family``, ``trusses`` 0-based, ``stiffness``, ``damping`` factors).
+    and ``trusses`` counted from 1, ``family``, ``stiffness``, ``damping`` factors).
     Loads (docs/model.md, "External loads"; all absent: none): ``gravity`` (``g >= 0`` along
     ``-E3``), ``payload_mass`` (``m_p`` on the top panel), ``payload_inertia`` (a number or 3,
     body frame), arrays of tables ``[[panel_loads]]`` (``panel`` 1..N, ``force``, ``torque``
     (3 numbers each, space frame), ``profile`` "constant", "ramp" or "harmonic",
-    ``frequency``, ``phase`` (radians), ``ramp_time``) and a table ``[base_motion]``
-    (``amplitude``: a number along ``E3`` or 3 numbers, ``frequency``, ``phase``).
-    Unknown keys are errors.
+    ``frequency``, ``phase_deg`` (degrees), ``ramp_time``) and a table ``[base_motion]``
+    (``amplitude``: a number along ``E3`` or 3 numbers, ``frequency``, ``phase_deg``).
+    Modules, panels and trusses are counted from 1 (panel 0 is the fixed base). Ranges:
+    docs/model.md, "Allowed ranges". Unknown keys are errors.
     """
     path = Path(path)
     if not path.is_file():

@@ -28,6 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._checks import check_compression, check_duration, check_tolerance
 from ._format import (
     DIMENSIONLESS,
     ENERGY,
@@ -38,7 +39,6 @@ from ._format import (
     gradient_unit,
     pretty_repr,
 )
-from ._checks import check_compression, check_duration, check_tolerance
 from ._runtime import programs
 from ._types import Array, Bool, Float
 from .energy import module_energy

@@ -305,8 +305,9 @@ def simulate(
       ``adjoint=diffrax.ForwardMode()``). For gradients with respect to a few design
       parameters prefer ``diffrax.ForwardMode()`` with `jax.jacfwd`: it is cheaper and exact to
       the solver's accuracy, whereas reverse mode through the adaptive step controller drifts at
-      very tight tolerances (measured with Tsit5 on one module: 6e-10 relative error at ``rtol = 1e-8``,
-      4e-5 at ``rtol = 1e-12``; cf. https://github.com/patrick-kidger/diffrax/issues/499).
+      very tight tolerances (measured with Tsit5 on one module: 6e-10 relative error at
+      ``rtol = 1e-8``, 4e-5 at ``rtol = 1e-12``; cf.
+      https://github.com/patrick-kidger/diffrax/issues/499).
     - `throw`: raise a runtime error if the run did not complete or settle (default ``False``:
       the failure is reported in ``Solution.status``, also per element under `vmap`).
     - `loads`: external loads (`kresling_jax.loads.loads`: gravity, payload, panel forces and

@@ -122,7 +122,7 @@ def test_quantity_registry_and_validation():
         kd.value_and_grad("compaction_ratio", mod, params=("delta0", "n"))
     with pytest.raises(ValueError, match="takes no compression"):
         kd.value_and_grad("compaction_ratio", mod, compression=0.3)
-    with pytest.raises(ValueError, match="compression must be > 0"):
+    with pytest.raises(ValueError, match=r"compression must be in \(0, 2\]"):
         kd.value_and_grad("stored_energy", mod, compression=-0.3)
 
 

@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, example, given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import kresling_jax as kj
@@ -75,20 +75,24 @@ def _raised_by_us(err: BaseException) -> bool:
 @pytest.mark.parametrize(
     "data, match",
     [
-        (dict(n=10**12), "'n' must be an integer in"),
-        (dict(n=2), "'n' must be an integer in"),
+        (dict(n=10**12), r"'n' \(number of polygon sides\) must be an integer in \[3, 1024\]"),
+        (dict(n=2), r"'n' \(number of polygon sides\) must be an integer in \[3, 1024\]"),
         (dict(num_saves=10**12), "num_saves must be an integer in"),
         (dict(settle_tol=math.inf), "settle_tol"),
-        (dict(compression=["a"]), "compression must be a number"),
+        (dict(compression=["a"]), "'compression' must be a real number"),
         (dict(kicks=[dict(panel=1, velocity=["a", 1, 2])]), r"kicks\[0\].velocity"),
         (dict(kicks=[dict(panel=1, omega={"x": 1})]), r"kicks\[0\].omega"),
         (dict(defects=[dict(trusses=[])]), "at least one truss"),
-        (dict(defects=[dict(trusses=1.5)]), "truss must be an integer index"),
+        (dict(defects=[dict(trusses=1.5)]), r"trusses must be integers in \[1, 8\] \(1-based"),
+        (dict(defects=[dict(trusses=[0])]), r"trusses must be integers in \[1, 8\] \(1-based"),
         (dict(defects=[dict(stiffness=[0.5, 0.5])]), "stiffness must be a scalar or"),
         (dict(name="../../elsewhere"), "scene key 'name'"),
         (dict(name=""), "scene key 'name'"),
-        (dict(delta0_deg=math.nan), "delta0 must be finite"),
-        (dict(R0=-1.0), "R0 must be > 0"),
+        (dict(delta0_deg=math.nan), "'delta0_deg' must be finite"),
+        (dict(delta0_deg=200.0), r"'delta0_deg' must be in \[0, 135\) degrees"),
+        (dict(R0=-1.0), "'R0' must be > 0"),
+        (dict(compression=2.5), r"'compression' must be in \(0, 2\]"),
+        (dict(base_motion=dict(amplitude=0.1, frequency=1.0, phase=1.0)), "phase_deg"),
         (dict(modules=2, chirality=[1]), "'chirality' must have 2 entries"),
     ],
 )
@@ -212,16 +216,17 @@ _values = st.recursive(_scalars, lambda inner: st.one_of(
     st.lists(inner, max_size=4), st.dictionaries(st.text(max_size=4), inner, max_size=3)),
     max_leaves=8)
 _keys = st.sampled_from(sorted(scenes._toml._TOML_KEYS) + ["bogus", "delta0", "panel"])
-_table = st.dictionaries(st.sampled_from(["panel", "velocity", "omega", "module", "family",
-                                          "trusses", "stiffness", "damping", "x"]), _values,
-                         max_size=4)
+_table = st.dictionaries(st.sampled_from([
+    "panel", "velocity", "omega", "module", "family", "trusses", "stiffness", "damping", "x",
+    "force", "torque", "profile", "frequency", "phase", "phase_deg", "ramp_time", "amplitude"]),
+    _values | st.sampled_from([0, 1, 8, 9, [1, 2], [0], 90.0, "harmonic", "ramp"]), max_size=4)
 _scene_dicts = st.builds(
-    lambda base, extra, kicks, defects: {**base, **extra, **kicks, **defects},
+    lambda base, extra, tables: {**base, **extra, **tables},
     st.just(_GOOD) | st.just({}),
     st.dictionaries(_keys, _values, max_size=4),
-    st.just({}) | st.builds(lambda t: {"kicks": t}, st.lists(_table, min_size=1, max_size=2)),
-    st.just({}) | st.builds(lambda t: {"defects": t}, st.lists(_table, min_size=1,
-                                                               max_size=2)),
+    st.dictionaries(st.sampled_from(["kicks", "defects", "panel_loads"]),
+                    st.lists(_table, min_size=1, max_size=2), max_size=2)
+    | st.builds(lambda t: {"base_motion": t}, _table),
 )
 _garbage = st.one_of(st.binary(max_size=200).map(lambda b: b),
                      st.text(max_size=200).map(lambda s: s.encode("utf-8", "replace")))
@@ -257,15 +262,22 @@ def test_fuzz_load_scene_garbage_bytes(blob):
         _check_loaded_or_clean(path)
 
 
+from kresling_jax.cli.optimize import KEYS as _PROBLEM_KEYS  # noqa: E402
+
+
 @FUZZ
 @given(blob=_garbage | _scene_dicts.map(lambda d: _to_toml(d).encode("utf-8", "surrogatepass"))
        | st.builds(lambda name, extra: _to_toml({"problem": name, **extra}).encode(
            "utf-8", "surrogatepass"), st.sampled_from(["max_compaction", "frequency_ratio",
                                                       "nope"]),
-                   st.dictionaries(_keys, _values, max_size=3)))
+                   st.dictionaries(st.sampled_from(sorted(set().union(*_PROBLEM_KEYS.values()))
+                                                   + ["bogus"]),
+                                   _values | st.sampled_from([[40.0, 66.0], [[55.0, 1.0]],
+                                                              [0.6, 1.6], 200.0, 0]),
+                                   max_size=4)))
 def test_fuzz_load_problem(blob):
-    """The `kresling optimize` problem loader (parsing and key checks): a dict or a clean
-    error naming the key."""
+    """The `kresling optimize` problem loader (parsing, key and value checks): a dict or a
+    clean error naming the key."""
     from kresling_jax.cli.optimize import load_problem
 
     with tempfile.TemporaryDirectory() as d:
@@ -299,54 +311,101 @@ def _cli(argv) -> tuple[int, str, str]:
     return code, out.getvalue(), err.getvalue()
 
 
-# One key of a valid one-module scene replaced by a random value: shapes that change the
-# compiled program (modules, n, kicks, chirality, twist rule) are mostly invalid here.
-_cli_mutations = st.one_of(
-    # Numbers in or near the allowed ranges: these scenes run (and may fail at run time).
-    st.tuples(st.just("R0"), st.floats(0.05, 5.0)),
-    st.tuples(st.just("delta0_deg"), st.floats(-10.0, 200.0)),
-    st.tuples(st.just("r_k"), st.floats(1e-3, 1e3)),
-    st.tuples(st.just("compression"), st.floats(1e-3, 3.0)),
-    st.tuples(st.just("t1"), st.floats(0.1, 3.0)),
-    st.tuples(st.just("damping_scale"), st.floats(0.0, 100.0)),
-    st.tuples(st.sampled_from(["R0", "delta0_deg", "r_k", "r_c", "compression", "t1", "mass",
-                               "damping_scale", "contact_stiffness", "thickness", "settle_tol",
-                               "name", "bogus"]), _values),
-    st.tuples(st.sampled_from(["modules", "n", "num_saves", "chirality", "twist_rule",
-                               "damping_rule"]),
-              st.one_of(st.integers(-5, 0), st.floats(allow_nan=True), st.text(max_size=3),
-                        st.lists(st.integers(), max_size=2), st.just(10**15))),
-)
+class _Reached(Exception):
+    """Raised in place of the computation: the command line accepted its input."""
 
 
-@settings(max_examples=12, deadline=None, derandomize=True, database=None,
+# The computation each command reaches once its input is valid (replaced by `_Reached`).
+_COMPUTE = {
+    "run": ("kresling_jax.cli.run", "run_scene"),
+    "stability": ("kresling_jax.cli.stability", "states_of"),
+    "modal": ("kresling_jax.cli.modal", "states_of"),
+    "basin": ("kresling_jax.cli.basin", "basin_map"),
+    "optimize": ("kresling_jax.cli.optimize", "solve"),
+    "grad": ("kresling_jax.cli.grad", "value_and_grad"),
+    "compress": ("kresling_jax.cli.compress", "compression_test"),
+    "response": ("kresling_jax.response", "equilibrium_coords"),
+}
+# Options that change the process (float policy, device count, distributed start): not fuzzed.
+_PROCESS_OPTIONS = {"--precision", "--devices", "--coordinator", "--num-processes",
+                    "--process-id", "--coordinator-timeout", "-h", "--help"}
+
+
+def _options(command: str) -> list[tuple[str, object]]:
+    """``(option, nargs)`` of every option of `command`, from its parser."""
+    from kresling_jax.cli import build_parser
+
+    sub = build_parser(only=command)._subparsers._group_actions[0].choices[command]
+    return [(a.option_strings[-1], a.nargs if a.nargs is not None else
+             (0 if a.const is not None or a.default is False else 1))
+            for a in sub._actions if a.option_strings
+            and not set(a.option_strings) & _PROCESS_OPTIONS]
+
+
+_texts = st.one_of(
+    st.sampled_from(["0", "-1", "1", "2", "3", "8", "55", "200", "0.5", "1e9", "nan", "inf",
+                     "-inf", "abc", "", "delta0", "R0", "1e-300", "2147483648"]),
+    st.floats(allow_nan=True, allow_infinity=True).map(repr),
+    st.integers(-10**12, 10**12).map(str), st.text(max_size=4))
+
+
+@st.composite
+def _argvs(draw):
+    command = draw(st.sampled_from(sorted(_COMPUTE)))
+    argv = [command]
+    if command in ("run", "grad", "optimize"):
+        argv.append(draw(st.sampled_from({
+            "run": ["single55", "fig12c", "nope", "x.toml"],
+            "grad": ["stored_energy", "compaction_ratio", "deployed_height", "nope"],
+            "optimize": ["nope.toml"]}[command])))
+    options = _options(command)
+    for name, nargs in draw(st.lists(st.sampled_from(options), max_size=5)):
+        argv.append(name)
+        count = {"?": 1, "*": 1, "+": 1}.get(nargs, nargs)
+        argv += [draw(_texts) for _ in range(int(count))]
+    if command == "basin" and "--start" not in argv:
+        argv += ["--start", "50", "--stop", "60", "--num", "2"]
+    return argv
+
+
+@settings(max_examples=60, deadline=None, derandomize=True, database=None,
           suppress_health_check=list(HealthCheck))
-@given(mutation=_cli_mutations)
-# A valid (finite, positive) but absurd radius: R0² overflows in the rest lengths. The single
-# run fails and `kresling run` says so: exit 1, the status on stderr, files still written.
-@example(mutation=("R0", 1e200))
-def test_fuzz_cli_run(mutation):
-    key, value = mutation
-    data = dict(_GOOD, **{key: value})
+@given(argv=_argvs())
+def test_fuzz_cli_arguments(argv, monkeypatch_module):
+    """Random option lists from every command's real option names, with random values: the
+    command line either accepts them (and reaches its computation, replaced here) or ends in
+    exit status 2 with one ``kresling CMD: error: ...`` line, never a traceback."""
+    here = os.getcwd()
     with tempfile.TemporaryDirectory() as d:
-        path = Path(d, "s.toml")
-        path.write_text(_to_toml(data), encoding="utf-8", errors="surrogatepass")
-        code, out, err = _cli(["run", str(path), "--out", str(Path(d, "out")), "--json"])
+        os.chdir(d)  # every --out, and the default runs/..., inside it
+        try:
+            code, _, err = _cli(argv)
+        except _Reached:
+            return
+        finally:
+            os.chdir(here)
         assert "Traceback" not in err
-        assert code in (0, 1, 2), (code, err)
-        if code == 2:
-            assert "error:" in err
-        else:
-            summary = json.loads(out)
-            assert summary["ok"] == (code == 0)
-            if code == 1:
-                assert "error:" in err and summary["status"] in ("max_steps", "nonfinite",
-                                                                 "failed")
-                assert f"error: {summary['status']}" in err
-                saved = json.loads(Path(d, "out", "summary.json").read_text())
-                assert saved["ok"] is False
-            if mutation == ("R0", 1e200):
-                assert code == 1 and summary["status"] == "nonfinite"
+        if code == 0:
+            return  # e.g. grad --list
+        assert code == 2, (argv, code, err)
+        last = err.strip().splitlines()[-1]
+        assert last.startswith(f"kresling {argv[0]}: error: ") or last.startswith(
+            "kresling: error: "), (argv, err)
+
+
+@pytest.fixture(scope="module")
+def monkeypatch_module():
+    import importlib
+
+    mp = pytest.MonkeyPatch()
+
+    def reached(*args, **kwargs):
+        raise _Reached
+
+    for module, name in _COMPUTE.values():
+        mp.setattr(importlib.import_module(module), name, reached)
+    yield mp
+    mp.undo()
 
 
 @pytest.mark.parametrize(
@@ -356,7 +415,7 @@ def test_fuzz_cli_run(mutation):
         (["--t1", "-3"], "t1"),
         (["--rtol", "2"], "rtol"),
         (["--atol", "0"], "atol"),
-        (["--max-steps", "0"], "max_steps"),
+        (["--max-steps", "0"], "--max-steps"),
         (["--model", "axial", "--t1", "1"], None),  # fine: the default scene is axisymmetric
     ],
 )
@@ -371,18 +430,18 @@ def test_cli_run_bad_options_exit_2_with_message(tmp_path, extra, match):
     "argv, match",
     [
         (["stability", "--param", "R0", "--start", "-1", "--stop", "2", "--num", "3",
-          "--json"], "R0 must be > 0"),
+          "--json"], "--start (R0) must be > 0"),
         (["stability", "--start", "nan", "--json"], "--start"),
-        (["stability", "--n", "2", "--json"], "n (number of polygon sides)"),
-        (["modal", "--R0", "0", "--json"], "R0 must be > 0"),
+        (["stability", "--n", "2", "--json"], "argument --n: must be an integer in [3, 1024]"),
+        (["modal", "--R0", "0", "--json"], "argument --R0: must be a finite number > 0"),
         (["modal", "--num", "-5", "--json"], "--num"),
         (["basin", "--start", "50", "--stop", "40", "--num", "3"], "--start"),
         (["basin", "--start", "50", "--stop", "60", "--num", "3", "--modules", "0"],
-         "num_modules"),
+         "argument --modules"),
         (["basin", "--param", "R0", "--start", "-1", "--stop", "1", "--num", "3"], "R0"),
         (["basin", "--start", "50", "--stop", "60", "--num", "3", "--rtol", "5"], "rtol"),
         (["basin", "--start", "50", "--stop", "60", "--num", "3", "--compression-start", "0"],
-         "compressions must be in"),
+         "argument --compression-start: must be a finite number in (0, 2]"),
     ],
 )
 def test_cli_other_commands_reject_bad_input(tmp_path, argv, match):

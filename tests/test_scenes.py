@@ -65,12 +65,14 @@ def test_toml_scene_round_trip(tmp_path):
         "t1 = 5.0\n"
         "num_saves = 11\n"
         "[[kicks]]\npanel = 2\nomega = [0.1, 0.0, 0.0]\n"
-        '[[defects]]\nmodule = 1\nfamily = "diagonal"\ntrusses = [3]\nstiffness = 0.8\n'
+        '[[defects]]\nmodule = 1\nfamily = "diagonal"\ntrusses = [4]\nstiffness = 0.8\n'
     )
     sc = scenes.load_scene(f)
     assert sc.name == "mine" and sc.chain.chirality == (1, -1)
     np.testing.assert_allclose(np.degrees(sc.chain.delta0), [50.0, 40.0])
+    # TOML truss 4 (1-based) is the Python truss index 3.
     assert float(sc.chain.k_diagonal[0, 3]) == 0.8
+    assert np.sum(np.asarray(sc.chain.k_diagonal) != 1.0) == 1
     assert scenes.choose_model(sc)[0] == "full"
     ya = scenes.initial_state(sc, "axial")
     assert float(ya[1, 1] - ya[0, 1]) < 0  # the left-handed module twists the other way

@@ -108,7 +108,10 @@ def main(argv: list[str] | None = None) -> int:
         if computes:
             _runtime_setup(_precision_from_argv(argv))
         parser = build_parser(only=command)
-        args = parser.parse_args(argv)  # bad options: status 2, before anything is computed
+        try:  # bad options: status 2 (argparse prints the error), before anything computes
+            args = parser.parse_args(argv)
+        except SystemExit as done:  # --help (0) or an error (2): returned, as every code
+            return done.code if isinstance(done.code, int) else int(done.code is not None)
         if computes and as_program:
             gc.freeze()
             return _in_worker(args)

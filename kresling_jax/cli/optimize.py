@@ -75,7 +75,7 @@ def load_problem(path) -> dict:
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise ValueError(f"problem file {path} is not valid TOML: {err}") from None
     name = data.get("problem")
-    if name not in KEYS:
+    if not isinstance(name, str) or name not in KEYS:
         raise ValueError(f"problem must be one of {sorted(KEYS)}, got {name!r}")
     for key in data:
         if key not in KEYS[name]:

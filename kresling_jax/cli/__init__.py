@@ -101,9 +101,9 @@ def main(argv: list[str] | None = None) -> int:
     as_program = argv is None
     argv = list(sys.argv[1:] if argv is None else argv)
     args = None
+    command = next((a for a in argv if not a.startswith("-")), "")
+    command = command if command in SUMMARIES else ""
     try:
-        command = next((a for a in argv if not a.startswith("-")), "")
-        command = command if command in SUMMARIES else ""
         computes = bool(command) and command not in _LIGHT
         if computes:
             _runtime_setup(_precision_from_argv(argv))
@@ -117,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
             return _in_worker(args)
         return _call(args)
     except KeyboardInterrupt:
-        return _interrupted(args, as_program)
+        return _interrupted(args, command, as_program)
 
 
 def _call(args) -> int:
@@ -158,10 +158,11 @@ def _discard_empty_out(args) -> None:
         remove_if_empty(made)
 
 
-def _interrupted(args, as_program: bool) -> int:
+def _interrupted(args, command: str, as_program: bool) -> int:
     """One line on stderr for a Ctrl-C: what was saved and how to resume; exit status 130."""
-    if args is None:
-        print("kresling: interrupted", file=sys.stderr)
+    if args is None:  # while starting up
+        print(f"kresling{' ' + command if command else ''}: interrupted before it started: "
+              "nothing was saved", file=sys.stderr)
     else:
         _discard_empty_out(args)
         note = getattr(args, "interrupt_note", None)

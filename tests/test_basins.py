@@ -295,7 +295,7 @@ def test_cli_basin_devices_are_checked_before_any_work(tmp_path, capsys, monkeyp
     argv = ["basin", "--start", "50", "--stop", "60", "--num", "2", "--compression-num", "2",
             "--out", str(tmp_path)]
     assert main(argv + ["--devices", "0"]) == 2
-    assert "--devices must be >= 1, got 0" in capsys.readouterr().err
+    assert "argument --devices: must be an integer >= 1, got '0'" in capsys.readouterr().err
     with monkeypatch.context() as m:
         m.setenv("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
         assert main(argv + ["--devices", "2"]) == 2

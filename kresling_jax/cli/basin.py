@@ -3,7 +3,8 @@
 Angles are **degrees** here (converted to radians for `kresling_jax.basins.basin_map`). The map's
 chunks, its data file ``basin.npz`` (self-describing: entry ``metadata``) and its figure
 ``basin.png`` go to ``--out``; rerunning the same command there resumes an interrupted map
-(finished chunks are never recomputed). Cells still undecided at ``--t1`` carry on up to
+(finished chunks are never recomputed; it says ``resuming: K of M chunks already in DIR``, and a
+Ctrl-C says how many chunks were saved). Cells still undecided at ``--t1`` carry on up to
 ``--t-max`` (the adaptive horizon); how many cells remain undecided is reported (JSON field
 ``undecided``, and a line on stderr when there are any).
 

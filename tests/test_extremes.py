@@ -934,9 +934,11 @@ def paths():
 @settings(max_examples=10, deadline=None, derandomize=True, database=None,
           suppress_health_check=list(HealthCheck))
 @given(n=st.sampled_from([3, 24]), designs=st.lists(st.tuples(
-    st.floats(0.2, 3.0), st.floats(1.0, 179.0), st.floats(0.01, 100.0)), min_size=4,
+    st.floats(0.2, 3.0), st.floats(0.005, 0.995), st.floats(0.01, 100.0)), min_size=4,
     max_size=4))
 def test_fuzz_min_energy_paths(paths, n, designs):
+    # delta0 anywhere in its allowed range [0, 180 - 360/n) degrees, as a fraction of it.
+    designs = [(R0, frac * (180.0 - 360.0 / n), rk) for R0, frac, rk in designs]
     p = jnp.asarray([(R0, math.radians(d), rk) for R0, d, rk in designs])
     path = paths[n](p)
     ok = np.asarray(path.ok)

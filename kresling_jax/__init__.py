@@ -18,9 +18,9 @@ from ._version import __version__ as __version__
 
 
 _SUBMODULES = (
-    "basins", "compression", "design", "dynamics", "energy", "geometry", "loads", "modes",
-    "optimize", "plotting", "problems", "response", "rotations", "scenes", "simulation",
-    "statics",
+    "basins", "compression", "design", "dynamics", "energy", "exchange", "geometry", "loads",
+    "modes", "optimize", "plotting", "problems", "response", "rotations", "scenes",
+    "simulation", "statics",
 )
 _NAMES = {
     "Chain": "geometry", "KreslingModule": "geometry", "chain": "geometry",

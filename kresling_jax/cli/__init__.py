@@ -33,6 +33,7 @@ SUMMARIES = {
     "grad": "value and gradient of a design quantity",
     "compress": "quasi-static compression test: force-displacement curve and snaps",
     "response": "frequency response of one module to base motion (transmissibility)",
+    "view": "a run's 3D view to turn in a browser (trajectory.html), or its FOLD file",
 }
 _COMMANDS = tuple(SUMMARIES)
 # Subcommands that run no numerics (no jax import, no compilation cache).
@@ -104,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
         gc.freeze()
     try:
         return int(args.func(args) or 0)
-    except (ValueError, TypeError, OSError, KeyError) as err:
+    except (ValueError, TypeError, OSError, KeyError, ImportError) as err:
         print(f"kresling {args.command}: error: {err}", file=sys.stderr)
         return 2
 

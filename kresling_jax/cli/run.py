@@ -39,12 +39,23 @@ def register(sub) -> None:
     p.add_argument("--animate", action="store_true",
                    help="also write animation.gif, a 3D animation of the trajectory (at most "
                    "about 100 frames; trusses coloured by strain)")
+    p.add_argument("--html", action="store_true",
+                   help="also write trajectory.html, a 3D view to turn in a browser, with a "
+                   "time slider (self-contained, opens offline; at most 200 frames; needs "
+                   "pip install 'kresling_jax[view]')")
+    p.add_argument("--fold", action="store_true",
+                   help="also write trajectory.fold, the trajectory in the FOLD format of "
+                   "origami tools, one frame per saved time (docs/exchange.md)")
     add_solver_options(p)
     p.set_defaults(func=_run)
 
 
 def _run(args) -> int:
     sc = get_scene(args.scene)
+    if args.html:
+        from ..plotting import require_plotly
+
+        require_plotly()  # before the run, not after it
     _warn_scene(args, sc)
     if args.out is None:
         out = Path("runs") / sc.name / time.strftime("%Y%m%d-%H%M%S")
@@ -106,6 +117,16 @@ def _run(args) -> int:
 
         animate(sol, res.scene.chain, out / "animation.gif",
                 every=max(1, len(sol.ts) // 100), title=sc.name)
+    if args.html:
+        from ..plotting import write_view
+
+        write_view(out / "trajectory.html", sol, res.scene.chain,
+                   title=f"{sc.name}: {res.model} model")
+    if args.fold:
+        from ..exchange import trajectory_fold, write_fold
+
+        write_fold(out / "trajectory.fold", trajectory_fold(sol, res.scene.chain,
+                                                            title=f"kresling_jax: {sc.name}"))
     from ._common import to_jsonable
 
     _io.save_json(out / "summary.json", to_jsonable(summary))
@@ -138,7 +159,8 @@ def _print_summary(s: dict) -> None:
     for j, (h, g, o) in enumerate(zip(s["final_heights"], s["final_twists"], s["outcome"]),
                                   start=1):
         print(f"{j:>6}  {h:7.4f}  {g:10.3f}  {o}")
-    extra = ", animation.gif" if Path(s["out"], "animation.gif").is_file() else ""
+    extra = "".join(f", {name}" for name in ("animation.gif", "trajectory.html",
+                                               "trajectory.fold") if Path(s["out"], name).is_file())
     print(f"wrote trajectory.npz, trajectory.png{extra}, summary.json to {s['out']}")
 
 

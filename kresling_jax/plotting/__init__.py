@@ -1,5 +1,7 @@
-"""Matplotlib figures. Every function returns the `matplotlib.figure.Figure` it drew, so that
-notebooks can compose and save them; none calls `plt.show()`."""
+"""Matplotlib figures, and a 3D view to turn in a browser. Every `plot_*` function returns the
+`matplotlib.figure.Figure` it drew, so that notebooks can compose and save them; none calls
+`plt.show()`. `view_figure` returns a plotly figure and `write_view` a self-contained HTML file
+(both need ``pip install 'kresling_jax[view]'``)."""
 
 from ._basins import plot_basin_map as plot_basin_map
 from ._chain3d import ChainArtists as ChainArtists
@@ -29,3 +31,7 @@ from ._statics import plot_energy_vs_design as plot_energy_vs_design
 from ._statics import plot_landscape as plot_landscape
 from ._statics import plot_modal as plot_modal
 from ._statics import plot_strains as plot_strains
+from ._view import require_plotly as require_plotly
+from ._view import view_figure as view_figure
+from ._view import view_html as view_html
+from ._view import write_view as write_view

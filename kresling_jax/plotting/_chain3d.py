@@ -5,12 +5,8 @@ Strain is ``ΔL/L0 = L/L0 - 1`` of every truss (vertical ``a``, diagonal ``b``),
 diverging colormap centred at 0 (default `STRAIN_CMAP`: blue compressed, grey unstrained, red
 stretched). Drawings use `matplotlib.figure.Figure` (no pyplot state).
 
-A **pose** of the chain can be given as
-
-- a pair ``(positions, rotations)`` of shapes ``(N+1, 3)``, ``(N+1, 3, 3)`` (base included) or
-  ``(N, 3)``, ``(N, 3, 3)`` (free panels; the base is added at the origin with ``R = I``);
-- a full state ``(N, 13)`` or an axial state ``(N, 4)`` (`kresling_jax.dynamics`);
-- generalized coordinates ``(N, 6)`` = ``(p1, p2, p3, γ, β, α)`` (radians; `kresling_jax.modes`).
+A **pose** of the chain is any form that `chain_poses` reads: panel centres and rotations, a
+full or axial state, or generalized coordinates.
 """
 
 from __future__ import annotations
@@ -27,8 +23,8 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 
-from ..energy import node_positions, truss_lengths
-from ..rotations import euler_to_matrix, quat_to_matrix
+from .._poses import chain_geometry as _geometry
+from .._poses import chain_poses, solution_poses
 
 _PANEL_COLOUR = "#c8b98a"
 # Diverging blue (compressed) - grey (unstrained) - red (stretched): a grey centre keeps
@@ -53,60 +49,6 @@ class ChainArtists(NamedTuple):
     trusses: Line3DCollection
     strains: np.ndarray
     mappable: ScalarMappable
-
-
-def chain_poses(chain, pose) -> tuple[np.ndarray, np.ndarray]:
-    """Centres ``(N+1, 3)`` and rotations ``(N+1, 3, 3)`` of every panel (base first) from any
-    pose form listed in the module docstring."""
-    N = chain.num_modules
-    if isinstance(pose, (tuple, list)):
-        p, R = np.asarray(pose[0], float), np.asarray(pose[1], float)
-    else:
-        y = np.asarray(pose, float)
-        if y.ndim != 2 or y.shape[0] != N or y.shape[1] not in (4, 6, 13):
-            raise ValueError(f"a state must have shape ({N}, 13), ({N}, 4) or ({N}, 6) for this "
-                             f"{N}-module chain, got {y.shape}")
-        k = y.shape[1]
-        if k == 13:
-            p, R = y[:, 0:3], np.asarray(quat_to_matrix(y[:, 3:7]))
-        elif k == 4:
-            z = np.zeros(N)
-            p = np.stack([z, z, y[:, 0]], -1)
-            R = np.asarray(euler_to_matrix(np.stack([y[:, 1], z, z], -1)))
-        else:
-            p, R = y[:, 0:3], np.asarray(euler_to_matrix(y[:, 3:6]))
-    if p.shape[0] == N:
-        p = np.concatenate([np.zeros((1, 3)), p])
-        R = np.concatenate([np.eye(3)[None], R])
-    if p.shape != (N + 1, 3) or R.shape != (N + 1, 3, 3):
-        raise ValueError(f"poses must be ({N + 1}, 3) and ({N + 1}, 3, 3) (or without the base), "
-                         f"got {p.shape} and {R.shape}")
-    return p, R
-
-
-def solution_poses(solution, index: int) -> tuple[np.ndarray, np.ndarray]:
-    """Poses ``(N+1, 3)``, ``(N+1, 3, 3)`` at saved time `index` of a `Solution` (full or axial
-    model; the full model's rotations come from its quaternions, exact at any tilt)."""
-    p = np.asarray(solution.positions)[index].astype(float)
-    if solution.model == "full":
-        R = np.asarray(quat_to_matrix(np.asarray(solution.ys)[index][:, 3:7]))
-    else:
-        R = np.asarray(euler_to_matrix(np.asarray(solution.euler)[index].astype(float)))
-    return (np.concatenate([np.zeros((1, 3)), p]), np.concatenate([np.eye(3)[None], R]))
-
-
-def _geometry(chain, p, R):
-    """Panel polygons ``(N+1, n, 3)``, truss segments ``(2nN, 2, 3)`` and strains ``(2nN,)``."""
-    nodes = np.asarray(node_positions(chain, np.asarray(p), np.asarray(R)))
-    lower, upper = nodes[:-1], nodes[1:]
-    chi = np.asarray(chain.chirality)[:, None, None]
-    diag_upper = np.where(chi > 0, np.roll(upper, -1, axis=1), np.roll(upper, 1, axis=1))
-    vert = np.stack([lower, upper], axis=-2).reshape(-1, 2, 3)
-    diag = np.stack([lower, diag_upper], axis=-2).reshape(-1, 2, 3)
-    La, Lb = (np.asarray(x) for x in truss_lengths(chain, nodes))
-    a0, b0 = (np.asarray(x) for x in chain.rest_lengths)
-    strains = np.concatenate([(La / a0[:, None] - 1.0).ravel(), (Lb / b0[:, None] - 1.0).ravel()])
-    return nodes, np.concatenate([vert, diag]), strains
 
 
 def truss_strains(chain, pose) -> np.ndarray:

@@ -79,6 +79,7 @@ nav:
   - Conventions the paper leaves open: conventions.md
   - Benchmarks: benchmarks.md
   - Basin maps on several processes: launch.md
+  - Views and files for other tools: exchange.md
   - Notebooks:
       - notebooks/README.md
       - Geometry and energy: notebooks/01_geometry_and_energy.ipynb
@@ -109,3 +110,4 @@ nav:
       - optimize: api/optimize.md
       - problems: api/problems.md
       - plotting: api/plotting.md
+      - exchange: api/exchange.md

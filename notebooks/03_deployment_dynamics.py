@@ -97,3 +97,28 @@ t0 = time.perf_counter()
 plotting.animate(r.solution, r.scene.chain, out, fps=15, every=every, dpi=60, title="fig10a")
 print(f"wrote {out.name} ({out.stat().st_size / 1e3:.0f} kB) in {time.perf_counter() - t0:.1f} s")
 display(Image(filename=str(out)))
+
+# %% [markdown]
+# ## A 3D view to turn
+#
+# `plotting.view_figure` draws the same trajectory with plotly: drag to rotate, scroll to zoom,
+# and a time slider with a play button, the module heights and the energy following it (at most
+# 200 of the saved times; here a dozen, to keep the notebook small). JupyterLab and VS Code show
+# it interactive; a static page (this site, a notebook viewer) shows the snapshot of the last
+# frame that comes with it. `plotting.write_view` writes it as one HTML file that opens offline
+# in any browser, as `kresling run fig10a --html` and `kresling view RUN_DIR` do
+# (`pip install 'kresling_jax[view]'`).
+
+# %%
+import base64
+import json
+
+fig = plotting.view_figure(r.solution, r.scene.chain, max_frames=4 if QUICK else 12,
+                           title="fig10a")
+snapshot = io.BytesIO()
+plotting.plot_chain(r.scene.chain, r.solution.ys[-1], title="fig10a, last frame",
+                    figsize=(3.5, 4)).savefig(snapshot, format="png", dpi=70,
+                                              bbox_inches="tight")
+display({"application/vnd.plotly.v1+json": json.loads(fig.to_json()),
+         "image/png": base64.b64encode(snapshot.getvalue()).decode(),
+         "text/plain": f"3D view of fig10a: {len(fig.frames)} frames"}, raw=True)

@@ -15,7 +15,7 @@ pytest.importorskip("mkdocs", reason="mkdocs is not installed (it is in the `tes
 ROOT = Path(__file__).resolve().parents[1]
 API_MODULES = ("geometry", "energy", "dynamics", "loads", "rotations", "simulation", "scenes",
                "statics", "compression", "modes", "response", "basins", "design", "optimize",
-               "problems", "plotting")
+               "problems", "plotting", "exchange")
 
 
 @pytest.fixture(scope="module")

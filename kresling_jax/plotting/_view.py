@@ -62,6 +62,8 @@ def view_spec(solution, chain, *, max_frames: int = MAX_FRAMES, title: str | Non
               strain_limit: float | None = None, cmap=None, frame_ms: int = 60) -> dict:
     """The view of `view_figure` as a plain plotly figure dictionary (``data``, ``layout``,
     ``frames``; arguments as `view_figure`'s). Needs no plotly."""
+    if not frame_ms > 0:
+        raise ValueError(f"frame_ms must be a positive number of milliseconds, got {frame_ms!r}")
     ts = np.asarray(solution.ts, float)
     idx = frame_indices(len(ts), max_frames)
     p, R = trajectory_poses(solution, idx)
@@ -130,7 +132,7 @@ def view_spec(solution, chain, *, max_frames: int = MAX_FRAMES, title: str | Non
     layout = dict(
         title=dict(text=f"{head} ({shown})", x=0.5), height=640, uirevision="kresling",
         margin=dict(l=10, r=10, t=60, b=10),
-        legend=dict(x=1.0, y=1.0, xanchor="right", bgcolor="rgba(255,255,255,0.7)"),
+        legend=dict(orientation="h", x=0.68, y=1.0, yanchor="bottom"),
         scene=dict(domain=dict(x=[0.0, 0.6], y=[0.0, 1.0]),
                    xaxis=dict(range=[-r, r], title=dict(text="x")),
                    yaxis=dict(range=[-r, r], title=dict(text="y")),

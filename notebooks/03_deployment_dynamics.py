@@ -103,7 +103,7 @@ display(Image(filename=str(out)))
 #
 # `plotting.view_figure` draws the same trajectory with plotly: drag to rotate, scroll to zoom,
 # and a time slider with a play button, the module heights and the energy following it (at most
-# 200 of the saved times; here a dozen, to keep the notebook small). JupyterLab and VS Code show
+# 200 of the saved times; here ten, to keep the notebook small). JupyterLab and VS Code show
 # it interactive; a static page (this site, a notebook viewer) shows the snapshot of the last
 # frame that comes with it. `plotting.write_view` writes it as one HTML file that opens offline
 # in any browser, as `kresling run fig10a --html` and `kresling view RUN_DIR` do
@@ -113,7 +113,7 @@ display(Image(filename=str(out)))
 import base64
 import json
 
-fig = plotting.view_figure(r.solution, r.scene.chain, max_frames=4 if QUICK else 12,
+fig = plotting.view_figure(r.solution, r.scene.chain, max_frames=4 if QUICK else 10,
                            title="fig10a")
 snapshot = io.BytesIO()
 plotting.plot_chain(r.scene.chain, r.solution.ys[-1], title="fig10a, last frame",

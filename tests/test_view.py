@@ -96,6 +96,10 @@ def test_view_frames_follow_the_trajectory(saved):
         # the top panel's nodes sit at the module's height (axial model: panels stay level)
         np.testing.assert_allclose(frame["data"][0]["z"][-saved.chain.n:],
                                    saved.positions[k, -1, 2], atol=1e-5)
+    energy = spec["data"][4 + N]  # the curve: every saved time, to 7 significant digits
+    t = energy["x0"] + energy["dx"] * np.arange(len(energy["y"]))
+    np.testing.assert_allclose(t, saved.ts, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(energy["y"], saved.energy, rtol=1e-6)
     fig = plotting.view_figure(saved, saved.chain, max_frames=3)  # plotly checks every property
     assert len(fig.frames) == 3
     with pytest.raises(ValueError, match="max_frames"):

@@ -58,6 +58,21 @@ def _xyz(points, decimals: int = 5):
     return r[..., 0].tolist(), r[..., 1].tolist(), r[..., 2].tolist()
 
 
+def _significant(values, digits: int = 7) -> list:
+    """Numbers rounded to `digits` significant digits (a curve needs no more)."""
+    return [float(f"{v:.{digits}g}") for v in np.asarray(values, float).ravel()]
+
+
+def _time_axis(ts) -> dict:
+    """The abscissa of a curve: ``x0`` and ``dx`` where the saved times are evenly spaced (as
+    `kresling_jax.simulate` saves them), else every time."""
+    if len(ts) > 1:
+        dx = (ts[-1] - ts[0]) / (len(ts) - 1)
+        if np.allclose(ts, ts[0] + dx * np.arange(len(ts)), rtol=0, atol=1e-9 * abs(dx)):
+            return dict(x0=float(ts[0]), dx=float(dx))
+    return dict(x=ts.tolist())
+
+
 def view_spec(solution, chain, *, max_frames: int = MAX_FRAMES, title: str | None = None,
               strain_limit: float | None = None, cmap=None, frame_ms: int = 60) -> dict:
     """The view of `view_figure` as a plain plotly figure dictionary (``data``, ``layout``,
@@ -106,9 +121,10 @@ def view_spec(solution, chain, *, max_frames: int = MAX_FRAMES, title: str | Non
                               cmax=lim, width=6, showscale=True, colorbar=bar))
     first[3].update(**plot, **marker)
     first[4].update(**plot2, **marker)
-    curves = [dict(type="scatter", x=ts.tolist(), y=heights[:, j].tolist(), mode="lines",
-                   name=f"module {j + 1}", showlegend=N > 1, **plot) for j in range(N)]
-    curves.append(dict(type="scatter", x=ts.tolist(), y=energy.tolist(), mode="lines",
+    time = _time_axis(ts)
+    curves = [dict(type="scatter", y=_significant(heights[:, j]), mode="lines",
+                   name=f"module {j + 1}", showlegend=N > 1, **time, **plot) for j in range(N)]
+    curves.append(dict(type="scatter", y=_significant(energy), mode="lines", **time,
                        line=dict(color="#444"), name="energy", showlegend=False, **plot2))
     data = [*first[:3], *curves[:N], first[3], curves[N], first[4]]
     traces = [0, 1, 2, 3 + N, 5 + N]  # the moving ones

@@ -65,12 +65,14 @@ def test_toml_scene_round_trip(tmp_path):
         "t1 = 5.0\n"
         "num_saves = 11\n"
         "[[kicks]]\npanel = 2\nomega = [0.1, 0.0, 0.0]\n"
-        '[[defects]]\nmodule = 1\nfamily = "diagonal"\ntrusses = [3]\nstiffness = 0.8\n'
+        '[[defects]]\nmodule = 1\nfamily = "diagonal"\ntrusses = [4]\nstiffness = 0.8\n'
     )
     sc = scenes.load_scene(f)
     assert sc.name == "mine" and sc.chain.chirality == (1, -1)
     np.testing.assert_allclose(np.degrees(sc.chain.delta0), [50.0, 40.0])
+    # TOML truss 4 (1-based) is the Python truss index 3.
     assert float(sc.chain.k_diagonal[0, 3]) == 0.8
+    assert np.sum(np.asarray(sc.chain.k_diagonal) != 1.0) == 1
     assert scenes.choose_model(sc)[0] == "full"
     ya = scenes.initial_state(sc, "axial")
     assert float(ya[1, 1] - ya[0, 1]) < 0  # the left-handed module twists the other way
@@ -111,7 +113,7 @@ def test_cli_scenes_lists_presets(capsys):
 def test_cli_run_json_and_files(tmp_path, capsys):
     out_dir = tmp_path / "run"
     code = main(["run", "single55", "--out", str(out_dir), "--json", "--t1", "20",
-                 "--rtol", "1e-6", "--atol", "1e-8"])
+                 "--no-until-decided", "--rtol", "1e-6", "--atol", "1e-8"])
     assert code == 0
     rep = json.loads(capsys.readouterr().out)
     for key in ("model", "final_heights", "final_twists", "deployed", "t_final", "num_steps",

@@ -18,7 +18,8 @@ from kresling_jax.plotting._view import frame_indices, view_spec
 from kresling_jax.rotations import euler_to_matrix
 
 # The arguments of tests/test_scenes.py's run, so that its compiled programs serve this one.
-RUN = ["run", "single55", "--t1", "20", "--rtol", "1e-6", "--atol", "1e-8", "--json"]
+RUN = ["run", "single55", "--t1", "20", "--no-until-decided", "--rtol", "1e-6", "--atol", "1e-8",
+       "--json"]
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from . import SUMMARIES
-from ._common import print_json
+from ._common import count, print_json
 
 
 def register(sub) -> None:
@@ -18,7 +18,7 @@ def register(sub) -> None:
     p.add_argument("run_dir", metavar="RUN_DIR", help="a directory written by kresling run")
     p.add_argument("--out", default=None,
                    help="HTML file to write (default RUN_DIR/trajectory.html)")
-    p.add_argument("--max-frames", type=int, default=200,
+    p.add_argument("--max-frames", type=count(2), default=200,
                    help="at most this many saved times on the slider, evenly spread "
                    "(default 200, >= 2; the curves keep every saved time)")
     p.add_argument("--fold", action="store_true",
@@ -34,8 +34,6 @@ def _view(args) -> int:
     from ..plotting._view import frame_indices
 
     require_plotly()
-    if args.max_frames < 2:
-        raise ValueError(f"--max-frames must be >= 2, got {args.max_frames}")
     run_dir = Path(args.run_dir)
     run = read_run(run_dir)
     out = run_dir / "trajectory.html" if args.out is None else Path(args.out)

@@ -193,7 +193,8 @@ def view_figure(solution, chain, **kwargs):
     Raises `ImportError` naming ``pip install 'kresling_jax[view]'`` when plotly is missing.
     """
     go = require_plotly()
-    return go.Figure(view_spec(solution, chain, **kwargs))
+    fig = go.Figure(view_spec(solution, chain, **kwargs))
+    return fig.update_layout(template="none")  # plotly.js's own look, as in `view_html`
 
 
 def view_html(solution, chain, **kwargs) -> str:

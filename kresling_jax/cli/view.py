@@ -14,7 +14,7 @@ def register(sub) -> None:
                        description="Write RUN_DIR/trajectory.html, a self-contained 3D view of "
                        "a run to turn in a browser (panels, trusses coloured by strain, a time "
                        "slider with a play button, heights and energy linked to it), from the "
-                       "trajectory.npz and summary.json that `kresling run` wrote there.")
+                       "trajectory.npz and summary.json that kresling run wrote there.")
     p.add_argument("run_dir", metavar="RUN_DIR", help="a directory written by kresling run")
     p.add_argument("--out", default=None,
                    help="HTML file to write (default RUN_DIR/trajectory.html)")

@@ -15,7 +15,7 @@ PACKAGE = ROOT / "kresling_jax"
 LAYERS = (
     ("_types", "_checks", "_format", "_io", "_version", "_presets"),
     ("geometry", "rotations"),
-    ("energy", "loads"),
+    ("energy", "loads", "_poses"),
     ("dynamics",),
     ("simulation", "statics", "compression"),
     ("modes", "response", "continuation"),

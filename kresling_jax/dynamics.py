@@ -28,7 +28,7 @@ of which would trace it again. The internal forces of both models
 (`_axial_internal`, `_full_internal`) are jitted with ``inline=True``: traced once per argument
 shapes, their equations are then inlined into the caller's program as if written there, so the
 compiled program and its results are the same (bit for bit) and a scene's program traces and
-lowers in about 0.6 s (axial) to 1 s (full model) less on a 2-core CPU.
+lowers faster.
 """
 
 from __future__ import annotations

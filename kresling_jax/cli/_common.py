@@ -96,3 +96,121 @@ def warn_if_radians(command: str, parameter: str, degrees) -> bool:
 def plain(text: str) -> str:
     """Help text from a Markdown docstring: code marks and emphasis removed."""
     return text.replace("``", "").replace("`", "").replace("**", "")
+
+
+# --------------------------------------------------------------------------------------------
+# Physical units (kresling_jax.units): --units, and outputs converted by a table of kinds
+# --------------------------------------------------------------------------------------------
+
+
+def add_units_option(p: argparse.ArgumentParser) -> None:
+    """``--units length_mm=L,stiffness_N_per_m=K,mass_g=M`` (or ``--units FILE.toml``)."""
+    p.add_argument("--units", default=None, metavar="SPEC|FILE.toml",
+                   help="print and write physical values: length_mm=L,stiffness_N_per_m=K,"
+                   "mass_g=M (stress-free module height in mm, vertical truss stiffness in N/m, "
+                   "panel mass in g) or a TOML file with a [units] table of those keys; "
+                   "lengths then in mm, forces in N, torques in N mm, energies in mJ, times in "
+                   "s, frequencies in Hz (default: nondimensional; other inputs stay "
+                   "nondimensional)")
+
+
+def units_of(args):
+    """The `Units` of ``--units`` (None without it: nondimensional)."""
+    spec = getattr(args, "units", None)
+    if spec is None:
+        return None
+    from ..units import parse_units
+
+    return parse_units(spec)
+
+
+def radius_option(p: argparse.ArgumentParser) -> None:
+    """``--radius-mm``: the panel radius in mm, with ``--units`` (then ``R0 = radius/h0``)."""
+    p.add_argument("--radius-mm", type=float, default=None, metavar="R",
+                   help="panel circumradius in mm instead of --R0 (needs --units: R0 = R / "
+                   "length_mm)")
+
+
+def design_radius(args, u) -> float:
+    """``R0`` of the arguments: ``--radius-mm / length_mm`` where given (with ``--units``),
+    else ``--R0``."""
+    r = getattr(args, "radius_mm", None)
+    if r is None:
+        return args.R0
+    if u is None:
+        raise ValueError("--radius-mm needs --units (the stress-free height length_mm sets "
+                         "R0 = radius_mm / length_mm); or give --R0 in stress-free heights")
+    if not (math.isfinite(r) and r > 0):
+        raise ValueError(f"--radius-mm must be a finite number > 0, got {r}")
+    return r / u.length_mm
+
+
+def convert_output(data: dict, kinds: dict, u) -> dict:
+    """`data` with its fields in physical units (with `u`, a `Units`) or as they are (None),
+    and two entries added: ``units`` (``"nondimensional"`` or the three numbers) and
+    ``field_units`` (the unit of every field of `kinds`).
+
+    `kinds` maps a field's path (keys joined by dots, e.g. ``"snaps.height"``; a list on the
+    way applies it to each of its items) to a quantity kind of `kresling_jax.units.KINDS`
+    (converted) or to any other text, the unit of a field that no scale changes (``"deg"``),
+    written as it is. A path missing from `data` is skipped."""
+    from ..units import KINDS, describe, unit_name
+
+    out = dict(data)
+    field_units = {}
+    for path, kind in kinds.items():
+        keys = path.split(".")
+        if kind in KINDS:
+            factor = 1.0 if u is None else u.factor(kind)
+            if not _apply(out, keys, factor):
+                continue
+            field_units[path] = unit_name(kind, u)
+        elif _apply(out, keys, None):
+            field_units[path] = kind
+    out["units"] = describe(u)
+    out["field_units"] = field_units
+    return out
+
+
+def _apply(node, keys, factor) -> bool:
+    """Scale the field at `keys` below `node` by `factor` in place (copying the containers on
+    the way); None: only whether it is there."""
+    if isinstance(node, list):
+        found = False
+        for i, item in enumerate(node):
+            if isinstance(item, dict):
+                node[i] = dict(item)
+                found = _apply(node[i], keys, factor) or found
+        return found
+    if not isinstance(node, dict) or keys[0] not in node:
+        return False
+    if len(keys) > 1:
+        child = node[keys[0]]
+        node[keys[0]] = list(child) if isinstance(child, list) else (
+            dict(child) if isinstance(child, dict) else child)
+        return _apply(node[keys[0]], keys[1:], factor)
+    if factor is not None and factor != 1.0:
+        node[keys[0]] = _times(node[keys[0]], factor)
+    return True
+
+
+def _times(value, factor):
+    if value is None or isinstance(value, (bool, str)):
+        return value
+    if isinstance(value, (list, tuple)):
+        return [_times(v, factor) for v in value]
+    if isinstance(value, dict):
+        return {k: _times(v, factor) for k, v in value.items()}
+    return np.asarray(value) * factor if hasattr(value, "shape") else value * factor
+
+
+def units_metadata(u) -> dict:
+    """What a data file (``.npz``, whose arrays stay nondimensional) records of ``--units``:
+    ``physical_units``, ``"nondimensional"`` or the three numbers with the factor of every
+    quantity kind (physical value = factor × stored value)."""
+    from ..units import KINDS, describe, physical_unit
+
+    if u is None:
+        return {"physical_units": describe(None)}
+    return {"physical_units": {**describe(u), "factors": {
+        k: {"factor": float(u.factor(k)), "unit": physical_unit(k)} for k in KINDS}}}

@@ -19,7 +19,15 @@ from .._runtime.batching import sweep
 from ..geometry import module
 from ..modes import ModalSweep, modal_sweep
 from ..statics import REGION_NAMES, StableStates, energy_map, stability_sweep
-from ._common import add_design_options, warn, warn_if_radians
+from ._common import (
+    add_design_options,
+    add_units_option,
+    design_radius,
+    radius_option,
+    units_of,
+    warn,
+    warn_if_radians,
+)
 
 DEFAULT_RANGES = {"delta0": (10.0, 85.0), "R0": (0.6, 1.8)}
 
@@ -47,6 +55,8 @@ def add_sweep_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--force", action="store_true", help="overwrite results already in --out")
     p.add_argument("--precision", choices=("f64", "f32"), default="f64",
                    help="floating-point precision (default f64)")
+    add_units_option(p)
+    radius_option(p)
 
 
 def _command(args) -> str:
@@ -68,7 +78,11 @@ def sweep_setup(args):
     else:
         warn_if_radians(_command(args), "--delta0", args.delta0)
     dtype = jnp.float32 if args.precision == "f32" else jnp.float64
-    base = module(n=args.n, R0=args.R0, delta0=math.radians(args.delta0), r_k=args.rk)
+    R0 = design_radius(args, units_of(args))
+    if args.param == "R0" and args.radius_mm is not None:
+        raise ValueError("--radius-mm sets the fixed R0; --param R0 sweeps it (--start/--stop "
+                         "in stress-free heights): give one of them")
+    base = module(n=args.n, R0=R0, delta0=math.radians(args.delta0), r_k=args.rk)
     if dtype == jnp.float32:
         base = jax.tree_util.tree_map(lambda x: x.astype(dtype), base)
     values = np.radians(shown) if args.param == "delta0" else shown

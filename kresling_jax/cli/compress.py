@@ -24,25 +24,33 @@ from .._presets import _CONTACT
 from ..compression import TWIST_FIXTURES, compression_test, default_stop
 from ..geometry import chain, module
 from . import SUMMARIES
-from ._common import add_design_options, print_json, to_jsonable, warn, warn_if_radians
+from ._common import (
+    add_design_options,
+    add_units_option,
+    convert_output,
+    design_radius,
+    print_json,
+    radius_option,
+    to_jsonable,
+    units_metadata,
+    units_of,
+    warn,
+    warn_if_radians,
+)
 
-FIELD_UNITS = {
-    "height": "h0 (top-panel height, stress-free module heights)",
-    "force": "k_a h0 (axial force of the chain on the top panel, F = -dU/dH; > 0 pushes it up)",
-    "torque": "k_a h0^2 (torque of the chain on the top panel about the axis, -dU/dgamma_N)",
-    "energy": "k_a h0^2 (stored strain + contact energy)",
-    "stiffness": "k_a (tangent stiffness k_t = -dF/dH)",
-    "work": "k_a h0^2 (work of the press from the start, -integral of F dH)",
-    "released": "k_a h0^2 (energy released by snaps from the start)",
-    "module_heights": "h0, per point, bottom module first",
-    "module_twists_deg": "deg, per point, relative twist phi of each module, bottom first",
-    "top_twist_deg": "deg (absolute twist of the top panel)",
-    "snaps.height": "h0", "snaps.force": "k_a h0", "snaps.force_after": "k_a h0",
-    "snaps.energy_released": "k_a h0^2",
-    "snaps.module": "1-based module number (1 = bottom)",
+# The kind of every JSON field (kresling_jax.units.KINDS: converted with --units), or its unit.
+FIELD_KINDS = {
+    "height": "length", "force": "force", "torque": "torque", "energy": "energy",
+    "stiffness": "stiffness", "work": "energy", "released": "energy",
+    "module_heights": "length", "module_twists_deg": "deg", "top_twist_deg": "deg",
+    "locked_top_twist_deg": "deg",
+    "snaps.height": "length", "snaps.force": "force", "snaps.force_after": "force",
+    "snaps.energy_released": "energy", "snaps.module_heights_before": "length",
+    "snaps.module_heights_after": "length", "snaps.module": "1-based module number (1 = bottom)",
     "snaps.tie": "alike modules in the same state: which one snaps is chosen (the lowest)",
-    "design.contact_stiffness": "k_a (panel-contact stiffness k_c; 0: the bare truss model)",
-    "design.thickness": "h0 (panel-contact thickness t0)",
+    "force_free.height": "length", "force_free.energy": "energy",
+    "design.R0": "length", "design.delta0_deg": "deg", "design.r_k": "dimensionless",
+    "design.contact_stiffness": "stiffness", "design.thickness": "length",
 }
 NPZ_UNITS = {
     "height": "h0, shape (K,): prescribed top-panel heights",
@@ -117,16 +125,19 @@ def register(sub) -> None:
     p.add_argument("--force", action="store_true", help="overwrite results already in --out")
     p.add_argument("--precision", choices=("f64", "f32"), default="f64",
                    help="floating-point precision (default f64)")
+    add_units_option(p)
+    radius_option(p)
     p.set_defaults(func=_run)
 
 
-def build_chain(args):
+def build_chain(args, u=None):
     """The chain of the arguments (validated by `kresling_jax.module` and `chain`)."""
     if args.modules < 1:
         raise ValueError(f"--modules must be >= 1, got {args.modules}")
     if args.num < 2:
         raise ValueError(f"--num must be >= 2, got {args.num}")
-    mod = module(n=args.n, R0=args.R0, delta0=math.radians(args.delta0), r_k=args.rk)
+    mod = module(n=args.n, R0=design_radius(args, u), delta0=math.radians(args.delta0),
+                 r_k=args.rk)
     if args.precision == "f32":
         mod = jax.tree_util.tree_map(lambda x: x.astype(jnp.float32), mod)
     return chain(mod, args.modules, contact_stiffness=contact_stiffness(args),
@@ -161,9 +172,11 @@ def _check_heights(args, ch) -> tuple[float, float]:
 
 
 def summary(args):
-    """``(chain, CompressionTest, JSON-ready dict)`` for the arguments."""
+    """``(chain, CompressionTest, JSON-ready dict)`` for the arguments: nondimensional, or in
+    the physical units of ``--units`` (`FIELD_KINDS`)."""
     warn_if_radians(args.command, "--delta0", args.delta0)
-    ch = build_chain(args)
+    u = units_of(args)
+    ch = build_chain(args, u)
     start, stop = _check_heights(args, ch)
     t0 = time.perf_counter()
     test = compression_test(ch, start, stop, args.num, twist=args.twist)
@@ -189,7 +202,7 @@ def summary(args):
     locked = args.twist == "locked"
     data = {
         "modules": args.modules,
-        "design": {"n": args.n, "R0": args.R0, "delta0_deg": args.delta0, "r_k": args.rk,
+        "design": {"n": args.n, "R0": float(ch.R0), "delta0_deg": args.delta0, "r_k": args.rk,
                    "contact_stiffness": float(ch.contact_stiffness),
                    "thickness": float(ch.thickness)},
         "contact": bool(float(ch.contact_stiffness) > 0),
@@ -215,9 +228,8 @@ def summary(args):
         "num_failed": int(np.sum(~np.asarray(p.ok))),
         "inverted": bool(np.any(np.asarray(test.path.inverted))),
         "seconds": wall,
-        "field_units": FIELD_UNITS,
     }
-    return ch, test, data
+    return ch, test, convert_output(data, FIELD_KINDS, u)
 
 
 def _warnings(args, data) -> None:
@@ -230,7 +242,7 @@ def _warnings(args, data) -> None:
              "--contact-stiffness) to keep the panels apart, or stop higher")
 
 
-def _save(args, ch, test, data) -> Path:
+def _save(args, ch, test, data, u) -> Path:
     from ..plotting import plot_compression
 
     out = Path("runs") / "compress" / time.strftime("%Y%m%d-%H%M%S") if args.out is None \
@@ -257,15 +269,16 @@ def _save(args, ch, test, data) -> Path:
                                       "at its value in the free-twist equilibrium at the start "
                                       "height"),
         chain=chain_meta, start=float(p.height[0]), stop=float(p.height[-1]),
-        precision=args.precision)
+        precision=args.precision, **units_metadata(u))
     _io.save_json(out / "compress.json", to_jsonable(data))
-    _io.save_figure(out / "compress.png", plot_compression(test), dpi=120)
+    _io.save_figure(out / "compress.png", plot_compression(test, units=u), dpi=120)
     return out
 
 
 def _contact_words(data) -> str:
-    d = data["design"]
-    return (f"panel contact k_c = {d['contact_stiffness']:g}, t0 = {d['thickness']:g}"
+    d, fu = data["design"], data["field_units"]
+    return (f"panel contact k_c = {d['contact_stiffness']:g} {fu['design.contact_stiffness']}, "
+            f"t0 = {d['thickness']:g} {fu['design.thickness']}"
             if data["contact"] else "no panel contact")
 
 
@@ -274,16 +287,16 @@ def _run(args) -> int:
     _warnings(args, data)
     out = None
     if args.out is not None or not args.json:
-        out = _save(args, ch, test, data)
+        out = _save(args, ch, test, data, units_of(args))
     if args.json:
         print_json(data)
         return 0 if data["ok"] else 1
-    h = data["height"]
-    print(f"compression test: {args.modules} module(s), n = {args.n}, R0 = {args.R0:g}, "
-          f"delta0 = {args.delta0:g} deg, r_k = {args.rk:g}, top twist {args.twist}, "
-          f"{_contact_words(data)}; "
-          f"H = {h[0]:g} -> {h[-1]:g} h0 in {len(h)} points ({data['seconds']:.2f} s) -> {out}")
-    print("forces in k_a h0, heights in h0; modules 1-based (1 = bottom)")
+    h, fu = data["height"], data["field_units"]
+    print(f"compression test: {args.modules} module(s), n = {args.n}, R0 = "
+          f"{data['design']['R0']:g} {fu['design.R0']}, delta0 = {args.delta0:g} deg, r_k = "
+          f"{args.rk:g}, top twist {args.twist}, {_contact_words(data)}; H = {h[0]:g} -> "
+          f"{h[-1]:g} {fu['height']} in {len(h)} points ({data['seconds']:.2f} s) -> {out}")
+    print(f"forces in {fu['force']}, heights in {fu['height']}; modules 1-based (1 = bottom)")
     if data["snaps"]:
         print(f"{'event':>14} {'control':>12} {'height':>10} {'force':>12}  module")
         for e in data["snaps"]:
@@ -294,7 +307,7 @@ def _run(args) -> int:
         print("no snap and no limit point of the force on this path")
     for z in data["force_free"]:
         state = "stable" if z["stable"] else "unstable"
-        print(f"force-free state at H = {z['height']:.6f} ({state})")
-    print(f"force {np.min(data['force']):.6g} .. {np.max(data['force']):.6g} k_a h0; wrote "
+        print(f"force-free state at H = {z['height']:.6f} {fu['height']} ({state})")
+    print(f"force {np.min(data['force']):.6g} .. {np.max(data['force']):.6g} {fu['force']}; wrote "
           "compress.npz, compress.json, compress.png")
     return 0 if data["ok"] else 1

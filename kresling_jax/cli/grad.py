@@ -6,14 +6,24 @@ import math
 
 import numpy as np
 
-from .._format import gradient_unit
+from .._format import DIMENSIONLESS, ENERGY, FREQUENCY, LENGTH, gradient_unit
 from ..design import QUANTITIES, QUANTITY_INFO, USES_COMPRESSION, value_and_grad
 from ..geometry import module
 from . import SUMMARIES
-from ._common import print_json, warn_if_radians
+from ._common import (
+    add_units_option,
+    design_radius,
+    print_json,
+    radius_option,
+    units_of,
+    warn_if_radians,
+)
 
 # Gradient units at the CLI (which speaks degrees): d(value)/d(param) per unit of the parameter.
 GRAD_UNITS = {"delta0": "per_degree", "R0": "per_unit_R0", "r_k": "per_unit_r_k"}
+# The quantity kind (kresling_jax.units.KINDS) of each unit of `QUANTITY_INFO`.
+_KINDS = {DIMENSIONLESS: "dimensionless", ENERGY: "energy", LENGTH: "length",
+          FREQUENCY: "frequency"}
 
 
 def quantity_table() -> list[dict]:
@@ -51,6 +61,8 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--precision", choices=("f64", "f32"), default="f64",
                    help="floating-point precision (default f64)")
+    add_units_option(p)
+    radius_option(p)
     p.set_defaults(func=_run)
 
 
@@ -69,7 +81,9 @@ def _run(args) -> int:
     if args.quantity not in QUANTITIES:
         raise ValueError(f"unknown quantity {args.quantity!r}; known: {', '.join(QUANTITIES)}")
     warn_if_radians(args.command, "--delta0", args.delta0)
-    mod = module(n=args.n, R0=args.R0, delta0=math.radians(args.delta0), r_k=args.rk)
+    u = units_of(args)
+    mod = module(n=args.n, R0=design_radius(args, u), delta0=math.radians(args.delta0),
+                 r_k=args.rk)
     opts = {}
     if args.quantity in USES_COMPRESSION:
         opts["compression"] = 0.5 if args.compression is None else args.compression
@@ -86,15 +100,32 @@ def _run(args) -> int:
     grad = dict(zip(params, np.asarray(res.grad).tolist()))
     grad["delta0"] *= math.pi / 180.0  # per degree at the CLI
     desc, unit = QUANTITY_INFO[args.quantity][0], _unit(args.quantity)
-    out = {"quantity": args.quantity, "description": desc, "value": float(res.value),
-           "unit": unit, "grad": grad, "grad_units": {k: GRAD_UNITS[k] for k in grad},
-           "design": {"n": args.n, "R0": args.R0, "delta0_deg": args.delta0, "r_k": args.rk},
+    value, grad_units = float(res.value), {k: GRAD_UNITS[k] for k in grad}
+    R0 = float(mod.R0)
+    if u is not None:  # physical: the value's unit, per degree, per mm of R0, per unit r_k
+        from ..units import unit_name
+
+        kind = _KINDS[QUANTITY_INFO[args.quantity][1]]
+        f = u.factor(kind)
+        value, unit = value * f, unit_name(kind, u)
+        grad = {k: v * f / (u.length_mm if k == "R0" else 1.0) for k, v in grad.items()}
+        head = "" if kind == "dimensionless" else f"{unit}_"
+        grad_units = {k: head + (GRAD_UNITS[k] if k != "R0" else "per_mm_of_R0") for k in grad}
+        R0 *= u.length_mm
+    out = {"quantity": args.quantity, "description": desc, "value": value,
+           "unit": unit, "grad": grad, "grad_units": grad_units,
+           "design": {"n": args.n, "R0": R0, "delta0_deg": args.delta0, "r_k": args.rk},
+           "units": "nondimensional" if u is None else u.as_dict(),
+           "field_units": {"value": unit, **{f"grad.{k}": v for k, v in grad_units.items()},
+                           "design.R0": "h0" if u is None else "mm",
+                           "design.delta0_deg": "deg"},
            **({"options": opts} if opts else {})}
     if args.json:
         print_json(out)
     else:
         print(f"{args.quantity} = {out['value']:.12g} {unit}  ({desc})")
         for k, v in grad.items():
-            per = gradient_unit(QUANTITY_INFO[args.quantity][1], k, degrees=True)
+            per = (gradient_unit(QUANTITY_INFO[args.quantity][1], k, degrees=True) if u is None
+                   else grad_units[k].replace("_", " "))
             print(f"  d/d({k}) = {v:.12g} {per}")
     return 0

@@ -1,7 +1,8 @@
 """``kresling modal``: lowest axial and off-axis frequencies over a design sweep, both branches.
 
 Frequencies are **angular** natural frequencies ``ω`` (``K x = ω² M x``, radians per time unit)
-in units of ``sqrt(k_a/m)`` (nondimensional); cycles per time unit are ``ω / 2π``.
+in units of ``sqrt(k_a/m)`` (nondimensional); cycles per time unit are ``ω / 2π``. With
+``--units`` they are printed and written in Hz, ``ω/(2π) · √(k_a/m)``, heights in mm.
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ import numpy as np
 
 from .. import _io
 from . import SUMMARIES
-from ._common import print_json, to_jsonable
+from ._common import convert_output, print_json, to_jsonable, units_metadata, units_of
 from ._sweep import (
     add_sweep_parser,
     modes_of,
@@ -24,6 +25,9 @@ from ._sweep import (
 FREQUENCY_UNIT = ("angular frequency omega (rad per time unit) in units of sqrt(k_a/m), "
                   "nondimensional; cycles per time unit = omega / (2 pi)")
 MAX_ROWS = 40  # the text table shows every row up to this many designs
+# The kind of every JSON field (kresling_jax.units.KINDS: converted with --units), or its unit.
+FIELD_KINDS = {"A.axial": "frequency", "A.off_axis": "frequency", "B.axial": "frequency",
+               "B.off_axis": "frequency", "B.height": "length"}
 
 
 def register(sub) -> None:
@@ -45,11 +49,9 @@ def _run(args) -> int:
     ms = modes_of(args.param, values, base, states)
     va, vb = np.asarray(ms.valid_A), np.asarray(ms.valid_B)
     warn_if_undefined(args, va, "stable-state search or modal analysis")
+    u = units_of(args)
     data = {
         "param": args.param,
-        "units": "deg" if args.param == "delta0" else "1",
-        "frequency_unit": FREQUENCY_UNIT,
-        "height_unit": "h0 (stress-free heights)",
         "values": shown,
         "region": region_names(states.region),
         "A": {"axial": _branch(np.asarray(ms.axial_A), va),
@@ -59,6 +61,11 @@ def _run(args) -> int:
               "height": _branch(np.asarray(ms.height_B), vb),
               "stable": np.asarray(ms.stable_B)},
     }
+    kinds = {"values": "deg" if args.param == "delta0" else "length", **FIELD_KINDS}
+    data = convert_output(data, kinds, u)
+    unit = FREQUENCY_UNIT if u is None else ("Hz (cycles per second, omega/(2 pi) "
+                                             "sqrt(k_a/m))")
+    data["frequency_unit"] = unit
     if args.json:
         print_json(data)
         return 0
@@ -74,12 +81,13 @@ def _run(args) -> int:
         out / "modal.npz", arrays, units=units,
         description=f"lowest axial and off-axis frequencies over a sweep of {args.param}: "
         "branch A the stress-free state, branch B the other stable state (NaN: none or "
-        "unstable)", param=args.param, base=_io.module_metadata(base))
-    _io.save_figure(out / "modal.png", plot_modal(ms, args.param, states))
+        "unstable)", param=args.param, base=_io.module_metadata(base), **units_metadata(u))
+    _io.save_figure(out / "modal.png", plot_modal(ms, args.param, states, units=u))
     print(f"{len(shown)} designs -> {out}")
-    print(f"frequencies: {FREQUENCY_UNIT}; A = stress-free state, B = other stable state, "
+    print(f"frequencies: {unit}; A = stress-free state, B = other stable state, "
           "- = none or unstable")
-    name = f"{args.param} ({'deg' if args.param == 'delta0' else 'h0'})"
+    shown = data["values"]
+    name = f"{args.param} ({data['field_units']['values']})"
     print(f"{name:>12} {'A axial':>9} {'A off':>9} {'B axial':>9} {'B off':>9}")
     step = 1 if len(shown) <= MAX_ROWS else -(-len(shown) // MAX_ROWS)
     rows = range(0, len(shown), step)

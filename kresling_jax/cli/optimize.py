@@ -15,6 +15,9 @@ error naming it):
   (``[lo, hi]``), and the optimiser's ``rtol``, ``atol``, ``ctol``, ``max_outer``.
 - ``most_robust_deployment``: ``brackets_deg`` (list of ``[lo, hi]``), ``num_modules`` (4),
   ``tol_deg`` (0.02), ``compression_bracket`` (``[lo, hi]`` height fractions), ``t1`` (30).
+- Any problem: a table ``[units]`` (``length_mm``, ``stiffness_N_per_m``, ``mass_g``) prints
+  the results in physical units (``R0`` in mm, frequencies in Hz, energies in mJ); the keys
+  above stay nondimensional.
 """
 
 from __future__ import annotations
@@ -27,14 +30,14 @@ import numpy as np
 from .. import problems
 from ..geometry import module
 from . import SUMMARIES
-from ._common import plain, print_json, warn
+from ._common import convert_output, plain, print_json, warn
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
     import tomli as tomllib
 
-_BASE = ("problem", "n", "R0", "r_k", "r_c")
+_BASE = ("problem", "n", "R0", "r_k", "r_c", "units")
 _OPT = ("starts", "delta0_bounds_deg", "R0_bounds", "rtol", "atol", "ctol", "max_outer")
 KEYS = {
     "max_compaction": _BASE + _OPT + ("barrier_max", "min_height"),
@@ -73,6 +76,10 @@ def load_problem(path) -> dict:
         if key not in KEYS[name]:
             raise ValueError(f"unknown key {key!r} for problem {name!r}; allowed: "
                              f"{', '.join(KEYS[name])}")
+    if "units" in data:
+        from ..units import units_from_table
+
+        data["units"] = units_from_table(data["units"], where=f"problem file {path} [units]")
     return data
 
 
@@ -107,8 +114,6 @@ def solve(data: dict) -> dict:
         return {
             "problem": name,
             "optimum": {"delta0": d_opt, "R0": data.get("R0", 0.917)},
-            "units": {"delta0": "deg", "R0": "h0", "objective": "fraction of the stress-free "
-                      "height (deployment threshold)"},
             "objective": float(res.threshold[k]),
             "objective_name": "deploy_threshold (lowest initial height fraction that deploys)",
             "constraints": [],
@@ -157,7 +162,6 @@ def solve(data: dict) -> dict:
     return {
         "problem": name,
         "optimum": optimum,
-        "units": {"delta0": "deg", "R0": "h0", "objective": OBJECTIVES[name][1]},
         "objective": float(res.objective[k]),
         "objective_name": OBJECTIVES[name][0],
         "constraints": _constraints(name, data, np.asarray(res.constraints[k]), ctol),
@@ -214,14 +218,43 @@ def _constraints(name: str, data: dict, g: np.ndarray, ctol: float) -> list[dict
             for (n, rel, b, v, u, d), gi in zip(specs, g)]
 
 
+# The kind of the output's fields (kresling_jax.units.KINDS: converted by a [units] table), or
+# their unit; the objective's kind per problem.
+FIELD_KINDS = {"optimum.delta0": "deg", "optimum.R0": "length", "bounds.delta0.lower": "deg",
+               "bounds.delta0.upper": "deg", "bounds.R0.lower": "length",
+               "bounds.R0.upper": "length", "starts.delta0": "deg", "starts.R0": "length"}
+OBJECTIVE_KINDS = {"max_compaction": "dimensionless", "frequency_ratio": "frequency",
+                   "isolation_frequency": "frequency",
+                   "most_robust_deployment": "fraction of the stress-free height"}
+# The kind of a constraint's unit.
+_CONSTRAINT_KINDS = {"k_a h0^2": "energy", "h0": "length", "dimensionless": "dimensionless"}
+
+
+def physical(out: dict, u) -> dict:
+    """`solve`'s summary with ``units`` and ``field_units`` (every field in physical units
+    with `u`, a `kresling_jax.units.Units`; the frequency objectives in Hz, as maximised)."""
+    from ..units import unit_name
+
+    kinds = dict(FIELD_KINDS, objective=OBJECTIVE_KINDS[out["problem"]])
+    kinds["starts.objective"] = kinds["objective"]
+    out = convert_output(out, kinds, u)
+    for c in out["constraints"]:
+        kind = _CONSTRAINT_KINDS[c["unit"]]
+        if u is not None:
+            c["value"], c["bound"] = (v * u.factor(kind) for v in (c["value"], c["bound"]))
+        c["unit"] = unit_name(kind, u)
+    return out
+
+
 def _run(args) -> int:
-    out = solve(load_problem(args.problem))
+    data = load_problem(args.problem)
+    out = physical(solve(data), data.get("units"))
     if args.json:
         print_json(out)
     else:
-        o = out["optimum"]
-        print(f"{out['problem']}: delta0 = {o['delta0']:.6f} deg, R0 = {o['R0']:.6f}, "
-              f"objective = {out['objective']:.9g}")
+        o, fu = out["optimum"], out["field_units"]
+        print(f"{out['problem']}: delta0 = {o['delta0']:.6f} deg, R0 = {o['R0']:.6f} "
+              f"{fu['optimum.R0']}, objective = {out['objective']:.9g} {fu['objective']}")
         print(f"converged: {out['converged']} ({out['message']}); "
               f"history {out['history_length']} iterations")
         for c in out["constraints"]:

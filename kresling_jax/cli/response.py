@@ -21,8 +21,14 @@ from . import SUMMARIES
 from ._common import (
     add_design_options,
     add_solver_options,
+    add_units_option,
+    convert_output,
+    design_radius,
     print_json,
+    radius_option,
     to_jsonable,
+    units_metadata,
+    units_of,
     warn,
     warn_if_radians,
 )
@@ -30,6 +36,15 @@ from ._common import (
 FREQUENCY_UNIT = ("angular frequency Omega (rad per time unit) in units of sqrt(k_a/m), "
                   "nondimensional; cycles per time unit = Omega / (2 pi)")
 MAX_ROWS = 40
+# The kind of every JSON field (kresling_jax.units.KINDS: converted with --units), or its unit.
+FIELD_KINDS = {
+    "design.delta0": "deg", "design.R0": "length", "frequency": "frequency",
+    "natural_frequencies.axial": "frequency", "natural_frequencies.off_axis": "frequency",
+    "peak.frequency": "frequency", "peak.transmissibility": "dimensionless",
+    "transmissibility": "top panel displacement amplitude per base amplitude",
+    "phase_deg": "deg", "state_height": "length", "amplitude": "length", "zeta": "damping",
+    "payload_mass": "mass", "amplitude_ratio": "dimensionless", "peak_ratio": "dimensionless",
+}
 
 
 def register(sub) -> None:
@@ -73,6 +88,8 @@ def register(sub) -> None:
                    "into this directory")
     p.add_argument("--force", action="store_true", help="overwrite results already in --out")
     add_solver_options(p)
+    add_units_option(p)
+    radius_option(p)
     p.set_defaults(func=_run)
 
 
@@ -112,7 +129,9 @@ def _run(args) -> int:
 
     _check(args)
     warn_if_radians("response", "--delta0", args.delta0)
-    mod = module(n=args.n, R0=args.R0, delta0=math.radians(args.delta0), r_k=args.rk)
+    u = units_of(args)
+    mod = module(n=args.n, R0=design_radius(args, u), delta0=math.radians(args.delta0),
+                 r_k=args.rk)
     ch = module_chain(mod, damping_scale=args.damping)
     if args.precision == "f32":
         import jax
@@ -141,10 +160,7 @@ def _run(args) -> int:
     T = np.asarray(tr.transmissibility)
     k = tr.peak_index
     data = {
-        "design": {"n": args.n, "R0": args.R0, "delta0": args.delta0, "r_k": args.rk},
-        "units": {"delta0": "deg", "R0": "h0", "frequency": FREQUENCY_UNIT,
-                  "transmissibility": "top panel displacement amplitude per base amplitude",
-                  "amplitude": "h0"},
+        "design": {"n": args.n, "R0": float(mod.R0), "delta0": args.delta0, "r_k": args.rk},
         "damping_scale": args.damping,
         "zeta": float(ch.zeta[0]),
         "payload_mass": args.payload_mass,
@@ -181,8 +197,9 @@ def _run(args) -> int:
                  "--cycles for a steady state")
     data["wall_time_s"] = time.perf_counter() - t0
     if args.out is not None:
-        _write(Path(args.out), args, data, tr, nl, mod)
+        _write(Path(args.out), args, data, tr, nl, mod, u)
         data["out"] = args.out
+    data = convert_output(data, FIELD_KINDS, u)
     if args.json:
         if nl is not None:
             data["amplitude_ratio"] = np.where(data["ok"], data["amplitude_ratio"], np.nan)
@@ -192,7 +209,7 @@ def _run(args) -> int:
     return 0
 
 
-def _write(out: Path, args, data: dict, tr, nl, mod) -> None:
+def _write(out: Path, args, data: dict, tr, nl, mod, u) -> None:
     from ..plotting import plot_response
 
     out = _io.prepare_out_dir(out, args.force)
@@ -200,7 +217,7 @@ def _write(out: Path, args, data: dict, tr, nl, mod) -> None:
               "phase_rad": np.asarray(tr.phase),
               "natural_frequencies": np.asarray(tr.system.natural_frequencies),
               "is_axial": np.asarray(tr.system.is_axial)}
-    units = {"frequency": FREQUENCY_UNIT, "transmissibility": data["units"]["transmissibility"],
+    units = {"frequency": FREQUENCY_UNIT, "transmissibility": FIELD_KINDS["transmissibility"],
              "phase_rad": "rad, arg T (the top panel lags by -phase)",
              "natural_frequencies": "undamped natural frequencies of the state, " + FREQUENCY_UNIT,
              "is_axial": "bool: the mode is axial (p3, gamma), else off-axis"}
@@ -223,22 +240,24 @@ def _write(out: Path, args, data: dict, tr, nl, mod) -> None:
         description=f"transmissibility from {args.direction} base motion to the top panel of one "
         f"module about state {args.state}" + (" with simulated amplitude ratios"
                                                if nl is not None else ""),
-        module=_io.module_metadata(mod), **meta)
+        module=_io.module_metadata(mod), **meta, **units_metadata(u))
     title = (f"δ0 = {args.delta0:g}°, R0 = {args.R0:g}, state {args.state}, "
              f"damping {args.damping:g}, {args.direction}")
-    _io.save_figure(out / "response.png", plot_response(tr, nl, title=title), dpi=110)
-    _io.save_json(out / "response.json", to_jsonable(data))
+    _io.save_figure(out / "response.png", plot_response(tr, nl, title=title, units=u), dpi=110)
+    _io.save_json(out / "response.json", to_jsonable(convert_output(data, FIELD_KINDS, u)))
 
 
 def _print(d: dict) -> None:
-    des = d["design"]
-    print(f"module n = {des['n']}, R0 = {des['R0']:g}, delta0 = {des['delta0']:g} deg, "
-          f"r_k = {des['r_k']:g}; state {d['state']} (height {d['state_height']:.4f}); "
-          f"damping scale {d['damping_scale']:g} (zeta = {d['zeta']:.4g}); payload "
-          f"{d['payload_mass']:g}; {d['direction']} base motion")
+    des, fu = d["design"], d["field_units"]
+    print(f"module n = {des['n']}, R0 = {des['R0']:g} {fu['design.R0']}, delta0 = "
+          f"{des['delta0']:g} deg, r_k = {des['r_k']:g}; state {d['state']} (height "
+          f"{d['state_height']:.4f} {fu['state_height']}); damping scale "
+          f"{d['damping_scale']:g} (zeta = {d['zeta']:.4g} {fu['zeta']}); payload "
+          f"{d['payload_mass']:g} {fu['payload_mass']}; {d['direction']} base motion")
     nat = ", ".join(f"{f:.4f}" for f in d["natural_frequencies"][
         "axial" if d["direction"] == "axial" else "off_axis"])
-    print(f"frequencies: {FREQUENCY_UNIT}")
+    physical = d["units"] != "nondimensional"
+    print(f"frequencies: {fu['frequency'] if physical else FREQUENCY_UNIT}")
     print(f"natural frequencies of the excited modes: {nat}")
     print(f"peak |T| = {d['peak']['transmissibility']:.4g} at {d['peak']['frequency']:.5g}")
     nl = "amplitude_ratio" in d

@@ -12,7 +12,21 @@ import numpy as np
 from .. import _io
 from ..scenes import DEFAULT_SCENE, MODEL_CHOICES, get_scene, run_scene
 from . import SUMMARIES
-from ._common import add_solver_options, print_json, warn, warn_if_radians
+from ._common import (
+    add_solver_options,
+    add_units_option,
+    convert_output,
+    print_json,
+    units_metadata,
+    units_of,
+    warn,
+    warn_if_radians,
+)
+
+# The kind of every summary field (kresling_jax.units.KINDS: converted with --units), or its unit.
+FIELD_KINDS = {"final_heights": "length", "final_twists": "deg", "decided_at": "time",
+               "t_final": "time", "rtol": "dimensionless", "wall_time_s": "s (wall clock)",
+               "final_max_rate": "max |dy/dt| of the solver state (nondimensional)"}
 
 
 def register(sub) -> None:
@@ -40,11 +54,16 @@ def register(sub) -> None:
                    help="also write animation.gif, a 3D animation of the trajectory (at most "
                    "about 100 frames; trusses coloured by strain)")
     add_solver_options(p)
+    add_units_option(p)
     p.set_defaults(func=_run)
 
 
 def _run(args) -> int:
+    from ..scenes import scene_units
+
     sc = get_scene(args.scene)
+    # --units, else the scene file's [units] table, else nondimensional.
+    u = units_of(args) or scene_units(args.scene)
     _warn_scene(args, sc)
     if args.out is None:
         out = Path("runs") / sc.name / time.strftime("%Y%m%d-%H%M%S")
@@ -96,10 +115,11 @@ def _run(args) -> int:
         units.update(LOADED_UNITS)
     _io.save_described_npz(out / "trajectory.npz", arrays, units=units,
                            description=f"trajectory of scene {sc.name!r} ({res.model} model)",
-                           **_trajectory_metadata(args, res, summary))
+                           **_trajectory_metadata(args, res, summary), **units_metadata(u))
     from ..plotting import plot_time_series
 
-    fig = plot_time_series(sol, title=f"{sc.name}: {res.model} model, {args.solver}")
+    summary = convert_output(summary, FIELD_KINDS, u)
+    fig = plot_time_series(sol, title=f"{sc.name}: {res.model} model, {args.solver}", units=u)
     _io.save_figure(out / "trajectory.png", fig, dpi=120)
     if args.animate:
         from ..plotting import animate
@@ -124,20 +144,21 @@ def _print_summary(s: dict) -> None:
     print(f"scene {s['scene']}: {s['description']}")
     print(f"model {s['model']} ({s['model_reason']}); solver {s['solver']} rtol={s['rtol']:g} "
           f"atol={s['atol']:g} {s['precision']}")
-    print(f"status {s['status']} at t = {s['t_final']:.2f} after {s['num_steps']} steps "
-          f"({s['wall_time_s']:.2f} s incl. compilation)")
+    fu = s["field_units"]
+    print(f"status {s['status']} at t = {s['t_final']:.4g} {fu['t_final']} after "
+          f"{s['num_steps']} steps ({s['wall_time_s']:.2f} s incl. compilation)")
     if s["decided_at"] is not None:
-        when = f"final from t = {s['decided_at']:.2f}"
+        when = f"final from t = {s['decided_at']:.4g} {fu['decided_at']}"
     elif s.get("loaded"):
         when = ("undecided: a loaded scene is decided only once it has settled (driven scenes "
                 "never are)")
     else:
         when = "undecided: the energy criterion has not decided it yet (try --until-decided)"
     print(f"outcome {when}")
-    print("module  height   twist(deg)  outcome")
+    print(f"module  height ({fu['final_heights']})  twist(deg)  outcome")
     for j, (h, g, o) in enumerate(zip(s["final_heights"], s["final_twists"], s["outcome"]),
                                   start=1):
-        print(f"{j:>6}  {h:7.4f}  {g:10.3f}  {o}")
+        print(f"{j:>6}  {h:11.4f}  {g:10.3f}  {o}")
     extra = ", animation.gif" if Path(s["out"], "animation.gif").is_file() else ""
     print(f"wrote trajectory.npz, trajectory.png{extra}, summary.json to {s['out']}")
 

@@ -10,7 +10,7 @@ import numpy as np
 from .. import _io
 from ..statics import region_boundaries
 from . import SUMMARIES
-from ._common import print_json, to_jsonable, warn
+from ._common import convert_output, print_json, to_jsonable, units_metadata, units_of, warn
 from ._sweep import (
     add_sweep_parser,
     energies_of,
@@ -44,7 +44,6 @@ def summary(args):
     ext_e, oth_e = np.asarray(states.extended_energy), np.asarray(states.other_energy)
     data = {
         "param": args.param,
-        "units": "deg" if args.param == "delta0" else "1",
         "values": shown,
         "region": region_names(states.region),
         "stable_heights": [[ext_h[i], oth_h[i]] if has[i] else [ext_h[i]]
@@ -60,13 +59,12 @@ def summary(args):
                                np.asarray(bounds.to_region))
         ],
         "sweep_seconds": wall,
-        "field_units": {"values": "deg" if args.param == "delta0" else "h0",
-                        "stable_heights": "h0 (stress-free heights)",
-                        "energies": "k_a h0^2", "compaction_ratio": "dimensionless",
-                        "barrier_deploy": "k_a h0^2",
-                        "boundaries.value": "deg" if args.param == "delta0" else "h0"},
     }
-    return base, values, states, bounds, data
+    design = "deg" if args.param == "delta0" else "length"
+    kinds = {"values": design, "stable_heights": "length", "energies": "energy",
+             "compaction_ratio": "dimensionless", "barrier_deploy": "energy",
+             "boundaries.value": design}
+    return base, values, states, bounds, convert_output(data, kinds, units_of(args))
 
 
 def _warnings(args, states, data) -> None:
@@ -88,6 +86,7 @@ def _run(args) -> int:
         return 0
     from ..plotting import plot_compaction, plot_energy_vs_design
 
+    u = units_of(args)
     out = out_dir(args, "stability")
     hmax = max(2.0, 1.2 * float(np.max(np.asarray(states.other_height))))
     heights = np.linspace(0.0, hmax, 81)
@@ -108,11 +107,13 @@ def _run(args) -> int:
         out / "stability.npz", arrays, units=units,
         description=f"stable states and regions over a sweep of {args.param} "
         "(kresling_jax.statics.StableStates fields, one entry per design)",
-        param=args.param, base=_io.module_metadata(base))
+        param=args.param, base=_io.module_metadata(base), **units_metadata(u))
     _io.save_figure(out / "energy_vs_design.png",
-                    plot_energy_vs_design(values, heights, energies, states, args.param, bounds))
-    _io.save_figure(out / "compaction.png", plot_compaction(values, states, args.param))
-    unit = "deg" if args.param == "delta0" else ""
+                    plot_energy_vs_design(values, heights, energies, states, args.param, bounds,
+                                          units=u))
+    _io.save_figure(out / "compaction.png", plot_compaction(values, states, args.param,
+                                                             units=u))
+    unit = data["field_units"]["values"]
     print(f"{len(data['values'])} designs in {data['sweep_seconds']:.2f} s -> {out}")
     print(f"{'boundary (' + args.param + ')':>20}  from  to")
     for b in data["boundaries"]:

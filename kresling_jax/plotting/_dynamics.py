@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
+from ._units import label, scale
+
 _LEGEND = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
                fontsize="small", frameon=False)
 
@@ -130,7 +132,8 @@ def draw_energy(ax, solution) -> None:
     ax.grid(alpha=0.3)
 
 
-def plot_time_series(solution, title: str | None = None, degrees: bool = True) -> Figure:
+def plot_time_series(solution, title: str | None = None, degrees: bool = True, *,
+                     units=None) -> Figure:
     """Trajectory of one simulation against time.
 
     Axial-model solutions: two stacked axes, the height ``p3`` and the absolute twist ``γ_j``
@@ -139,7 +142,9 @@ def plot_time_series(solution, title: str | None = None, degrees: bool = True) -
     energy. Legends sit to the right of the axes, outside them.
 
     **Arguments:** `solution`, a `kresling_jax.Solution` (one run, not a batch); `title`;
-    `degrees` (default True) draws angles in degrees, else radians.
+    `degrees` (default True) draws angles in degrees, else radians; `units`, a
+    `kresling_jax.units.Units` for times in s, heights in mm and energies in mJ (default:
+    nondimensional).
     **Returns:** the Figure.
     """
     if np.ndim(solution.ts) != 1:
@@ -154,7 +159,18 @@ def plot_time_series(solution, title: str | None = None, degrees: bool = True) -
         draw_lateral(axes[2], solution)
         draw_tilts(axes[3], solution, degrees=degrees)
         draw_energy(axes[4], solution)
-    axes[-1].set_xlabel("time $t$")
+    if units is not None:  # the same curves, in physical units
+        kinds = ["length", None, "length", None, "energy"][:rows]
+        for ax, kind in zip(axes, kinds):
+            for line in ax.get_lines():
+                line.set_xdata(np.asarray(line.get_xdata()) * scale("time", units))
+                if kind is not None:
+                    line.set_ydata(np.asarray(line.get_ydata()) * scale(kind, units))
+            ax.relim()
+            ax.autoscale_view()
+            if kind is not None:
+                ax.set_ylabel(label(ax.get_ylabel(), kind, units))
+    axes[-1].set_xlabel(label("time $t$", "time", units))
     if title:
         fig.suptitle(title)
     return fig

@@ -10,15 +10,17 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..statics import REGION_NAMES, energy_landscape, energy_path
+from ._units import label as unit_label
+from ._units import scale
 
 _REGION_COLOURS = ("#dddddd", "#fde0c5", "#c6e2f5", "#d4f0c0")
 
 
-def _design_axis(values, param: str):
+def _design_axis(values, param: str, units=None):
     values = np.asarray(values)
     if param == "delta0":
         return np.degrees(values), r"$\delta_0$ (deg)"
-    return values, r"$R_0$"
+    return values * scale("length", units), unit_label("$R_0$", "length", units)
 
 
 def plot_landscape(mod, heights=None, twists=None, *, path_heights=None) -> Figure:
@@ -88,28 +90,32 @@ def _shade_regions(ax, x, region):
 
 
 def plot_energy_vs_design(values, heights, energies, states, param: str = "delta0",
-                          boundaries=None) -> Figure:
+                          boundaries=None, *, units=None) -> Figure:
     """Energy along the path ``E(p3)`` over a design sweep (contour), with the stable branches
     and the regions I-IV labelled.
 
     **Arguments:** `values` ``(B,)`` (radians for ``delta0``), `heights` ``(H,)``, `energies`
     ``(B, H)`` (`kresling_jax.statics.energy_map`), `states` (a batched `StableStates`),
-    `param`, optional `boundaries` (`RegionBoundaries`) drawn as dashed lines.
+    `param`, optional `boundaries` (`RegionBoundaries`) drawn as dashed lines; `units`, a
+    `kresling_jax.units.Units` for heights in mm and energies in mJ (default: nondimensional).
     """
-    x, label = _design_axis(values, param)
-    E = np.asarray(energies)
+    x, label = _design_axis(values, param, units)
+    cl, ce = scale("length", units), scale("energy", units)
+    E = np.asarray(energies) * ce
+    heights = np.asarray(heights) * cl
     fig = Figure(figsize=(7, 4.5), layout="constrained")
     ax = fig.subplots()
     levels = np.unique(np.quantile(E, np.linspace(0.0, 0.95, 30)))
     cs = ax.contourf(x, np.asarray(heights), E.T, levels=levels, cmap="magma_r", extend="max")
-    fig.colorbar(cs, ax=ax, label=r"$E(p_3)$")
-    ax.plot(x, np.asarray(states.extended_height), "b-", lw=2, label="stress-free state")
-    other = np.where(np.asarray(states.has_other), np.asarray(states.other_height), np.nan)
+    fig.colorbar(cs, ax=ax, label=unit_label(r"$E(p_3)$", "energy", units))
+    ax.plot(x, np.asarray(states.extended_height) * cl, "b-", lw=2, label="stress-free state")
+    other = np.where(np.asarray(states.has_other), np.asarray(states.other_height), np.nan) * cl
     ax.plot(x, other, "c-", lw=2, label="other stable state")
-    saddle = np.where(np.asarray(states.has_other), np.asarray(states.saddle_height), np.nan)
+    saddle = np.where(np.asarray(states.has_other), np.asarray(states.saddle_height),
+                      np.nan) * cl
     ax.plot(x, saddle, "w--", lw=1, label="saddle")
     if boundaries is not None:
-        bx, _ = _design_axis(boundaries.value, param)
+        bx, _ = _design_axis(boundaries.value, param, units)
         for b in np.atleast_1d(bx):
             ax.axvline(b, color="k", ls=":", lw=1)
     for a, b, r, wide in _region_spans(x, states.region):
@@ -119,15 +125,15 @@ def plot_energy_vs_design(values, heights, energies, states, param: str = "delta
                 transform=ax.get_xaxis_transform(), ha="center", va="top", weight="bold",
                 bbox=dict(boxstyle="round", fc="white", alpha=0.8, lw=0))
     ax.set_xlabel(label)
-    ax.set_ylabel("height $p_3$")
+    ax.set_ylabel(unit_label("height $p_3$", "length", units))
     ax.legend(loc="lower left", fontsize="small")
     return fig
 
 
-def plot_compaction(values, states, param: str = "delta0") -> Figure:
+def plot_compaction(values, states, param: str = "delta0", *, units=None) -> Figure:
     """Compaction ratio ``η = h_c/h_d`` over a design sweep (bistable designs only), regions
-    shaded."""
-    x, label = _design_axis(values, param)
+    shaded (`units`: ``R0`` in mm on the axis of an ``R0`` sweep)."""
+    x, label = _design_axis(values, param, units)
     eta = np.where(np.asarray(states.has_other), np.asarray(states.compaction_ratio), np.nan)
     fig = Figure(figsize=(6, 4), layout="constrained")
     ax = fig.subplots()
@@ -139,20 +145,23 @@ def plot_compaction(values, states, param: str = "delta0") -> Figure:
     return fig
 
 
-def plot_modal(sweep, param: str = "delta0", states=None) -> Figure:
+def plot_modal(sweep, param: str = "delta0", states=None, *, units=None) -> Figure:
     """Lowest axial and off-axis frequencies over a design sweep on both stable branches
-    (a `kresling_jax.modes.ModalSweep`; docs/model.md, "The paper's scenes", scene 7). Regions shaded if `states`."""
-    x, label = _design_axis(sweep.values, param)
+    (a `kresling_jax.modes.ModalSweep`; docs/model.md, "The paper's scenes", scene 7). Regions
+    shaded if `states`; `units` (a `kresling_jax.units.Units`): frequencies in Hz."""
+    x, label = _design_axis(sweep.values, param, units)
+    cf = scale("frequency", units)
     fig = Figure(figsize=(7, 4.5), layout="constrained")
     ax = fig.subplots()
     if states is not None:
         _shade_regions(ax, x, states.region)
-    ax.plot(x, np.asarray(sweep.axial_A), "b-", label="A (stress-free), axial")
-    ax.plot(x, np.asarray(sweep.off_axis_A), "b--", label="A, off-axis")
-    ax.plot(x, np.asarray(sweep.axial_B), "r-", label="B (other state), axial")
-    ax.plot(x, np.asarray(sweep.off_axis_B), "r--", label="B, off-axis")
+    ax.plot(x, np.asarray(sweep.axial_A) * cf, "b-", label="A (stress-free), axial")
+    ax.plot(x, np.asarray(sweep.off_axis_A) * cf, "b--", label="A, off-axis")
+    ax.plot(x, np.asarray(sweep.axial_B) * cf, "r-", label="B (other state), axial")
+    ax.plot(x, np.asarray(sweep.off_axis_B) * cf, "r--", label="B, off-axis")
     ax.set_xlabel(label)
-    ax.set_ylabel(r"natural frequency $\omega$")
+    ax.set_ylabel(unit_label(r"natural frequency $\omega$", "frequency", units)
+                  if units is None else unit_label("natural frequency", "frequency", units))
     ax.legend(fontsize="small")
     ax.grid(alpha=0.3)
     return fig

@@ -42,6 +42,7 @@ from ._scene import scene as scene
 from ._toml import get_scene as get_scene
 from ._toml import load_scene as load_scene
 from ._toml import scene_from_dict as scene_from_dict
+from ._toml import scene_units as scene_units
 
 __all__ = [
     "ChainCriterion",
@@ -76,5 +77,6 @@ __all__ = [
     "run_scene",
     "scene",
     "scene_from_dict",
+    "scene_units",
     "settled_outcome",
 ]

@@ -10,6 +10,7 @@ import tomllib
 
 from .._presets import PRESETS
 from ..geometry import DAMPING_RULES, INERTIA_RULES, TRUSS_FAMILIES, chain, module
+from ..units import Units, units_from_table
 from ._scene import MAX_SIDES, Scene, scene
 
 _TOML_KEYS = {
@@ -20,7 +21,7 @@ _TOML_KEYS = {
     "compression": (float, list), "twist_rule": str, "t1": float, "num_saves": int,
     "settle_tol": float, "kicks": list, "defects": list, "inertia": str, "kick_frame": str,
     "gravity": float, "payload_mass": float, "payload_inertia": (float, list),
-    "panel_loads": list, "base_motion": dict,
+    "panel_loads": list, "base_motion": dict, "units": dict,
 }
 _DEFECT_KEYS = {"module", "family", "trusses", "stiffness", "damping"}
 
@@ -56,6 +57,8 @@ def scene_from_dict(data: dict, *, default_name: str = "custom") -> Scene:
         raise ValueError(f"unknown scene keys {sorted(unknown)}; allowed: {sorted(_TOML_KEYS)}")
     for key, value in data.items():
         _check_type(key, value, _TOML_KEYS[key])
+    if "units" in data:  # checked here, read by `scene_units`: a scene itself is nondimensional
+        units_from_table(data["units"], where="scene table [units]")
     name = data.get("name", default_name)
     # `kresling run` makes a directory of the name: one plain path component only.
     if not name or name in (".", "..") or any(c in name for c in "/\\\0"):
@@ -143,7 +146,10 @@ def load_scene(path: str | Path) -> Scene:
     (3 numbers each, space frame), ``profile`` "constant", "ramp" or "harmonic",
     ``frequency``, ``phase`` (radians), ``ramp_time``) and a table ``[base_motion]``
     (``amplitude``: a number along ``E3`` or 3 numbers, ``frequency``, ``phase``).
-    Unknown keys are errors.
+    A table ``[units]`` (``length_mm``, ``stiffness_N_per_m``, ``mass_g``; `kresling_jax.units`)
+    says how the results are to be shown in physical units: it is checked here but not stored
+    on the `Scene`, whose values stay nondimensional (so that scenes with and without it share
+    their compiled programs); `scene_units` reads it. Unknown keys are errors.
     """
     path = Path(path)
     if not path.is_file():
@@ -153,6 +159,23 @@ def load_scene(path: str | Path) -> Scene:
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise ValueError(f"scene file {path} is not valid TOML: {err}") from None
     return scene_from_dict(data, default_name=path.stem)
+
+
+def scene_units(source: str | Path) -> Units | None:
+    """The physical units of a TOML scene's ``[units]`` table (`load_scene`), or None where it
+    has none or `source` names a preset (nondimensional)."""
+    path = Path(source)
+    if not (str(source).endswith(".toml") or path.is_file()):
+        return None
+    if not path.is_file():
+        raise FileNotFoundError(f"scene file not found: {path}")
+    try:
+        data = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"scene file {path} is not valid TOML: {err}") from None
+    if "units" not in data:
+        return None
+    return units_from_table(data["units"], where=f"scene file {path} [units]")
 
 
 def get_scene(name: str) -> Scene:

@@ -33,6 +33,8 @@ SUMMARIES = {
     "grad": "value and gradient of a design quantity",
     "compress": "quasi-static compression test: force-displacement curve and snaps",
     "response": "frequency response of one module to base motion (transmissibility)",
+    "calibrate": "fit k_a and r_k (and the damping) to a measured test of one module",
+    "pattern": "flat crease pattern to cut and fold (SVG, DXF), at physical size with --units",
 }
 _COMMANDS = tuple(SUMMARIES)
 # Subcommands that run no numerics (no jax import, no compilation cache).

@@ -92,6 +92,7 @@ nav:
       - Conventions: notebooks/09_conventions.ipynb
       - Compression tests: notebooks/10_compression_test.ipynb
       - Loads and isolation: notebooks/11_isolation.ipynb
+      - Calibration to a bench test: notebooks/12_calibration.ipynb
   - API reference:
       - geometry: api/geometry.md
       - energy: api/energy.md
@@ -108,4 +109,7 @@ nav:
       - design: api/design.md
       - optimize: api/optimize.md
       - problems: api/problems.md
+      - units: api/units.md
+      - calibration: api/calibration.md
+      - pattern: api/pattern.md
       - plotting: api/plotting.md

@@ -44,7 +44,7 @@ from ..basins import (
     basin_map,
 )
 from . import SUMMARIES
-from ._common import print_json, warn_if_radians
+from ._common import add_units_option, convert_output, print_json, units_of, warn_if_radians
 
 DEFAULT_COORDINATOR_TIMEOUT = 120.0  # seconds every process may take to reach the coordinator
 
@@ -119,6 +119,7 @@ def register(sub) -> None:
                    "of the same map)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--progress", action="store_true", help="progress line on stderr")
+    add_units_option(p)
     g = p.add_argument_group("several processes (all three or none; docs/launch.md)")
     g.add_argument("--coordinator", metavar="HOST:PORT", default=None,
                    help="address of process 0's coordinator, the same in every process")
@@ -288,6 +289,7 @@ def _linspace(name, start, stop, num):
 
 
 def _run(args) -> int:
+    units_of(args)  # a bad --units is an error before anything is computed
     _use_cores(args)
     several, rank = _start_processes(args)
     with _stdout_to_stderr(several):
@@ -328,17 +330,22 @@ def _compute(args, several: bool, quiet: bool):
 def _report(args, bm, shown, comps, out) -> int:
     from ..plotting import plot_basin_map
 
+    u = units_of(args)
     unit = " deg" if args.param == "delta0" else ""
     fig = plot_basin_map(bm, title=f"basin map: {args.modules} module(s), {bm.model} model, "
-                         f"{bm.solver} rtol={args.rtol:g}")
+                         f"{bm.solver} rtol={args.rtol:g}", units=u)
     _io.save_figure(out / "basin.png", fig, dpi=120)
     labels = bm.labels_2d()
     undecided = bm.num_undecided
     if args.json:
-        print_json(dict(values=shown, compressions=comps, labels=labels,
-                        cells_per_second=bm.cells_per_second, model=bm.model,
-                        solver=bm.solver, t1=bm.t1, t_max=bm.t_max, undecided=undecided,
-                        decided_after_t1=int(np.sum(bm.decided_after_t1))))
+        kinds = {"values": {"delta0": "deg", "R0": "length",
+                            "omega2": "angular_rate"}.get(args.param, "dimensionless"),
+                 "compressions": "length", "t1": "time", "t_max": "time"}
+        print_json(convert_output(dict(
+            values=shown, compressions=comps, labels=labels,
+            cells_per_second=bm.cells_per_second, model=bm.model, solver=bm.solver, t1=bm.t1,
+            t_max=bm.t_max, undecided=undecided,
+            decided_after_t1=int(np.sum(bm.decided_after_t1))), kinds, u))
     else:
         counts = {int(k): int(v) for k, v in zip(*np.unique(labels, return_counts=True))}
         print(f"basin map {args.param} {shown[0]:g}..{shown[-1]:g}{unit} ({args.num}) x "

@@ -6,12 +6,15 @@ import numpy as np
 from matplotlib.colors import BoundaryNorm, ListedColormap
 from matplotlib.figure import Figure
 
+from ._units import label as unit_label
+from ._units import scale
+
 _UNDECIDED = "#9e9e9e"
 _PALETTE = ("#1f4e79", "#f4a300", "#2e8b57", "#c0392b", "#8e44ad", "#17becf", "#7f6000")
 
 
 def plot_basin_map(bm, *, title: str | None = None, degrees: bool = True,
-                   index2: int = 0) -> Figure:
+                   index2: int = 0, units=None) -> Figure:
     """Basin map in the style of the paper: categorical colour per final state over the design
     parameter (x) × initial compression (y), with the heights of the quasi-static analysis
     overlaid as the paper draws them: the second stable state's height over the design parameter
@@ -19,7 +22,8 @@ def plot_basin_map(bm, *, title: str | None = None, degrees: bool = True,
 
     **Arguments:** `bm`, a `kresling_jax.basins.BasinMap`; `title`; `degrees` (default True)
     draws ``delta0`` in degrees (radians otherwise); `index2` selects the slice of a second
-    design axis (default 0).
+    design axis (default 0); `units`, a `kresling_jax.units.Units` for the initial module
+    height (and ``R0``) in mm (default: in stress-free heights).
     **Returns:** the Figure. Colours: grey = undecided or failed (label -1; in the colour bar
     only when the map has such cells); one module: blue =
     other stable state (0), amber = deployed (1); chains: one colour per number deployed.
@@ -29,10 +33,14 @@ def plot_basin_map(bm, *, title: str | None = None, degrees: bool = True,
     x = np.asarray(bm.values, float)
     if bm.param == "delta0" and degrees:
         x = np.degrees(x)
+    cl = scale("length", units)
+    if bm.param == "R0":
+        x = x * cl
     xlabel = {"delta0": "$\\delta_0$ (deg)" if degrees else "$\\delta_0$ (rad)",
-              "R0": "$R_0$", "r_k": "$r_k$", "damping": "damping scale",
+              "R0": unit_label("$R_0$", "length", units), "r_k": "$r_k$",
+              "damping": "damping scale",
               "omega2": "top-panel kick $\\omega_2(0)$ (rad per unit time)"}[bm.param]
-    y = np.asarray(bm.compressions, float)
+    y = np.asarray(bm.compressions, float) * cl
     N = bm.num_modules
     # Grey only where the map has undecided cells (and then in the colour bar too).
     low = -1 if np.any(labels < 0) else 0
@@ -56,7 +64,7 @@ def plot_basin_map(bm, *, title: str | None = None, degrees: bool = True,
     for field, style in (("other_height", dict(color="#d62728", lw=1.6, ls="--",
                                                 label="second stable state")),
                          ("saddle_height", dict(color="k", lw=0.9, ls=":", label="saddle"))):
-        line = np.where(bistable, np.asarray(getattr(bm, field))[:, index2], np.nan)
+        line = np.where(bistable, np.asarray(getattr(bm, field))[:, index2], np.nan) * cl
         if np.any((line >= y_lo) & (line <= y_hi)):
             ax.plot(x, line, **style)
             shown = True
@@ -65,7 +73,8 @@ def plot_basin_map(bm, *, title: str | None = None, degrees: bool = True,
     ax.set_xlim(edges(x)[0], edges(x)[-1])
     ax.set_ylim(y_lo, y_hi)
     ax.set_xlabel(xlabel)
-    ax.set_ylabel("initial compression $p_3(0)$")
+    ax.set_ylabel("initial compression $p_3(0)$" if units is None
+                  else unit_label("initial module height $p_3(0)$", "length", units))
     ticks = np.arange(low, N + 1)
     cbar = fig.colorbar(mesh, ax=ax, ticks=ticks)
     names = ["undecided"] * (low < 0) + (["other state", "deployed"] if N == 1 else

@@ -152,13 +152,17 @@ def load_scene(path: str | Path) -> Scene:
     their compiled programs); `scene_units` reads it. Unknown keys are errors.
     """
     path = Path(path)
+    return scene_from_dict(_read(path), default_name=path.stem)
+
+
+def _read(path: Path) -> dict:
+    """The table of a TOML scene file (errors name the file)."""
     if not path.is_file():
         raise FileNotFoundError(f"scene file not found: {path}")
     try:
-        data = tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise ValueError(f"scene file {path} is not valid TOML: {err}") from None
-    return scene_from_dict(data, default_name=path.stem)
 
 
 def scene_units(source: str | Path) -> Units | None:
@@ -167,12 +171,7 @@ def scene_units(source: str | Path) -> Units | None:
     path = Path(source)
     if not (str(source).endswith(".toml") or path.is_file()):
         return None
-    if not path.is_file():
-        raise FileNotFoundError(f"scene file not found: {path}")
-    try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise ValueError(f"scene file {path} is not valid TOML: {err}") from None
+    data = _read(path)
     if "units" not in data:
         return None
     return units_from_table(data["units"], where=f"scene file {path} [units]")

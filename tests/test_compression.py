@@ -235,7 +235,7 @@ def test_bad_paths_and_chains_are_refused():
     (["--stop", "0"], "--stop"),
     (["--modules", "2", "--start", "4.5"], "--start"),
     (["--no-contact", "--contact-stiffness", "5"], "--no-contact"),
-    (["--contact-stiffness", "-1"], "contact_stiffness"),
+    (["--contact-stiffness", "-1"], "--contact-stiffness"),
 ])
 def test_cli_bad_input_names_the_option(capsys, argv, option):
     assert main(["compress", *argv, "--json"]) == 2

@@ -16,12 +16,22 @@ from . import SUMMARIES
 from ._common import (
     POSITIVE,
     add_solver_options,
+    add_units_option,
+    convert_output,
     count,
     output_dir,
     print_json,
+    units_metadata,
+    units_of,
     warn,
     warn_if_radians,
 )
+
+# The kind of every summary field (kresling_jax.units.KINDS: converted with --units), or its unit.
+FIELD_KINDS = {"final_heights": "length", "final_twists": "deg", "decided_at": "time",
+               "t_final": "time", "t1": "time", "scene_t1": "time", "rtol": "dimensionless",
+               "wall_time_s": "s (wall clock)",
+               "final_max_rate": "max |dy/dt| of the solver state (nondimensional)"}
 
 
 def register(sub) -> None:
@@ -57,15 +67,20 @@ def register(sub) -> None:
                    help="also write trajectory.fold, the trajectory in the FOLD format of "
                    "origami tools, one frame per saved time (docs/exchange.md)")
     add_solver_options(p)
+    add_units_option(p)
     p.set_defaults(func=_run)
 
 
 def _run(args) -> int:
+    from ..scenes import scene_units
+
     sc = get_scene(args.scene)
     if args.html:
         from ..plotting import require_plotly
 
         require_plotly()  # before the run, not after it
+    # --units, else the scene file's [units] table, else nondimensional.
+    u = units_of(args) or scene_units(args.scene)
     _warn_scene(args, sc)
     out = output_dir(args, Path("runs") / sc.name / time.strftime("%Y%m%d-%H%M%S"))
     t0 = time.perf_counter()
@@ -116,10 +131,11 @@ def _run(args) -> int:
         units.update(LOADED_UNITS)
     _io.save_described_npz(out / "trajectory.npz", arrays, units=units,
                            description=f"trajectory of scene {sc.name!r} ({res.model} model)",
-                           **_trajectory_metadata(args, res, summary))
+                           **_trajectory_metadata(args, res, summary), **units_metadata(u))
     from ..plotting import plot_time_series
 
-    fig = plot_time_series(sol, title=f"{sc.name}: {res.model} model, {args.solver}")
+    summary = convert_output(summary, FIELD_KINDS, u)
+    fig = plot_time_series(sol, title=f"{sc.name}: {res.model} model, {args.solver}", units=u)
     _io.save_figure(out / "trajectory.png", fig, dpi=120)
     if args.animate:
         from ..plotting import animate
@@ -170,10 +186,11 @@ def _print_summary(s: dict) -> None:
     print(f"scene {s['scene']}: {s['description']}")
     print(f"model {s['model']} ({s['model_reason']}); solver {s['solver']} rtol={s['rtol']:g} "
           f"atol={s['atol']:g} {s['precision']}")
-    print(f"status {s['status']} at t = {s['t_final']:.2f} after {s['num_steps']} steps "
-          f"({s['wall_time_s']:.2f} s incl. compilation)")
+    fu = s["field_units"]
+    print(f"status {s['status']} at t = {s['t_final']:.4g} {fu['t_final']} after "
+          f"{s['num_steps']} steps ({s['wall_time_s']:.2f} s incl. compilation)")
     if s["decided_at"] is not None:
-        when = f"final from t = {s['decided_at']:.2f}"
+        when = f"final from t = {s['decided_at']:.4g} {fu['decided_at']}"
     elif s.get("loaded"):
         when = ("undecided: a loaded scene is decided only once it has settled (driven scenes "
                 "never are)")
@@ -183,12 +200,12 @@ def _print_summary(s: dict) -> None:
                 "decided it yet (drop --no-until-decided)")
     print(f"outcome {when}")
     if s["t1"] > s["scene_t1"]:
-        print(f"ran on to t1 = {s['t1']:g} to decide it (the scene's t1 = {s['scene_t1']:g}; "
-              "--no-until-decided stops there)")
-    print("module  height   twist(deg)  outcome")
+        print(f"ran on to t1 = {s['t1']:.4g} {fu['t1']} to decide it (the scene's t1 = "
+              f"{s['scene_t1']:.4g} {fu['scene_t1']}; --no-until-decided stops there)")
+    print(f"module  height ({fu['final_heights']})  twist(deg)  outcome")
     for j, (h, g, o) in enumerate(zip(s["final_heights"], s["final_twists"], s["outcome"]),
                                   start=1):
-        print(f"{j:>6}  {h:7.4f}  {g:10.3f}  {o}")
+        print(f"{j:>6}  {h:11.4f}  {g:10.3f}  {o}")
     extra = "".join(f", {name}" for name in ("animation.gif", "trajectory.html",
                                                "trajectory.fold") if Path(s["out"], name).is_file())
     print(f"wrote trajectory.npz, trajectory.png{extra}, summary.json to {s['out']}")

@@ -57,6 +57,7 @@ from pathlib import Path
 
 import equinox as eqx
 import jax
+import jax.export  # a submodule that `import jax` does not load before jax 0.8
 
 from ._cache import evict_oldest, write_atomic
 

@@ -295,6 +295,37 @@ def test_cli_basin_json(bm, tmp_path, capsys):
     assert (tmp_path / "basin.npz").exists() and (tmp_path / "basin.png").exists()
 
 
+
+def test_cells_never_integrated_are_an_error():
+    # Zero steps is what a cell decided at t = 0 shows (it never enters the pool), and what a
+    # cell the pool skipped (statics failed, or padding) shows; a cell handed to the pool that
+    # comes back with zero steps and no decision was dropped by the compiled program.
+    status = np.array([basins.DECIDED, basins.UNDECIDED, basins.STATICS_FAILED, basins.DECIDED])
+    steps = np.array([0, 0, 0, 12])
+    basins._result._check_integrated(status, steps, np.array([True, False, False, True]))
+    with pytest.raises(RuntimeError, match=rf"1 of 3 .* jax {jax.__version__} "):
+        basins._result._check_integrated(status, steps, np.array([True, True, False, True]))
+    steps[3] = 0
+    status[3] = basins.MAX_STEPS
+    with pytest.raises(RuntimeError, match="2 of 2 "):
+        basins._result._check_integrated(status, steps, np.array([False, True, False, True]))
+
+
+def test_map_refuses_a_chunk_with_a_dropped_cell(bm, monkeypatch):
+    # The map's own program, with one integrated cell's result replaced by what a dropped one
+    # shows (no steps, not decided): `basin_map` raises instead of calling it undecided.
+    fetch = basins._map._fetch
+
+    def drop_one(layout, outputs, like):
+        res = [np.array(r) for r in fetch(layout, outputs, like)]
+        i = int(np.flatnonzero(res[6] > 0)[0])  # outputs: label, status, ..., steps, rej
+        res[1][i], res[6][i] = basins.UNDECIDED, 0
+        return res
+
+    monkeypatch.setattr(basins._map, "_fetch", drop_one)
+    with pytest.raises(RuntimeError, match="1 of 24 .* never integrated"):
+        basins.basin_map("delta0", VALUES, COMPS, chunk_size=24, **KW)
+
 def test_cli_basin_devices_are_checked_before_any_work(tmp_path, capsys, monkeypatch):
     from kresling_jax.cli import main
 

@@ -32,7 +32,7 @@ from ._partition import (
     _raise_together,
 )
 from ._progress import _Progress
-from ._result import DEFAULT_T_MAX, BasinMap
+from ._result import DEFAULT_T_MAX, BasinMap, _check_integrated
 from ._solve import _cells_like, _Config, _pool, _Scalars
 from ._store import _ChunkStore, _fingerprint
 
@@ -347,6 +347,8 @@ def basin_map(
         res = _fetch(layout, compiled(*args), like)  # gathered from every process
         wall += time.perf_counter() - t0
         res = [r[deinterleave][: stop - start] for r in res]
+        got = dict(zip(keys, res))
+        _check_integrated(got["status"], got["steps"], np.asarray(cells.ok[start:stop]))
         for k, r in zip(keys, res):
             outs[k][start:stop] = r
         if store is not None:

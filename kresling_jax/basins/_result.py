@@ -137,6 +137,31 @@ class BasinMap(eqx.Module):
         return np.asarray(self.labels)[:, 0, :]
 
 
+
+def _check_integrated(status: Int[Array, " C"], steps: Int[Array, " C"],
+                      meant: Bool[Array, " C"]) -> None:
+    """Raise where a chunk came back with cells that were never integrated.
+
+    A cell that enters the lane pool takes at least one step before it gets any status, so a
+    cell meant to be integrated (`meant`: its statics succeeded, not padding) with 0 `steps`
+    must be one decided at ``t = 0`` (`DECIDED`, it never entered). Any other such cell was
+    dropped by the compiled program: a `RuntimeError` instead of a map that calls it
+    undecided.
+
+    **Arguments:** `status`, `steps`: ``(C,)`` the chunk's per-cell status codes and attempted
+    steps; `meant`: ``(C,)`` bool, the cells handed to the pool.
+    """
+    never = np.asarray(meant) & (np.asarray(steps) == 0) & (np.asarray(status) != DECIDED)
+    if np.any(never):
+        import jax
+        import jaxlib
+
+        raise RuntimeError(
+            f"{int(np.sum(never))} of {int(np.sum(meant))} basin-map cells handed to the solver "
+            f"came back never integrated (0 steps, not decided at t = 0); the installed jax "
+            f"{jax.__version__} (jaxlib {jaxlib.__version__}) is the likely cause: use a jax "
+            f"release within the package's declared requirements")
+
 _ARRAY_FIELDS = ("values", "values2", "compressions", "labels", "status", "inverted",
                  "final_states", "t_final", "energy_final", "num_steps", "num_rejected_steps",
                  "region", "saddle_height", "other_height", "barrier", "other_energy", "ok_statics")

@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
+import tomllib
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -70,11 +70,6 @@ from . import _export
 from .simulation import MODELS, SOLVERS, Solution, Status, _check_options, simulate, state_rate
 from . import _design_batch
 from .statics import WellCriterion, min_energy_twist, well_criterion
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 TWIST_RULES = ("min_energy", "stress_free", "constrained_free", "constrained_held")
 KICK_FRAMES = ("space", "body", "euler")

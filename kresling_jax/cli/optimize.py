@@ -20,7 +20,7 @@ error naming it):
 from __future__ import annotations
 
 import math
-import sys
+import tomllib
 
 import numpy as np
 
@@ -28,11 +28,6 @@ from .. import problems
 from ..geometry import module
 from . import SUMMARIES
 from ._common import plain, print_json, warn
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 _BASE = ("problem", "n", "R0", "r_k", "r_c")
 _OPT = ("starts", "delta0_bounds_deg", "R0_bounds", "rtol", "atol", "ctol", "max_outer")

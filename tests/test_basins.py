@@ -233,6 +233,7 @@ def test_save_load_roundtrip(bm, tmp_path):
     assert back.rtol == bm.rtol and back.solver == bm.solver
 
 
+@pytest.mark.smoke
 def test_sharded_over_two_host_devices_equals_unsharded(bm, tmp_path):
     # The design statics do not depend on the partition: computed here once and handed to the
     # subprocess, which then only compiles the sharded pool.
@@ -275,6 +276,7 @@ def test_sharded_over_two_host_devices_equals_unsharded(bm, tmp_path):
         np.testing.assert_allclose(f["y"], bm.final_states, rtol=1e-9, atol=1e-12)
 
 
+@pytest.mark.smoke
 def test_cli_basin_json(bm, tmp_path, capsys):
     from kresling_jax.cli import main
 
@@ -296,6 +298,7 @@ def test_cli_basin_json(bm, tmp_path, capsys):
 
 
 
+@pytest.mark.smoke
 def test_cells_never_integrated_are_an_error():
     # Zero steps is what a cell decided at t = 0 shows (it never enters the pool), and what a
     # cell the pool skipped (statics failed, or padding) shows; a cell handed to the pool that
@@ -311,6 +314,7 @@ def test_cells_never_integrated_are_an_error():
         basins._result._check_integrated(status, steps, np.array([False, True, False, True]))
 
 
+@pytest.mark.smoke
 def test_map_refuses_a_chunk_with_a_dropped_cell(bm, monkeypatch):
     # The map's own program, with one integrated cell's result replaced by what a dropped one
     # shows (no steps, not decided): `basin_map` raises instead of calling it undecided.

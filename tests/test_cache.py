@@ -149,6 +149,7 @@ assert gc.get_freeze_count() > 0
 """
 
 
+@pytest.mark.smoke
 def test_second_process_skips_tracing(tmp_path):
     import jax
 

@@ -231,6 +231,7 @@ def test_cli_bad_input_names_the_option(capsys, argv, option):
     assert "kresling compress: error:" in err and option in err
 
 
+@pytest.mark.smoke
 def test_cli_json_and_out(single, tmp_path, capsys):
     out = tmp_path / "run"
     argv = ["compress", "--start", str(START), "--stop", str(STOP), "--num", str(NUM), "--json",

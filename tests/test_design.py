@@ -79,6 +79,7 @@ def test_static_gradients_match_central_differences(name):
     assert np.all(np.isfinite(np.asarray(jac)))
 
 
+@pytest.mark.smoke
 def test_deployed_height_gradient_through_simulation_matches_central_differences():
     x = jnp.asarray((math.radians(55.0), 0.917, 1.0))
     v, jac, d = _deploy_jac(x, 0.5)
@@ -299,6 +300,7 @@ def test_cli_grad(capsys, monkeypatch):
     assert "no --compression" in capsys.readouterr().err
 
 
+@pytest.mark.smoke
 def test_cli_optimize(tmp_path, capsys, frequency):
     path = tmp_path / "p.toml"
     src = (Path(__file__).parents[1] / "examples" / "frequency_ratio.toml").read_text()

@@ -158,6 +158,7 @@ def test_tumbling_through_gimbal_lock_has_no_nan():
     assert np.max(np.abs(e - e[0])) / e[0] < 1e-6
 
 
+@pytest.mark.smoke
 def test_float32_matches_float64():
     ch = kj.chain(kj.module(delta0=math.radians(55)), 2)
     ya = jnp.array([[0.4, 1.2, 0.0, 0.0], [0.8, 2.4, 0.0, 0.0]])

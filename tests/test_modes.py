@@ -133,6 +133,7 @@ def test_modal_sweep_branches(sweep):
         modal_sweep("delta0", values[:3], base, states)
 
 
+@pytest.mark.smoke
 def test_cli_modal_json(capsys):
     import json
 

@@ -92,6 +92,7 @@ def test_simulated_steady_state_agrees_with_the_linear_response_at_small_amplitu
     np.testing.assert_allclose(longer.amplitude_ratio[0], lin, rtol=0.02)
 
 
+@pytest.mark.smoke
 def test_cli_response_json_and_files(light, tmp_path, capsys):
     _, _, _, _, axial, _ = light
     out = tmp_path / "resp"

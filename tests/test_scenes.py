@@ -102,12 +102,14 @@ def test_unknown_preset():
         scenes.get_scene("fig99")
 
 
+@pytest.mark.smoke
 def test_cli_scenes_lists_presets(capsys):
     assert main(["scenes", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["default"] == "fig10a" and set(PAPER_PRESETS) <= set(out["scenes"])
 
 
+@pytest.mark.smoke
 def test_cli_run_json_and_files(tmp_path, capsys):
     out_dir = tmp_path / "run"
     code = main(["run", "single55", "--out", str(out_dir), "--json", "--t1", "20",

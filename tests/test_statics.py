@@ -235,6 +235,7 @@ def test_landscape(base):
         stability_sweep("n", jnp.ones(3), base)
 
 
+@pytest.mark.smoke
 def test_cli_stability_json(capsys, tmp_path):
     import json
 

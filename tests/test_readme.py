@@ -16,7 +16,8 @@ def test_readme_python_blocks_run():
 
 
 def test_ci_and_the_latency_benchmark_run_the_readmes_test_command():
-    """CI (`.ci/run`, its last line) runs exactly the README's test command, and the latency
+    """CI (`.ci/run`) runs exactly the README's test command, then the same command on the
+    smoke subset (``-m smoke``, last, in the environment of the dependency floors); the latency
     benchmark's suite row times the command it reads from the README."""
     import shlex
     import sys
@@ -29,5 +30,9 @@ def test_ci_and_the_latency_benchmark_run_the_readmes_test_command():
         sys.path.remove(str(root / "benchmarks"))
     argv = latency.readme_test_command()
     assert argv[:2] == ["-m", "pytest"]
-    ci = (root / ".ci" / "run").read_text(encoding="utf-8").strip().splitlines()[-1]
-    assert shlex.split(ci) == ["python", *argv]
+    lines = (root / ".ci" / "run").read_text(encoding="utf-8").strip().splitlines()
+    runs = [shlex.split(line) for line in lines if line.startswith("python -m pytest")]
+    assert runs == [["python", *argv], ["python", *argv, "-m", "smoke"]]
+    assert lines[-1] == shlex.join(runs[-1])
+    floor = lines.index("python -m pip install --quiet -c constraints-floor.txt -e '.[test]'")
+    assert lines.index(shlex.join(runs[0])) < floor < len(lines) - 1

@@ -23,8 +23,8 @@ import numpy as np
 from matplotlib import colormaps
 from matplotlib.cm import ScalarMappable
 from matplotlib.colors import Colormap, LinearSegmentedColormap, Normalize
-from matplotlib.ticker import MaxNLocator
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator, NullFormatter
 from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 
 from ..energy import node_positions, truss_lengths
@@ -238,8 +238,10 @@ def plot_snapshots(solution, chain, times, *, title: str | None = None, cmap=Non
         art = draw_chain(ax, chain, solution_poses(solution, k), cmap=cmap, strain_limit=lim,
                          zmax=zmax)
         ax.set_title(f"$t = {ts[k]:.1f}$")
-        ax.set_xticklabels([])
-        ax.set_yticklabels([])
+        # Ticks without labels. (Empty tick labels, `set_xticklabels([])`, collapse the
+        # constrained layout of 3D axes before matplotlib 3.11.2.)
+        ax.xaxis.set_major_formatter(NullFormatter())
+        ax.yaxis.set_major_formatter(NullFormatter())
         axes.append(ax)
     fig.colorbar(art.mappable, ax=axes, shrink=0.6, label=r"truss strain $\Delta L/L_0$")
     if title:

@@ -64,4 +64,7 @@ def test_kick_parameter_agrees_with_simulate_of_the_same_state():
         h = np.abs(np.asarray(sol.module_heights))
         deployed = np.sum(h > float(bm.saddle_height[k, 0]), axis=1)
         assert np.all(deployed == bm.labels[k, 0, 0]), (name, deployed, bm.labels[k, 0, 0])
-        np.testing.assert_allclose(float(sol.energy[0]), bm.energy_final[k, 0, 0], rtol=1e-3)
+        # Four modules with contact, ~450 time units at the map's rtol 1e-6: the map's decision
+        # time moves by ~0.3 % between jax releases (fig12b: 461.4 on jax 0.10.2, 462.8 on
+        # 0.7.2), and the tighter run's energy there is 0.06 % (0.10.2) to 0.3 % (0.7.2) off.
+        np.testing.assert_allclose(float(sol.energy[0]), bm.energy_final[k, 0, 0], rtol=5e-3)

@@ -438,9 +438,11 @@ def test_store_installation(monkeypatch, tmp_path):
         finally:
             jax.config.update("jax_compilation_cache_max_size", -1)
     assert not (tmp_path / "capped").exists() and not Path("gs:").exists()
-    # JAX's content check wraps a store of its own.
-    jax.config.update("jax_compilation_cache_check_contents", True)
-    try:
-        assert not _filecache.install(tmp_path / "checked")
-    finally:
-        jax.config.update("jax_compilation_cache_check_contents", False)
+    # JAX's content check (an option of later jax releases than the floor) wraps a store of
+    # its own.
+    if hasattr(jax.config, "jax_compilation_cache_check_contents"):
+        jax.config.update("jax_compilation_cache_check_contents", True)
+        try:
+            assert not _filecache.install(tmp_path / "checked")
+        finally:
+            jax.config.update("jax_compilation_cache_check_contents", False)

@@ -9,18 +9,13 @@ line's ``length_mm=L,stiffness_N_per_m=K,mass_g=M`` or a TOML file, `units_from_
 from __future__ import annotations
 
 import math
-import sys
+import tomllib
 from pathlib import Path
 
 import equinox as eqx
 import numpy as np
 
 from ._checks import is_traced
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 UNIT_KEYS = ("length_mm", "stiffness_N_per_m", "mass_g")
 NONDIMENSIONAL = "nondimensional"

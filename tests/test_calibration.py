@@ -22,6 +22,7 @@ def test_shipped_records_say_how_they_were_made():
         assert head.startswith("#") and "k_a_N_per_m = 200" in head and "seed" in head
 
 
+@pytest.mark.smoke
 def test_calibrate_recovers_the_generating_parameters(capsys):
     assert main(["calibrate", str(DATA / "compression_test.csv"), *ARGS, "--free-decay",
                  str(DATA / "free_decay.csv"), "--mass-g", "2", "--json"]) == 0

@@ -56,6 +56,7 @@ def _svg_lines(path):
     return out
 
 
+@pytest.mark.smoke
 def test_cli_svg_triangles_have_the_module_sides_in_mm(tmp_path, capsys):
     n, radius, delta0, N = 6, 45.0, 30.0, 2  # R0 = 45 mm / 50 mm
     out = tmp_path / "p"

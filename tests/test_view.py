@@ -71,6 +71,7 @@ def test_fold_frames_are_the_truss_nodes_at_every_saved_time(run_dir, saved):
     np.testing.assert_array_equal(frames.fold_angles[0], doc["edges_foldAngle"])
 
 
+@pytest.mark.smoke
 def test_kresling_view_rewrites_the_page_from_the_run_directory(run_dir, saved, tmp_path,
                                                                 capsys):
     out = tmp_path / "small.html"

@@ -23,7 +23,7 @@ error naming it):
 from __future__ import annotations
 
 import math
-import sys
+import tomllib
 
 import numpy as np
 
@@ -39,11 +39,6 @@ from .._checks import (
 from ..geometry import module
 from . import SUMMARIES
 from ._common import convert_output, plain, print_json, warn
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 _BASE = ("problem", "n", "R0", "r_k", "r_c", "units")
 _OPT = ("starts", "delta0_bounds_deg", "R0_bounds", "rtol", "atol", "ctol", "max_outer")

@@ -4,9 +4,8 @@ name (`get_scene`)."""
 from __future__ import annotations
 
 import math
-from pathlib import Path
-
 import tomllib
+from pathlib import Path
 
 from .._checks import check_compression, check_delta0, check_duration, check_real, check_sides
 from .._presets import PRESETS

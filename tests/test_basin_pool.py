@@ -5,12 +5,12 @@ is tested in ``test_basins.py`` (it shares that file's compiled statics)."""
 import pytest
 
 from kresling_jax import basins
-from kresling_jax.basins import _lanes, _map
+from kresling_jax.basins import _chunks, _lanes
 from kresling_jax.cli import build_parser
 
 
 def test_auto_picks_single_for_small_maps_and_halving_for_large_ones():
-    choose = _map._choose_pool
+    choose = _chunks._choose_pool
     # A quick-mode notebook map (120 cells, one device) and a small full-model map.
     assert choose("auto", "axial", 120, 120) == "single"
     assert choose("auto", "full", 64, 64) == "single"
@@ -19,7 +19,7 @@ def test_auto_picks_single_for_small_maps_and_halving_for_large_ones():
     assert choose("auto", "axial", 512, 50_000) == "single"
     assert choose("auto", "axial", 512, 16 * 65536) == "halving"
     assert choose("auto", "full", 64, 16 * 65536) == "halving"
-    for model, n in _map._SINGLE_BELOW.items():
+    for model, n in _chunks._SINGLE_BELOW.items():
         assert choose("auto", model, 512, n - 1) == "single"
         assert choose("auto", model, 512, n) == "halving"
     # An explicit choice is kept; a pool too narrow to halve is one program either way.
@@ -29,8 +29,8 @@ def test_auto_picks_single_for_small_maps_and_halving_for_large_ones():
 
 
 def test_pool_argument_is_checked_and_reaches_the_cli():
-    with pytest.raises(ValueError, match="pool must be one of"):
-        basins.basin_map("delta0", [1.0], [0.5], pool="quartering")
+    with pytest.raises(ValueError, match="Pool.strategy must be one of"):
+        basins.basin_map("delta0", [1.0], [0.5], pool=basins.Pool(strategy="quartering"))
     with pytest.raises(ValueError, match="pool must be one of"):
         _lanes._pool_widths(64, "auto")
     common = ["basin", "--start", "50", "--stop", "59", "--num", "3", "--out", "x"]

@@ -23,13 +23,23 @@ import pytest
 import kresling_jax as kj
 from kresling_jax import basins, dynamics, rotations
 from kresling_jax._runtime import programs
+from kresling_jax.basins import Contact, Integrator, Kick, Pool, Storage
+from kresling_jax.basins._axial import _axial_augment, _axial_energy, _axial_reduce, _axial_rhs
+from kresling_jax.basins._designs import prepare_cells
+from kresling_jax.basins._full import _full_energy, _full_rhs
+from kresling_jax.basins._result import _ARRAY_FIELDS
+from kresling_jax.basins._solve import _Cells, _cells_like
 from kresling_jax.simulation import simulate
 from kresling_jax.statics import min_energy_twist
 
 DEG = np.array([50.0, 56.0, 59.0])
 VALUES = np.radians(DEG)
 COMPS = np.linspace(0.05, 0.95, 8)
-KW = dict(t1=600.0, rtol=1e-6, atol=1e-8, lanes=8, partition="none")
+INTEGRATOR = Integrator(t1=600.0, rtol=1e-6, atol=1e-8)
+
+
+def _pool(chunk_size, **kw):
+    return Pool(chunk_size=chunk_size, lanes=8, partition="none", **kw)
 
 
 def _boundary_free(labels):
@@ -51,7 +61,7 @@ def _lane_params(mod, ch, damping):
     """One lane's physics parameters (the integrator's `_Cells` without criterion fields)."""
     a0, b0 = kj.rest_lengths(8, mod.R0, mod.delta0)
     one = lambda x: jnp.asarray(x)[None]  # noqa: E731
-    return basins._Cells(R0=one(mod.R0), delta0=one(mod.delta0), r_k=one(mod.r_k),
+    return _Cells(R0=one(mod.R0), delta0=one(mod.delta0), r_k=one(mod.r_k),
                          r_c=one(mod.r_c), damping=one(damping), a0=one(a0), b0=one(b0),
                          zeta=ch.zeta[:1], h_s=None, e_s=None, e_o=None, ext_above=None,
                          y0=None, ok=None)
@@ -59,7 +69,7 @@ def _lane_params(mod, ch, damping):
 
 @pytest.fixture(scope="module")
 def bm():
-    return basins.basin_map("delta0", VALUES, COMPS, chunk_size=24, **KW)
+    return basins.basin_map("delta0", VALUES, COMPS, pool=_pool(24), integrator=INTEGRATOR)
 
 
 def test_closed_form_axial_rhs_matches_autodiff_dynamics():
@@ -67,16 +77,16 @@ def test_closed_form_axial_rhs_matches_autodiff_dynamics():
     ch = kj.chain(mod, num_modules=3, damping_scale=0.8)
     y = jnp.array([[0.5, 0.6, 0.1, -0.2], [1.1, 1.3, 0.3, 0.2], [1.4, 2.0, -0.1, 0.5]])
     p = _lane_params(mod, ch, 0.8)
-    yl = basins._axial_augment(jnp.transpose(y[None], (2, 1, 0)))
-    f = basins._axial_reduce(basins._axial_rhs(8, p, yl))[..., 0].T
+    yl = _axial_augment(jnp.transpose(y[None], (2, 1, 0)))
+    f = _axial_reduce(_axial_rhs(8, p, yl))[..., 0].T
     np.testing.assert_allclose(f, jax.jit(dynamics.axial_vector_field)(0.0, y, ch), rtol=1e-12,
                                atol=1e-12)
-    e, h = basins._axial_energy(8, p, yl)
+    e, h = _axial_energy(8, p, yl)
     np.testing.assert_allclose(e[0], jax.jit(dynamics.axial_total_energy)(ch, y), rtol=1e-12)
     np.testing.assert_allclose(h[:, 0], np.diff(np.concatenate([[0.0], y[:, 0]])))
     # The integrator's last stage returns the same energy and heights with the derivative.
-    f2, e2, h2 = basins._axial_rhs(8, p, yl, with_energy=True)
-    np.testing.assert_allclose(basins._axial_reduce(f2)[..., 0].T, f, rtol=1e-14, atol=1e-15)
+    f2, e2, h2 = _axial_rhs(8, p, yl, with_energy=True)
+    np.testing.assert_allclose(_axial_reduce(f2)[..., 0].T, f, rtol=1e-14, atol=1e-15)
     np.testing.assert_allclose(e2, e, rtol=1e-14)
     np.testing.assert_allclose(h2, h, rtol=1e-14)
     # The independent NumPy route of the benchmarks, too.
@@ -99,17 +109,17 @@ def test_closed_form_full_rhs_matches_autodiff_dynamics():
                             0.2 * jax.random.normal(k4, (3, 3)))
     p = _lane_params(mod, ch, 0.8)
     yl = jnp.transpose(y[None], (2, 1, 0))
-    f = jax.jit(basins._full_rhs, static_argnums=0)(8, p, yl)[..., 0].T
+    f = jax.jit(_full_rhs, static_argnums=0)(8, p, yl)[..., 0].T
     np.testing.assert_allclose(f, jax.jit(dynamics.full_vector_field)(0.0, y, ch), rtol=1e-12,
                                atol=1e-12)
-    e, h = jax.jit(basins._full_energy, static_argnums=0)(8, p, yl)
+    e, h = jax.jit(_full_energy, static_argnums=0)(8, p, yl)
     np.testing.assert_allclose(e[0], jax.jit(dynamics.full_total_energy)(ch, y), rtol=1e-12)
     # Module heights along the lower panel's axis (the base panel's axis is e_z).
     Rs = jnp.concatenate([jnp.eye(3)[None], rotations.quat_to_matrix(y[:, 3:7])])
     pos0 = jnp.concatenate([jnp.zeros((1, 3)), y[:, 0:3]])
     np.testing.assert_allclose(h[:, 0], jnp.sum(Rs[:-1, :, 2] * jnp.diff(pos0, axis=0), -1),
                                rtol=1e-12)
-    f2, e2, h2 = jax.jit(basins._full_rhs, static_argnums=(0, 3))(8, p, yl, True)
+    f2, e2, h2 = jax.jit(_full_rhs, static_argnums=(0, 3))(8, p, yl, True)
     np.testing.assert_allclose(f2[..., 0].T, f, rtol=1e-14, atol=1e-15)
     np.testing.assert_allclose(e2, e, rtol=1e-14)
     np.testing.assert_allclose(h2, h, rtol=1e-14)
@@ -125,11 +135,11 @@ def test_contact_forces_match_autodiff_dynamics():
     contact = (100.0, 0.9)
     p = _lane_params(mod, ch, 0.8)
     ya = jnp.array([[0.5, 0.6, 0.1, -0.2], [1.1, 1.3, 0.3, 0.2], [1.9, 2.0, -0.1, 0.5]])
-    yl = basins._axial_augment(jnp.transpose(ya[None], (2, 1, 0)))
-    f = basins._axial_reduce(basins._axial_rhs(8, p, yl, contact=contact))[..., 0].T
+    yl = _axial_augment(jnp.transpose(ya[None], (2, 1, 0)))
+    f = _axial_reduce(_axial_rhs(8, p, yl, contact=contact))[..., 0].T
     np.testing.assert_allclose(f, jax.jit(dynamics.axial_vector_field)(0.0, ya, ch),
                                rtol=1e-12, atol=1e-12)
-    e, _ = basins._axial_energy(8, p, yl, contact=contact)
+    e, _ = _axial_energy(8, p, yl, contact=contact)
     np.testing.assert_allclose(e[0], jax.jit(dynamics.axial_total_energy)(ch, ya), rtol=1e-12)
     k1, k2, k3, k4 = jax.random.split(jax.random.PRNGKey(2), 4)
     pos = jnp.stack([jnp.zeros(3), jnp.zeros(3), 0.7 * jnp.arange(1, 4)], -1)
@@ -139,7 +149,7 @@ def test_contact_forces_match_autodiff_dynamics():
     y = dynamics.full_state(pos, eul, 0.2 * jax.random.normal(k3, (3, 3)),
                             0.2 * jax.random.normal(k4, (3, 3)))
     yl = jnp.transpose(y[None], (2, 1, 0))
-    rhs = jax.jit(functools.partial(basins._full_rhs, 8, contact=contact))
+    rhs = jax.jit(functools.partial(_full_rhs, 8, contact=contact))
     f = rhs(p, yl)[..., 0].T
     ref = jax.jit(dynamics.full_vector_field)(0.0, y, ch)
     np.testing.assert_allclose(f, ref, rtol=1e-11, atol=1e-11)
@@ -147,13 +157,13 @@ def test_contact_forces_match_autodiff_dynamics():
     bare = jax.jit(dynamics.full_vector_field)(0.0, y, dataclasses.replace(
         ch, contact_stiffness=jnp.zeros(())))
     assert np.max(np.abs(np.asarray(ref - bare))) > 1.0
-    e, _ = jax.jit(functools.partial(basins._full_energy, 8, contact=contact))(p, yl)
+    e, _ = jax.jit(functools.partial(_full_energy, 8, contact=contact))(p, yl)
     np.testing.assert_allclose(e[0], jax.jit(dynamics.full_total_energy)(ch, y), rtol=1e-12)
 
 
 def test_map_is_complete_and_rigorous(bm):
     assert bm.labels.shape == (3, 1, 8) and bm.final_states.shape == (3, 1, 8, 1, 4)
-    assert np.all(bm.status == basins.DECIDED) and set(np.unique(bm.labels)) <= {0, 1}
+    assert np.all(bm.status_names == "decided") and set(np.unique(bm.labels)) <= {0, 1}
     # Decided means below the barrier, on the side of the saddle the label says.
     assert np.all(bm.energy_final < bm.barrier[..., None])
     h = np.abs(bm.final_states[..., 0, 0])
@@ -203,25 +213,28 @@ def test_chunked_interrupted_resumed_equals_one_go(bm, tmp_path):
             raise Interrupt
 
     with pytest.raises(Interrupt):
-        basins.basin_map("delta0", VALUES, COMPS, chunk_size=8, out_dir=tmp_path,
-                         progress=stop_after_two, **KW)
+        basins.basin_map("delta0", VALUES, COMPS, pool=_pool(8),
+                         storage=Storage(tmp_path, progress=stop_after_two), integrator=INTEGRATOR)
     assert sorted(p.name for p in tmp_path.glob("chunk_*.npz")) == ["chunk_00000.npz",
                                                                      "chunk_00001.npz"]
-    resumed = basins.basin_map("delta0", VALUES, COMPS, chunk_size=8, out_dir=tmp_path, **KW)
+    resumed = basins.basin_map("delta0", VALUES, COMPS, pool=_pool(8), storage=Storage(tmp_path),
+                               integrator=INTEGRATOR)
     assert resumed.cells_computed == 8  # only the missing chunk
     for f in ("labels", "status", "final_states", "t_final", "num_steps"):
         np.testing.assert_array_equal(getattr(resumed, f), getattr(bm, f))
-    again = basins.basin_map("delta0", VALUES, COMPS, chunk_size=8, out_dir=tmp_path, **KW)
+    again = basins.basin_map("delta0", VALUES, COMPS, pool=_pool(8), storage=Storage(tmp_path),
+                               integrator=INTEGRATOR)
     assert again.cells_computed == 0  # a finished map is never recomputed
     loaded = basins.load(tmp_path / "basin.npz")
     np.testing.assert_array_equal(loaded.labels, bm.labels)
     assert loaded.param == "delta0" and loaded.model == "axial" and loaded.num_modules == 1
     with pytest.raises(ValueError, match="different map"):
-        basins.basin_map("delta0", VALUES, COMPS[::-1], chunk_size=8, out_dir=tmp_path, **KW)
+        basins.basin_map("delta0", VALUES, COMPS[::-1], pool=_pool(8),
+                         storage=Storage(tmp_path), integrator=INTEGRATOR)
 
 
 def test_deterministic(bm):
-    again = basins.basin_map("delta0", VALUES, COMPS, chunk_size=24, **KW)
+    again = basins.basin_map("delta0", VALUES, COMPS, pool=_pool(24), integrator=INTEGRATOR)
     for f in ("labels", "final_states", "t_final", "energy_final", "num_steps"):
         np.testing.assert_array_equal(getattr(again, f), getattr(bm, f))
 
@@ -229,27 +242,29 @@ def test_deterministic(bm):
 def test_save_load_roundtrip(bm, tmp_path):
     path = basins.save(tmp_path / "m.npz", bm)
     back = basins.load(path)
-    for f in basins._ARRAY_FIELDS:
+    for f in _ARRAY_FIELDS:
         np.testing.assert_array_equal(getattr(back, f), getattr(bm, f))
     assert back.rtol == bm.rtol and back.solver == bm.solver
 
 
 def test_sharded_over_two_host_devices_equals_unsharded(bm, tmp_path):
-    st, cells = basins._prepare(kj.module(), 1.0, VALUES[:, None], ("delta0",), COMPS, 1,
-                                np.float64)
+    designs = basins.design_rows(len(VALUES), np.float64, delta0=VALUES)
+    st, cells = prepare_cells(designs, np.tile(COMPS, len(VALUES)),
+                              np.repeat(np.arange(len(VALUES)), len(COMPS)), n=8, num_modules=1)
     # A map's chunk program compiles ahead on a stand-in of the cells' structure.
-    like = basins._solve._cells_like(len(VALUES) * len(COMPS), 1, 4, np.float64)
+    like = _cells_like(len(VALUES) * len(COMPS), 1, 4, np.float64)
     assert programs.program_key("chunk", like) == programs.program_key("chunk", cells)
     script = textwrap.dedent(f"""
         import jax, numpy as np
         jax.config.update("jax_enable_x64", True)
         from kresling_jax import basins, enable_cache
+        from kresling_jax.basins import Integrator, Pool
         from kresling_jax._runtime import programs
         enable_cache()  # the suite's cache folder
         assert jax.device_count() == 2
         m = basins.basin_map("delta0", np.radians({DEG.tolist()}), np.linspace(0.05, 0.95, 8),
-                             partition="shard_map", t1=600.0, rtol=1e-6, atol=1e-8, lanes=8,
-                             chunk_size=24)
+                             integrator=Integrator(t1=600.0, rtol=1e-6, atol=1e-8),
+                             pool=Pool(chunk_size=24, lanes=8, partition="shard_map"))
         np.savez("{tmp_path}/sharded.npz", labels=m.labels, y=m.final_states)
         # A program compiled ahead for the default device runs arguments committed to
         # another device through a program of their own, there.
@@ -311,19 +326,21 @@ def test_cli_basin_devices_are_checked_before_any_work(tmp_path, capsys, monkeyp
 # cells take 700-1700 time units to decide, so t1 = 200 leaves most of them undecided.
 H_DEG = np.array([62.0, 64.0])
 H_COMPS = np.array([0.1, 0.35, 0.6, 0.85])
-H_KW = dict(t1=200.0, rtol=1e-6, atol=1e-8, lanes=8, partition="none")
+H_POOL = Pool(lanes=8, partition="none")
 
 
 @pytest.fixture(scope="module")
 def horizon_maps():
-    short = basins.basin_map("delta0", np.radians(H_DEG), H_COMPS, t_max=200.0, **H_KW)
-    adaptive = basins.basin_map("delta0", np.radians(H_DEG), H_COMPS, t_max=2500.0, **H_KW)
+    short = basins.basin_map("delta0", np.radians(H_DEG), H_COMPS, pool=H_POOL,
+                             integrator=Integrator(t1=200.0, t_max=200.0))
+    adaptive = basins.basin_map("delta0", np.radians(H_DEG), H_COMPS, pool=H_POOL,
+                                integrator=Integrator(t1=200.0, t_max=2500.0))
     return short, adaptive
 
 
 def test_adaptive_horizon_decides_slow_cells(horizon_maps):
     short, adaptive = horizon_maps
-    undecided = short.status == basins.UNDECIDED
+    undecided = short.status_names == "undecided_by_t_max"
     assert 2 <= np.sum(undecided) < undecided.size and np.all(short.labels[undecided] == -1)
     assert np.all(adaptive.decided) and np.all(adaptive.decided_after_t1 == undecided)
     assert np.all(adaptive.t_final[undecided] > 200.0)
@@ -405,16 +422,12 @@ def test_plot_basin_map(bm, horizon_maps):
         (dict(param="n"), "param must be one of"),
         (dict(values=[]), "values must be a non-empty"),
         (dict(compressions=[0.0, 0.5]), "compressions must be in"),
-        (dict(solver="kvaerno5"), "solver must be one of"),
-        (dict(rtol=2.0), "rtol must be"),
-        (dict(t1=-1.0), "t1 must be"),
         (dict(param="R0", values=[-1.0]), "values for R0 must be > 0"),
         (dict(param2="delta0", values2=[0.5]), "param2 must differ"),
-        (dict(partition="pmap"), "partition must be one of"),
-        (dict(t1=100.0, t_max=50.0), "t_max must be a finite number >= t1"),
-        (dict(contact_stiffness=-1.0), "contact_stiffness must be"),
-        (dict(kick_omega=(0.0, 0.3)), "kick_omega must be 3 finite numbers"),
         (dict(param="omega2", values=[0.3], model="axial"), "model 'axial' cannot take"),
+        (dict(kick=Kick(omega=(0.3, 0.0, 0.0)), model="axial"), "model 'axial' cannot take"),
+        (dict(num_modules=0), "num_modules must be a positive integer"),
+        (dict(damping_scale=-1.0), "damping_scale must be a finite number >= 0"),
     ],
 )
 def test_validation_names_the_parameter(kwargs, match):
@@ -425,6 +438,99 @@ def test_validation_names_the_parameter(kwargs, match):
                          **args)
 
 
+@pytest.mark.parametrize(
+    "build, match",
+    [
+        (lambda: Integrator(solver="kvaerno5"), r"Integrator.solver must be one of \('tsit5'"),
+        (lambda: Integrator(rtol=2.0), r"Integrator.rtol must be a finite number in \(0, 1\)"),
+        (lambda: Integrator(atol=0.0), r"Integrator.atol must be a finite number in \(0, 1\)"),
+        (lambda: Integrator(t1=-1.0), "Integrator.t1 must be a finite number > 0"),
+        (lambda: Integrator(t1=100.0, t_max=50.0),
+         r"Integrator.t_max must be None or a finite number >= t1 \(100\)"),
+        (lambda: Integrator(max_steps=0), r"Integrator.max_steps must be a positive integer"),
+        (lambda: Contact(stiffness=-1.0), "Contact.stiffness must be a finite number >= 0"),
+        (lambda: Contact(thickness=0.0), "Contact.thickness must be a finite number > 0"),
+        (lambda: Kick(omega=(0.0, 0.3)), r"Kick.omega must be 3 finite numbers"),
+        (lambda: Kick(velocity=(0.0, 0.0, np.nan)), r"Kick.velocity must be 3 finite numbers"),
+        (lambda: Pool(chunk_size=0), "Pool.chunk_size must be a positive integer"),
+        (lambda: Pool(lanes=0), "Pool.lanes must be None or a positive integer"),
+        (lambda: Pool(refill_every=1.5), "Pool.refill_every must be a positive integer"),
+        (lambda: Pool(strategy="quartering"), "Pool.strategy must be one of"),
+        (lambda: Pool(partition="pmap"), "Pool.partition must be one of"),
+        (lambda: Storage(out_dir=3), "Storage.out_dir must be None or a path"),
+        (lambda: Storage(progress="yes"), "Storage.progress must be a bool or a callable"),
+    ],
+)
+def test_option_groups_name_the_field_and_its_range(build, match):
+    with pytest.raises(ValueError, match=match):
+        build()
+
+
+def test_option_groups_are_checked_by_type():
+    with pytest.raises(TypeError, match="integrator must be a Integrator"):
+        basins.basin_map("delta0", VALUES, COMPS, integrator=dict(t1=600.0))
+    with pytest.raises(TypeError, match="unexpected keyword argument 'tolerance'"):
+        basins.basin_map("delta0", VALUES, COMPS, tolerance=1e-6)
+
+
+def test_flat_keywords_are_deprecated_and_give_the_same_map(bm):
+    """The previous release's flat keywords: each warns with its group and field, and the map
+    is the grouped call's, bit for bit."""
+    with pytest.warns(DeprecationWarning) as seen:
+        old = basins.basin_map("delta0", VALUES, COMPS, t1=600.0, rtol=1e-6, atol=1e-8,
+                               lanes=8, partition="none", chunk_size=24)
+    text = {str(w.message) for w in seen}
+    for old_kw, new in (("t1", "integrator=Integrator(t1=...)"),
+                        ("lanes", "pool=Pool(lanes=...)"),
+                        ("chunk_size", "pool=Pool(chunk_size=...)")):
+        assert f"basin_map({old_kw}=...) is deprecated and will be removed in the next " \
+               f"release: use {new}" in text
+    for name in _ARRAY_FIELDS:
+        a, b = np.asarray(getattr(old, name)), np.asarray(getattr(bm, name))
+        assert a.dtype == b.dtype and a.tobytes() == b.tobytes(), name
+    assert (old.t_max, old.contact_stiffness, old.kick_omega) == (
+        bm.t_max, bm.contact_stiffness, bm.kick_omega)
+
+
+def test_flat_keywords_map_onto_their_groups():
+    from kresling_jax.basins._options import _with_flat
+
+    groups = dict(kick=Kick(), contact=None, integrator=Integrator(t1=50.0), pool="single",
+                  storage=Storage())
+    with pytest.warns(DeprecationWarning, match=r"basin_map\(pool='single'\) is deprecated"):
+        got = _with_flat("basin_map", groups, dict(
+            kick_omega=(0.0, 0.0, 0.5), thickness=0.05, rtol=1e-5, refill_every=4,
+            out_dir="x", progress=True))
+    assert got["kick"] == Kick(omega=(0.0, 0.0, 0.5))
+    # Contact off as before (k_c = 0) with the flat thickness; the given Integrator kept.
+    assert got["contact"] == Contact(stiffness=0.0, thickness=0.05)
+    assert got["integrator"] == Integrator(t1=50.0, rtol=1e-5)
+    assert got["pool"] == Pool(strategy="single", refill_every=4)
+    assert got["storage"] == Storage("x", progress=True)
+    with pytest.warns(DeprecationWarning, match="use CELL_STATUS_NAMES.index"):
+        assert basins.UNDECIDED == 1 and basins.CELL_STATUS_NAMES[basins.UNDECIDED] == \
+            "undecided_by_t_max"
+    with pytest.warns(DeprecationWarning, match="use CELL_STATUS_NAMES"):
+        assert basins.CELL_STATUS == basins.CELL_STATUS_NAMES
+
+
+def test_cell_status_codes_are_the_pools():
+    """A cell's int8 status is its `CellStatus` member's position in `CELL_STATUS_NAMES`, and
+    the lane pool's result codes are those positions."""
+    from kresling_jax._types import member_names
+    from kresling_jax.basins import _lanes
+    from kresling_jax.basins._result import _LANE_STATUS
+
+    for k, name in enumerate(basins.CELL_STATUS_NAMES):
+        assert member_names(basins.CellStatus, basins.CELL_STATUS_NAMES,
+                            getattr(basins.CellStatus, name)) == name
+    assert _LANE_STATUS == {_lanes.EVENT: "decided", _lanes.HORIZON: "undecided_by_t_max",
+                            _lanes.MAX_STEPS: "max_steps", _lanes.NONFINITE: "nonfinite",
+                            _lanes.SKIPPED: "statics_failed"}
+    for code, name in _LANE_STATUS.items():
+        assert basins.CELL_STATUS_NAMES[code] == name
+
+
 def test_pool_strategies_give_bit_identical_maps(bm):
     # 16 lanes: the halving pool has two widths (16, 8), the single one a width of 16. Every
     # lane integrates its own cell: the same bits. (The module's map, compiled for 8 lanes,
@@ -432,9 +538,9 @@ def test_pool_strategies_give_bit_identical_maps(bm):
     from kresling_jax.basins import _lanes
 
     assert _lanes._pool_widths(16) == [16, 8] and _lanes._pool_widths(16, "single") == [16]
-    kw = dict(KW, lanes=16)
-    halving = basins.basin_map("delta0", VALUES, COMPS, pool="halving", **kw)
-    single = basins.basin_map("delta0", VALUES, COMPS, pool="single", **kw)
+    halving, single = (basins.basin_map("delta0", VALUES, COMPS, integrator=INTEGRATOR,
+                                        pool=Pool(lanes=16, partition="none", strategy=s))
+                       for s in ("halving", "single"))
     assert np.all(halving.decided) and len(np.unique(halving.labels)) == 2
     for name in ("labels", "status", "inverted", "final_states", "t_final", "energy_final",
                  "num_steps", "num_rejected_steps"):
@@ -444,3 +550,73 @@ def test_pool_strategies_give_bit_identical_maps(bm):
             np.testing.assert_allclose(a, c, rtol=1e-6, atol=1e-8, err_msg=name)
         else:
             np.testing.assert_array_equal(a, c, err_msg=name)
+
+
+CELL_FIELDS = ("labels", "status", "inverted", "final_states", "t_final", "energy_final",
+               "num_steps", "num_rejected_steps")
+DESIGN_FIELDS = ("region", "saddle_height", "other_height", "barrier", "other_energy",
+                 "ok_statics")
+
+
+def test_cells_of_design_rows_are_the_map(bm, tmp_path):
+    """`basin_cells` on the map's design rows (one per design, a design index per cell) is the
+    map bit for bit; on one row per cell in another order (as sampled designs come) every cell
+    gets its own label, status and steps, and a rerun reads its chunks back."""
+    designs = basins.design_rows(len(VALUES), np.float64, delta0=VALUES)
+    index, comps = np.repeat(np.arange(len(VALUES)), len(COMPS)), np.tile(COMPS, len(VALUES))
+    cells = basins.basin_cells(designs, comps, design_index=index, integrator=INTEGRATOR,
+                               pool=_pool(24))
+    assert cells.model == "axial" and cells.num_cells == 24 and cells.cells_computed == 24
+    for name in CELL_FIELDS:
+        a = np.asarray(getattr(cells, name))
+        b = np.asarray(getattr(bm, name)).reshape(a.shape)
+        assert a.dtype == b.dtype and a.tobytes() == b.tobytes(), name
+    for name in DESIGN_FIELDS:
+        np.testing.assert_array_equal(getattr(cells, name), np.ravel(getattr(bm, name)))
+
+    perm = np.random.default_rng(0).permutation(24)
+    run = functools.partial(basins.basin_cells, designs[index][perm], comps[perm],
+                            integrator=INTEGRATOR, pool=_pool(8), storage=Storage(tmp_path))
+    shuffled = run()
+    for name in ("labels", "status", "inverted", "num_steps", "num_rejected_steps"):
+        np.testing.assert_array_equal(getattr(shuffled, name), getattr(cells, name)[perm])
+    np.testing.assert_allclose(shuffled.final_states, cells.final_states[perm], rtol=1e-12,
+                               atol=1e-14)
+    np.testing.assert_array_equal(shuffled.barrier, cells.barrier[index][perm])
+    again = run()
+    assert again.cells_computed == 0 and len(list(tmp_path.glob("chunk_*.npz"))) == 3
+    np.testing.assert_array_equal(again.final_states, shuffled.final_states)
+    assert not (tmp_path / "basin.npz").exists()
+    with pytest.raises(ValueError, match="different map"):  # another map's chunks
+        basins.basin_cells(designs[index], comps, integrator=INTEGRATOR, pool=_pool(8),
+                           storage=Storage(tmp_path))
+
+
+def test_design_rows_fill_from_the_base_design():
+    base = kj.module(R0=1.1, delta0=math.radians(52.0), r_k=1.2, r_c=0.5)
+    rows = basins.design_rows(3, np.float64, base=base, delta0=[0.8, 0.9, 1.0], damping=0.5)
+    np.testing.assert_array_equal(rows, [[1.1, d, 1.2, 0.5, 0.5, 0.0] for d in (0.8, 0.9, 1.0)])
+    default = basins.design_rows(1, np.float32)
+    assert default.dtype == np.float32 and default[0, 4] == 1.0 and default[0, 0] == np.float32(
+        0.917)
+    with pytest.raises(ValueError, match="design_rows takes the columns"):
+        basins.design_rows(1, np.float64, chirality=1)
+
+
+@pytest.mark.parametrize(
+    "designs, comps, index, match",
+    [
+        (np.ones((2, 5)), [0.5, 0.5], None, r"designs must be design rows \(D, 6\)"),
+        (basins.design_rows(2, np.float64, R0=[1.0, -1.0]), [0.5, 0.5], None,
+         "designs column R0 must be > 0"),
+        (basins.design_rows(2, np.float64), [0.5, 0.5, 0.5], None,
+         "designs .2 rows. and compressions .3. must have one row per cell"),
+        (basins.design_rows(2, np.float64), [0.5, 4.0], None,
+         r"compressions must be in \(0, 3\]"),
+        (basins.design_rows(2, np.float64), [0.5], [2],
+         r"design_index must be 1 integers in \[0, 2\)"),
+    ],
+)
+def test_basin_cells_checks_its_rows(designs, comps, index, match):
+    with pytest.raises(ValueError, match=match):
+        basins.basin_cells(designs, comps, design_index=index)

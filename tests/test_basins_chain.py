@@ -8,14 +8,18 @@ import numpy as np
 import kresling_jax as kj
 from kresling_jax import basins, scenes
 from kresling_jax._runtime import programs
+from kresling_jax.basins import Contact, Integrator, Kick, Pool
+from kresling_jax.basins._designs import prepare_cells
+from kresling_jax.basins._solve import _cells_like
 
 
 def test_four_module_labels_agree_with_simulate():
     deg = np.array([55.0, 59.0])
     comps = np.array([0.225, 0.5, 0.8])
     t1 = 600.0
-    bm = basins.basin_map("delta0", np.radians(deg), comps, num_modules=4, t1=t1, rtol=1e-6,
-                          atol=1e-8, lanes=8, partition="none")
+    bm = basins.basin_map("delta0", np.radians(deg), comps, num_modules=4,
+                          integrator=Integrator(t1=t1, rtol=1e-6, atol=1e-8),
+                          pool=Pool(lanes=8, partition="none"))
     labels = np.asarray(bm.labels_2d())
     assert labels.shape == (2, 3)
     assert np.all(labels >= 0), "every cell of this small map is decided by t1"
@@ -44,15 +48,15 @@ def test_kick_parameter_agrees_with_simulate_of_the_same_state():
     cell's label (modules deployed) agrees with `simulate` of that state run on past the
     cell's decision time."""
     omegas, comps = [0.3, 0.4], [0.225]
-    kw = dict(num_modules=4, kick_velocity=(0.0, 0.0, 0.1), contact_stiffness=100.0,
-              thickness=0.02)
-    bm = basins.basin_map("omega2", omegas, comps, t1=600.0, lanes=8, partition="none", **kw)
+    kick, contact = Kick(velocity=(0.0, 0.0, 0.1)), Contact(stiffness=100.0, thickness=0.02)
+    bm = basins.basin_map("omega2", omegas, comps, num_modules=4, kick=kick, contact=contact,
+                          integrator=Integrator(t1=600.0), pool=Pool(lanes=8, partition="none"))
     assert bm.model == "full" and np.all(bm.decided)
-    _, cells = basins._prepare(kj.module(), 1.0, np.asarray(omegas)[:, None], ("omega2",),
-                               np.asarray(comps), 4, np.float64, model="full",
-                               kick_velocity=(0.0, 0.0, 0.1), contact=(100.0, 0.02))
+    designs = basins.design_rows(len(omegas), np.float64, omega2=omegas)
+    _, cells = prepare_cells(designs, np.repeat(comps, len(omegas)), np.arange(len(omegas)), n=8,
+                             num_modules=4, model="full", kick=kick, contact=contact)
     # The full model's chunk program compiles ahead on a stand-in of the cells' structure.
-    like = basins._solve._cells_like(len(omegas), 4, 13, np.float64)
+    like = _cells_like(len(omegas), 4, 13, np.float64)
     assert programs.program_key("chunk", like) == programs.program_key("chunk", cells)
     for k, name in enumerate(("fig12a", "fig12b")):
         sc = scenes.get_scene(name)

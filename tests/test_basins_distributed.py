@@ -20,13 +20,15 @@ import numpy as np
 import pytest
 
 from kresling_jax import basins
+from kresling_jax.basins import Integrator, Pool, Storage
 from kresling_jax.cli import main
 from kresling_jax.cli.basin import cluster_environment
 
 DEG = np.array([50.0, 54.5, 59.0])  # what --start 50 --stop 59 --num 3 gives
 VALUES = np.radians(DEG)
 COMPS = np.linspace(0.05, 0.95, 8)
-KW = dict(t1=600.0, rtol=1e-6, atol=1e-8, lanes=8, partition="none")
+INTEGRATOR = Integrator(t1=600.0, rtol=1e-6, atol=1e-8)
+POOL = Pool(chunk_size=8, lanes=8, partition="none")
 CLI = ["basin", "--param", "delta0", "--start", "50", "--stop", "59", "--num", "3",
        "--compression-start", "0.05", "--compression-stop", "0.95", "--compression-num", "8",
        "--t1", "600", "--json", "--chunk-size", "8", "--lanes", "8"]
@@ -50,14 +52,16 @@ WORKER = textwrap.dedent("""
         sys.exit(rc)
     os.dup2(2, 1)  # the command's output is complete; keep later chatter off stdout
     from kresling_jax import basins
+    from kresling_jax.basins import Integrator, Pool, Storage
 
     def kill_after_first_chunk(done, total):
         if done >= 8:
             os._exit(0)
 
-    basins.basin_map("delta0", np.radians({deg}), np.linspace(0.05, 0.95, 8), t1=600.0,
-                     rtol=1e-6, atol=1e-8, lanes=8, chunk_size=8, out_dir=api_out,
-                     progress=kill_after_first_chunk)
+    basins.basin_map("delta0", np.radians({deg}), np.linspace(0.05, 0.95, 8),
+                     integrator=Integrator(t1=600.0, rtol=1e-6, atol=1e-8),
+                     pool=Pool(chunk_size=8, lanes=8),
+                     storage=Storage(api_out, progress=kill_after_first_chunk))
     sys.exit(3)  # not reached: the run is killed after its first chunk
 """).format(cli=CLI, deg=DEG.tolist())
 
@@ -85,7 +89,7 @@ def runs(tmp_path_factory):
                                str(api_out)], env=_env(), stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True) for i in range(2)]
     try:
-        reference = basins.basin_map("delta0", VALUES, COMPS, chunk_size=8, **KW)
+        reference = basins.basin_map("delta0", VALUES, COMPS, integrator=INTEGRATOR, pool=POOL)
         outs = [p.communicate(timeout=300) for p in procs]
     finally:
         for p in procs:
@@ -115,12 +119,14 @@ def test_killed_run_resumes_in_one_process_without_recompute(runs):
     # Killed after the first chunk: that chunk is on disk (whole), nothing else.
     assert sorted(p.name for p in api_out.iterdir()) == ["chunk_00000.npz", "manifest.json"]
     first = (api_out / "chunk_00000.npz").read_bytes()
-    resumed = basins.basin_map("delta0", VALUES, COMPS, chunk_size=8, out_dir=api_out, **KW)
+    resumed = basins.basin_map("delta0", VALUES, COMPS, integrator=INTEGRATOR, pool=POOL,
+                               storage=Storage(api_out))
     assert resumed.cells_computed == 16  # the two missing chunks only
     assert (api_out / "chunk_00000.npz").read_bytes() == first
     for f in FIELDS:
         np.testing.assert_array_equal(getattr(resumed, f), getattr(reference, f), err_msg=f)
-    again = basins.basin_map("delta0", VALUES, COMPS, chunk_size=8, out_dir=api_out, **KW)
+    again = basins.basin_map("delta0", VALUES, COMPS, integrator=INTEGRATOR, pool=POOL,
+                             storage=Storage(api_out))
     assert again.cells_computed == 0
 
 

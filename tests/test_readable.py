@@ -13,7 +13,7 @@ import pytest
 
 import kresling_jax as kj
 from kresling_jax import _io, design, scenes
-from kresling_jax.basins import CELL_STATUS, BasinMap
+from kresling_jax.basins import CELL_STATUS_NAMES, BasinMap
 from kresling_jax.cli import build_parser, main
 from kresling_jax.cli import run as cli_run
 from kresling_jax.cli._common import warn_if_radians
@@ -114,7 +114,7 @@ def test_basin_map_and_optimize_result_reprs_count_and_name():
     assert _line(text, "labels").endswith(
         "-1 (undecided/failed): 1, 0 (other stable state): 2, 1 (deployed): 3")
     assert _number(_line(text, "undecided")) == 1
-    assert f"{CELL_STATUS[0]}: 5, {CELL_STATUS[1]}: 1" in _line(text, "status")
+    assert f"{CELL_STATUS_NAMES[0]}: 5, {CELL_STATUS_NAMES[1]}: 1" in _line(text, "status")
 
     r = OptimizeResult(params=("delta0", "R0"), x=jnp.array([[np.radians(60.0), 0.9]]),
                        objective=jnp.array([0.4]), constraints=jnp.array([[-0.1, 0.0]]),

@@ -16,6 +16,7 @@ import pytest
 import kresling_jax as kj
 from kresling_jax import basins, modes, statics
 from kresling_jax._runtime import batching, cache, programs, xla
+from kresling_jax.basins._designs import prepare_cells
 from kresling_jax.cli.basin import available_cores
 
 
@@ -126,7 +127,7 @@ if sys.argv[1] == "second":
     # again: it runs their serialized programs (both routes to the pool are patched: the
     # serialized one and the plain runner a failed export would fall back to).
     from kresling_jax import design, scenes
-    from kresling_jax.basins import _designs, _map, _partition
+    from kresling_jax.basins import _chunks, _designs, _partition
     from kresling_jax.scenes import _run
 
     def traced_again(*args, **kwargs):
@@ -135,7 +136,7 @@ if sys.argv[1] == "second":
     design.QUANTITIES["stored_energy"] = traced_again
     _designs.design_statics = _designs._initial_twists = traced_again
     _run._run_program = _run.chain_criterion = traced_again
-    _map._pool = _partition._pool = traced_again
+    _chunks._pool = _partition._pool = traced_again
 # The basin map comes first, while JAX's backend has not started: it splits the map over one
 # CPU device per core. The second map differs in its tolerance only: its statics and initial
 # twists are read back (stored results), and its pool is the same program (tolerances are
@@ -276,8 +277,10 @@ def test_basin_statics_and_twists_are_read_back_across_damping_and_kicks(monkeyp
     grid, comps = np.radians([50.0, 60.0])[:, None], np.array([0.3, 0.6])
 
     def prepare(damping, omega2=0.0, comps=comps):
-        return basins._prepare(kj.module(), damping, grid, ("delta0",), comps, 1, np.float64,
-                               kick_omega=(0.0, omega2, 0.0))
+        designs = basins.design_rows(len(grid), np.float64, delta0=grid[:, 0], damping=damping,
+                                     omega2=omega2)
+        return prepare_cells(designs, np.tile(comps, len(grid)),
+                             np.repeat(np.arange(len(grid)), len(comps)), n=8, num_modules=1)
 
     def stored():
         return sorted(p.name.split("-")[0] for p in (tmp_path / "results").glob("*.pkl"))

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 
 # Inside the integrator, lane batches are **lanes-last**: states ``(S, N, W)`` and parameters
 # ``(W,)``, so that every elementwise operation and every reduction over a cell's entries runs
-# contiguously over the lanes (about twice as fast on CPU as ``(W, N, S)``).
+# contiguously over the lanes (faster on CPU than ``(W, N, S)``: benchmarks/README.md).
 #
 # Both right-hand sides take their generalised forces from `jax.grad` of a lane-wise potential
 # energy and Rayleigh function (pure functions returning ``(W,)``): lanes are independent, so

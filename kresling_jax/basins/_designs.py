@@ -14,9 +14,10 @@ import numpy as np
 
 from .._runtime.batching import in_batches
 from ..dynamics import axial_to_full
-from ..geometry import KreslingModule, rest_lengths
+from ..geometry import KreslingModule, module, rest_lengths
 from ..rotations import quat_to_matrix
 from ..statics import min_energy_twist, stable_states, well_criterion
+from ._options import Contact, Kick
 from ._solve import _Cells
 
 # Columns of a design row (`design_rows`): the first four enter the statics and the initial
@@ -27,14 +28,58 @@ _STATICS_BATCH = 8
 _INIT_BATCH = 1024  # cells per compiled initial-state call
 
 
-def design_rows(n_rows: int, dtype, **columns) -> np.ndarray:
-    """Design rows ``(n_rows, len(DESIGN_COLUMNS))`` of `dtype`: each column named in
-    `columns` set to its value (a scalar or ``(n_rows,)``; ``delta0`` in radians), the others
-    zero."""
-    rows = np.zeros((n_rows, len(DESIGN_COLUMNS)), dtype)
-    for name, value in columns.items():
-        rows[:, DESIGN_COLUMNS.index(name)] = value
+def design_rows(n_rows: int, dtype=None, *, base: KreslingModule | None = None,
+                **columns) -> np.ndarray:
+    """Design rows ``(n_rows, len(DESIGN_COLUMNS))``: the input of `basin_cells`, one row per
+    design.
+
+    **Arguments:**
+
+    - `n_rows`: number of rows.
+    - `dtype`: float dtype (default float64 if ``jax_enable_x64``, else float32).
+    - `base`: the `KreslingModule` whose ``R0``, ``delta0`` (radians), ``r_k``, ``r_c`` fill the
+      columns not named (default `kresling_jax.module()`); ``damping`` defaults to 1 (the
+      paper's critical damping) and ``omega2`` to 0.
+    - `columns`: values of columns of `DESIGN_COLUMNS`, each a scalar or ``(n_rows,)``:
+      ``R0`` (stress-free heights), ``delta0`` (**radians**), ``r_k``, ``r_c``, ``damping``
+      (scale of the critical damping ``ζ = s a0/√n``), ``omega2`` (initial space-frame angular
+      velocity of the top panel about E2, radians per time unit; nonzero needs the full model).
+
+    **Returns:** a NumPy array ``(n_rows, 6)`` of `dtype`.
+    """
+    unknown = set(columns) - set(DESIGN_COLUMNS)
+    if unknown:
+        raise ValueError(f"design_rows takes the columns {DESIGN_COLUMNS}, got {sorted(unknown)}")
+    base = module() if base is None else base
+    fill = dict(R0=float(base.R0), delta0=float(base.delta0), r_k=float(base.r_k),
+                r_c=float(base.r_c), damping=1.0, omega2=0.0)
+    rows = np.zeros((n_rows, len(DESIGN_COLUMNS)), _float_dtype(dtype))
+    for k, name in enumerate(DESIGN_COLUMNS):
+        rows[:, k] = columns.get(name, fill[name])
     return rows
+
+
+def grid_designs(base: KreslingModule, damping: float, omega2: float, grid: np.ndarray,
+                 params: tuple[str, ...], dtype) -> np.ndarray:
+    """Design rows ``(D, 6)`` of a map's grid: `base`, the damping scale `damping` and the
+    kick's E2 angular velocity `omega2`, with the columns `params` set to the values of
+    `grid` ``(D, len(params))``."""
+    designs = design_rows(grid.shape[0], dtype, base=base, damping=float(damping),
+                          omega2=float(omega2))
+    for k, name in enumerate(params):
+        designs[:, DESIGN_COLUMNS.index(name)] = grid[:, k]
+    return designs
+
+
+def _float_dtype(dtype) -> np.dtype:
+    if dtype is None:
+        dtype = jnp.float64 if jax.config.jax_enable_x64 else jnp.float32
+    dtype = np.dtype(dtype)
+    if dtype == np.float64 and not jax.config.jax_enable_x64:
+        raise ValueError("dtype float64 needs jax.config.update('jax_enable_x64', True)")
+    if dtype not in (np.float32, np.float64):
+        raise ValueError(f"dtype must be float32 or float64, got {dtype}")
+    return dtype
 
 
 def _geometry(rows: np.ndarray) -> np.ndarray:
@@ -76,72 +121,84 @@ def _initial_twists(designs, comps, n: int):
     return jax.vmap(one)(designs, comps)
 
 
-def _prepare(base: KreslingModule, damping0, grid, params, comps, N: int, dtype, *,
-             model: str = "axial", kick_velocity=(0.0, 0.0, 0.0), kick_omega=(0.0, 0.0, 0.0),
-             contact=None, share=None):
-    """Design statics ``(D,)`` (dict of NumPy arrays) and the `_Cells` ``(D*M,)`` of the map
-    (cells design-major, compression-minor). `grid` ``(D, P)`` holds the values of `params`.
+def prepare_cells(designs: np.ndarray, compressions: np.ndarray, design_index: np.ndarray, *,
+                  n: int, num_modules: int, model: str = "axial", kick: Kick = Kick(),
+                  contact: Contact | None = None, share=None) -> tuple[dict, _Cells]:
+    """The energy criterion's inputs of every design and the release state of every cell.
 
-    The top panel's initial velocity `kick_velocity` and space-frame angular velocity
-    `kick_omega` (its E2 component replaced by the cell's ``omega2`` when that is a parameter)
-    are added to the rest state; ``model="full"`` gives 13-entry states. `contact`
-    ``(k_c, t0)`` raises the barrier by the contact energy at the saddle height (every state
-    at that height holds at least ``E_s`` plus it).
+    **Arguments:**
 
-    `share`: None (everything computed here), or ``(compute, exchange)`` for a run of several
-    processes: the compiled statics and twists run only where `compute` is true, and
-    ``exchange(arrays)`` returns that process's arrays on every process (zeros of the same
-    shapes stand in elsewhere). The rest is cheap NumPy, done everywhere: only ``~2`` numbers
-    per cell travel, and no other process compiles the statics."""
-    D, M = grid.shape[0], comps.shape[0]
-    designs = design_rows(
-        D, dtype, R0=float(base.R0), delta0=float(base.delta0), r_k=float(base.r_k),
-        r_c=float(base.r_c), damping=float(damping0), omega2=float(kick_omega[1]))
-    for k, name in enumerate(params):
-        designs[:, DESIGN_COLUMNS.index(name)] = grid[:, k]
-    rows = np.repeat(designs, M, axis=0)
-    hs = np.tile(comps, D)
+    - `designs`: ``(D, 6)`` design rows (`design_rows`; their dtype is the cells' dtype).
+    - `compressions`: ``(C,)`` every cell's initial height, a fraction of the stress-free
+      height (every module of its chain).
+    - `design_index`: ``(C,)`` every cell's row of `designs`.
+    - `n`: polygon sides. `num_modules`: modules ``N`` of every chain.
+    - `model`: ``"axial"`` (states ``(C, N, 4)``) or ``"full"`` (``(C, N, 13)``).
+    - `kick`: the top panel's `Kick`, added to the rest state at the minimum-energy twist (its
+      E2 angular velocity replaced by the design's ``omega2`` column in the full model).
+    - `contact`: a `Contact` raises the barrier by the contact energy at the saddle height
+      (every state at that height holds at least ``E_s`` plus it), or None.
+    - `share`: None (everything computed here), or ``(compute, exchange)`` for a run of several
+      processes: the compiled statics and twists run only where `compute` is true, and
+      ``exchange(arrays)`` returns that process's arrays on every process (zeros of the same
+      shapes stand in elsewhere). The rest is cheap NumPy, done everywhere: only ``~2``
+      numbers per cell travel, and no other process compiles the statics.
+
+    **Returns:** ``(statics, cells)``: a dict of NumPy ``(D,)`` arrays (`design_statics`, with
+    the contact in ``e_s``) and the `_Cells` ``(C,)``. The statics and the twists are computed
+    in fixed-size compiled batches and, with a compilation cache on, kept as results
+    (`kresling_jax._runtime.batching.in_batches`).
+    """
+    dtype, D = designs.dtype, designs.shape[0]
+    rows, hs = designs[design_index], compressions
     geometry = _geometry(rows)
     if share is None or share[0]:
-        st = in_batches("design_statics", design_statics, base.n, _STATICS_BATCH,
-                        _geometry(designs))
-        phi, okp = in_batches("basin_twists", _initial_twists, base.n, _INIT_BATCH, geometry, hs)
+        st = in_batches("design_statics", design_statics, n, _STATICS_BATCH, _geometry(designs))
+        phi, okp = in_batches("basin_twists", _initial_twists, n, _INIT_BATCH, geometry, hs)
     else:  # shapes only (traced, not compiled); the values come from `exchange`
-        zeros = lambda s, n: np.zeros((n, *s.shape[1:]), s.dtype)  # noqa: E731
+        zeros = lambda s, k: np.zeros((k, *s.shape[1:]), s.dtype)  # noqa: E731
         one = _geometry(designs[:1])
-        statics = functools.partial(design_statics, n=base.n)
-        twists = functools.partial(_initial_twists, n=base.n)
+        statics = functools.partial(design_statics, n=n)
+        twists = functools.partial(_initial_twists, n=n)
         st = {k: zeros(v, D) for k, v in jax.eval_shape(statics, one).items()}
-        phi, okp = (zeros(v, D * M) for v in jax.eval_shape(twists, geometry[:1], hs[:1]))
+        phi, okp = (zeros(v, hs.shape[0]) for v in jax.eval_shape(twists, geometry[:1], hs[:1]))
     if share is not None:
         got = share[1](dict(phi=phi, okp=okp, **{f"st_{k}": v for k, v in st.items()}))
         phi, okp = got["phi"], got["okp"]
         st = {k: got[f"st_{k}"] for k in st}
     if contact is not None:
-        kc, t0 = contact
-        st = dict(st, e_s=st["e_s"] + 0.5 * kc * base.n * np.maximum(t0 - st["h_s"], 0.0) ** 2)
+        kc, t0 = contact.stiffness, contact.thickness
+        st = dict(st, e_s=st["e_s"] + 0.5 * kc * n * np.maximum(t0 - st["h_s"], 0.0) ** 2)
+    y0 = _release_states(rows, hs, phi, num_modules, model, kick, dtype)
+    per_cell = lambda x: np.asarray(x)[design_index]  # noqa: E731
+    cells = _Cells(
+        R0=rows[:, 0], delta0=rows[:, 1], r_k=rows[:, 2], r_c=rows[:, 3], damping=rows[:, 4],
+        a0=per_cell(st["a0"]), b0=per_cell(st["b0"]),
+        zeta=(rows[:, 4] * per_cell(st["a0"]) / math.sqrt(n)).astype(dtype),
+        h_s=per_cell(st["h_s"]), e_s=per_cell(st["e_s"]), e_o=per_cell(st["e_o"]),
+        ext_above=per_cell(st["ext_above"]), y0=y0, ok=per_cell(st["ok"]) & np.asarray(okp),
+    )
+    return st, cells
+
+
+def _release_states(rows, hs, phi, N: int, model: str, kick: Kick, dtype) -> np.ndarray:
+    """Cells ``(C, N, S)`` at rest at heights `hs` and twists `phi` (every module), plus the
+    kick of the top panel (its E2 angular velocity from the rows' ``omega2`` column in the
+    full model)."""
     k = np.arange(1, N + 1, dtype=dtype)
     z, g = hs[:, None] * k, phi[:, None] * k
     zd, gd = np.zeros_like(z), np.zeros_like(z)
-    zd[:, -1], gd[:, -1] = kick_velocity[2], kick_omega[2]
+    zd[:, -1], gd[:, -1] = kick.velocity[2], kick.omega[2]
     y0 = np.stack([z, g, zd, gd], -1).astype(dtype)
     if model == "full":
+        C = rows.shape[0]
         y0 = np.array(jax.vmap(axial_to_full)(y0))
-        om = np.stack([np.full(D * M, kick_omega[0]), rows[:, 5], np.full(D * M, kick_omega[2])],
-                      -1)
+        om = np.stack([np.full(C, kick.omega[0]), rows[:, 5], np.full(C, kick.omega[2])], -1)
         R = np.asarray(quat_to_matrix(jnp.asarray(y0[:, -1, 3:7])))
-        y0[:, -1, 7:9] = kick_velocity[:2]
+        y0[:, -1, 7:9] = kick.velocity[:2]
         y0[:, -1, 10:13] = np.einsum("cba,cb->ca", R, om)  # body frame: Rᵀ ω
         y0 = y0.astype(dtype)
-    rep = lambda x: np.repeat(np.asarray(x), M)  # noqa: E731
-    cells = _Cells(
-        R0=rows[:, 0], delta0=rows[:, 1], r_k=rows[:, 2], r_c=rows[:, 3], damping=rows[:, 4],
-        a0=rep(st["a0"]), b0=rep(st["b0"]),
-        zeta=(rows[:, 4] * rep(st["a0"]) / math.sqrt(base.n)).astype(dtype),
-        h_s=rep(st["h_s"]), e_s=rep(st["e_s"]), e_o=rep(st["e_o"]),
-        ext_above=rep(st["ext_above"]), y0=y0, ok=rep(st["ok"]) & np.asarray(okp),
-    )
-    return st, cells
+    return y0
 
 
 def _check_values(name, values, dtype):
@@ -153,15 +210,42 @@ def _check_values(name, values, dtype):
     return arr.astype(dtype)
 
 
-def _check_vector(name, v):
-    arr = np.asarray(v, dtype=float)
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be 3 finite numbers (E1, E2, E3 components), got {v!r}")
-    return tuple(float(x) for x in arr)
-
-
 def _check_param_values(name, param, arr):
     if param in ("R0", "r_k") and np.any(arr <= 0):
         raise ValueError(f"{name} for {param} must be > 0, got {arr}")
     if param == "damping" and np.any(arr < 0):
         raise ValueError(f"{name} for damping must be >= 0, got {arr}")
+
+
+def _check_designs(designs, compressions, design_index) -> tuple[np.ndarray, np.ndarray,
+                                                                 np.ndarray]:
+    """`basin_cells`'s rows checked: designs ``(D, 6)`` finite with ``R0 > 0``, ``r_k > 0``,
+    ``r_c >= 0``, ``damping >= 0``; compressions ``(C,)`` in ``(0, 3]``; a design index
+    ``(C,)`` of integers in ``[0, D)`` (None: ``D = C``, cell ``i`` of design ``i``)."""
+    designs = np.asarray(designs)
+    if designs.ndim != 2 or designs.shape[1] != len(DESIGN_COLUMNS) or designs.shape[0] < 1:
+        raise ValueError(f"designs must be design rows (D, {len(DESIGN_COLUMNS)}) with the "
+                         f"columns {DESIGN_COLUMNS} (design_rows), got shape {designs.shape}")
+    if designs.dtype not in (np.float32, np.float64):
+        raise ValueError(f"designs must be float32 or float64 rows, got {designs.dtype}")
+    if not np.all(np.isfinite(designs)):
+        raise ValueError("designs must be finite")
+    for name, strict in (("R0", True), ("r_k", True), ("r_c", False), ("damping", False)):
+        col = designs[:, DESIGN_COLUMNS.index(name)]
+        if np.any(col <= 0) if strict else np.any(col < 0):
+            raise ValueError(f"designs column {name} must be {'> 0' if strict else '>= 0'}, "
+                             f"got {col}")
+    comps = _check_values("compressions", compressions, designs.dtype)
+    if np.any(comps <= 0) or np.any(comps > 3):
+        raise ValueError(f"compressions must be in (0, 3], got {comps}")
+    if design_index is None:
+        if designs.shape[0] != comps.shape[0]:
+            raise ValueError(f"without design_index, designs ({designs.shape[0]} rows) and "
+                             f"compressions ({comps.shape[0]}) must have one row per cell")
+        design_index = np.arange(comps.shape[0])
+    index = np.asarray(design_index)
+    if (index.shape != comps.shape or not np.issubdtype(index.dtype, np.integer)
+            or np.any(index < 0) or np.any(index >= designs.shape[0])):
+        raise ValueError(f"design_index must be {comps.shape[0]} integers in [0, "
+                         f"{designs.shape[0]}) (a row of designs per cell), got {design_index!r}")
+    return designs, comps, index.astype(np.int64)

@@ -5,7 +5,7 @@ inside one `lax.while_loop`. A lane whose cell has met its event (or failed, or 
 writes its result and is refilled from the queue every few steps, so finished cells stop costing
 work; once the queue is empty the pool halves whenever half of its lanes are idle
 (``pool="halving"``: one while loop per width) or keeps its width (``pool="single"``: one while
-loop, compiled about twice as fast, solved up to 1.4× slower; `POOLS`). The solvers are
+loop, faster to compile, slower in a chunk's tail; `POOLS`). The solvers are
 diffrax's FSAL tableaux (Tsit5, Dopri5, Bosh3, Dopri8) with the error norm and I-controller of
 `diffrax.PIDController`.
 
@@ -13,7 +13,7 @@ The system is a `LaneSystem`: a right-hand side, observables (anything the event
 an energy), the event, and the error norm's weights. Arrays are **lanes-last**: a lane batch of
 states is ``(S, *B, W)`` (``S`` state entries, any batch axes ``B``, ``W`` lanes), parameters
 are pytrees with leaves ``(..., W)``, so that every elementwise operation runs contiguously over
-the lanes (about twice as fast on CPU as lanes-first).
+the lanes (faster on CPU than lanes-first: benchmarks/README.md, "Basin engine internals").
 
 What is static and what is traced: the solver, the pool width and strategy and the refill period
 change the program (static, `PoolConfig`); the tolerances, both horizons and the step budget are
@@ -123,10 +123,9 @@ def _rk_step(tab, rhs, p, y0, f0, dt):
     Every tableau of `_TABLEAUX` is FSAL with its last stage at ``y1`` (last row of ``a`` =
     ``b_sol``), so that stage gives ``f1`` and ``obs1``. The inner stages run in a
     `lax.fori_loop` over a stage buffer ``(stages, *y.shape)``, as diffrax does: one copy of
-    the right-hand side in the program instead of one per stage. Measured against the unrolled
-    stages (Tsit5, 2-core CPU, one process): a full-model halving pool compiled in 9.5 s against
-    25 s, an axial single pool in 2.6 s against 4.8 s, the 50,000-cell map traced in 1.8 s
-    against 10 s; solves no slower, labels identical."""
+    the right-hand side in the program instead of one per stage, which compiles several times
+    faster than unrolled stages and solves no slower (benchmarks/README.md, "Basin engine
+    internals")."""
     if not (tab.fsal and np.array_equal(tab.a_lower[-1], tab.b_sol[:-1]) and tab.b_sol[-1] == 0):
         raise NotImplementedError("the batched integrator needs an FSAL tableau")
     stages = len(tab.a_lower) + 1
@@ -154,10 +153,9 @@ def _pool_widths(W: int, pool: str = "halving", min_width: int = _MIN_WIDTH) -> 
     # "single": the full width to the end (one loop: the fastest compile). "halving": down to
     # a few lanes, so that the slow tail of a chunk (a few long transients) runs on a narrow
     # pool. Every width is a while loop of its own (one program, several copies of the step:
-    # most of the compile time). Measured in one process on a 2-core CPU
-    # (`benchmarks/basin_pools.py`): one width compiled about twice as fast and solved up to
-    # 1.4× slower (2 to 3× on a map of 120 cells, 0.2 s); the strategies give the same results.
-    # `basin_map`'s `pool="auto"` takes "single" below a break-even map size.
+    # most of the compile time). One width compiles faster and solves slower in a chunk's tail
+    # (`benchmarks/basin_pools.py`); the strategies give the same results.
+    # `basin_map`'s `Pool(strategy="auto")` takes "single" below a break-even map size.
     if pool not in POOLS:
         raise ValueError(f"pool must be one of {POOLS}, got {pool!r}")
     widths = [W]

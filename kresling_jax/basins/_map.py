@@ -1,55 +1,31 @@
-"""`basin_map`: the map's arguments, its cells, and the loop over chunks (computed, or read back
-from the output directory), on any number of devices and processes."""
+"""`basin_map` (a grid of designs × initial compressions) and `basin_cells` (cells of any design
+rows): their arguments, their cells (`_designs.prepare_cells`), the chunk loop
+(`_chunks.solve_cells`) and their results."""
 
 from __future__ import annotations
 
-import math
-import sys
-import time
-from collections.abc import Callable, Sequence
-from pathlib import Path
+import hashlib
+from collections.abc import Sequence
 
 import equinox as eqx
-import jax
-import jax.numpy as jnp
 import numpy as np
 
-from .._runtime import programs
-from .._runtime.xla import split_invariant_options
 from ..geometry import KreslingModule, module
-from ._designs import _check_param_values, _check_values, _check_vector
-from ._lanes import _TABLEAUX, POOLS, _pool_widths
-from ._partition import (
-    PARTITIONS,
-    _barrier,
-    _broadcast,
-    _check_same,
-    _chunk_order,
-    _compiled_runner,
-    _fetch,
-    _layout,
-    _put,
-    _raise_together,
+from ._chunks import _Solved, solve_cells
+from ._designs import (
+    _check_designs,
+    _check_param_values,
+    _check_values,
+    _float_dtype,
+    grid_designs,
+    prepare_cells,
 )
-from ._progress import _Progress
-from ._result import DEFAULT_T_MAX, BasinMap
-from ._solve import _cells_like, _Config, _pool, _Scalars
-from ._store import _ChunkStore, _fingerprint
+from ._options import Contact, Integrator, Kick, Pool, Storage, _count, _number, _with_flat
+from ._result import BasinCells, BasinMap, save
 
 BASIN_PARAMS = ("delta0", "R0", "r_k", "damping", "omega2")
 BASIN_MODELS = ("auto", "axial", "full")
-BASIN_SOLVERS = tuple(_TABLEAUX)
-BASIN_POOLS = ("auto",) + POOLS
-# `pool="auto"`: a "single" pool below this many cells per device. What a single pool loses is
-# spent in a chunk's slow tail, not in every cell (`benchmarks/basin_pools.py`, 2-core CPU, three
-# runs: at most 0.5 s per chunk axial, 0.4 to 0.9 s full), against 6 to 11 s more compile for
-# halving: it paid back after 39 chunks at the earliest (axial) and 12 to 30 (full). Below 8
-# chunks of the default size, single (package docstring, "Pool").
-_SINGLE_BELOW = dict(axial=2**19, full=2**19)
-# Default pool width per device (`basin_map`'s `lanes`): cache-sized, measured on CPU
-# (``benchmarks/basin_throughput.py``).
-_DEFAULT_LANES = dict(axial=512, full=64)
-_INT32_MAX = 2**31 - 1
+_OFF = Contact(stiffness=0.0)  # the panel contact of a map without one
 
 
 def basin_map(
@@ -63,384 +39,267 @@ def basin_map(
     num_modules: int = 1,
     damping_scale: float = 1.0,
     model: str = "auto",
-    solver: str = "tsit5",
-    rtol: float = 1e-6,
-    atol: float = 1e-8,
-    t1: float = 1000.0,
-    t_max: float | None = None,
-    max_steps: int | None = None,
-    contact_stiffness: float = 0.0,
-    thickness: float = 0.02,
-    kick_velocity: Sequence[float] = (0.0, 0.0, 0.0),
-    kick_omega: Sequence[float] = (0.0, 0.0, 0.0),
-    chunk_size: int = 65536,
-    lanes: int | None = None,
-    refill_every: int = 8,
-    pool: str = "auto",
-    out_dir: str | Path | None = None,
-    partition: str = "shard_map",
-    devices: Sequence | None = None,
-    progress: bool | Callable[[int, int], None] = False,
+    kick: Kick = Kick(),
+    contact: Contact | None = None,
+    integrator: Integrator = Integrator(),
+    pool: Pool = Pool(),
+    storage: Storage = Storage(),
     dtype=None,
+    **deprecated,
 ) -> BasinMap:
-    """Compute a basin-of-attraction map (see the module docstring for the criterion).
+    """Compute a basin-of-attraction map: every cell of a grid of designs × initial
+    compressions released from rest and labelled by the energy criterion (docs/model.md,
+    "Outcome and basin criterion" and "Basin maps").
 
     **Arguments:**
 
-    - `param`: parameter of the first axis, ``"delta0"`` (**radians**), ``"R0"``, ``"r_k"``,
-      ``"damping"`` (scale of the critical damping ``ζ = s a0/√n``) or ``"omega2"`` (initial
-      space-frame angular velocity of the top panel about E2, rad per unit time: an off-axis
-      kick, full model; it replaces the E2 component of `kick_omega`).
+    - `param`: parameter of the first axis (`BASIN_PARAMS`): ``"delta0"`` (**radians**),
+      ``"R0"``, ``"r_k"``, ``"damping"`` (scale of the critical damping ``ζ = s a0/√n``) or
+      ``"omega2"`` (initial space-frame angular velocity of the top panel about E2, radians per
+      time unit: an off-axis kick, full model; it replaces the E2 component of ``kick.omega``).
     - `values`: ``(K,)`` its values. `compressions`: ``(M,)`` initial heights, fractions of the
       stress-free height, in ``(0, 3]``.
     - `base`: the design the parameters vary around (default `kresling_jax.module()`: ``n = 8``,
       ``R0 = 0.917``, ``δ0 = 55°``, ``r_k = r_c = 1``; chirality is irrelevant to the labels, the
       map is computed right-handed). `param2`, `values2`: optional second design axis.
     - `num_modules`: modules ``N`` of the chain (all alike, all at the same compression).
-    - `damping_scale`: default damping scale (1 = the paper's critical value).
-    - `model`: ``"auto"`` (``"axial"`` for axisymmetric cells, ``"full"`` with an off-axis
-      kick), ``"axial"`` or ``"full"`` (6-DOF, same initial state; slower).
-    - `solver`: ``"tsit5"`` (default), ``"dopri5"``, ``"bosh3"`` or ``"dopri8"``.
-    - `rtol`, `atol`: tolerances (defaults ``1e-6``, ``1e-8``). They, `t1`, `t_max`,
-      `max_steps`, `contact_stiffness` and `thickness` are traced arguments of the compiled
-      pool: a new value reuses the program (the model, solver, chain size, dtype, pool width
-      and chunk shape, and whether contact is on, select it; chunks are padded to a few bucket
-      sizes, so nearby map sizes share it). With a compilation cache on
-      (`kresling_jax.enable_cache`, the command line always) the design statics, the initial
-      twists and (in one process) the pool are kept as serialized programs: a
-      later process neither traces nor compiles them; and the statics and initial twists of
-      the same designs and compressions are read back, not solved again.
-    - `t1`: first horizon (default 1000). `t_max`: cap of the **adaptive horizon** (default
-      ``max(DEFAULT_T_MAX, t1)`` = 3e5): a cell still undecided at `t1` carries on in its lane,
-      up to `t_max`, while decided cells have already left the pool (only slow cells pay; cells
-      decided by `t1` are bit-identical to a run with ``t_max = t1``). ``t_max = t1`` turns
-      it off. Slow cells are those near ``δ0 ≈ 67.5°`` (see the module docstring).
-    - `max_steps`: step budget per cell (default ``max(100 000, 10 t_max)``: the explicit
-      solvers' steps are capped near 0.2 by the damped system's fastest mode).
-    - `contact_stiffness`, `thickness`: panel contact ``k_c >= 0`` (default 0: off, the bare
-      truss model of `kresling_jax.chain`; the paper presets use 100) and ``t0 > 0``
-      (default 0.02), as `kresling_jax.chain`.
-    - `kick_velocity`, `kick_omega`: ``(3,)`` initial velocity and space-frame angular velocity
-      (rad per unit time) of the top panel, added to the rest state of every cell (as a
-      `kresling_jax.scenes` kick of panel ``N``; default zero). Off-axis components need the
-      full model.
-    - `chunk_size`: cells per chunk (one compiled program; memory ``~ chunk_size × N × S``).
-      `lanes`: pool width per device (default 512 for the axial model, 64 for the full one:
-      small enough that a step's stages stay in cache, measured on CPU in
-      ``benchmarks/basin_throughput.py``; capped at the chunk's share). `refill_every`: steps
-      between refills of finished lanes.
-    - `pool`: ``"auto"`` (default), ``"halving"`` or ``"single"``: the lane pool halves its
-      width for the slow tail of a chunk (one compiled loop per width: 4 to 7 of them, the
-      fastest solve) or keeps one width (one loop: compiles about twice as fast, solves up
-      to 1.4× slower, a loss in each chunk's tail). ``"auto"`` takes ``"single"`` when the call has
-      fewer than 524,288 cells per device (8 chunks of the default size), all chunks
-      together, and ``"halving"`` otherwise (the break-even, package docstring). The
-      strategies give bit-identical results, so it is not part of a map's fingerprint: a map
-      resumes under any of them.
-    - `out_dir`: if given, chunks are written there as they finish (atomically) and a rerun
-      with the same arguments resumes from them; the finished map is saved as ``basin.npz``.
-      Chunks hold `chunk_size` cells whatever the number of devices or processes, so a map
-      started on one machine resumes on another.
-    - `partition`: ``"shard_map"`` (each device runs its share, default), ``"auto"`` (XLA's
-      automatic partitioner) or ``"none"`` (first device only; one process). `devices`:
-      default `jax.devices()`, which after `jax.distributed.initialize` lists every process's
-      devices: the map is then split over all of them, each process supplies its own devices'
-      cells, the results are gathered to every process, and only process 0 reads and writes
-      `out_dir` (see the package docstring and docs/launch.md).
-    - `progress`: print a progress line on stderr (True; process 0 only), or a callback
-      ``progress(cells_done, cells_total)`` (called on every process).
+    - `damping_scale`: damping scale of every cell, ``>= 0`` (default 1: the paper's critical
+      value) where ``"damping"`` is not a parameter.
+    - `model`: ``"auto"`` (default: ``"axial"`` for axisymmetric cells, ``"full"`` with an
+      off-axis kick), ``"axial"`` or ``"full"`` (6-DOF, same initial state; slower).
+    - `kick`: the top panel's initial velocity and angular velocity, a `Kick` (default none).
+    - `contact`: panel contact, a `Contact`, or None (default: off, the bare truss model).
+    - `integrator`: solver, tolerances, first horizon ``t1``, cap ``t_max`` of the adaptive
+      horizon and step budget, an `Integrator` (default ``Integrator()``: Tsit5, ``rtol =
+      1e-6``, ``atol = 1e-8``, ``t1 = 1000``, ``t_max = 3e5``).
+    - `pool`: chunk size, lane pool and devices, a `Pool` (default ``Pool()``).
+    - `storage`: output directory (chunks written as they finish, a rerun resumes; the finished
+      map saved as ``basin.npz``) and progress report, a `Storage` (default: nothing written).
     - `dtype`: float dtype (default float64 if ``jax_enable_x64``, else float32).
+    - The flat keywords of the previous release (``rtol=``, ``t1=``, ``kick_velocity=``,
+      ``contact_stiffness=``, ``chunk_size=``, ``pool="single"``, ``out_dir=``, ...) still work
+      for this release, each with a `DeprecationWarning` naming its group and field.
+
+    The model, solver, chain size, dtype, pool width and strategy, chunk shape and whether
+    contact is on select the compiled pool; tolerances, horizons, step budget and contact
+    parameters are traced arguments (a new value reuses the program). A map's chunks do not
+    depend on the pool strategy, the devices or the processes, so it resumes on any of them.
 
     **Returns:** a `BasinMap` (the same one on every process).
     """
-    if param not in BASIN_PARAMS:
-        raise ValueError(f"param must be one of {BASIN_PARAMS}, got {param!r}")
-    if (param2 is None) != (values2 is None):
-        raise ValueError("param2 and values2 must be given together")
-    if param2 is not None:
-        if param2 not in BASIN_PARAMS:
-            raise ValueError(f"param2 must be one of {BASIN_PARAMS}, got {param2!r}")
-        if param2 == param:
-            raise ValueError(f"param2 must differ from param, both are {param!r}")
-    if model not in BASIN_MODELS:
-        raise ValueError(f"model must be one of {BASIN_MODELS}, got {model!r}")
-    kick_velocity = _check_vector("kick_velocity", kick_velocity)
-    kick_omega = _check_vector("kick_omega", kick_omega)
-    off_axis = ("omega2" in (param, param2) or any(kick_velocity[:2]) or any(kick_omega[:2]))
-    if model == "auto":
-        model = "full" if off_axis else "axial"
-    elif model == "axial" and off_axis:
-        raise ValueError("model 'axial' cannot take an off-axis kick (param 'omega2' or "
-                         "nonzero E1/E2 components of kick_velocity/kick_omega); use 'full'")
-    if solver not in _TABLEAUX:
-        raise ValueError(f"solver must be one of {BASIN_SOLVERS} (explicit solvers of the "
-                         f"batched integrator), got {solver!r}")
-    for name, v in (("rtol", rtol), ("atol", atol)):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < 1:
-            raise ValueError(f"{name} must be a number in (0, 1), got {v!r}")
-    if isinstance(t1, bool) or not isinstance(t1, (int, float)) or not (
-            math.isfinite(t1) and t1 > 0):
-        raise ValueError(f"t1 must be a finite number > 0, got {t1!r}")
-    if t_max is None:
-        t_max = max(DEFAULT_T_MAX, float(t1))
-    if isinstance(t_max, bool) or not isinstance(t_max, (int, float)) or not (
-            math.isfinite(t_max) and t_max >= t1):
-        raise ValueError(f"t_max must be a finite number >= t1 ({t1!r}), got {t_max!r}")
-    if max_steps is None:
-        max_steps = min(max(100_000, int(math.ceil(10 * t_max))), _INT32_MAX)
-    for name, v, strict in (("contact_stiffness", contact_stiffness, False),
-                            ("thickness", thickness, True)):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or (
-                v <= 0 if strict else v < 0):
-            raise ValueError(f"{name} must be a finite number {'> 0' if strict else '>= 0'}, "
-                             f"got {v!r}")
-    for name, v in (("num_modules", num_modules), ("max_steps", max_steps),
-                    ("chunk_size", chunk_size), ("refill_every", refill_every)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 1 <= v <= (
-                _INT32_MAX):
-            raise ValueError(f"{name} must be a positive integer (< 2**31), got {v!r}")
-    if lanes is not None and (isinstance(lanes, bool) or not isinstance(lanes, int) or lanes < 1):
-        raise ValueError(f"lanes must be None or a positive integer, got {lanes!r}")
-    if partition not in PARTITIONS:
-        raise ValueError(f"partition must be one of {PARTITIONS}, got {partition!r}")
-    if pool not in BASIN_POOLS:
-        raise ValueError(f"pool must be one of {BASIN_POOLS}, got {pool!r}")
-    if not (isinstance(damping_scale, (int, float)) and damping_scale >= 0):
-        raise ValueError(f"damping_scale must be a number >= 0, got {damping_scale!r}")
-    if dtype is None:
-        dtype = jnp.float64 if jax.config.jax_enable_x64 else jnp.float32
-    dtype = jnp.dtype(dtype)
-    if dtype == jnp.float64 and not jax.config.jax_enable_x64:
-        raise ValueError("dtype float64 needs jax.config.update('jax_enable_x64', True)")
+    opts = _with_flat("basin_map", dict(kick=kick, contact=contact, integrator=integrator,
+                                        pool=pool, storage=storage), deprecated)
+    _check_groups(opts)
+    kick, integrator = opts["kick"], opts["integrator"]
+    contact = _OFF if opts["contact"] is None else opts["contact"]
+    dtype = _float_dtype(dtype)
     base = module() if base is None else base
     if not isinstance(base, KreslingModule):
         raise TypeError(f"base must be a KreslingModule, got {type(base).__name__}")
+    grid = _Grid.of(param, values, param2, values2, compressions, dtype)
+    model = _check_model(model, "omega2" in grid.params or kick.off_axis)
+    N = _count("num_modules", num_modules)
+    damping_scale = _number("damping_scale", damping_scale, low=0.0, low_open=False)
+    designs = grid_designs(base, damping_scale, kick.omega[1], grid.table, grid.params, dtype)
+    K, K2, M = len(grid.values), len(grid.values2), len(grid.comps)
+    config = _map_config(grid, base, N, model, dtype, damping_scale, kick, contact, integrator,
+                         opts["pool"])
 
-    vals = _check_values("values", values, dtype)
-    _check_param_values("values", param, vals)
-    comps = _check_values("compressions", compressions, dtype)
-    if np.any(comps <= 0) or np.any(comps > 3):
-        raise ValueError(f"compressions must be in (0, 3], got {comps}")
-    if param2 is not None:
+    def prepare(share):
+        return prepare_cells(designs, np.tile(grid.comps, K * K2),
+                             np.repeat(np.arange(K * K2), M), n=base.n, num_modules=N,
+                             model=model, kick=kick, contact=_active(contact), share=share)
+
+    def assemble(solved: _Solved) -> BasinMap:
+        return BasinMap(
+            param=grid.param, param2=grid.param2, values=grid.values, values2=grid.values2,
+            compressions=grid.comps,
+            **_result_fields(solved, (K, K2, M), (K, K2), model, integrator, contact, kick, N),
+            base_design=(int(base.n), float(base.R0), float(base.delta0), float(base.r_k),
+                         float(base.r_c)),
+            damping_scale=damping_scale)
+
+    return solve_cells(prepare, K * K2 * M, config, n=base.n, num_modules=N, model=model,
+                       dtype=dtype, integrator=integrator, contact=contact, pool=opts["pool"],
+                       storage=opts["storage"], assemble=assemble,
+                       write=lambda out_dir, bm: save(out_dir / "basin.npz", bm))
+
+
+def basin_cells(
+    designs: np.ndarray,
+    compressions: Sequence[float],
+    *,
+    design_index: Sequence[int] | None = None,
+    n: int = 8,
+    num_modules: int = 1,
+    model: str = "auto",
+    kick: Kick = Kick(),
+    contact: Contact | None = None,
+    integrator: Integrator = Integrator(),
+    pool: Pool = Pool(),
+    storage: Storage = Storage(),
+) -> BasinCells:
+    """Label cells of any designs by the energy criterion, as `basin_map` labels a grid's: each
+    cell is a module (or a chain of `num_modules` alike) of a design row, released from rest at
+    its compression and minimum-energy twist, plus the kick (docs/model.md, "Outcome and basin
+    criterion" and "Basin maps"). Sampled designs (say, manufacturing scatter) run through the
+    same chunked, resumable, multi-device engine as a map.
+
+    **Arguments:**
+
+    - `designs`: ``(D, 6)`` design rows (`design_rows`; columns `DESIGN_COLUMNS`: ``R0``,
+      ``delta0`` in **radians**, ``r_k``, ``r_c``, ``damping``, ``omega2``); their float dtype
+      is the computation's.
+    - `compressions`: ``(C,)`` every cell's initial height, a fraction of the stress-free height
+      in ``(0, 3]``.
+    - `design_index`: ``(C,)`` every cell's row of `designs` (default: cell ``i`` is design
+      ``i``, ``D = C``). The statics are computed once per design row.
+    - `n`: polygon sides of every design, an integer ``>= 3`` (default 8).
+    - `num_modules`, `model`, `kick`, `contact`, `integrator`, `pool`: as `basin_map`'s;
+      ``model="auto"`` takes the full model where the kick or a row's ``omega2`` is off-axis.
+    - `storage`: as `basin_map`'s, except that no finished file is written: the chunks in
+      ``out_dir`` are the stored result, and a rerun with the same arguments reads them back.
+
+    **Returns:** a `BasinCells` (the same one on every process).
+    """
+    designs, comps, index = _check_designs(designs, compressions, design_index)
+    opts = dict(kick=kick, contact=contact, integrator=integrator, pool=pool, storage=storage)
+    _check_groups(opts)
+    contact = _OFF if contact is None else contact
+    dtype = _float_dtype(designs.dtype)
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 3:
+        raise ValueError(f"n (number of polygon sides) must be an integer >= 3, got {n!r}")
+    model = _check_model(model, kick.off_axis or bool(np.any(designs[:, 5] != 0)))
+    N = _count("num_modules", num_modules)
+    digest = hashlib.sha256()
+    for a in (designs, index, comps):
+        digest.update(repr((a.shape, str(a.dtype))).encode() + a.tobytes())
+    config = dict(cells=digest.hexdigest(), n=int(n), N=N, model=model,
+                  solver=integrator.solver, rtol=integrator.rtol, atol=integrator.atol,
+                  t1=integrator.t1, t_max=integrator.horizon, max_steps=integrator.step_budget,
+                  dtype=str(dtype), chunk_size=pool.chunk_size,
+                  contact_stiffness=contact.stiffness, thickness=contact.thickness,
+                  kick_velocity=list(kick.velocity), kick_omega=list(kick.omega))
+
+    def prepare(share):
+        return prepare_cells(designs, comps, index, n=int(n), num_modules=N, model=model,
+                             kick=kick, contact=_active(contact), share=share)
+
+    def assemble(solved: _Solved) -> BasinCells:
+        D, C = designs.shape[0], comps.shape[0]
+        return BasinCells(designs=designs, design_index=index, compressions=comps, n=int(n),
+                          **_result_fields(solved, (C,), (D,), model, integrator, contact,
+                                           kick, N))
+
+    return solve_cells(prepare, comps.shape[0], config, n=int(n), num_modules=N, model=model,
+                       dtype=dtype, integrator=integrator, contact=contact, pool=pool,
+                       storage=storage, assemble=assemble)
+
+
+class _Grid(eqx.Module):
+    """A map's checked axes: `param`, `param2`, their `values`, `values2` (one placeholder 0
+    without a second axis), the compressions `comps`, and the design `table` ``(K·K2, P)`` of
+    the `params`' values (first axis major)."""
+
+    param: str = eqx.field(static=True)
+    values: np.ndarray
+    param2: str | None = eqx.field(static=True)
+    values2: np.ndarray
+    comps: np.ndarray
+    table: np.ndarray
+    params: tuple = eqx.field(static=True)
+
+    @classmethod
+    def of(cls, param, values, param2, values2, compressions, dtype) -> _Grid:
+        if param not in BASIN_PARAMS:
+            raise ValueError(f"param must be one of {BASIN_PARAMS}, got {param!r}")
+        if (param2 is None) != (values2 is None):
+            raise ValueError("param2 and values2 must be given together")
+        if param2 is not None:
+            if param2 not in BASIN_PARAMS:
+                raise ValueError(f"param2 must be one of {BASIN_PARAMS}, got {param2!r}")
+            if param2 == param:
+                raise ValueError(f"param2 must differ from param, both are {param!r}")
+        vals = _check_values("values", values, dtype)
+        _check_param_values("values", param, vals)
+        comps = _check_values("compressions", compressions, dtype)
+        if np.any(comps <= 0) or np.any(comps > 3):
+            raise ValueError(f"compressions must be in (0, 3], got {comps}")
+        if param2 is None:
+            return cls(param, vals, None, np.zeros(1, dtype), comps, vals[:, None], (param,))
         vals2 = _check_values("values2", values2, dtype)
         _check_param_values("values2", param2, vals2)
-        params = (param, param2)
-        grid = np.stack(np.meshgrid(vals, vals2, indexing="ij"), -1).reshape(-1, 2)
-    else:
-        vals2 = np.zeros(1, dtype)
-        params = (param,)
-        grid = vals[:, None]
-    K, K2, M, N = len(vals), len(vals2), len(comps), int(num_modules)
-    layout = _layout(devices, partition)
-    S = 4 if model == "axial" else 13
-    if lanes is None:
-        lanes = _DEFAULT_LANES[model]
-    total = K * K2 * M
+        table = np.stack(np.meshgrid(vals, vals2, indexing="ij"), -1).reshape(-1, 2)
+        return cls(param, vals, param2, vals2, comps, table, (param, param2))
 
-    config = dict(param=param, param2=param2, values=vals.tolist(), values2=vals2.tolist(),
-                  compressions=comps.tolist(), N=N, model=model, solver=solver, rtol=rtol,
-                  atol=atol, t1=float(t1), max_steps=int(max_steps), dtype=str(dtype),
-                  base=[float(base.R0), float(base.delta0), float(base.r_k),
-                        float(base.r_c)], n=base.n,
-                  damping_scale=float(damping_scale), chunk_size=int(chunk_size))
+
+def _check_groups(opts: dict) -> None:
+    classes = dict(kick=Kick, contact=Contact, integrator=Integrator, pool=Pool,
+                   storage=Storage)
+    for name, cls in classes.items():
+        v = opts[name]
+        if not (isinstance(v, cls) or (v is None and name == "contact")):
+            raise TypeError(f"{name} must be a {cls.__name__}"
+                            f"{' or None' if name == 'contact' else ''}, got {v!r}")
+
+
+def _check_model(model: str, off_axis: bool) -> str:
+    if model not in BASIN_MODELS:
+        raise ValueError(f"model must be one of {BASIN_MODELS}, got {model!r}")
+    if model == "axial" and off_axis:
+        raise ValueError("model 'axial' cannot take an off-axis kick (param 'omega2' or "
+                         "nonzero E1/E2 components of the Kick); use 'full'")
+    if model == "auto":
+        return "full" if off_axis else "axial"
+    return model
+
+
+def _active(contact: Contact) -> Contact | None:
+    """The contact the cells' barrier includes: None where it is off (``k_c = 0``)."""
+    return contact if contact.stiffness > 0 else None
+
+
+def _map_config(grid: _Grid, base, N, model, dtype, damping_scale, kick, contact, integrator,
+                pool) -> dict:
+    """The arguments that fix a map's cells and chunks (its fingerprint keys the chunks on
+    disk)."""
+    config = dict(param=grid.param, param2=grid.param2, values=grid.values.tolist(),
+                  values2=grid.values2.tolist(), compressions=grid.comps.tolist(), N=N,
+                  model=model, solver=integrator.solver, rtol=integrator.rtol,
+                  atol=integrator.atol, t1=integrator.t1, max_steps=integrator.step_budget,
+                  dtype=str(dtype),
+                  base=[float(base.R0), float(base.delta0), float(base.r_k), float(base.r_c)],
+                  n=base.n, damping_scale=damping_scale, chunk_size=pool.chunk_size)
     # Entries that a map without them never had: its fingerprint (and chunks on disk) stay valid.
-    extra = dict(t_max=float(t_max), contact_stiffness=float(contact_stiffness),
-                 thickness=float(thickness), kick_velocity=list(kick_velocity),
-                 kick_omega=list(kick_omega))
-    config.update({k: v for k, v in extra.items() if v != dict(
-        t_max=float(t1), contact_stiffness=0.0, thickness=0.02, kick_velocity=[0.0] * 3,
-        kick_omega=[0.0] * 3)[k]})
-    fp = _fingerprint(config)
-    _check_same(layout, fp)
-
-    # Chunks of `chunk_size` cells whatever the devices (a chunk's content depends on the
-    # map's arguments only), each padded to equal shares of the devices, of a bucket size
-    # (`_chunk_order`).
-    csize = int(min(chunk_size, total))
-    ranges = [(s, min(s + csize, total)) for s in range(0, total, csize)]
-    outs = dict(label=np.full(total, -1, np.int32), status=np.zeros(total, np.int8),
-                inverted=np.zeros(total, bool), y=np.zeros((total, N, S), dtype),
-                t=np.zeros(total, dtype), e=np.zeros(total, dtype),
-                steps=np.zeros(total, np.int32), rej=np.zeros(total, np.int32))
-    keys = tuple(outs)
-    like = [(outs[k].shape[1:], outs[k].dtype) for k in keys]
-
-    # Chunks already on disk: read by process 0, handed to the others.
-    store = None if out_dir is None else _ChunkStore(out_dir, fp, config)
-    on_disk = np.zeros(len(ranges), bool)
-    if store is not None:
-        error = None
-        if layout.writer:
-            try:
-                store.open()
-                for ci, (start, stop) in enumerate(ranges):
-                    got = store.read(ci, start, stop, keys)
-                    if got is not None:
-                        for k in keys:
-                            outs[k][start:stop] = got[k]
-                        on_disk[ci] = True
-            except Exception as err:  # raised on every process below
-                error = err
-        _raise_together(layout, error)
-        on_disk = _broadcast(layout, dict(on_disk=on_disk))["on_disk"]
-        if np.any(on_disk):
-            outs = _broadcast(layout, outs)
-
-    contact = (float(contact_stiffness), float(thickness)) if contact_stiffness > 0 else None
-    padded, interleave, deinterleave = _chunk_order(csize, layout.ndev)
-    width = int(min(lanes, padded // layout.ndev))
-    cfg = _Config(model=model, solver=solver, n=base.n, lanes=width,
-                  refill_every=int(refill_every), contact=contact is not None,
-                  pool=_choose_pool(pool, model, width, -(-total // layout.ndev)))
-    scalars = _Scalars(*(np.asarray(x, dtype) for x in (rtol, atol, t1, t_max)),
-                       max_steps=np.asarray(max_steps, np.int32),
-                       contact_stiffness=np.asarray(contact_stiffness, dtype),
-                       thickness=np.asarray(thickness, dtype))
-    runner = _compiled_runner(cfg, partition, layout.devices, layout.multiprocess)
-
-    # The chunk program is traced first and compiled in the background (in one process, with
-    # a cache on: `_compile`) on a stand-in chunk of the same shapes, while the statics and
-    # initial states of every cell are computed here (one compiled, vmapped computation; with
-    # several processes process 0 computes the statics and twists and hands them out, and
-    # every process builds all cells from them). On 2 cores a first map's compilations then
-    # overlap: about 2 s less. The statics are looked up on the package, so that a caller can
-    # hand in precomputed ones.
-    t_prep = time.perf_counter()
-    compiled = None
-    if not np.all(on_disk) and _exported(layout):
-        stand_in = _put(layout, _cells_like(padded, N, S, dtype), scalars)
-        compiled = _compile(runner, cfg, layout, stand_in, partition, background=True)
-    prepare = sys.modules[__package__]._prepare
-    share = ((layout.writer, lambda arrays: _broadcast(layout, arrays))
-             if layout.multiprocess else None)
-    st, cells = prepare(base, damping_scale, grid, params, comps, N, dtype, model=model,
-                        kick_velocity=kick_velocity, kick_omega=kick_omega, contact=contact,
-                        share=share)
-    if compiled is not None:
-        compiled.wait()
-    prep_time = time.perf_counter() - t_prep  # statics, and the compilation if ahead
-
-    bar = _Progress(total, bool(progress) and not callable(progress) and layout.writer)
-
-    def report(done, computed, wall):
-        if callable(progress):
-            progress(done, total)
-        bar(done, computed, wall)
-
-    compile_time, wall, computed, done = 0.0, 0.0, 0, 0
-    for ci, (start, stop) in enumerate(ranges):
-        if on_disk[ci]:
-            done += stop - start
-            report(done, computed, wall)
-            continue
-        idx = np.minimum(start + interleave, total - 1)
-        chunk = jax.tree_util.tree_map(lambda x: x[idx], cells)
-        # Padding rows (past the chunk's end) never enter the pool: their results are dropped.
-        chunk = eqx.tree_at(lambda c: c.ok, chunk, chunk.ok & (start + interleave < stop))
-        args = _put(layout, chunk, scalars)
-        if compiled is None:
-            t0 = time.perf_counter()
-            compiled = _compile(runner, cfg, layout, args, partition)
-            _barrier(layout)  # processes compile at their own pace; time the solve alone
-            compile_time = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        res = _fetch(layout, compiled(*args), like)  # gathered from every process
-        wall += time.perf_counter() - t0
-        res = [r[deinterleave][: stop - start] for r in res]
-        for k, r in zip(keys, res):
-            outs[k][start:stop] = r
-        if store is not None:
-            error = None
-            if layout.writer:
-                try:
-                    store.write(ci, start, stop, dict(zip(keys, res)))
-                except Exception as err:  # raised on every process below
-                    error = err
-            _raise_together(layout, error)
-        computed += stop - start
-        done += stop - start
-        report(done, computed, wall)
-
-    shp = (K, K2, M)
-    bm = BasinMap(
-        param=param, param2=param2, values=vals, values2=vals2, compressions=comps,
-        labels=outs["label"].reshape(shp), status=outs["status"].reshape(shp),
-        inverted=outs["inverted"].reshape(shp), final_states=outs["y"].reshape(*shp, N, S),
-        t_final=outs["t"].reshape(shp), energy_final=outs["e"].reshape(shp),
-        num_steps=outs["steps"].reshape(shp), num_rejected_steps=outs["rej"].reshape(shp),
-        region=np.asarray(st["region"]).reshape(K, K2),
-        saddle_height=np.asarray(st["h_s"]).reshape(K, K2),
-        other_height=np.asarray(st["other_height"]).reshape(K, K2),
-        barrier=np.asarray(st["e_s"]).reshape(K, K2),
-        other_energy=np.asarray(st["e_o"]).reshape(K, K2),
-        ok_statics=np.asarray(st["ok"]).reshape(K, K2),
-        model=model, solver=solver, num_modules=N, rtol=float(rtol), atol=float(atol),
-        t1=float(t1), wall_time_s=float(wall), compile_time_s=float(compile_time + prep_time),
-        cells_computed=int(computed), t_max=float(t_max),
-        contact_stiffness=float(contact_stiffness), thickness=float(thickness),
-        kick_velocity=kick_velocity, kick_omega=kick_omega,
-        base_design=(int(base.n), float(base.R0), float(base.delta0), float(base.r_k),
-                     float(base.r_c)),
-        damping_scale=float(damping_scale),
-    )
-    if store is not None and layout.writer:
-        store.finish(bm)
-    return bm
+    extra = dict(t_max=integrator.horizon, contact_stiffness=contact.stiffness,
+                 thickness=contact.thickness, kick_velocity=list(kick.velocity),
+                 kick_omega=list(kick.omega))
+    unset = dict(t_max=integrator.t1, contact_stiffness=0.0, thickness=0.02,
+                 kick_velocity=[0.0] * 3, kick_omega=[0.0] * 3)
+    config.update({k: v for k, v in extra.items() if v != unset[k]})
+    return config
 
 
-def _compile(runner, cfg: _Config, layout, args, partition: str, background: bool = False):
-    """The chunk program compiled for `args` (placed on the layout's devices): in one process
-    on the default backend through `kresling_jax._runtime.programs` (a later process skips tracing the
-    pool, seconds; with no cache on it is the jitted runner's own compilation), else the
-    runner's. A program over several devices is kept under a name of its own that says how
-    many and how it splits the chunk (an exported program runs on as many devices as it was
-    exported for). With `background`, an exported program compiles in another thread
-    (`kresling_jax._runtime.programs.compiled`); where none is exported (`_exported`, or the pool
-    could not be), None, and the caller compiles in its loop."""
-    options = split_invariant_options()  # the same bits on every layout
-    if _exported(layout):
-        if layout.ndev == 1:
-            fn = programs.compiled("basin_pool", lambda a: _pool(*a), (cfg, *args),
-                                  compiler_options=options, background=background)
-        else:
-            fn = programs.compiled(f"basin_pool_{partition}{layout.ndev}",
-                                  lambda a: runner(*a[1:]), (cfg, *args),
-                                  compiler_options=options, background=background)
-        if fn is not None:
-            return _Chunks(fn, cfg)
-    if background:
-        return None
-    return runner.lower(*args).compile(compiler_options=options)
+def _result_fields(solved: _Solved, cells: tuple, designs: tuple, model, integrator, contact,
+                   kick, N) -> dict:
+    """The fields `BasinMap` and `BasinCells` share: per-cell outputs shaped `cells`, design
+    statics shaped `designs`, and what the cells were computed with."""
+    o, st = solved.outs, solved.statics
+    S = o["y"].shape[-1]
+    return dict(
+        labels=o["label"].reshape(cells), status=o["status"].reshape(cells),
+        inverted=o["inverted"].reshape(cells), final_states=o["y"].reshape(*cells, N, S),
+        t_final=o["t"].reshape(cells), energy_final=o["e"].reshape(cells),
+        num_steps=o["steps"].reshape(cells), num_rejected_steps=o["rej"].reshape(cells),
+        region=np.asarray(st["region"]).reshape(designs),
+        saddle_height=np.asarray(st["h_s"]).reshape(designs),
+        other_height=np.asarray(st["other_height"]).reshape(designs),
+        barrier=np.asarray(st["e_s"]).reshape(designs),
+        other_energy=np.asarray(st["e_o"]).reshape(designs),
+        ok_statics=np.asarray(st["ok"]).reshape(designs),
+        model=model, solver=integrator.solver, num_modules=N, rtol=integrator.rtol,
+        atol=integrator.atol, t1=integrator.t1, t_max=integrator.horizon,
+        contact_stiffness=contact.stiffness, thickness=contact.thickness,
+        kick_velocity=kick.velocity, kick_omega=kick.omega, wall_time_s=float(solved.wall),
+        compile_time_s=float(solved.prep), cells_computed=int(solved.computed))
 
-
-def _exported(layout) -> bool:
-    """Whether the chunk program goes through `kresling_jax._runtime.programs`: one process, devices of
-    the default backend, a compilation cache on."""
-    return (not layout.multiprocess and programs.program_dir() is not None
-            and all(d.platform == jax.default_backend() for d in layout.devices))
-
-
-class _Chunks:
-    """An exported chunk program called on ``(cells, scalars)`` (`_compile`)."""
-
-    def __init__(self, fn, cfg):
-        self.fn, self.cfg = fn, cfg
-
-    def wait(self):
-        self.fn.wait()
-
-    def __call__(self, *xs):
-        return self.fn((self.cfg, *xs))
-
-
-def _choose_pool(pool: str, model: str, width: int, cells: int) -> str:
-    """The pool strategy of a map: `pool` unless ``"auto"``, which takes ``"single"`` (one
-    compiled width: fast to compile, slower to solve) for fewer than ``_SINGLE_BELOW[model]``
-    `cells` per device (every chunk's share of the call together: the program compiles once
-    and solves every chunk) and ``"halving"`` otherwise. A pool too narrow to halve (`width`
-    below ``2 × 8`` lanes) is the same program either way: ``"halving"``."""
-    if len(_pool_widths(width)) == 1:
-        return "halving"
-    if pool == "auto":
-        return "single" if cells < _SINGLE_BELOW[model] else "halving"
-    return pool

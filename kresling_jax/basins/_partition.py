@@ -84,9 +84,9 @@ def _layout(devices, partition: str) -> _Layout:
 
 def _chunk_order(csize: int, ndev: int) -> tuple[int, np.ndarray, np.ndarray]:
     """A chunk of `csize` cells padded to `ndev` equal shares, each of a bucket size
-    (`kresling_jax._runtime.batching.bucket_size`: 16 rows or at most 25 % more, so that nearby map sizes
-    share one compiled program; the caller marks the padding rows as cells that never enter the
-    pool, so they cost no integration): ``(padded size, interleave, deinterleave)``; row
+    (`kresling_jax._runtime.batching.bucket_size`: 16 rows or at most 25 % more, so that nearby
+    map sizes share one compiled program; the caller marks the padding rows as cells that never
+    enter the pool, so they cost no integration): ``(padded size, interleave, deinterleave)``; row
     ``d * share + k`` of the interleaved chunk is cell ``k * ndev + d`` (rows past `csize` are
     padding), and ``deinterleave`` undoes it."""
     share = bucket_size(-(-csize // ndev))
@@ -116,8 +116,8 @@ def _compiled_runner(cfg, partition: str, devices: tuple, packed: bool = False):
 
 def _pack(outputs) -> jax.Array:
     """Per-cell outputs (leading axis ``C``) as the bytes of one ``(C, bytes)`` uint8 array:
-    across processes one all-gather of it costs a sixth of one per output (measured on
-    localhost, 2 processes: 4.7 ms against 29.7 ms for a chunk of 1,024 cells)."""
+    across processes one all-gather of it costs a fraction of one per output
+    (benchmarks/README.md, "Basin engine internals")."""
     cols = []
     for x in outputs:
         x = x.astype(jnp.uint8) if x.dtype == jnp.bool_ else x

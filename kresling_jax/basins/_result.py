@@ -1,5 +1,5 @@
-"""The result of a basin map: `BasinMap`, its per-cell status codes, and its file format
-(`save`, `load`: self-describing ``.npz``)."""
+"""The results of basin maps: `BasinMap` (a grid) and `BasinCells` (cells of design rows), the
+cells' status `CellStatus`, and the map's file format (`save`, `load`: self-describing ``.npz``)."""
 
 from __future__ import annotations
 
@@ -29,15 +29,79 @@ from .._format import (
 from .._types import Array, Bool, Float, Int
 from . import _lanes
 
-# Per-cell status codes (`BasinMap.status`, indices of `CELL_STATUS`): the lane pool's result
-# codes, a cell whose design statics failed being one the pool skipped.
-DECIDED, UNDECIDED, MAX_STEPS, NONFINITE, STATICS_FAILED = (
-    _lanes.EVENT, _lanes.HORIZON, _lanes.MAX_STEPS, _lanes.NONFINITE, _lanes.SKIPPED)
-CELL_STATUS = ("decided", "undecided_by_t_max", "max_steps", "nonfinite", "statics_failed")
-DEFAULT_T_MAX = 3.0e5  # default cap of the adaptive horizon (see `basin_map`)
+
+class CellStatus(eqx.Enumeration):
+    """How a basin cell ended. The result arrays (`BasinMap.status`, `BasinCells.status`, and
+    the files) hold it as an int8 code: the member's position in `CELL_STATUS_NAMES`."""
+
+    decided = "decided: its total energy fell below the criterion's barrier (its label is final)"
+    undecided_by_t_max = "undecided: still above the barrier at t_max (label -1; raise t_max)"
+    max_steps = "stopped: the step budget max_steps ran out before a decision (label -1)"
+    nonfinite = "stopped: a step became NaN or Inf (label -1)"
+    statics_failed = ("skipped: the design's stable-state analysis or the cell's initial twist "
+                      "failed (label -1)")
 
 
-class BasinMap(eqx.Module):
+# `CellStatus`'s members in their order: a cell's int8 code is its status's position here.
+CELL_STATUS_NAMES = ("decided", "undecided_by_t_max", "max_steps", "nonfinite", "statics_failed")
+# The lane pool's result codes are those positions: a cell whose design statics failed is one
+# the pool skipped (`tests/test_basins.py::test_cell_status_codes_are_the_pools`).
+_LANE_STATUS = {_lanes.EVENT: "decided", _lanes.HORIZON: "undecided_by_t_max",
+                _lanes.MAX_STEPS: "max_steps", _lanes.NONFINITE: "nonfinite",
+                _lanes.SKIPPED: "statics_failed"}
+_DECIDED = CELL_STATUS_NAMES.index("decided")
+
+
+def _status_names(status) -> np.ndarray:
+    return np.asarray(CELL_STATUS_NAMES)[np.asarray(status)]
+
+
+class AbstractBasinResult(eqx.Module):
+    """What `BasinMap` and `BasinCells` share: per-cell labels and status codes, final times,
+    the first horizon and the solve statistics of the call."""
+
+    labels: eqx.AbstractVar[Int[Array, "*cells"]]
+    status: eqx.AbstractVar[Int[Array, "*cells"]]
+    t_final: eqx.AbstractVar[Float[Array, "*cells"]]
+    t1: eqx.AbstractVar[float]
+    wall_time_s: eqx.AbstractVar[float]
+    cells_computed: eqx.AbstractVar[int]
+
+    @property
+    def num_cells(self) -> int:
+        return int(np.prod(np.shape(self.labels)))
+
+    @property
+    def num_undecided(self) -> int:
+        """Cells without a label (status other than decided: undecided by `t_max` or failed)."""
+        return int(np.sum(~self.decided))
+
+    @property
+    def decided_after_t1(self) -> Bool[Array, "*cells"]:
+        """Cells the adaptive horizon decided: still undecided at `t1`, decided by `t_max`."""
+        return self.decided & (np.asarray(self.t_final) > self.t1)
+
+    @property
+    def decided(self) -> Bool[Array, "*cells"]:
+        return np.asarray(self.status) == _DECIDED
+
+    @property
+    def status_names(self) -> np.ndarray:
+        """Every cell's `CellStatus` name (`CELL_STATUS_NAMES`), a string array of the cells'
+        shape."""
+        return _status_names(self.status)
+
+    @property
+    def cells_per_second(self) -> float:
+        """Decided cells per second of solve time (compilation excluded; cells from disk and
+        cells decided at ``t = 0`` included; ``nan`` when nothing was computed)."""
+        if self.cells_computed == 0 or self.wall_time_s <= 0:
+            return float("nan")
+        frac = float(np.mean(self.decided))
+        return self.cells_computed * frac / self.wall_time_s
+
+
+class BasinMap(AbstractBasinResult):
     """A basin-of-attraction map (arrays are NumPy/JAX arrays; shapes with ``K`` values of the
     first parameter, ``K2`` of the second (1 when there is none), ``M`` compressions, ``N``
     modules, ``S`` = 4 (axial) or 13 (full) state entries per free panel).
@@ -50,7 +114,8 @@ class BasinMap(eqx.Module):
     - `compressions` ``(M,)``: initial heights as fractions of the stress-free height.
     - `labels` ``(K, K2, M)`` int32: modules deployed (one module: 1 deployed, 0 other state),
       ``-1`` undecided or failed.
-    - `status` ``(K, K2, M)`` int8: `CELL_STATUS` code of every cell.
+    - `status` ``(K, K2, M)`` int8: every cell's `CellStatus`, as its position in
+      `CELL_STATUS_NAMES` (`status_names` gives the names).
     - `inverted` ``(K, K2, M)`` bool: some module ended on the mirror side (``p3 < 0``).
     - `final_states` ``(K, K2, M, N, S)``: state when the cell was decided (or stopped).
     - `t_final`, `energy_final` ``(K, K2, M)``: its time and total energy.
@@ -116,38 +181,65 @@ class BasinMap(eqx.Module):
     def __repr__(self) -> str:
         return _repr_basin_map(self)
 
-    @property
-    def num_cells(self) -> int:
-        return int(np.prod(np.shape(self.labels)))
-
-    @property
-    def num_undecided(self) -> int:
-        """Cells without a label (status other than decided: undecided by `t_max` or failed)."""
-        return int(np.sum(~self.decided))
-
-    @property
-    def decided_after_t1(self) -> Bool[Array, "K K2 M"]:
-        """Cells the adaptive horizon decided: still undecided at `t1`, decided by `t_max`."""
-        return self.decided & (np.asarray(self.t_final) > self.t1)
-
-    @property
-    def decided(self) -> Bool[Array, "K K2 M"]:
-        return np.asarray(self.status) == DECIDED
-
-    @property
-    def cells_per_second(self) -> float:
-        """Decided cells per second of solve time (compilation excluded; cells from disk and
-        cells decided at ``t = 0`` included; ``nan`` when nothing was computed)."""
-        if self.cells_computed == 0 or self.wall_time_s <= 0:
-            return float("nan")
-        frac = float(np.mean(self.decided))
-        return self.cells_computed * frac / self.wall_time_s
-
     def labels_2d(self) -> Int[Array, "K M"]:
         """Labels of a one-parameter map as ``(K, M)``."""
         if self.param2 is not None:
             raise ValueError("labels_2d needs a one-parameter map (param2 is set)")
         return np.asarray(self.labels)[:, 0, :]
+
+
+class BasinCells(AbstractBasinResult):
+    """The cells of `basin_cells`: one module or chain per cell, each of a row of `designs`
+    (``C`` cells, ``D`` design rows, ``N`` modules, ``S`` = 4 (axial) or 13 (full) state
+    entries per free panel).
+
+    **Fields:**
+
+    - `designs` ``(D, 6)``: the design rows (`DESIGN_COLUMNS`; ``delta0`` in **radians**).
+    - `design_index` ``(C,)``: every cell's row of `designs`. `compressions` ``(C,)``: its
+      initial height, a fraction of the stress-free height (every module).
+    - `labels`, `status`, `inverted`, `final_states`, `t_final`, `energy_final`, `num_steps`,
+      `num_rejected_steps`: per cell (leading axis ``C``), as the fields of `BasinMap`.
+    - `region`, `saddle_height`, `other_height`, `barrier`, `other_energy`, `ok_statics`
+      ``(D,)``: per design, as the fields of `BasinMap`.
+    - `n` (polygon sides), `model`, `solver`, `num_modules`, `rtol`, `atol`, `t1`, `t_max`,
+      `contact_stiffness`, `thickness`, `kick_velocity`, `kick_omega` (static): what the cells
+      were computed with (as `BasinMap`'s).
+    - `wall_time_s`, `compile_time_s`, `cells_computed`: as `BasinMap`'s.
+    """
+
+    designs: Float[Array, "D 6"]
+    design_index: Int[Array, " C"]
+    compressions: Float[Array, " C"]
+    labels: Int[Array, " C"]
+    status: Int[Array, " C"]
+    inverted: Bool[Array, " C"]
+    final_states: Float[Array, "C N S"]
+    t_final: Float[Array, " C"]
+    energy_final: Float[Array, " C"]
+    num_steps: Int[Array, " C"]
+    num_rejected_steps: Int[Array, " C"]
+    region: Int[Array, " D"]
+    saddle_height: Float[Array, " D"]
+    other_height: Float[Array, " D"]
+    barrier: Float[Array, " D"]
+    other_energy: Float[Array, " D"]
+    ok_statics: Bool[Array, " D"]
+    n: int = eqx.field(static=True)
+    model: str = eqx.field(static=True)
+    solver: str = eqx.field(static=True)
+    num_modules: int = eqx.field(static=True)
+    rtol: float = eqx.field(static=True)
+    atol: float = eqx.field(static=True)
+    t1: float = eqx.field(static=True)
+    t_max: float = eqx.field(static=True)
+    contact_stiffness: float = eqx.field(static=True)
+    thickness: float = eqx.field(static=True)
+    kick_velocity: tuple = eqx.field(static=True)
+    kick_omega: tuple = eqx.field(static=True)
+    wall_time_s: float = eqx.field(static=True)
+    compile_time_s: float = eqx.field(static=True)
+    cells_computed: int = eqx.field(static=True)
 
 
 _ARRAY_FIELDS = ("values", "values2", "compressions", "labels", "status", "inverted",
@@ -207,7 +299,7 @@ def save(path: str | Path, bm: BasinMap) -> Path:
         param=bm.param, param2=bm.param2,
         final_states_layout=("shape (K, K2, M, N, S): values, values2, compressions, modules; "
                              + (_io.AXIAL_STATE_LAYOUT if S == 4 else _io.FULL_STATE_LAYOUT)),
-        status_codes={str(k): v for k, v in enumerate(CELL_STATUS)},
+        status_codes={str(k): v for k, v in enumerate(CELL_STATUS_NAMES)},
         map={**{k: meta[k] for k in ("model", "solver", "num_modules", "rtol", "atol", "t1",
                                      "t_max", "contact_stiffness", "thickness",
                                      "kick_velocity", "kick_omega", "damping_scale")},
@@ -268,7 +360,7 @@ def _repr_basin_map(bm) -> str:
         ("compressions", FRACTION, vals("compressions", None)),
         ("labels", None, lambda: counts(bm.labels, label_names)),
         ("undecided", None, lambda: int(np.sum(np.asarray(bm.labels) < 0))),
-        ("status", None, lambda: counts(bm.status, dict(enumerate(CELL_STATUS)))),
+        ("status", None, lambda: counts(bm.status, dict(enumerate(CELL_STATUS_NAMES)))),
         ("inverted", None, lambda: int(np.sum(np.asarray(bm.inverted)))),
         ("num_modules", None, lambda: N), ("t1", TIME, lambda: bm.t1),
         *[(name, unit_, (lambda name=name: getattr(bm, name)))

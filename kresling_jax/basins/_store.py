@@ -18,7 +18,6 @@ from pathlib import Path
 import numpy as np
 
 from .. import _io
-from ._result import BasinMap, save
 
 
 def _fingerprint(config: dict) -> str:
@@ -26,9 +25,9 @@ def _fingerprint(config: dict) -> str:
 
 
 class _ChunkStore:
-    """The files of a map in `out_dir`: ``manifest.json`` (fingerprint and arguments),
-    ``chunk_NNNNN.npz`` (per-cell results of the cells ``[start, stop)``, with the fingerprint)
-    and ``basin.npz`` (the finished map, `save`)."""
+    """The files of a map in `out_dir`: ``manifest.json`` (fingerprint and arguments) and
+    ``chunk_NNNNN.npz`` (per-cell results of the cells ``[start, stop)``, with the
+    fingerprint); `basin_map` adds ``basin.npz`` (the finished map, `save`)."""
 
     def __init__(self, out_dir: str | Path, fingerprint: str, config: dict):
         self.out_dir, self.fingerprint, self.config = Path(out_dir), fingerprint, config
@@ -71,7 +70,3 @@ class _ChunkStore:
     def write(self, index: int, start: int, stop: int, arrays: dict) -> None:
         _io.save_npz(self.path(index), fingerprint=np.asarray(self.fingerprint),
                      start=np.asarray(start), stop=np.asarray(stop), **arrays)
-
-    def finish(self, bm: BasinMap) -> Path:
-        """Write the finished map as ``basin.npz``."""
-        return save(self.out_dir / "basin.npz", bm)

@@ -39,8 +39,13 @@ from ..basins import (
     BASIN_PARAMS,
     BASIN_POOLS,
     BASIN_SOLVERS,
-    CELL_STATUS,
+    CELL_STATUS_NAMES,
     DEFAULT_T_MAX,
+    Contact,
+    Integrator,
+    Kick,
+    Pool,
+    Storage,
     basin_map,
 )
 from . import SUMMARIES
@@ -315,13 +320,15 @@ def _compute(args, several: bool, quiet: bool):
     # every process).
     if not several and out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} exists and is not a directory")
-    bm = basin_map(args.param, values, comps, base=base, num_modules=args.modules,
-                   model=args.model, solver=args.solver, rtol=args.rtol, atol=args.atol,
-                   t1=args.t1, t_max=args.t_max, contact_stiffness=args.contact_stiffness,
-                   thickness=args.thickness, kick_velocity=tuple(args.kick_velocity),
-                   kick_omega=tuple(args.kick_omega), chunk_size=args.chunk_size,
-                   lanes=args.lanes, pool=args.pool, partition=args.partition, out_dir=out,
-                   progress=args.progress, dtype=dtype)
+    bm = basin_map(
+        args.param, values, comps, base=base, num_modules=args.modules, model=args.model,
+        kick=Kick(velocity=tuple(args.kick_velocity), omega=tuple(args.kick_omega)),
+        contact=Contact(stiffness=args.contact_stiffness, thickness=args.thickness),
+        integrator=Integrator(solver=args.solver, rtol=args.rtol, atol=args.atol, t1=args.t1,
+                              t_max=args.t_max),
+        pool=Pool(chunk_size=args.chunk_size, lanes=args.lanes, strategy=args.pool,
+                  partition=args.partition),
+        storage=Storage(out, progress=args.progress), dtype=dtype)
     return bm, shown, comps, out
 
 
@@ -352,7 +359,7 @@ def _report(args, bm, shown, comps, out) -> int:
         print(f"wrote basin.npz, basin.png to {out}")
     if undecided > 0:
         st = np.asarray(bm.status).ravel()
-        why = ", ".join(f"{int(np.sum(st == k))} {name}" for k, name in enumerate(CELL_STATUS)
+        why = ", ".join(f"{int(np.sum(st == k))} {name}" for k, name in enumerate(CELL_STATUS_NAMES)
                         if k and np.any(st == k))
         print(f"kresling basin: warning: {undecided} of {bm.num_cells} cells remain undecided "
               f"(label -1: {why}); raise --t-max to decide more", file=sys.stderr)

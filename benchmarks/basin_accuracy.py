@@ -27,8 +27,9 @@ from kresling_jax import basins
 
 
 def one_map(deltas, comps, solver, rtol, dtype, t1, repeats=1):
-    kw = dict(solver=solver, rtol=rtol, atol=rtol * 1e-2, t1=t1, t_max=t1, dtype=dtype,
-              model="axial")  # fixed horizon: undecided by t1 stays undecided
+    # A fixed horizon: undecided by t1 stays undecided.
+    kw = dict(integrator=basins.Integrator(solver=solver, rtol=rtol, atol=rtol * 1e-2, t1=t1,
+                                           t_max=t1), dtype=dtype, model="axial")
     t = time.perf_counter()
     bm = basins.basin_map("delta0", deltas, comps, **kw)
     first = time.perf_counter() - t

@@ -1,4 +1,4 @@
-"""The lane pool's strategies, ``"halving"`` against ``"single"`` (`basin_map`'s `pool`):
+"""The lane pool's strategies, ``"halving"`` against ``"single"`` (`basin_map`'s `Pool.strategy`):
 compile time and solve time of the same maps under both, in one process, and after how many
 chunks halving's longer compile pays back (what `pool="auto"` decides by).
 
@@ -18,8 +18,8 @@ warm calls, the two strategies alternating. What a single pool loses,
 compile ``ΔC`` pays back after ``ΔC / loss`` chunks like it (the program compiles once for every
 chunk of a call; with a persistent cache a later call skips the compile and loads a larger
 program). `pool="auto"` takes "single" below a map size of a few such chunks
-(`kresling_jax.basins._map._SINGLE_BELOW`). Compile times vary by up to 2× from run to run on a
-shared 2-core machine: run it more than once before changing that threshold.
+(`kresling_jax.basins._chunks._SINGLE_BELOW`). Compile times vary by up to 2× from run to run on
+a shared 2-core machine: run it more than once before changing that threshold.
 
     python benchmarks/basin_pools.py [--quick] [--repeats R]
 """
@@ -32,11 +32,10 @@ import time
 
 import jax
 import numpy as np
-
 from _common import device_line, md_table, write_results
 
 import kresling_jax.basins as kb
-from kresling_jax.basins import _map
+from kresling_jax.basins import _chunks
 
 # (name, model, δ0 degrees (start, stop, num), compressions num, extra keywords)
 MAPS = (
@@ -56,9 +55,10 @@ HEADER = ["map", "cells", "lanes", "compile s halving", "compile s single", "sol
 
 
 def _run(model, values, comps, pool, kw):
-    full = dict(kick_omega=(0.0, 0.02, 0.0)) if model == "full" else {}
+    full = dict(kick=kb.Kick(omega=(0.0, 0.02, 0.0))) if model == "full" else {}
     t = time.perf_counter()
-    m = kb.basin_map("delta0", values, comps, model=model, pool=pool, **full, **kw)
+    m = kb.basin_map("delta0", values, comps, model=model, pool=kb.Pool(strategy=pool),
+                     integrator=kb.Integrator(**kw), **full)
     return time.perf_counter() - t, m
 
 
@@ -76,7 +76,7 @@ def main(argv=None) -> None:
         first, solve, labels = {}, {}, {}
         for pool in ("halving", "single"):
             jax.clear_caches()
-            _map._compiled_runner.cache_clear()
+            _chunks._compiled_runner.cache_clear()
             first[pool], m = _run(model, values, comps, pool, kw)
             labels[pool] = np.asarray(m.labels)
             solve[pool] = []
@@ -95,7 +95,7 @@ def main(argv=None) -> None:
         paybacks[model] = min(paybacks.get(model, float("inf")), payback)
         same = bool(np.array_equal(labels["halving"], labels["single"]))
         # The pool width basin_map takes on one device: the default, capped at the padded chunk.
-        lanes = min(_map._DEFAULT_LANES[model], _map._chunk_order(cells, 1)[0])
+        lanes = min(_chunks._DEFAULT_LANES[model], _chunks._chunk_order(cells, 1)[0])
         rows.append([name, cells, lanes, round(compile_s["halving"], 1),
                      round(compile_s["single"], 1), round(best["halving"], 3),
                      round(best["single"], 3), round(ratio, 3), round(loss, 3),
@@ -113,7 +113,8 @@ def main(argv=None) -> None:
         "rtol 1e-6)", "", table, "",
         f"- Fewest chunks after which halving pays for its compile, per model: {pay} "
         "(`pool=\"auto\"` takes \"single\" below "
-        f"`kresling_jax.basins._map._SINGLE_BELOW` = {_map._SINGLE_BELOW} cells per device).",
+        f"`kresling_jax.basins._chunks._SINGLE_BELOW` = {_chunks._SINGLE_BELOW} cells per "
+        "device).",
         f"- Solve: best of {args.repeats} warm calls, strategies alternating; compile: first "
         "call minus the best warm call (design statics included in both). Load average at the "
         "end: " + load + " (2 cores).",

@@ -85,8 +85,10 @@ def _traced_vs_constant(values, comps) -> dict:
     import kresling_jax as kj
     from kresling_jax.basins import _designs, _solve
 
-    _, cells = _designs._prepare(kj.module(), 1.0, values[:, None], ("delta0",), comps, 1,
-                                 np.float64)
+    designs = kj.basins.design_rows(len(values), np.float64, delta0=values)
+    _, cells = _designs.prepare_cells(designs, np.tile(comps, len(values)),
+                                      np.repeat(np.arange(len(values)), len(comps)), n=8,
+                                      num_modules=1)
     cfg = _solve._Config(model="axial", solver="tsit5", n=8, lanes=512, refill_every=8)
     py = dict(rtol=KW["rtol"], atol=KW["atol"], t1=KW["t1"], t_max=KW["t_max"],
               max_steps=100_000, contact_stiffness=0.0, thickness=0.02)
@@ -137,7 +139,8 @@ def worker(args) -> None:
     os.dup2(2, 1)  # native libraries' chatter (the CPU collectives) stays off the answers
     values, comps, chunk = _grid(args.quick)
     t = time.perf_counter()
-    bm = basins.basin_map("delta0", values, comps, chunk_size=chunk, **KW)
+    bm = basins.basin_map("delta0", values, comps, integrator=basins.Integrator(**KW),
+                          pool=basins.Pool(chunk_size=chunk))
     res = dict(process_id=jax.process_index(), devices=jax.device_count(),
                cells=bm.num_cells, chunks=-(-bm.num_cells // chunk), chunk_size=chunk,
                first_call_s=time.perf_counter() - t, compile_s=bm.compile_time_s,
@@ -148,8 +151,9 @@ def worker(args) -> None:
     for line in sys.stdin:
         cmd = line.strip()
         if cmd == "map":
-            ans = dict(solve_s=basins.basin_map("delta0", values, comps, chunk_size=chunk,
-                                                **KW).wall_time_s)
+            ans = dict(solve_s=basins.basin_map(
+                "delta0", values, comps, integrator=basins.Integrator(**KW),
+                pool=basins.Pool(chunk_size=chunk)).wall_time_s)
         elif cmd == "gather":
             ans = {f"gather_s_{n}": _gather_seconds(_partition, layout, n, np.float64)
                    for n in (chunk, 65536)}

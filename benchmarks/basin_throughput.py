@@ -59,8 +59,11 @@ KW = dict(solver="tsit5", rtol=1e-6, atol=1e-8, t1=1000.0, t_max=1000.0)  # fixe
 CPU = {}  # process CPU seconds of the last warm call of `timed_map` (contention-free measure)
 
 
-def timed_map(values, comps, repeats=2, **kw):
-    """(map of the last call, best solve time, compile time, best end-to-end time)."""
+def timed_map(values, comps, repeats=2, partition="shard_map", model="auto", **integrator):
+    """(map of the last call, best solve time, compile time, best end-to-end time);
+    `integrator`: the `basins.Integrator` fields."""
+    kw = dict(model=model, integrator=basins.Integrator(**integrator),
+              pool=basins.Pool(partition=partition))
     t = time.perf_counter()
     bm = basins.basin_map("delta0", values, comps, **kw)
     first = time.perf_counter() - t
@@ -239,8 +242,8 @@ def main():
 
     # 7. Speed-accuracy on the subset.
     if not args.no_rtol:
-        ref = basins.basin_map("delta0", sub_values, comps, solver="dopri8", rtol=1e-10,
-                               atol=1e-12, t1=1000.0, t_max=1000.0).labels
+        ref = basins.basin_map("delta0", sub_values, comps, integrator=basins.Integrator(
+            solver="dopri8", rtol=1e-10, atol=1e-12, t1=1000.0, t_max=1000.0)).labels
         adj = boundary_adjacent(ref[:, 0])[:, None]
         trade = []
         for rtol in (1e-4, 1e-5, 1e-6, 1e-8):

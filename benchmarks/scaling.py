@@ -125,7 +125,8 @@ def batch_part(Bs, t1, with_basins=True):
                 if B < 16:
                     continue
                 comps = np.linspace(0.1, 0.9, B)
-                kw = dict(rtol=1e-6, atol=1e-8, t1=t1, solver="tsit5", model="axial")
+                kw = dict(integrator=basins.Integrator(rtol=1e-6, atol=1e-8, t1=t1,
+                                                       solver="tsit5"), model="axial")
                 t = time.perf_counter()
                 bm = basins.basin_map("delta0", [DELTA0], comps, **kw)
                 first = time.perf_counter() - t

@@ -62,9 +62,11 @@ def join(a: basins.BasinMap, b: basins.BasinMap) -> basins.BasinMap:
         cells_computed=a.cells_computed + b.cells_computed)
 
 
-def _run(out: Path, *args, **kw) -> basins.BasinMap:
+def _run(out: Path, *args, chunk_size: int = 65536, **kw) -> basins.BasinMap:
     t0 = time.perf_counter()
-    bm = basins.basin_map(*args, t1=T1, t_max=T_MAX, out_dir=out, progress=True, **kw)
+    bm = basins.basin_map(*args, integrator=basins.Integrator(t1=T1, t_max=T_MAX),
+                          pool=basins.Pool(chunk_size=chunk_size),
+                          storage=basins.Storage(out, progress=True), **kw)
     print(f"{out.name}: {bm.num_cells} cells, {bm.num_undecided} undecided "
           f"({100 * bm.num_undecided / bm.num_cells:.2f} %), "
           f"{int(np.sum(bm.decided_after_t1))} decided after t1; "
@@ -81,8 +83,8 @@ def compute(name: str, quick: bool = False, fine: bool = True) -> basins.BasinMa
     a few thousand time units), 66°–70° in 0.1° steps, and with `fine` (default) 66°–67° and
     68°–70° in 0.02° steps as well: the joined map is then in 0.02° steps except within 0.5° of
     the zero-stiffness point ``δ0 = 67.5°`` (0.1° steps there), where a cell takes
-    ``t ≈ 1.9e4 / d²`` to decide (`kresling_jax.basins`, module docstring; ``d`` in degrees
-    from 67.5°) and those within ``d < 0.26°`` stay undecided by ``t_max = 3e5`` at any step."""
+    ``t ≈ 1.9e4 / d²`` to decide (docs/model.md, "Basin maps: adaptive horizon"; ``d`` in
+    degrees from 67.5°) and those within ``d < 0.26°`` stay undecided by ``t_max = 3e5`` at any step."""
     d_vals, r_vals, comps = grids(quick)
     sfx = "_quick" if quick else ""
     if name == "R0":

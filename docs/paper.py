@@ -392,9 +392,11 @@ def basin_results(res: Resolution) -> dict:
     """One-module basin maps over δ0 (R0 = 0.917) and over R0 (δ0 = 55°)."""
     comps = np.linspace(*res.basin_compressions)
     d0, d1, dk = res.basin_delta0
-    bm_d = basins.basin_map("delta0", np.radians(np.linspace(d0, d1, dk)), comps, t1=res.basin_t1)
+    horizon = basins.Integrator(t1=res.basin_t1)
+    bm_d = basins.basin_map("delta0", np.radians(np.linspace(d0, d1, dk)), comps,
+                            integrator=horizon)
     r0, r1, rk = res.basin_R0
-    bm_r = basins.basin_map("R0", np.linspace(r0, r1, rk), comps, t1=res.basin_t1,
+    bm_r = basins.basin_map("R0", np.linspace(r0, r1, rk), comps, integrator=horizon,
                             base=kj.module(delta0=math.radians(55.0)))
     return dict(delta0=bm_d, R0=bm_r)
 

@@ -19,8 +19,8 @@ deployed with the rigorous energy criterion of `kresling_jax.basins` (adaptive h
   label and the distance to the nearest cell with another label along each axis (in both
   directions; ``null`` when none within the grid).
 
-The full model's criterion is the axisymmetric barrier (`kresling_jax.basins`, module
-docstring); each kick cell's label is checked against `simulate` in ``tests/test_basins_chain.py``.
+The full model's criterion is the axisymmetric barrier (docs/model.md, "Outcome and basin
+criterion", off-axis scenes); each kick cell's label is checked against `simulate` in ``tests/test_basins_chain.py``.
 """
 
 from __future__ import annotations
@@ -40,7 +40,9 @@ import kresling_jax as kj  # noqa: E402
 from kresling_jax import _io, basins, plotting  # noqa: E402
 
 DOCS = Path(__file__).resolve().parent
-PRESET = dict(num_modules=4, contact_stiffness=100.0, thickness=0.02, t1=1000.0, t_max=3.0e5)
+PRESET = dict(num_modules=4, contact=basins.Contact(stiffness=100.0, thickness=0.02),
+              integrator=basins.Integrator(t1=1000.0, t_max=3.0e5),
+              storage=basins.Storage(progress=True))
 DAMPING_POINTS = {"fig10a": (1.0, 0.225), "fig10b": (1.0, 0.25), "fig10c": (0.5, 0.225)}
 KICK_POINTS = {"fig12a": (0.3, 0.225), "fig12b": (0.4, 0.225)}
 KICK_VELOCITY = (0.0, 0.0, 0.1)
@@ -77,7 +79,7 @@ def boundary_distances(bm: basins.BasinMap, x: float, c: float) -> dict:
             out[name] = None if hit is None else float(abs(axis_vals[hit] - axis_vals[k]))
         return out
 
-    return {"label": own, "status": basins.CELL_STATUS[int(np.asarray(bm.status)[i, 0, j])],
+    return {"label": own, "status": str(bm.status_names[i, 0, j]),
             "param": float(xs[i]), "compression": float(cs[j]),
             "other_label_along_param": scan(lab[:, j], i, xs),
             "other_label_along_compression": scan(lab[i, :], j, cs)}
@@ -110,12 +112,12 @@ def main(argv) -> None:
     scales, comps_d, omegas, comps_k = grids(quick)
     base = kj.module(n=8, R0=0.917, delta0=math.radians(55.0))
     t0 = time.perf_counter()
-    damp = basins.basin_map("damping", scales, comps_d, base=base, progress=True, **PRESET)
+    damp = basins.basin_map("damping", scales, comps_d, base=base, **PRESET)
     print(f"damping map: {damp.num_cells} cells, {damp.num_undecided} undecided, "
           f"{time.perf_counter() - t0:.0f} s")
     t0 = time.perf_counter()
-    kick = basins.basin_map("omega2", omegas, comps_k, base=base, kick_velocity=KICK_VELOCITY,
-                            progress=True, **PRESET)
+    kick = basins.basin_map("omega2", omegas, comps_k, base=base,
+                            kick=basins.Kick(velocity=KICK_VELOCITY), **PRESET)
     print(f"kick map: {kick.num_cells} cells, {kick.num_undecided} undecided, "
           f"{time.perf_counter() - t0:.0f} s")
     result = {

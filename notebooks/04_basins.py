@@ -68,7 +68,8 @@ else:
 print(f"δ0 map: {d_vals.size} x {comps.size} cells; R0 map: {r_vals.size} x {comps.size} cells")
 
 # %%
-bm_d = basins.basin_map("delta0", d_vals, comps, t_max=t_max, out_dir=out_d)
+bm_d = basins.basin_map("delta0", d_vals, comps, integrator=basins.Integrator(t_max=t_max),
+                        storage=basins.Storage(out_d))
 print(f"compile {bm_d.compile_time_s:.1f} s, solve {bm_d.wall_time_s:.1f} s, "
       f"{bm_d.cells_per_second:.0f} cells/s; undecided cells: {int(np.sum(~bm_d.decided))}")
 show(plotting.plot_basin_map(bm_d, title="one module, n = 8, R0 = 0.917"))
@@ -77,14 +78,15 @@ show(plotting.plot_basin_map(bm_d, title="one module, n = 8, R0 = 0.917"))
 # A cell still undecided at the first horizon `t1` (default 1000) carries on in its lane up to
 # the cap `t_max` of the adaptive horizon. Grey cells are still undecided there: designs near the
 # zero-stiffness point `δ0 = 67.5°` ring for a long time with an energy barrier close to zero, and
-# need `t ≈ 1.9e4 / d²` to be decided (`d = |67.5° - δ0|` in degrees; `kresling_jax.basins`).
+# need `t ≈ 1.9e4 / d²` to be decided (`d = |67.5° - δ0|` in degrees; docs/model.md,
+# "Basin maps: adaptive horizon").
 # The full-resolution map above caps the horizon at `t_max = 2e4`, which leaves a band of about
 # ±1° around 67.5° grey; the default cap (3e5) narrows it to ±0.26° at a much larger cost. Next,
 # the map over `R0` at `δ0 = 55°`.
 
 # %%
 base55 = kj.module(delta0=math.radians(55.0))
-bm_r = basins.basin_map("R0", r_vals, comps, base=base55, out_dir=out_r)
+bm_r = basins.basin_map("R0", r_vals, comps, base=base55, storage=basins.Storage(out_r))
 print(f"compile {bm_r.compile_time_s:.1f} s, solve {bm_r.wall_time_s:.1f} s; "
       f"undecided cells: {int(np.sum(~bm_r.decided))}")
 show(plotting.plot_basin_map(bm_r, title="one module, n = 8, δ0 = 55°"))

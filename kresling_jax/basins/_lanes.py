@@ -172,6 +172,58 @@ def _where(mask, new, old):
     return jax.tree_util.tree_map(lambda a, b: jnp.where(mask, a, b), new, old)
 
 
+def _advance(tab, order: int, system: LaneSystem, ctl: LaneControls, lane: dict) -> dict:
+    """One Runge-Kutta step of every active lane, with the I-controller's new step size and the
+    lane's result code where its cell is done (event, non-finite step, horizon, step budget)."""
+    act = lane["active"]
+    # Each lane's horizon is `t1` first; a cell still running there carries on to `t_max`
+    # (same steps up to `t1`: cells done by then are unchanged).
+    t, t_end = lane["t"], lane["t_end"]
+    dt = jnp.minimum(lane["dt"], t_end - t)
+    y1, f1, err, obs1 = _rk_step(tab, system.rhs, lane["p"], lane["y"], lane["f"], dt)
+    scale = ctl.atol + ctl.rtol * jnp.maximum(jnp.abs(lane["y"]), jnp.abs(y1))
+    en = _rms(err / scale, system.weights)
+    finite = jnp.isfinite(en) & jnp.all(jnp.isfinite(y1), axis=tuple(range(y1.ndim - 1)))
+    accept = act & finite & (en <= 1.0)
+    safe_en = jnp.where(finite & (en > 0), en, 1.0)
+    factor = jnp.where(en > 0, _SAFETY * safe_en ** (-1.0 / order), _FACTOR_MAX)
+    factor = jnp.clip(factor, _FACTOR_MIN, _FACTOR_MAX)
+    factor = jnp.where(en <= 1.0, factor, jnp.minimum(factor, 1.0))
+    factor = jnp.where(finite, factor, _FACTOR_MIN)
+    tn = jnp.where(accept, t + dt, t)
+    # Only an accepted step can end a cell by its event; `obs` follows the current state.
+    event = system.event(lane["p"], obs1)
+    steps = lane["steps"] + act
+    at_end = tn >= t_end
+    status = jnp.where(
+        event & accept, EVENT,
+        jnp.where(~finite, NONFINITE,
+                  jnp.where(at_end & (t_end >= ctl.t_max), HORIZON,
+                            jnp.where(steps >= ctl.max_steps, MAX_STEPS, -1))))
+    done = act & (status >= 0)
+    return dict(
+        lane, active=act & ~done, t=tn, y=jnp.where(accept, y1, lane["y"]),
+        f=jnp.where(accept, f1, lane["f"]),
+        t_end=jnp.where(act & at_end & ~done, ctl.t_max, t_end),
+        dt=jnp.where(act, dt * factor, lane["dt"]), steps=steps,
+        rej=lane["rej"] + (act & ~accept),
+        status=jnp.where(done, status, lane["status"]),
+        obs=_where(accept, obs1, lane["obs"]),
+    )
+
+
+def _flush(system: LaneSystem, C: int, lane: dict, out: dict) -> tuple[dict, dict]:
+    """Lanes that finished since the last flush write their cell's result to `out` (``C``
+    cells) and become free."""
+    fin = (~lane["active"]) & (lane["cell"] >= 0) & (lane["status"] >= 0)
+    idx = jnp.where(fin, lane["cell"], C)
+    upd = dict(status=lane["status"], y=system.reduce(lane["y"]), t=lane["t"],
+               obs=lane["obs"], steps=lane["steps"], rej=lane["rej"])
+    out = jax.tree_util.tree_map(
+        lambda o, u: o.at[..., idx].set(u.astype(o.dtype), mode="drop"), out, upd)
+    return dict(lane, cell=jnp.where(fin, -1, lane["cell"])), out
+
+
 def integrate_lanes(system: LaneSystem, config: PoolConfig, controls: LaneControls,
                     params: PyTree, y0: Float[Array, "S0 *B C"],
                     enter: Bool[Array, " C"]) -> dict:
@@ -229,51 +281,7 @@ def integrate_lanes(system: LaneSystem, config: PoolConfig, controls: LaneContro
         return _where(fill, new, lane), ptr + jnp.sum(free, dtype=jnp.int32)
 
     def step(_, lane):
-        act = lane["active"]
-        # Each lane's horizon is `t1` first; a cell still running there carries on to `t_max`
-        # (same steps up to `t1`: cells done by then are unchanged).
-        t, t_end = lane["t"], lane["t_end"]
-        dt = jnp.minimum(lane["dt"], t_end - t)
-        y1, f1, err, obs1 = _rk_step(tab, rhs, lane["p"], lane["y"], lane["f"], dt)
-        scale = ctl.atol + ctl.rtol * jnp.maximum(jnp.abs(lane["y"]), jnp.abs(y1))
-        en = _rms(err / scale, system.weights)
-        finite = jnp.isfinite(en) & jnp.all(jnp.isfinite(y1), axis=tuple(range(y1.ndim - 1)))
-        accept = act & finite & (en <= 1.0)
-        safe_en = jnp.where(finite & (en > 0), en, 1.0)
-        factor = jnp.where(en > 0, _SAFETY * safe_en ** (-1.0 / order), _FACTOR_MAX)
-        factor = jnp.clip(factor, _FACTOR_MIN, _FACTOR_MAX)
-        factor = jnp.where(en <= 1.0, factor, jnp.minimum(factor, 1.0))
-        factor = jnp.where(finite, factor, _FACTOR_MIN)
-        tn = jnp.where(accept, t + dt, t)
-        # Only an accepted step can end a cell by its event; `obs` follows the current state.
-        event = system.event(lane["p"], obs1)
-        steps = lane["steps"] + act
-        at_end = tn >= t_end
-        status = jnp.where(
-            event & accept, EVENT,
-            jnp.where(~finite, NONFINITE,
-                      jnp.where(at_end & (t_end >= ctl.t_max), HORIZON,
-                                jnp.where(steps >= ctl.max_steps, MAX_STEPS, -1))))
-        done = act & (status >= 0)
-        return dict(
-            lane, active=act & ~done, t=tn, y=jnp.where(accept, y1, lane["y"]),
-            f=jnp.where(accept, f1, lane["f"]),
-            t_end=jnp.where(act & at_end & ~done, ctl.t_max, t_end),
-            dt=jnp.where(act, dt * factor, lane["dt"]), steps=steps,
-            rej=lane["rej"] + (act & ~accept),
-            status=jnp.where(done, status, lane["status"]),
-            obs=_where(accept, obs1, lane["obs"]),
-        )
-
-    def flush(lane, out):
-        # Lanes that finished since the last flush write their cell's result.
-        fin = (~lane["active"]) & (lane["cell"] >= 0) & (lane["status"] >= 0)
-        idx = jnp.where(fin, lane["cell"], C)
-        upd = dict(status=lane["status"], y=system.reduce(lane["y"]), t=lane["t"],
-                   obs=lane["obs"], steps=lane["steps"], rej=lane["rej"])
-        out = jax.tree_util.tree_map(
-            lambda o, u: o.at[..., idx].set(u.astype(o.dtype), mode="drop"), out, upd)
-        return dict(lane, cell=jnp.where(fin, -1, lane["cell"])), out
+        return _advance(tab, order, system, ctl, lane)
 
     def body(carry):
         lane, ptr, out = carry
@@ -281,7 +289,7 @@ def integrate_lanes(system: LaneSystem, config: PoolConfig, controls: LaneContro
         lane = jax.lax.fori_loop(0, config.refill_every, step, lane)
         # Re-project the auxiliary entries on the integrated ones (no drift).
         lane = dict(lane, y=system.augment(system.reduce(lane["y"])))
-        lane, out = flush(lane, out)
+        lane, out = _flush(system, C, lane, out)
         return lane, ptr, out
 
     first = jnp.zeros(W, jnp.int32)

@@ -160,7 +160,7 @@ def _read_chunks(store, layout, ranges, outs) -> np.ndarray:
                     for k in _KEYS:
                         outs[k][start:stop] = got[k]
                     on_disk[ci] = True
-        except Exception as err:  # raised on every process below
+        except Exception as err:  # re-raised on every process below
             error = err
     _raise_together(layout, error)
     return _broadcast(layout, dict(on_disk=on_disk))["on_disk"]
@@ -207,7 +207,7 @@ def _chunk_loop(plan: _Plan, runner, compiled, cells, outs, on_disk, store, part
             if layout.writer:
                 try:
                     store.write(ci, start, stop, dict(zip(_KEYS, res)))
-                except Exception as err:  # raised on every process below
+                except Exception as err:  # re-raised on every process below
                     error = err
             _raise_together(layout, error)
         computed += stop - start

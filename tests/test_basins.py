@@ -467,7 +467,7 @@ def test_option_groups_name_the_field_and_its_range(build, match):
 
 
 def test_option_groups_are_checked_by_type():
-    with pytest.raises(TypeError, match="integrator must be a Integrator"):
+    with pytest.raises(TypeError, match="integrator must be an Integrator, got"):
         basins.basin_map("delta0", VALUES, COMPS, integrator=dict(t1=600.0))
     with pytest.raises(TypeError, match="unexpected keyword argument 'tolerance'"):
         basins.basin_map("delta0", VALUES, COMPS, tolerance=1e-6)

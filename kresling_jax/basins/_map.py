@@ -239,7 +239,8 @@ def _check_groups(opts: dict) -> None:
     for name, cls in classes.items():
         v = opts[name]
         if not (isinstance(v, cls) or (v is None and name == "contact")):
-            raise TypeError(f"{name} must be a {cls.__name__}"
+            article = "an" if cls.__name__[0] in "AEIOU" else "a"
+            raise TypeError(f"{name} must be {article} {cls.__name__}"
                             f"{' or None' if name == 'contact' else ''}, got {v!r}")
 
 

@@ -310,7 +310,7 @@ def test_cli_basin_devices_are_checked_before_any_work(tmp_path, capsys, monkeyp
     argv = ["basin", "--start", "50", "--stop", "60", "--num", "2", "--compression-num", "2",
             "--out", str(tmp_path)]
     assert main(argv + ["--devices", "0"]) == 2
-    assert "--devices must be >= 1, got 0" in capsys.readouterr().err
+    assert "argument --devices: must be an integer >= 1, got '0'" in capsys.readouterr().err
     with monkeypatch.context() as m:
         m.setenv("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
         assert main(argv + ["--devices", "2"]) == 2
@@ -426,8 +426,10 @@ def test_plot_basin_map(bm, horizon_maps):
         (dict(param2="delta0", values2=[0.5]), "param2 must differ"),
         (dict(param="omega2", values=[0.3], model="axial"), "model 'axial' cannot take"),
         (dict(kick=Kick(omega=(0.3, 0.0, 0.0)), model="axial"), "model 'axial' cannot take"),
-        (dict(num_modules=0), "num_modules must be a positive integer"),
-        (dict(damping_scale=-1.0), "damping_scale must be a finite number >= 0"),
+        (dict(num_modules=0), "num_modules must be an integer >= 1"),
+        (dict(damping_scale=-1.0), "damping_scale must be >= 0"),
+        (dict(values=[55.0]), "values is in radians, and 55 rad is beyond pi"),
+        (dict(compressions=[0.5, 2.5]), r"compressions must be in \(0, 2\]"),
     ],
 )
 def test_validation_names_the_parameter(kwargs, match):
@@ -442,19 +444,20 @@ def test_validation_names_the_parameter(kwargs, match):
     "build, match",
     [
         (lambda: Integrator(solver="kvaerno5"), r"Integrator.solver must be one of \('tsit5'"),
-        (lambda: Integrator(rtol=2.0), r"Integrator.rtol must be a finite number in \(0, 1\)"),
-        (lambda: Integrator(atol=0.0), r"Integrator.atol must be a finite number in \(0, 1\)"),
-        (lambda: Integrator(t1=-1.0), "Integrator.t1 must be a finite number > 0"),
+        (lambda: Integrator(rtol=2.0), r"Integrator.rtol must be in \(0, 1\), got 2"),
+        (lambda: Integrator(atol=0.0), r"Integrator.atol must be in \(0, 1\), got 0"),
+        (lambda: Integrator(t1=-1.0), "Integrator.t1 must be > 0"),
         (lambda: Integrator(t1=100.0, t_max=50.0),
-         r"Integrator.t_max must be None or a finite number >= t1 \(100\)"),
-        (lambda: Integrator(max_steps=0), r"Integrator.max_steps must be a positive integer"),
-        (lambda: Contact(stiffness=-1.0), "Contact.stiffness must be a finite number >= 0"),
-        (lambda: Contact(thickness=0.0), "Contact.thickness must be a finite number > 0"),
+         r"Integrator.t_max must be >= 100 \(at least t1\), got 50"),
+        (lambda: Integrator(max_steps=0), r"Integrator.max_steps must be an integer >= 1"),
+        (lambda: Integrator(max_steps=2**31), r"Integrator.max_steps must be an integer in"),
+        (lambda: Contact(stiffness=-1.0), "Contact.stiffness must be >= 0"),
+        (lambda: Contact(thickness=0.0), r"Contact.thickness must be in \(0, 1\)"),
+        (lambda: Contact(thickness=1.0), r"Contact.thickness must be in \(0, 1\)"),
         (lambda: Kick(omega=(0.0, 0.3)), r"Kick.omega must be 3 finite numbers"),
-        (lambda: Kick(velocity=(0.0, 0.0, np.nan)), r"Kick.velocity must be 3 finite numbers"),
-        (lambda: Pool(chunk_size=0), "Pool.chunk_size must be a positive integer"),
+        (lambda: Kick(velocity=(0.0, 0.0, np.nan)), r"Kick.velocity must be finite"),
+        (lambda: Pool(chunk_size=0), "Pool.chunk_size must be an integer >= 1"),
         (lambda: Pool(lanes=0), "Pool.lanes must be None or a positive integer"),
-        (lambda: Pool(refill_every=1.5), "Pool.refill_every must be a positive integer"),
         (lambda: Pool(strategy="quartering"), "Pool.strategy must be one of"),
         (lambda: Pool(partition="pmap"), "Pool.partition must be one of"),
         (lambda: Storage(out_dir=3), "Storage.out_dir must be None or a path"),
@@ -467,6 +470,8 @@ def test_option_groups_name_the_field_and_its_range(build, match):
 
 
 def test_option_groups_are_checked_by_type():
+    with pytest.raises(TypeError, match="Pool.refill_every must be an integer >= 1, got 1.5"):
+        Pool(refill_every=1.5)
     with pytest.raises(TypeError, match="integrator must be an Integrator, got"):
         basins.basin_map("delta0", VALUES, COMPS, integrator=dict(t1=600.0))
     with pytest.raises(TypeError, match="unexpected keyword argument 'tolerance'"):
@@ -611,8 +616,10 @@ def test_design_rows_fill_from_the_base_design():
          "designs column R0 must be > 0"),
         (basins.design_rows(2, np.float64), [0.5, 0.5, 0.5], None,
          "designs .2 rows. and compressions .3. must have one row per cell"),
-        (basins.design_rows(2, np.float64), [0.5, 4.0], None,
-         r"compressions must be in \(0, 3\]"),
+        (basins.design_rows(2, np.float64), [0.5, 2.5], None,
+         r"compressions must be in \(0, 2\]"),
+        (basins.design_rows(1, np.float64, delta0=2.4), [0.5], None,
+         r"designs column delta0 must be in \[0, 2.35619\) rad"),
         (basins.design_rows(2, np.float64), [0.5], [2],
          r"design_index must be 1 integers in \[0, 2\)"),
     ],

@@ -12,6 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._checks import check_compression, check_delta0
 from .._runtime.batching import in_batches
 from ..dynamics import axial_to_full
 from ..geometry import KreslingModule, module, rest_lengths
@@ -217,11 +218,12 @@ def _check_param_values(name, param, arr):
         raise ValueError(f"{name} for damping must be >= 0, got {arr}")
 
 
-def _check_designs(designs, compressions, design_index) -> tuple[np.ndarray, np.ndarray,
-                                                                 np.ndarray]:
-    """`basin_cells`'s rows checked: designs ``(D, 6)`` finite with ``R0 > 0``, ``r_k > 0``,
-    ``r_c >= 0``, ``damping >= 0``; compressions ``(C,)`` in ``(0, 3]``; a design index
-    ``(C,)`` of integers in ``[0, D)`` (None: ``D = C``, cell ``i`` of design ``i``)."""
+def _check_designs(designs, compressions, design_index, n: int) -> tuple[np.ndarray, np.ndarray,
+                                                                         np.ndarray]:
+    """`basin_cells`'s rows checked (docs/model.md, "Allowed ranges"): designs ``(D, 6)``
+    finite with ``R0 > 0``, ``δ0`` in ``[0, π - 2π/n)``, ``r_k > 0``, ``r_c >= 0``,
+    ``damping >= 0``; compressions ``(C,)`` in ``(0, 2]``; a design index ``(C,)`` of integers
+    in ``[0, D)`` (None: ``D = C``, cell ``i`` of design ``i``)."""
     designs = np.asarray(designs)
     if designs.ndim != 2 or designs.shape[1] != len(DESIGN_COLUMNS) or designs.shape[0] < 1:
         raise ValueError(f"designs must be design rows (D, {len(DESIGN_COLUMNS)}) with the "
@@ -235,9 +237,9 @@ def _check_designs(designs, compressions, design_index) -> tuple[np.ndarray, np.
         if np.any(col <= 0) if strict else np.any(col < 0):
             raise ValueError(f"designs column {name} must be {'> 0' if strict else '>= 0'}, "
                              f"got {col}")
+    check_delta0("designs column delta0", designs[:, DESIGN_COLUMNS.index("delta0")], n)
     comps = _check_values("compressions", compressions, designs.dtype)
-    if np.any(comps <= 0) or np.any(comps > 3):
-        raise ValueError(f"compressions must be in (0, 3], got {comps}")
+    check_compression("compressions", comps)
     if design_index is None:
         if designs.shape[0] != comps.shape[0]:
             raise ValueError(f"without design_index, designs ({designs.shape[0]} rows) and "

@@ -10,6 +10,7 @@ from collections.abc import Sequence
 import equinox as eqx
 import numpy as np
 
+from .._checks import check_compression, check_delta0, check_grid, check_sides
 from ..geometry import KreslingModule, module
 from ._chunks import _Solved, solve_cells
 from ._designs import (
@@ -20,7 +21,7 @@ from ._designs import (
     grid_designs,
     prepare_cells,
 )
-from ._options import Contact, Integrator, Kick, Pool, Storage, _count, _number, _with_flat
+from ._options import Contact, Integrator, Kick, Pool, Storage, _count, _scalar, _with_flat
 from ._result import BasinCells, BasinMap, save
 
 BASIN_PARAMS = ("delta0", "R0", "r_k", "damping", "omega2")
@@ -58,7 +59,7 @@ def basin_map(
       ``"omega2"`` (initial space-frame angular velocity of the top panel about E2, radians per
       time unit: an off-axis kick, full model; it replaces the E2 component of ``kick.omega``).
     - `values`: ``(K,)`` its values. `compressions`: ``(M,)`` initial heights, fractions of the
-      stress-free height, in ``(0, 3]``.
+      stress-free height, in ``(0, 2]`` (docs/model.md, "Allowed ranges").
     - `base`: the design the parameters vary around (default `kresling_jax.module()`: ``n = 8``,
       ``R0 = 0.917``, ``δ0 = 55°``, ``r_k = r_c = 1``; chirality is irrelevant to the labels, the
       map is computed right-handed). `param2`, `values2`: optional second design axis.
@@ -96,12 +97,13 @@ def basin_map(
     base = module() if base is None else base
     if not isinstance(base, KreslingModule):
         raise TypeError(f"base must be a KreslingModule, got {type(base).__name__}")
-    grid = _Grid.of(param, values, param2, values2, compressions, dtype)
+    grid = _Grid.of(param, values, param2, values2, compressions, dtype, base.n)
     model = _check_model(model, "omega2" in grid.params or kick.off_axis)
     N = _count("num_modules", num_modules)
-    damping_scale = _number("damping_scale", damping_scale, low=0.0, low_open=False)
+    damping_scale = _scalar("damping_scale", damping_scale, low=0.0)
     designs = grid_designs(base, damping_scale, kick.omega[1], grid.table, grid.params, dtype)
     K, K2, M = len(grid.values), len(grid.values2), len(grid.comps)
+    _check_size("values x values2 x compressions", K * K2 * M, N, model)
     config = _map_config(grid, base, N, model, dtype, damping_scale, kick, contact, integrator,
                          opts["pool"])
 
@@ -151,7 +153,7 @@ def basin_cells(
       ``delta0`` in **radians**, ``r_k``, ``r_c``, ``damping``, ``omega2``); their float dtype
       is the computation's.
     - `compressions`: ``(C,)`` every cell's initial height, a fraction of the stress-free height
-      in ``(0, 3]``.
+      in ``(0, 2]`` (docs/model.md, "Allowed ranges").
     - `design_index`: ``(C,)`` every cell's row of `designs` (default: cell ``i`` is design
       ``i``, ``D = C``). The statics are computed once per design row.
     - `n`: polygon sides of every design, an integer ``>= 3`` (default 8).
@@ -162,15 +164,15 @@ def basin_cells(
 
     **Returns:** a `BasinCells` (the same one on every process).
     """
-    designs, comps, index = _check_designs(designs, compressions, design_index)
+    n = check_sides("n", n)
+    designs, comps, index = _check_designs(designs, compressions, design_index, n)
     opts = dict(kick=kick, contact=contact, integrator=integrator, pool=pool, storage=storage)
     _check_groups(opts)
     contact = _OFF if contact is None else contact
     dtype = _float_dtype(designs.dtype)
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 3:
-        raise ValueError(f"n (number of polygon sides) must be an integer >= 3, got {n!r}")
     model = _check_model(model, kick.off_axis or bool(np.any(designs[:, 5] != 0)))
     N = _count("num_modules", num_modules)
+    _check_size("compressions", comps.shape[0], N, model)
     digest = hashlib.sha256()
     for a in (designs, index, comps):
         digest.update(repr((a.shape, str(a.dtype))).encode() + a.tobytes())
@@ -210,7 +212,7 @@ class _Grid(eqx.Module):
     params: tuple = eqx.field(static=True)
 
     @classmethod
-    def of(cls, param, values, param2, values2, compressions, dtype) -> _Grid:
+    def of(cls, param, values, param2, values2, compressions, dtype, n: int) -> _Grid:
         if param not in BASIN_PARAMS:
             raise ValueError(f"param must be one of {BASIN_PARAMS}, got {param!r}")
         if (param2 is None) != (values2 is None):
@@ -220,17 +222,30 @@ class _Grid(eqx.Module):
                 raise ValueError(f"param2 must be one of {BASIN_PARAMS}, got {param2!r}")
             if param2 == param:
                 raise ValueError(f"param2 must differ from param, both are {param!r}")
-        vals = _check_values("values", values, dtype)
-        _check_param_values("values", param, vals)
+        vals = _axis_values("values", param, values, dtype, n)
         comps = _check_values("compressions", compressions, dtype)
-        if np.any(comps <= 0) or np.any(comps > 3):
-            raise ValueError(f"compressions must be in (0, 3], got {comps}")
+        check_compression("compressions", comps)
         if param2 is None:
             return cls(param, vals, None, np.zeros(1, dtype), comps, vals[:, None], (param,))
-        vals2 = _check_values("values2", values2, dtype)
-        _check_param_values("values2", param2, vals2)
+        vals2 = _axis_values("values2", param2, values2, dtype, n)
         table = np.stack(np.meshgrid(vals, vals2, indexing="ij"), -1).reshape(-1, 2)
         return cls(param, vals, param2, vals2, comps, table, (param, param2))
+
+
+def _axis_values(name: str, param: str, values, dtype, n: int) -> np.ndarray:
+    vals = _check_values(name, values, dtype)
+    _check_param_values(name, param, vals)
+    if param == "delta0":
+        check_delta0(name, vals, n)
+    return vals
+
+
+def _check_size(name: str, cells: int, N: int, model: str) -> None:
+    """Every cell's initial state is computed in one program and every result kept in memory:
+    a grid too large for XLA's index range or the memory is refused before."""
+    S = 4 if model == "axial" else 13
+    check_grid(name, cells, per_item_elements=N * S, per_item_bytes=24 * N * S + 128,
+               what="cells")
 
 
 def _check_groups(opts: dict) -> None:

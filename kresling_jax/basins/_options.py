@@ -12,8 +12,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import equinox as eqx
-import numpy as np
 
+from .._checks import check_duration, check_int, check_real, check_tolerance
 from ._lanes import _TABLEAUX, POOLS
 from ._partition import PARTITIONS
 
@@ -23,31 +23,22 @@ DEFAULT_T_MAX = 3.0e5  # default cap of the adaptive horizon (`Integrator.t_max`
 _INT32_MAX = 2**31 - 1
 
 
-def _number(name: str, v, *, low: float, low_open: bool, high: float | None = None,
-            high_open: bool = False) -> float:
-    """`v` as a float, checked to be a finite number in the given range (`name` in the error)."""
-    inside = (isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
-              and math.isfinite(v) and (v > low if low_open else v >= low)
-              and (high is None or (v < high if high_open else v <= high)))
-    if not inside:
-        rng = f"{'>' if low_open else '>='} {low:g}" if high is None else (
-            f"in {'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}")
-        raise ValueError(f"{name} must be a finite number {rng}, got {v!r}")
-    return float(v)
+def _scalar(name: str, v, **bounds) -> float:
+    """`v` as a float, a finite number in the range `bounds` (`check_real`'s), or an error
+    naming `name` and the range."""
+    return float(check_real(name, v, scalar=True, **bounds))
 
 
 def _count(name: str, v) -> int:
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 1 <= v <= _INT32_MAX:
-        raise ValueError(f"{name} must be a positive integer (< 2**31), got {v!r}")
-    return int(v)
+    v = check_int(name, v, low=1)
+    if v > _INT32_MAX:
+        raise ValueError(f"{name} must be an integer in [1, 2**31), got {v!r}")
+    return v
 
 
 def _vector(name: str, v) -> tuple[float, float, float]:
-    try:
-        arr = np.asarray(v, dtype=float)
-    except (TypeError, ValueError):
-        arr = np.zeros(0)
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+    arr = check_real(name, v)
+    if arr.shape != (3,):
         raise ValueError(f"{name} must be 3 finite numbers (E1, E2, E3 components), got {v!r}")
     return tuple(float(x) for x in arr)
 
@@ -94,8 +85,8 @@ class Contact(eqx.Module):
 
     - `stiffness`: contact stiffness ``k_c >= 0`` in units of ``k_a`` (default 100, the paper
       presets; 0 turns the contact off: the bare truss model).
-    - `thickness`: panel thickness ``t0 > 0`` in stress-free heights ``h0`` (default 0.02, the
-      paper presets).
+    - `thickness`: panel thickness ``t0`` in ``(0, 1)`` stress-free heights ``h0`` (default
+      0.02, the paper presets).
 
     With contact the criterion's barrier includes the contact energy at the saddle height.
     """
@@ -104,8 +95,9 @@ class Contact(eqx.Module):
     thickness: float
 
     def __init__(self, stiffness: float = 100.0, thickness: float = 0.02):
-        self.stiffness = _number("Contact.stiffness", stiffness, low=0.0, low_open=False)
-        self.thickness = _number("Contact.thickness", thickness, low=0.0, low_open=True)
+        self.stiffness = _scalar("Contact.stiffness", stiffness, low=0.0)
+        self.thickness = _scalar("Contact.thickness", thickness, low=0.0, low_open=True,
+                                 high=1.0, high_open=True)
 
 
 class Integrator(eqx.Module):
@@ -142,17 +134,11 @@ class Integrator(eqx.Module):
             raise ValueError(f"Integrator.solver must be one of {BASIN_SOLVERS} (explicit "
                              f"solvers of the batched integrator), got {solver!r}")
         self.solver = solver
-        self.rtol = _number("Integrator.rtol", rtol, low=0.0, low_open=True, high=1.0,
-                            high_open=True)
-        self.atol = _number("Integrator.atol", atol, low=0.0, low_open=True, high=1.0,
-                            high_open=True)
-        self.t1 = _number("Integrator.t1", t1, low=0.0, low_open=True)
-        if t_max is not None and not (
-                isinstance(t_max, (int, float, np.integer, np.floating))
-                and not isinstance(t_max, bool) and math.isfinite(t_max) and t_max >= self.t1):
-            raise ValueError(f"Integrator.t_max must be None or a finite number >= t1 "
-                             f"({self.t1:g}), got {t_max!r}")
-        self.t_max = None if t_max is None else float(t_max)
+        self.rtol = float(check_tolerance("Integrator.rtol", rtol))
+        self.atol = float(check_tolerance("Integrator.atol", atol))
+        self.t1 = float(check_duration("Integrator.t1", t1))
+        self.t_max = None if t_max is None else _scalar(
+            "Integrator.t_max", t_max, low=self.t1, why="at least t1")
         self.max_steps = None if max_steps is None else _count("Integrator.max_steps", max_steps)
 
     @property

@@ -13,7 +13,15 @@ import numpy as np
 from .. import _io
 from ..scenes import DEFAULT_SCENE, MODEL_CHOICES, get_scene, run_scene
 from . import SUMMARIES
-from ._common import add_solver_options, print_json, warn, warn_if_radians
+from ._common import (
+    POSITIVE,
+    add_solver_options,
+    count,
+    output_dir,
+    print_json,
+    warn,
+    warn_if_radians,
+)
 
 
 def register(sub) -> None:
@@ -29,30 +37,37 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--model", choices=MODEL_CHOICES, default="auto",
                    help="auto (default: axial when the scene is axisymmetric), axial or full")
-    p.add_argument("--t1", type=float, default=None,
-                   help="override the scene's duration (time units sqrt(m/k_a))")
-    p.add_argument("--max-steps", type=int, default=65536, help="solver step budget")
+    p.add_argument("--t1", type=POSITIVE, default=None,
+                   help="override the scene's duration, > 0 (time units sqrt(m/k_a))")
+    p.add_argument("--max-steps", type=count(1), default=65536, help="solver step budget")
     p.add_argument("--until-decided", action=argparse.BooleanOptionalAction, default=True,
                    help="if the outcome is still undecided at t1, run again with the duration "
                    "doubled until it is decided or the duration would pass --t-max (default "
                    "on; --no-until-decided stops at t1)")
-    p.add_argument("--t-max", type=float, default=1e4,
+    p.add_argument("--t-max", type=POSITIVE, default=1e4,
                    help="cap on the duration with --until-decided (default 10000)")
     p.add_argument("--animate", action="store_true",
                    help="also write animation.gif, a 3D animation of the trajectory (at most "
                    "about 100 frames; trusses coloured by strain)")
+    p.add_argument("--html", action="store_true",
+                   help="also write trajectory.html, a 3D view to turn in a browser, with a "
+                   "time slider (self-contained, opens offline; at most 200 frames; needs "
+                   "pip install 'kresling_jax[view]')")
+    p.add_argument("--fold", action="store_true",
+                   help="also write trajectory.fold, the trajectory in the FOLD format of "
+                   "origami tools, one frame per saved time (docs/exchange.md)")
     add_solver_options(p)
     p.set_defaults(func=_run)
 
 
 def _run(args) -> int:
     sc = get_scene(args.scene)
+    if args.html:
+        from ..plotting import require_plotly
+
+        require_plotly()  # before the run, not after it
     _warn_scene(args, sc)
-    if args.out is None:
-        out = Path("runs") / sc.name / time.strftime("%Y%m%d-%H%M%S")
-    else:
-        out = Path(args.out)
-    out = _io.prepare_out_dir(out, args.force)
+    out = output_dir(args, Path("runs") / sc.name / time.strftime("%Y%m%d-%H%M%S"))
     t0 = time.perf_counter()
     res = run_scene(sc, model=args.model, solver=args.solver, rtol=args.rtol, atol=args.atol,
                     precision=args.precision, max_steps=args.max_steps, t1=args.t1,
@@ -111,6 +126,16 @@ def _run(args) -> int:
 
         animate(sol, res.scene.chain, out / "animation.gif",
                 every=max(1, len(sol.ts) // 100), title=sc.name)
+    if args.html:
+        from ..plotting import write_view
+
+        write_view(out / "trajectory.html", sol, res.scene.chain,
+                   title=f"{sc.name}: {res.model} model")
+    if args.fold:
+        from ..exchange import trajectory_fold, write_fold
+
+        write_fold(out / "trajectory.fold", trajectory_fold(sol, res.scene.chain,
+                                                            title=f"kresling_jax: {sc.name}"))
     from ._common import to_jsonable
 
     _io.save_json(out / "summary.json", to_jsonable(summary))
@@ -164,7 +189,8 @@ def _print_summary(s: dict) -> None:
     for j, (h, g, o) in enumerate(zip(s["final_heights"], s["final_twists"], s["outcome"]),
                                   start=1):
         print(f"{j:>6}  {h:7.4f}  {g:10.3f}  {o}")
-    extra = ", animation.gif" if Path(s["out"], "animation.gif").is_file() else ""
+    extra = "".join(f", {name}" for name in ("animation.gif", "trajectory.html",
+                                               "trajectory.fold") if Path(s["out"], name).is_file())
     print(f"wrote trajectory.npz, trajectory.png{extra}, summary.json to {s['out']}")
 
 

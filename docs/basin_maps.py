@@ -84,7 +84,8 @@ def compute(name: str, quick: bool = False, fine: bool = True) -> basins.BasinMa
     68°–70° in 0.02° steps as well: the joined map is then in 0.02° steps except within 0.5° of
     the zero-stiffness point ``δ0 = 67.5°`` (0.1° steps there), where a cell takes
     ``t ≈ 1.9e4 / d²`` to decide (docs/model.md, "Basin maps: adaptive horizon"; ``d`` in
-    degrees from 67.5°) and those within ``d < 0.26°`` stay undecided by ``t_max = 3e5`` at any step."""
+    degrees from 67.5°) and those within ``d < 0.26°`` stay undecided by ``t_max = 3e5`` at
+    any step."""
     d_vals, r_vals, comps = grids(quick)
     sfx = "_quick" if quick else ""
     if name == "R0":

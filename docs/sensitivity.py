@@ -20,7 +20,8 @@ deployed with the rigorous energy criterion of `kresling_jax.basins` (adaptive h
   directions; ``null`` when none within the grid).
 
 The full model's criterion is the axisymmetric barrier (docs/model.md, "Outcome and basin
-criterion", off-axis scenes); each kick cell's label is checked against `simulate` in ``tests/test_basins_chain.py``.
+criterion", off-axis scenes); each kick cell's label is checked against `simulate` in
+``tests/test_basins_chain.py``.
 """
 
 from __future__ import annotations

@@ -224,14 +224,17 @@ class ModalSweep(eqx.Module):
 def _modal_sweep(base, which, values, states):
     def one(v, ext_h, ext_phi, h, phi, has, ok):
         mod = _set_design(base, which, v)
-        ma = module_modes(mod, ext_h, ext_phi)
-        mb = module_modes(mod, h, phi)
-        aa, oa = lowest_frequencies(ma)
-        ab, ob = lowest_frequencies(mb)
+        # Both branches in one batch, so the program holds one batched eigenproblem: jaxlib
+        # splits a large batch of LAPACK work over XLA's CPU threads and blocks one of them
+        # until its parts are done, and two such calls run at once (nothing orders them) can
+        # block every thread and hang the process.
+        m = jax.vmap(lambda hh, pp: module_modes(mod, hh, pp))(
+            jnp.stack([ext_h, h]), jnp.stack([ext_phi, phi]))
+        (aa, ab), (oa, ob) = lowest_frequencies(m)
         vb = ok & has
         nan = jnp.nan
-        return (jnp.where(ok, aa, nan), jnp.where(ok, oa, nan), ok, ma.stable & ok,
-                jnp.where(vb, ab, nan), jnp.where(vb, ob, nan), vb, mb.stable & vb)
+        return (jnp.where(ok, aa, nan), jnp.where(ok, oa, nan), ok, m.stable[0] & ok,
+                jnp.where(vb, ab, nan), jnp.where(vb, ob, nan), vb, m.stable[1] & vb)
 
     return jax.vmap(one)(values, states.extended_height, states.extended_phi,
                          states.other_height, states.other_phi, states.has_other, states.ok)

@@ -278,7 +278,10 @@ def _finish(ch: Chain, locked, heights, traced: _Traced) -> CompressionPath:
     X = jax.vmap(lambda x, H: implicit_equilibrium(ch, mask, x, H))(X, Hs)
     none = jnp.zeros(some.shape, bool)
     project = jnp.concatenate([none, traced.tie, none])  # singular ends of symmetric bifurcations
-    pts = jax.vmap(lambda x, H, p: evaluate(ch, mask, x, H, tol, p))(X, Hs, project)
+    # One point at a time: batched over every point, the tangent's solve and the eigenproblem
+    # (independent LAPACK calls) are each split by jaxlib over XLA's CPU threads, which it
+    # blocks until the parts are done, and two such calls at once can block every thread.
+    pts = jax.lax.map(lambda a: evaluate(ch, mask, *a[:2], tol, a[2]), (X, Hs, project))
     part = [jax.tree_util.tree_map(lambda a, k=k: a[k * K:(k + 1) * K], pts) for k in range(3)]
     path = eqx.tree_at(lambda p: p.ok, part[0], part[0].ok & traced.ok)
     return CompressionPath(points=path, event_kind=traced.event, tie=traced.tie, before=part[1],

@@ -53,6 +53,8 @@ COMMANDS = {
     "compress": ["compress", "--modules", "4", "--json"],
     "response": ["response", "--json"],
     "optimize": ["optimize", "examples/frequency_ratio.toml", "--json"],
+    "calibrate": ["calibrate", "examples/calibration/compression_test.csv", "--n", "6",
+                  "--delta0", "30", "--radius-mm", "45", "--h0-mm", "50", "--json"],
 }
 BUSY = "while True: pass"
 

@@ -65,6 +65,7 @@ def _run(argv: list[str], what: str) -> subprocess.CompletedProcess:
     return proc
 
 
+@pytest.mark.smoke
 def test_modal_runs_two_at_a_time_all_return():
     """Four ``kresling modal`` runs, two at a time, each returns, and all four report the same
     frequencies to the last bit (the same program on the same input, run concurrently)."""
@@ -80,6 +81,7 @@ def test_modal_runs_two_at_a_time_all_return():
     assert any(f is not None for f in b["axial"])
 
 
+@pytest.mark.smoke
 def test_batched_lapack_programs_repeat_without_hanging():
     """The modal sweep 30 times and the 4-module compression path 12 times in one process, each
     call's result identical to the first."""

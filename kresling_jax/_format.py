@@ -25,6 +25,25 @@ FREQUENCY = "sqrt(k_a/m) (angular frequency, rad per time unit)"
 EIGENVALUE = "k_a/m (squared angular frequency)"
 FRACTION = "(fraction of the stress-free height)"
 SECONDS = "s (wall clock)"
+FORCE = "k_a h0"
+DEGREES = "deg"
+
+# The same units as figures write them on an axis (matplotlib mathtext), after the quantity:
+# ``axis_label("height $p_3$", LENGTH)`` is ``"height $p_3$ ($h_0$)"``.
+AXIS_UNITS = {
+    LENGTH: r"$h_0$",
+    ENERGY: r"$k_a h_0^2$",
+    FORCE: r"$k_a h_0$",
+    STIFFNESS: r"$k_a$",
+    TIME: r"$\sqrt{m/k_a}$",
+    FREQUENCY: r"$\sqrt{k_a/m}$",
+    EIGENVALUE: r"$k_a/m$",
+    ANGULAR_RATE: r"rad per $\sqrt{m/k_a}$",
+    FRACTION: r"$h_0$",
+    DIMENSIONLESS: "dimensionless",
+    ANGLE: "rad",
+    DEGREES: "deg",
+}
 
 UNITS_LEGEND = ("units: h0 = stress-free module height, k_a = vertical truss stiffness, "
                 "m = panel mass, time unit sqrt(m/k_a)")
@@ -35,6 +54,13 @@ MAX_LIST = 8  # arrays up to this many entries are printed in full
 def _short_unit(unit: str) -> str:
     """The unit without its parenthesised explanation (for derived units)."""
     return unit.split(" (", 1)[0] if not unit.startswith("(") else unit
+
+
+def axis_label(quantity: str, unit: str) -> str:
+    """The label of a figure's axis: ``"quantity (unit)"``, a unit of this module (`LENGTH`,
+    `TIME`, `ENERGY`, `FORCE`, `FREQUENCY`, ...) written as `AXIS_UNITS` has it, any other
+    string (``"mm"``) as it is."""
+    return f"{quantity} ({AXIS_UNITS.get(unit, unit)})"
 
 
 def gradient_unit(value_unit: str | None, param: str, *, degrees: bool = False) -> str:

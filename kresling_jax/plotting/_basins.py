@@ -6,6 +6,9 @@ import numpy as np
 from matplotlib.colors import BoundaryNorm, ListedColormap
 from matplotlib.figure import Figure
 
+from .._format import ANGLE, ANGULAR_RATE, DEGREES, DIMENSIONLESS, LENGTH, axis_label
+from ._statics import HALO
+
 _UNDECIDED = "#9e9e9e"
 _PALETTE = ("#1f4e79", "#f4a300", "#2e8b57", "#c0392b", "#8e44ad", "#17becf", "#7f6000")
 
@@ -29,9 +32,10 @@ def plot_basin_map(bm, *, title: str | None = None, degrees: bool = True,
     x = np.asarray(bm.values, float)
     if bm.param == "delta0" and degrees:
         x = np.degrees(x)
-    xlabel = {"delta0": "$\\delta_0$ (deg)" if degrees else "$\\delta_0$ (rad)",
-              "R0": "$R_0$", "r_k": "$r_k$", "damping": "damping scale",
-              "omega2": "top-panel kick $\\omega_2(0)$ (rad per unit time)"}[bm.param]
+    xlabel = axis_label(*{"delta0": ("$\\delta_0$", DEGREES if degrees else ANGLE),
+                          "R0": ("$R_0$", LENGTH), "r_k": ("$r_k = k_b/k_a$", DIMENSIONLESS),
+                          "damping": ("damping scale", DIMENSIONLESS),
+                          "omega2": ("top-panel kick $\\omega_2(0)$", ANGULAR_RATE)}[bm.param])
     y = np.asarray(bm.compressions, float)
     N = bm.num_modules
     # Grey only where the map has undecided cells (and then in the colour bar too).
@@ -55,7 +59,8 @@ def plot_basin_map(bm, *, title: str | None = None, degrees: bool = True,
     shown = False
     for field, style in (("other_height", dict(color="#d62728", lw=1.6, ls="--",
                                                 label="second stable state")),
-                         ("saddle_height", dict(color="k", lw=0.9, ls=":", label="saddle"))):
+                         ("saddle_height", dict(color="k", lw=1.2, ls=":", path_effects=HALO,
+                                                 label="saddle"))):
         line = np.where(bistable, np.asarray(getattr(bm, field))[:, index2], np.nan)
         if np.any((line >= y_lo) & (line <= y_hi)):
             ax.plot(x, line, **style)
@@ -65,7 +70,8 @@ def plot_basin_map(bm, *, title: str | None = None, degrees: bool = True,
     ax.set_xlim(edges(x)[0], edges(x)[-1])
     ax.set_ylim(y_lo, y_hi)
     ax.set_xlabel(xlabel)
-    ax.set_ylabel("initial compression $p_3(0)$")
+    ax.set_ylabel(axis_label("initial height $p_3(0)$" if N == 1 else
+                             "initial height of each module", LENGTH))
     ticks = np.arange(low, N + 1)
     cbar = fig.colorbar(mesh, ax=ax, ticks=ticks)
     names = ["undecided"] * (low < 0) + (["other state", "deployed"] if N == 1 else

@@ -16,6 +16,7 @@ A **pose** of the chain can be given as
 from __future__ import annotations
 
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 from typing import NamedTuple
 
@@ -27,10 +28,12 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 
+from .._format import DIMENSIONLESS, LENGTH, axis_label
 from ..energy import node_positions, truss_lengths
 from ..rotations import euler_to_matrix, quat_to_matrix
 
 _PANEL_COLOUR = "#c8b98a"
+STRAIN_LABEL = axis_label(r"truss strain $\Delta L/L_0$", DIMENSIONLESS)
 # Diverging blue (compressed) - grey (unstrained) - red (stretched): a grey centre keeps
 # unstrained trusses visible on a white background, unlike "coolwarm" or "RdBu". An odd number
 # of entries puts round-off strains (±1e-16) in the one central, exactly grey entry.
@@ -127,9 +130,9 @@ def _set_limits(ax, chain, zmax):
     ax.set_ylim(-r, r)
     ax.set_zlim(0.0, zmax)
     ax.set_box_aspect((2 * r, 2 * r, zmax))
-    ax.set_xlabel("$x$")
-    ax.set_ylabel("$y$")
-    ax.set_zlabel("$z$")
+    ax.set_xlabel(axis_label("$x$", LENGTH))
+    ax.set_ylabel(axis_label("$y$", LENGTH))
+    ax.set_zlabel(axis_label("$z$", LENGTH))
     for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
         axis.set_major_locator(MaxNLocator(3))
 
@@ -182,7 +185,7 @@ def draw_chain(
         _set_limits(ax, chain, max(top * 1.05, 0.1) if zmax is None else top)
     if colorbar:
         ax.get_figure().colorbar(mappable, ax=ax, shrink=0.6, pad=0.1,
-                                 label=r"truss strain $\Delta L/L_0$")
+                                 label=STRAIN_LABEL)
     return ChainArtists(panels, trusses, strains, mappable)
 
 
@@ -241,7 +244,7 @@ def plot_snapshots(solution, chain, times, *, title: str | None = None, cmap=Non
         ax.set_xticklabels([])
         ax.set_yticklabels([])
         axes.append(ax)
-    fig.colorbar(art.mappable, ax=axes, shrink=0.6, label=r"truss strain $\Delta L/L_0$")
+    fig.colorbar(art.mappable, ax=axes, shrink=0.6, label=STRAIN_LABEL)
     if title:
         fig.suptitle(title)
     return fig
@@ -250,7 +253,8 @@ def plot_snapshots(solution, chain, times, *, title: str | None = None, cmap=Non
 def animate(solution, chain, path, *, fps: int = 20, every: int = 1, dpi: int = 80,
             figsize=(4.0, 4.5), cmap=None, strain_limit: float | None = None,
             elev: float = 18.0, azim: float = -60.0, title: str | None = None,
-            t_max: float | None = None, writer: str = "auto") -> Path:
+            t_max: float | None = None, writer: str = "auto",
+            progress: Callable[[int, int], None] | None = None) -> Path:
     """Write an animation of a trajectory: every `every`-th saved time is one frame.
 
     **Arguments:**
@@ -263,6 +267,8 @@ def animate(solution, chain, path, *, fps: int = 20, every: int = 1, dpi: int = 
       frames); `elev`, `azim`: view (degrees); `title`: prefix of the per-frame title.
     - `t_max`: only saved times up to `t_max` (default: all).
     - `writer`: ``"auto"`` (by suffix), ``"pillow"`` or ``"ffmpeg"``.
+    - `progress`: called as ``progress(k, K)`` after frame ``k`` of ``K`` is drawn (default:
+      nothing).
 
     **Returns:** the path written. The file is written to a temporary name next to `path` and
     renamed when complete.
@@ -295,19 +301,21 @@ def animate(solution, chain, path, *, fps: int = 20, every: int = 1, dpi: int = 
     ax.view_init(elev=elev, azim=azim)
     art = draw_chain(ax, chain, solution_poses(solution, idx[0]), cmap=cmap, strain_limit=lim,
                      zmax=zmax)
-    fig.colorbar(art.mappable, ax=ax, shrink=0.6, pad=0.1, label=r"strain $\Delta L/L_0$")
+    fig.colorbar(art.mappable, ax=ax, shrink=0.6, pad=0.1, label=STRAIN_LABEL)
     head = f"{title}: " if title else ""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.partial{path.suffix}")
     try:
         with mw.saving(fig, str(tmp), dpi):
-            for k in idx:
+            for done, k in enumerate(idx, start=1):
                 nodes, segments, strains = _geometry(chain, *solution_poses(solution, k))
                 art.panels.set_verts(list(nodes))
                 art.trusses.set_segments(list(segments))
                 art.trusses.set_color(cm(norm(strains)))
                 ax.set_title(f"{head}$t = {ts[k]:.1f}$")
                 mw.grab_frame()
+                if progress is not None:
+                    progress(done, len(idx))
         tmp.replace(path)
     finally:
         if tmp.exists():

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
+from .._format import DEGREES, ENERGY, FORCE, LENGTH, axis_label
 from ..compression import LIMIT_KINDS, PathEvent
 
 
@@ -104,17 +105,18 @@ def plot_compression(test, *, title: str | None = None) -> Figure:
     ax_e.plot(H, np.asarray(pts.energy)[0] + np.asarray(test.work) - np.asarray(test.released),
               ":", color="C1", label="$U_0$ + work of the press − released in snaps")
     ax_f.axhline(0.0, color="k", lw=0.5)
-    ax_f.set_ylabel(r"force $F$ ($k_a h_0$)")
-    ax_h.set_ylabel(r"module height $h_j$ ($h_0$)" if N > 1 else r"relative twist $\phi$ (deg)")
-    ax_e.set_ylabel(r"energy ($k_a h_0^2$)")
+    ax_f.set_ylabel(axis_label(r"force $F$", FORCE))
+    ax_h.set_ylabel(axis_label(r"module height $h_j$", LENGTH) if N > 1 else
+                    axis_label(r"relative twist $\phi$", DEGREES))
+    ax_e.set_ylabel(axis_label("energy", ENERGY))
     for ax in axes:
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize="small", loc="best")
     if locked:
         axes[3].axhline(0.0, color="k", lw=0.5)
-        axes[3].set_ylabel(r"torque $\tau$ ($k_a h_0^2$)")
-    axes[-1].set_xlabel(r"top-panel height $H$ ($h_0$)")
+        axes[3].set_ylabel(axis_label(r"torque $\tau$", ENERGY))
+    axes[-1].set_xlabel(axis_label(r"top-panel height $H$", LENGTH))
     if H[-1] < H[0]:
         axes[-1].invert_xaxis()
     fig.suptitle(title or f"compression test: {N} module(s), top twist {test.twist}")

@@ -11,6 +11,9 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
+from .._format import ANGLE, DEGREES, ENERGY, LENGTH, TIME, axis_label
+
+TIME_LABEL = axis_label("time $t$", TIME)
 _LEGEND = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
                fontsize="small", frameon=False)
 
@@ -21,7 +24,7 @@ def _angle(values, degrees: bool):
 
 
 def _unit(degrees: bool) -> str:
-    return "(deg)" if degrees else "(rad)"
+    return DEGREES if degrees else ANGLE
 
 
 def cumulative_twist(solution) -> np.ndarray:
@@ -56,9 +59,11 @@ def draw_heights(ax, solution, *, which: str = "panel", panels=None,
     top) selects some of them (default all)."""
     ts = np.asarray(solution.ts)
     if which == "panel":
-        values, name, label = np.asarray(solution.positions)[..., 2], "panel", "height $p_3$"
+        values, name = np.asarray(solution.positions)[..., 2], "panel"
+        label = axis_label("height $p_3$", LENGTH)
     elif which == "module":
-        values, name, label = np.asarray(solution.module_heights), "module", "module height"
+        values, name = np.asarray(solution.module_heights), "module"
+        label = axis_label("module height $h_j$", LENGTH)
     else:
         raise ValueError(f"which must be 'panel' or 'module', got {which!r}")
     _draw_columns(ax, ts, values, panels, name, label, legend)
@@ -82,10 +87,10 @@ def draw_twists(ax, solution, *, which: str = "panel", panels=None, degrees: boo
     ts = np.asarray(solution.ts)
     if which == "panel":
         values, name = _angle(cumulative_twist(solution), degrees), "panel"
-        label = f"absolute twist $\\gamma_j$ {_unit(degrees)}"
+        label = axis_label("absolute twist $\\gamma_j$", _unit(degrees))
     elif which == "module":
         values, name = _angle(solution.module_twists, degrees), "module"
-        label = f"relative twist $\\varphi_j$ {_unit(degrees)}"
+        label = axis_label("relative twist $\\varphi_j$", _unit(degrees))
     else:
         raise ValueError(f"which must be 'panel' or 'module', got {which!r}")
     _draw_columns(ax, ts, values, panels, name, label, legend)
@@ -98,7 +103,7 @@ def draw_lateral(ax, solution, *, panel: int = -1, legend: bool = True) -> None:
     p = np.asarray(solution.positions)[:, j, :2]
     ax.plot(ts, p[:, 0], color="C0", label="$p_1$")
     ax.plot(ts, p[:, 1], color="C3", ls="--", label="$p_2$")
-    ax.set_ylabel(f"panel {j + 1}: $p_1$, $p_2$")
+    ax.set_ylabel(axis_label(f"panel {j + 1}: $p_1$, $p_2$", LENGTH))
     ax.grid(alpha=0.3)
     if legend:
         ax.legend(**_LEGEND)
@@ -112,7 +117,7 @@ def draw_tilts(ax, solution, *, panel: int = -1, degrees: bool = True,
     e = _angle(np.asarray(solution.euler)[:, j, 1:], degrees)
     ax.plot(ts, e[:, 0], color="C0", label=r"$\beta$")
     ax.plot(ts, e[:, 1], color="C3", ls="--", label=r"$\alpha$")
-    ax.set_ylabel(f"panel {j + 1}: tilts {_unit(degrees)}")
+    ax.set_ylabel(axis_label(f"panel {j + 1}: tilts", _unit(degrees)))
     ax.grid(alpha=0.3)
     if legend:
         ax.legend(**_LEGEND)
@@ -126,7 +131,7 @@ def draw_energy(ax, solution) -> None:
     ax.plot(ts, E, color="k")
     if np.all(E > 0):
         ax.set_yscale("log")
-    ax.set_ylabel("total energy")
+    ax.set_ylabel(axis_label("total energy", ENERGY))
     ax.grid(alpha=0.3)
 
 
@@ -154,7 +159,7 @@ def plot_time_series(solution, title: str | None = None, degrees: bool = True) -
         draw_lateral(axes[2], solution)
         draw_tilts(axes[3], solution, degrees=degrees)
         draw_energy(axes[4], solution)
-    axes[-1].set_xlabel("time $t$")
+    axes[-1].set_xlabel(TIME_LABEL)
     if title:
         fig.suptitle(title)
     return fig

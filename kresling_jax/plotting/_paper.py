@@ -13,8 +13,9 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from .._format import ENERGY, FREQUENCY, LENGTH, axis_label
 from ..statics import REGION_NAMES, energy_path, stable_states
-from ._dynamics import draw_heights, draw_lateral, draw_tilts, draw_twists
+from ._dynamics import TIME_LABEL, draw_heights, draw_lateral, draw_tilts, draw_twists
 from ._statics import _shade_regions
 
 
@@ -98,8 +99,8 @@ def plot_energy_curves(mods, *, heights=None, states=None, ncols: int = 3) -> Fi
         region = REGION_NAMES[int(st.region) - 1]
         ax.set_title(f"$\\delta_0 = {np.degrees(float(mod.delta0)):.0f}°$: region {region}",
                      fontsize=10)
-        ax.set_xlabel("height $p_3$")
-        ax.set_ylabel("$E(p_3)$")
+        ax.set_xlabel(axis_label("height $p_3$", LENGTH))
+        ax.set_ylabel(axis_label("energy $E(p_3)$", ENERGY))
         ax.grid(alpha=0.3)
     for ax in axes[len(mods):]:
         ax.set_axis_off()
@@ -121,7 +122,7 @@ def plot_deployment(solutions, titles, *, degrees: bool = True) -> Figure:
         draw_heights(axes[0, c], sol, which="module", legend=last)
         draw_twists(axes[1, c], sol, which="module", degrees=degrees, legend=False)
         axes[0, c].set_title(name, fontsize=10)
-        axes[1, c].set_xlabel("time $t$")
+        axes[1, c].set_xlabel(TIME_LABEL)
     return fig
 
 
@@ -144,7 +145,7 @@ def plot_panel_motion(solutions, titles, *, panel: int = -1, degrees: bool = Tru
         draw_twists(axes[2, c], sol, panels=[panel], degrees=degrees, legend=False)
         draw_tilts(axes[3, c], sol, panel=panel, degrees=degrees, legend=last)
         axes[0, c].set_title(name, fontsize=10)
-        axes[-1, c].set_xlabel("time $t$")
+        axes[-1, c].set_xlabel(TIME_LABEL)
     return fig
 
 
@@ -172,7 +173,7 @@ def plot_modal_branches(values_deg, freqs_A, freqs_B, *, names=None, states=None
         ax.plot(x, fa[:, i], color="C0", label=f"A: {name}", **style)
         ax.plot(x, fb[:, i], color="C3", label=f"B: {name}", **style)
     ax.set_xlabel(r"$\delta_0$ (deg)")
-    ax.set_ylabel(r"natural frequency $\omega$")
+    ax.set_ylabel(axis_label(r"angular natural frequency $\omega$", FREQUENCY))
     ax.grid(alpha=0.3)
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
     return fig

@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
+from .._format import DEGREES, DIMENSIONLESS, FREQUENCY, axis_label
+
 
 def plot_response(transmissibility, nonlinear=None, *, title: str | None = None,
                   label: str = "linear", fig: Figure | None = None) -> Figure:
@@ -41,9 +43,10 @@ def plot_response(transmissibility, nonlinear=None, *, title: str | None = None,
             sel = ok[i]
             ax.loglog(wn[sel], ratio[i][sel], "o", ms=4, mfc="none", color=f"C{i + 1}",
                       label=f"simulated, amplitude {amp:.3g} ({nonlinear.sweep})")
-    ax.set_ylabel(f"|T| ({tr.direction.replace('_', '-')}, top panel / base)")
-    axp.set_ylabel("phase (deg)")
-    axp.set_xlabel("angular frequency Ω (rad per time unit, sqrt(k_a/m))")
+    ax.set_ylabel(axis_label(f"|T|, {tr.direction.replace('_', '-')}: top panel / base",
+                             DIMENSIONLESS))
+    axp.set_ylabel(axis_label("phase", DEGREES))
+    axp.set_xlabel(axis_label("angular frequency Ω", FREQUENCY))
     for a in (ax, axp):
         a.grid(alpha=0.3, which="both")
     ax.legend(fontsize="small", frameon=False)

@@ -1,4 +1,5 @@
-"""Figures of the quasi-static and modal analysis (docs/model.md, "The paper's scenes", scenes 1, 2 and 7).
+"""Figures of the quasi-static and modal analysis (docs/model.md, "The paper's scenes",
+scenes 1, 2 and 7).
 
 Every function returns a `matplotlib.figure.Figure` (no pyplot state). Twists and ``δ0`` are
 drawn in degrees.
@@ -7,8 +8,10 @@ drawn in degrees.
 from __future__ import annotations
 
 import numpy as np
+from matplotlib import patheffects
 from matplotlib.figure import Figure
 
+from .._format import DEGREES, DIMENSIONLESS, ENERGY, FREQUENCY, LENGTH, axis_label
 from ..statics import REGION_NAMES, energy_landscape, energy_path
 
 _REGION_COLOURS = ("#dddddd", "#fde0c5", "#c6e2f5", "#d4f0c0")
@@ -17,8 +20,33 @@ _REGION_COLOURS = ("#dddddd", "#fde0c5", "#c6e2f5", "#d4f0c0")
 def _design_axis(values, param: str):
     values = np.asarray(values)
     if param == "delta0":
-        return np.degrees(values), r"$\delta_0$ (deg)"
-    return values, r"$R_0$"
+        return np.degrees(values), axis_label(r"$\delta_0$", DEGREES)
+    return values, axis_label(r"$R_0$", LENGTH)
+
+
+HEIGHT_LABEL = axis_label("height $p_3$", LENGTH)
+# A dark line with a white rim: visible on the light and on the dark end of a colour map.
+HALO = [patheffects.withStroke(linewidth=3.0, foreground="white")]
+
+
+def _level_colorbar(fig, cs, ax, label: str, max_ticks: int = 7):
+    """A colour bar of filled contours whose ticks are at most `max_ticks` of the levels,
+    evenly spread along the bar, each label (two significant digits) distinct from its
+    neighbours: quantile levels crowd near the minimum, and every level at three decimals
+    repeated ``0.000`` there."""
+    cbar = fig.colorbar(cs, ax=ax, label=label)
+    levels = np.asarray(cs.levels, float)
+    scale = float(np.max(np.abs(levels))) or 1.0
+    ticks, labels = [], []
+    for k in np.unique(np.round(np.linspace(0, len(levels) - 1, max_ticks)).astype(int)):
+        v = float(levels[k])
+        text = "0" if abs(v) < 1e-9 * scale else f"{v:.2g}"
+        if labels and text == labels[-1]:
+            continue
+        ticks.append(v)
+        labels.append(text)
+    cbar.set_ticks(ticks, labels=labels)
+    return cbar
 
 
 def plot_landscape(mod, heights=None, twists=None, *, path_heights=None) -> Figure:
@@ -41,11 +69,11 @@ def plot_landscape(mod, heights=None, twists=None, *, path_heights=None) -> Figu
     levels = np.quantile(E, np.linspace(0.0, 0.9, 30))
     cs = ax.contourf(heights, np.degrees(twists - d0), E.T, levels=np.unique(levels),
                      cmap="viridis", extend="max")
-    fig.colorbar(cs, ax=ax, label="strain energy $U$")
+    _level_colorbar(fig, cs, ax, axis_label("strain energy $U$", ENERGY))
     ax.plot(np.asarray(path.height), np.degrees(np.asarray(path.gamma)), "w-", lw=2,
             label=r"minimum-energy path $\gamma^*(p_3)$")
-    ax.set_xlabel("height $p_3$")
-    ax.set_ylabel(r"twist $\gamma$ (deg)")
+    ax.set_xlabel(HEIGHT_LABEL)
+    ax.set_ylabel(axis_label(r"twist $\gamma$", DEGREES))
     ax.set_title(rf"$n={mod.n}$, $R_0={float(mod.R0):.3g}$, $\delta_0={np.degrees(d0):.1f}°$")
     ax.legend(loc="upper right", fontsize="small")
     return fig
@@ -59,8 +87,8 @@ def plot_strains(path) -> Figure:
     ax.plot(h, np.asarray(path.strain_vertical), label=r"vertical $\Delta a/a_0$")
     ax.plot(h, np.asarray(path.strain_diagonal), label=r"diagonal $\Delta b/b_0$")
     ax.axhline(0.0, color="k", lw=0.5)
-    ax.set_xlabel("height $p_3$")
-    ax.set_ylabel("strain")
+    ax.set_xlabel(HEIGHT_LABEL)
+    ax.set_ylabel(axis_label("truss strain", DIMENSIONLESS))
     ax.legend()
     ax.grid(alpha=0.3)
     return fig
@@ -102,12 +130,12 @@ def plot_energy_vs_design(values, heights, energies, states, param: str = "delta
     ax = fig.subplots()
     levels = np.unique(np.quantile(E, np.linspace(0.0, 0.95, 30)))
     cs = ax.contourf(x, np.asarray(heights), E.T, levels=levels, cmap="magma_r", extend="max")
-    fig.colorbar(cs, ax=ax, label=r"$E(p_3)$")
+    _level_colorbar(fig, cs, ax, axis_label(r"energy on the path $E(p_3)$", ENERGY))
     ax.plot(x, np.asarray(states.extended_height), "b-", lw=2, label="stress-free state")
     other = np.where(np.asarray(states.has_other), np.asarray(states.other_height), np.nan)
     ax.plot(x, other, "c-", lw=2, label="other stable state")
     saddle = np.where(np.asarray(states.has_other), np.asarray(states.saddle_height), np.nan)
-    ax.plot(x, saddle, "w--", lw=1, label="saddle")
+    ax.plot(x, saddle, "k--", lw=1.4, path_effects=HALO, label="saddle")
     if boundaries is not None:
         bx, _ = _design_axis(boundaries.value, param)
         for b in np.atleast_1d(bx):
@@ -119,7 +147,7 @@ def plot_energy_vs_design(values, heights, energies, states, param: str = "delta
                 transform=ax.get_xaxis_transform(), ha="center", va="top", weight="bold",
                 bbox=dict(boxstyle="round", fc="white", alpha=0.8, lw=0))
     ax.set_xlabel(label)
-    ax.set_ylabel("height $p_3$")
+    ax.set_ylabel(HEIGHT_LABEL)
     ax.legend(loc="lower left", fontsize="small")
     return fig
 
@@ -134,25 +162,34 @@ def plot_compaction(values, states, param: str = "delta0") -> Figure:
     _shade_regions(ax, x, states.region)
     ax.plot(x, eta, "k.-")
     ax.set_xlabel(label)
-    ax.set_ylabel(r"compaction ratio $\eta = h_c/h_d$")
+    ax.set_ylabel(axis_label(r"compaction ratio $\eta = h_c/h_d$", DIMENSIONLESS))
     ax.set_ylim(-0.02, 1.05)
     return fig
 
 
 def plot_modal(sweep, param: str = "delta0", states=None) -> Figure:
     """Lowest axial and off-axis frequencies over a design sweep on both stable branches
-    (a `kresling_jax.modes.ModalSweep`; docs/model.md, "The paper's scenes", scene 7). Regions shaded if `states`."""
+    (a `kresling_jax.modes.ModalSweep`; docs/model.md, "The paper's scenes", scene 7). Regions
+    shaded if `states`. Where a branch's state is unstable (`stable_A`/`stable_B` False: the
+    flat state of region II tilts), its axial frequency is drawn dotted and thin (its off-axis
+    one is NaN there). The legend sits to the right of the axes, clear of the region names."""
     x, label = _design_axis(sweep.values, param)
-    fig = Figure(figsize=(7, 4.5), layout="constrained")
+    fig = Figure(figsize=(8.2, 4.5), layout="constrained")
     ax = fig.subplots()
     if states is not None:
         _shade_regions(ax, x, states.region)
-    ax.plot(x, np.asarray(sweep.axial_A), "b-", label="A (stress-free), axial")
-    ax.plot(x, np.asarray(sweep.off_axis_A), "b--", label="A, off-axis")
-    ax.plot(x, np.asarray(sweep.axial_B), "r-", label="B (other state), axial")
-    ax.plot(x, np.asarray(sweep.off_axis_B), "r--", label="B, off-axis")
+    for branch, colour, name in (("A", "b", "A (stress-free)"), ("B", "r", "B (other state)")):
+        axial = np.asarray(getattr(sweep, f"axial_{branch}"))
+        stable = np.asarray(getattr(sweep, f"stable_{branch}"), bool)
+        unstable = np.asarray(getattr(sweep, f"valid_{branch}"), bool) & ~stable
+        ax.plot(x, np.where(stable, axial, np.nan), f"{colour}-", label=f"{name}, axial")
+        ax.plot(x, np.asarray(getattr(sweep, f"off_axis_{branch}")), f"{colour}--",
+                label=f"{branch}, off-axis")
+        if np.any(unstable):
+            ax.plot(x, np.where(unstable, axial, np.nan), f"{colour}:", lw=1.2,
+                    label=f"{branch}, axial: {branch} unstable (tilts)")
     ax.set_xlabel(label)
-    ax.set_ylabel(r"natural frequency $\omega$")
-    ax.legend(fontsize="small")
+    ax.set_ylabel(axis_label(r"angular natural frequency $\omega$", FREQUENCY))
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
     ax.grid(alpha=0.3)
     return fig

@@ -35,6 +35,12 @@ SUMMARIES = {
     "compress": "quasi-static compression test: force-displacement curve and snaps",
     "response": "frequency response of one module to base motion (transmissibility)",
 }
+# The rule of --json, the same in every command: stdout holds one JSON object (warnings and
+# progress go to stderr), and files are written only into a directory given with --out.
+JSON_HELP = ("print one JSON object on stdout instead of the text report; with --json, files "
+             "are written only into a directory given with --out")
+JSON_HELP_NO_FILES = ("print one JSON object on stdout instead of the text report (this "
+                      "command writes no files)")
 _COMMANDS = tuple(SUMMARIES)
 # Subcommands that run no numerics (no jax import, no compilation cache).
 _LIGHT = ("scenes",)
@@ -124,8 +130,11 @@ def _call(args) -> int:
     try:
         return int(args.func(args) or 0)
     except (ValueError, TypeError, OSError, KeyError) as err:
+        from ._words import in_option_words
+
         _discard_empty_out(args)
-        print(f"kresling {args.command}: error: {err}", file=sys.stderr)
+        print(f"kresling {args.command}: error: {in_option_words(args.command, str(err))}",
+              file=sys.stderr)
         return 2
 
 

@@ -153,6 +153,13 @@ def _nan_to_none(v):
     return None if isinstance(v, float) and not np.isfinite(v) else v
 
 
+def wants_files(args) -> bool:
+    """Whether the command writes its files: always without ``--json`` (into ``--out`` or its
+    default directory), with ``--json`` only into an ``--out`` given (the rule of
+    `kresling_jax.cli.JSON_HELP`)."""
+    return not args.json or getattr(args, "out", None) is not None
+
+
 def print_json(obj) -> None:
     json.dump(to_jsonable(obj), sys.stdout, allow_nan=False)
     sys.stdout.write("\n")

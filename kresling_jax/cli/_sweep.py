@@ -18,6 +18,7 @@ from .._runtime.batching import sweep
 from ..geometry import module
 from ..modes import ModalSweep, modal_sweep
 from ..statics import REGION_NAMES, StableStates, energy_map, stability_sweep
+from . import JSON_HELP
 from ._common import (
     FINITE,
     add_design_options,
@@ -58,7 +59,7 @@ def add_sweep_options(p: argparse.ArgumentParser) -> None:
                    help="number of designs, >= 2 (default 300)")
     add_design_options(p, delta0=53.0,
                        delta0_help="stress-free twist in degrees when sweeping R0")
-    p.add_argument("--json", action="store_true", help="print one JSON object, write no files")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.add_argument("--out", default=None, help="output directory (default runs/CMD/TIMESTAMP)")
     p.add_argument("--force", action="store_true", help="overwrite results already in --out")
     p.add_argument("--precision", choices=("f64", "f32"), default="f64",

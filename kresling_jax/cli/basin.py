@@ -47,7 +47,7 @@ from ..basins import (
     basin_map,
 )
 from ..basins._store import _ChunkStore
-from . import SUMMARIES
+from . import JSON_HELP, SUMMARIES
 from ._common import (
     COMPRESSION,
     FINITE,
@@ -134,7 +134,7 @@ def register(sub) -> None:
                    "several processes)")
     p.add_argument("--out", required=True, help="output directory (resumed if it holds chunks "
                    "of the same map)")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.add_argument("--progress", action="store_true", help="progress line on stderr")
     g = p.add_argument_group("several processes (all three or none; docs/launch.md)")
     g.add_argument("--coordinator", metavar="HOST:PORT", default=None,

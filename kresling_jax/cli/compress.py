@@ -23,7 +23,7 @@ from .. import _io
 from .._presets import _CONTACT
 from ..compression import TWIST_FIXTURES, compression_test, default_stop
 from ..geometry import chain, module
-from . import SUMMARIES
+from . import JSON_HELP, SUMMARIES
 from ._common import (
     FINITE,
     NONNEGATIVE,
@@ -35,6 +35,7 @@ from ._common import (
     print_json,
     timestamped,
     to_jsonable,
+    wants_files,
     warn,
     warn_if_radians,
 )
@@ -123,8 +124,7 @@ def register(sub) -> None:
     p.add_argument("--no-contact", action="store_true",
                    help="no panel contact (k_c = 0): the bare truss model, in which a module "
                    "can be pressed through the flat state")
-    p.add_argument("--json", action="store_true",
-                   help="print one JSON object (files only with --out)")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.add_argument("--out", default=None,
                    help="output directory for compress.npz, compress.json and compress.png "
                    "(default runs/compress/TIMESTAMP unless --json)")
@@ -283,9 +283,7 @@ def _contact_words(data) -> str:
 
 def _run(args) -> int:
     _check_heights(args, build_chain(args))  # the arguments, before --out is made
-    out = None
-    if args.out is not None or not args.json:
-        out = output_dir(args, timestamped("compress"))
+    out = output_dir(args, timestamped("compress")) if wants_files(args) else None
     ch, test, data = summary(args)
     _warnings(args, data)
     if out is not None:

@@ -9,7 +9,7 @@ import numpy as np
 from .._format import gradient_unit
 from ..design import QUANTITIES, QUANTITY_INFO, USES_COMPRESSION, value_and_grad
 from ..geometry import module
-from . import SUMMARIES
+from . import JSON_HELP_NO_FILES, SUMMARIES
 from ._common import (
     COMPRESSION,
     POSITIVE,
@@ -51,7 +51,7 @@ def register(sub) -> None:
                    "in (0, 2] (default 0.5)")
     p.add_argument("--t1", type=POSITIVE, default=None, help="deployed_height: final time, "
                    "> 0 (default 30)")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--json", action="store_true", help=JSON_HELP_NO_FILES)
     p.add_argument("--precision", choices=("f64", "f32"), default="f64",
                    help="floating-point precision (default f64)")
     p.set_defaults(func=_run)

@@ -10,7 +10,7 @@ import numpy as np
 
 from .. import _io
 from . import SUMMARIES
-from ._common import print_json, to_jsonable
+from ._common import print_json, to_jsonable, wants_files
 from ._sweep import (
     add_sweep_parser,
     modes_of,
@@ -39,9 +39,17 @@ def _branch(freq, valid):
     return [float(f) if v and np.isfinite(f) else None for f, v in zip(freq, valid)]
 
 
+def branch_states(data: dict) -> list[str]:
+    """Per design, what the JSON says of branch B: ``"stable"``, ``"unstable"`` (a state with
+    ``B.stable`` false: stable along the path, unstable to tilting; its off-axis frequency is
+    null) or ``"none"`` (no other state, ``B.height`` null)."""
+    return ["none" if h is None else "stable" if st else "unstable"
+            for h, st in zip(data["B"]["height"], data["B"]["stable"])]
+
+
 def _run(args) -> int:
     base, values, shown = sweep_setup(args)
-    out = None if args.json else out_dir(args, "modal")
+    out = out_dir(args, "modal") if wants_files(args) else None
     states = states_of(args.param, values, base)
     ms = modes_of(args.param, values, base, states)
     va, vb = np.asarray(ms.valid_A), np.asarray(ms.valid_B)
@@ -60,9 +68,33 @@ def _run(args) -> int:
               "height": _branch(np.asarray(ms.height_B), vb),
               "stable": np.asarray(ms.stable_B)},
     }
+    if out is not None:
+        _save(args, out, base, ms, states, data)
     if args.json:
         print_json(data)
         return 0
+    print(f"{len(shown)} designs -> {out}")
+    print(f"frequencies: {FREQUENCY_UNIT}; A = stress-free state, B = other stable state, "
+          "- = none or unstable; B state: stable, none, or unstable (stable along the path, "
+          "unstable to tilting: B.stable false in modal.json)")
+    name = f"{args.param} ({'deg' if args.param == 'delta0' else 'h0'})"
+    print(f"{name:>12} {'A axial':>9} {'A off':>9} {'B axial':>9} {'B off':>9}  B state")
+    step = 1 if len(shown) <= MAX_ROWS else -(-len(shown) // MAX_ROWS)
+    rows = range(0, len(shown), step)
+    marks = branch_states(data)
+    for i in rows:
+        row = [data["A"]["axial"][i], data["A"]["off_axis"][i], data["B"]["axial"][i],
+               data["B"]["off_axis"][i]]
+        cells = " ".join(f"{x:>9.4f}" if x is not None else f"{'-':>9}" for x in row)
+        print(f"{shown[i]:>12.4f} {cells}  {marks[i]}")
+    if len(rows) < len(shown):
+        print(f"(showed {len(rows)} of {len(shown)} rows, one every {step} designs; "
+              f"{len(shown) - len(rows)} left out: every row is in modal.json)")
+    return 0
+
+
+def _save(args, out, base, ms, states, data) -> None:
+    """modal.json, modal.npz and modal.png."""
     from ..plotting import plot_modal
 
     _io.save_json(out / "modal.json", to_jsonable(data))
@@ -76,19 +108,3 @@ def _run(args) -> int:
         "branch A the stress-free state, branch B the other stable state (NaN: none or "
         "unstable)", param=args.param, base=_io.module_metadata(base))
     _io.save_figure(out / "modal.png", plot_modal(ms, args.param, states))
-    print(f"{len(shown)} designs -> {out}")
-    print(f"frequencies: {FREQUENCY_UNIT}; A = stress-free state, B = other stable state, "
-          "- = none or unstable")
-    name = f"{args.param} ({'deg' if args.param == 'delta0' else 'h0'})"
-    print(f"{name:>12} {'A axial':>9} {'A off':>9} {'B axial':>9} {'B off':>9}")
-    step = 1 if len(shown) <= MAX_ROWS else -(-len(shown) // MAX_ROWS)
-    rows = range(0, len(shown), step)
-    for i in rows:
-        row = [data["A"]["axial"][i], data["A"]["off_axis"][i], data["B"]["axial"][i],
-               data["B"]["off_axis"][i]]
-        cells = " ".join(f"{x:>9.4f}" if x is not None else f"{'-':>9}" for x in row)
-        print(f"{shown[i]:>12.4f} {cells}")
-    if len(rows) < len(shown):
-        print(f"(showed {len(rows)} of {len(shown)} rows, one every {step} designs; "
-              f"{len(shown) - len(rows)} left out: every row is in modal.json)")
-    return 0

@@ -34,7 +34,7 @@ from .._checks import (
     check_sides,
 )
 from ..geometry import module
-from . import SUMMARIES
+from . import JSON_HELP_NO_FILES, SUMMARIES
 from ._common import plain, print_json, warn
 
 if sys.version_info >= (3, 11):
@@ -59,7 +59,7 @@ def register(sub) -> None:
                        description=plain(__doc__.split("\n\n", 1)[1]),
                        formatter_class=__import__("argparse").RawDescriptionHelpFormatter)
     p.add_argument("problem", help="path to a problem .toml (see examples/)")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--json", action="store_true", help=JSON_HELP_NO_FILES)
     p.add_argument("--precision", choices=("f64", "f32"), default="f64",
                    help="floating-point precision (default f64)")
     p.set_defaults(func=_run)

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import _io
-from . import SUMMARIES
+from . import JSON_HELP, SUMMARIES
 from ._common import (
     add_design_options,
     add_solver_options,
@@ -69,7 +69,7 @@ def register(sub) -> None:
                    help="periods simulated per frequency (default 10)")
     p.add_argument("--measure-cycles", type=int, default=2,
                    help="last periods measured, even (default 2)")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.add_argument("--out", default=None,
                    help="write response.npz (self-describing), response.png and response.json "
                    "into this directory")

@@ -12,13 +12,15 @@ import numpy as np
 
 from .. import _io
 from ..scenes import DEFAULT_SCENE, MODEL_CHOICES, get_scene, run_scene
-from . import SUMMARIES
+from . import JSON_HELP, SUMMARIES
 from ._common import (
     POSITIVE,
     add_solver_options,
     count,
     output_dir,
     print_json,
+    to_jsonable,
+    wants_files,
     warn,
     warn_if_radians,
 )
@@ -34,7 +36,7 @@ def register(sub) -> None:
     p.add_argument("--out", default=None,
                    help="output directory (default: a new runs/SCENE/TIMESTAMP directory)")
     p.add_argument("--force", action="store_true", help="overwrite results already in --out")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.add_argument("--model", choices=MODEL_CHOICES, default="auto",
                    help="auto (default: axial when the scene is axisymmetric), axial or full")
     p.add_argument("--t1", type=POSITIVE, default=None,
@@ -48,15 +50,59 @@ def register(sub) -> None:
                    help="cap on the duration with --until-decided (default 10000)")
     p.add_argument("--animate", action="store_true",
                    help="also write animation.gif, a 3D animation of the trajectory (at most "
-                   "about 100 frames; trusses coloured by strain)")
+                   "about 100 frames; trusses coloured by strain; a frame k/K line on stderr "
+                   "while it draws)")
+    p.add_argument("--frame-size", type=frame_size, default=DEFAULT_FRAME, metavar="WxH",
+                   help="size of the animation's frames in pixels, e.g. 960x1080 (default "
+                   f"{DEFAULT_FRAME[0]}x{DEFAULT_FRAME[1]}; the drawing scales with the height)")
     add_solver_options(p)
     p.set_defaults(func=_run)
+
+
+DEFAULT_FRAME = (320, 360)  # pixels of an animation frame (4 x 4.5 inches at 80 dpi)
+FRAME_HEIGHT_INCHES = 4.5  # the frame's drawing is laid out at this height, then scaled
+MAX_FRAME_PIXELS = 4096
+
+
+def frame_size(text: str) -> tuple[int, int]:
+    """An argparse type: ``WxH``, two pixel counts in ``[16, 4096]``."""
+    w, sep, h = text.lower().partition("x")
+    try:
+        size = (int(w), int(h)) if sep else None
+    except ValueError:
+        size = None
+    if size is None or not all(16 <= v <= MAX_FRAME_PIXELS for v in size):
+        raise argparse.ArgumentTypeError(f"must be WxH, two pixel counts in [16, "
+                                         f"{MAX_FRAME_PIXELS}] (e.g. 960x1080), got {text!r}")
+    return size
+
+
+def _frame_progress(stream=None):
+    """``progress(k, K)`` for `kresling_jax.plotting.animate`: on a terminal one line
+    ``kresling run: animation frame k/K`` rewritten in place, elsewhere a line at every tenth
+    of the frames."""
+    stream = sys.stderr if stream is None else stream
+    tty = stream.isatty()
+
+    def report(k: int, total: int) -> None:
+        line = f"kresling run: animation frame {k}/{total}"
+        if tty:
+            stream.write(f"\r{line}" + ("\n" if k == total else ""))
+        elif k == total or 10 * k // total > 10 * (k - 1) // total:
+            stream.write(line + "\n")
+        stream.flush()
+
+    return report
 
 
 def _run(args) -> int:
     sc = get_scene(args.scene)
     _warn_scene(args, sc)
-    out = output_dir(args, Path("runs") / sc.name / time.strftime("%Y%m%d-%H%M%S"))
+    if args.animate and not wants_files(args):
+        raise ValueError("--animate writes animation.gif into --out: with --json, give --out DIR")
+    out = None
+    if wants_files(args):
+        out = output_dir(args, Path("runs") / sc.name / time.strftime("%Y%m%d-%H%M%S"))
     t0 = time.perf_counter()
     res = run_scene(sc, model=args.model, solver=args.solver, rtol=args.rtol, atol=args.atol,
                     precision=args.precision, max_steps=args.max_steps, t1=args.t1,
@@ -91,10 +137,26 @@ def _run(args) -> int:
         "precision": args.precision,
         "until_decided": bool(args.until_decided),
         "wall_time_s": wall,
-        "out": str(out),
+        "out": None if out is None else str(out),
     }
     rate = float(facts["final_max_rate"])
     summary["final_max_rate"] = rate
+    if out is not None:
+        _save(args, out, res, summary)
+    if args.json:
+        print_json(summary)
+    else:
+        _print_summary(summary)
+    _warn_unsettled(args, res, rate)
+    if not summary["ok"]:
+        print(f"kresling run: error: {_failure_advice(summary, args)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _save(args, out: Path, res, summary: dict) -> None:
+    """trajectory.npz, trajectory.png, animation.gif (with --animate) and summary.json."""
+    sc, sol = res.scene, res.solution
     arrays = dict(ts=sol.ts, positions=sol.positions, euler_rad=sol.euler,
                   velocities=sol.velocities, omegas=sol.omegas,
                   module_heights=sol.module_heights, module_twists_rad=sol.module_twists,
@@ -113,20 +175,12 @@ def _run(args) -> int:
     if args.animate:
         from ..plotting import animate
 
-        animate(sol, res.scene.chain, out / "animation.gif",
-                every=max(1, len(sol.ts) // 100), title=sc.name)
-    from ._common import to_jsonable
-
+        w, h = args.frame_size
+        dpi = h / FRAME_HEIGHT_INCHES
+        animate(sol, sc.chain, out / "animation.gif", every=max(1, len(sol.ts) // 100),
+                title=sc.name, dpi=dpi, figsize=(w / dpi, FRAME_HEIGHT_INCHES),
+                progress=_frame_progress())
     _io.save_json(out / "summary.json", to_jsonable(summary))
-    if args.json:
-        print_json(summary)
-    else:
-        _print_summary(summary)
-    _warn_unsettled(args, res, rate)
-    if not summary["ok"]:
-        print(f"kresling run: error: {_failure_advice(summary, args)}", file=sys.stderr)
-        return 1
-    return 0
 
 
 def _failure_advice(s: dict, args) -> str:

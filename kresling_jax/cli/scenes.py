@@ -6,12 +6,12 @@ import json
 import sys
 
 from .._presets import DEFAULT_SCENE, PRESET_CONVENTIONS, list_scenes
-from . import SUMMARIES
+from . import JSON_HELP_NO_FILES, SUMMARIES
 
 
 def register(sub) -> None:
     p = sub.add_parser("scenes", help=SUMMARIES["scenes"])
-    p.add_argument("--json", action="store_true", help="print a JSON object instead")
+    p.add_argument("--json", action="store_true", help=JSON_HELP_NO_FILES)
     p.set_defaults(func=_run)
 
 

@@ -10,7 +10,7 @@ import numpy as np
 from .. import _io
 from ..statics import region_boundaries
 from . import SUMMARIES
-from ._common import print_json, to_jsonable, warn
+from ._common import print_json, to_jsonable, wants_files, warn
 from ._sweep import (
     ENERGY_HEIGHTS,
     add_sweep_parser,
@@ -84,12 +84,24 @@ def _warnings(args, states, data) -> None:
 
 def _run(args) -> int:
     setup = sweep_setup(args)
-    out = None if args.json else out_dir(args, "stability")
+    out = out_dir(args, "stability") if wants_files(args) else None
     base, values, states, bounds, data = summary(args, setup)
     _warnings(args, states, data)
+    if out is not None:
+        _save(args, out, base, values, states, bounds, data)
     if args.json:
         print_json(data)
         return 0
+    unit = "deg" if args.param == "delta0" else ""
+    print(f"{len(data['values'])} designs in {data['sweep_seconds']:.2f} s -> {out}")
+    print(f"{'boundary (' + args.param + ')':>20}  from  to")
+    for b in data["boundaries"]:
+        print(f"{b['value']:>17.3f} {unit:<3} {b['from']:>4}  {b['to']}")
+    return 0
+
+
+def _save(args, out, base, values, states, bounds, data) -> None:
+    """stability.json, stability.npz, energy_vs_design.png and compaction.png."""
     from ..plotting import plot_compaction, plot_energy_vs_design
 
     hmax = max(2.0, 1.2 * float(np.max(np.asarray(states.other_height))))
@@ -115,9 +127,3 @@ def _run(args) -> int:
     _io.save_figure(out / "energy_vs_design.png",
                     plot_energy_vs_design(values, heights, energies, states, args.param, bounds))
     _io.save_figure(out / "compaction.png", plot_compaction(values, states, args.param))
-    unit = "deg" if args.param == "delta0" else ""
-    print(f"{len(data['values'])} designs in {data['sweep_seconds']:.2f} s -> {out}")
-    print(f"{'boundary (' + args.param + ')':>20}  from  to")
-    for b in data["boundaries"]:
-        print(f"{b['value']:>17.3f} {unit:<3} {b['from']:>4}  {b['to']}")
-    return 0

@@ -184,7 +184,7 @@ def draw_chain(
         top = float(np.max(nodes[..., 2])) if zmax is None else float(zmax)
         _set_limits(ax, chain, max(top * 1.05, 0.1) if zmax is None else top)
     if colorbar:
-        ax.get_figure().colorbar(mappable, ax=ax, shrink=0.6, pad=0.1,
+        ax.get_figure().colorbar(mappable, ax=ax, shrink=0.6, pad=0.15,
                                  label=STRAIN_LABEL)
     return ChainArtists(panels, trusses, strains, mappable)
 
@@ -301,7 +301,7 @@ def animate(solution, chain, path, *, fps: int = 20, every: int = 1, dpi: int = 
     ax.view_init(elev=elev, azim=azim)
     art = draw_chain(ax, chain, solution_poses(solution, idx[0]), cmap=cmap, strain_limit=lim,
                      zmax=zmax)
-    fig.colorbar(art.mappable, ax=ax, shrink=0.6, pad=0.1, label=STRAIN_LABEL)
+    fig.colorbar(art.mappable, ax=ax, shrink=0.6, pad=0.15, label=STRAIN_LABEL)
     head = f"{title}: " if title else ""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.partial{path.suffix}")

@@ -12,7 +12,7 @@ from PIL import Image
 
 import kresling_jax as kj
 from kresling_jax import plotting
-from kresling_jax.cli import main
+from kresling_jax.cli import build_parser, main
 from kresling_jax.dynamics import axial_to_full
 from kresling_jax.plotting._chain3d import STRAIN_CMAP
 
@@ -130,8 +130,22 @@ def test_cli_run_animate_writes_gif(tmp_path, capsys):
                     "num_saves = 3\n")
     out_dir = tmp_path / "run"
     code = main(["run", str(toml), "--out", str(out_dir), "--json", "--animate",
-                 "--rtol", "1e-6", "--atol", "1e-8"])
+                 "--frame-size", "200x180", "--rtol", "1e-6", "--atol", "1e-8"])
     assert code == 0
-    json.loads(capsys.readouterr().out)
+    captured = capsys.readouterr()
+    json.loads(captured.out)
     with Image.open(out_dir / "animation.gif") as im:
-        assert im.format == "GIF" and im.n_frames == 3
+        assert im.format == "GIF" and im.n_frames == 3 and im.size == (200, 180)
+    # Progress on stderr (not a terminal here: a line per tenth of the frames, each of 3).
+    frames = [ln for ln in captured.err.splitlines() if "animation frame" in ln]
+    assert frames == [f"kresling run: animation frame {k}/3" for k in (1, 2, 3)]
+    # --json without --out writes no file, so there is nowhere to put the animation.
+    assert main(["run", str(toml), "--json", "--animate"]) == 2
+    assert "--animate writes animation.gif into --out" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("text", ["200", "200x", "10x100", "200x5000", "axb"])
+def test_cli_frame_size_is_checked_while_parsing(text, capsys):
+    with pytest.raises(SystemExit):
+        build_parser("run").parse_args(["run", "--animate", "--frame-size", text])
+    assert "argument --frame-size: must be WxH" in capsys.readouterr().err

@@ -267,10 +267,11 @@ def test_cli_modal_states_the_frequency_unit_and_every_row(tmp_path, capsys):
                  str(out)]) == 0
     text = capsys.readouterr().out.splitlines()
     assert "angular frequency omega (rad per time unit) in units of sqrt(k_a/m)" in text[1]
-    rows = [ln for ln in text if len(ln.split()) == 5 and ln.split()[0][0].isdigit()]
+    # value, four frequencies, and whether B is stable, unstable or none
+    rows = [ln for ln in text if len(ln.split()) == 6 and ln.split()[0][0].isdigit()]
     left_out = 60 - len(rows)
     assert 0 < left_out and f"{left_out} left out" in text[-1]
-    first = [float(v) if v != "-" else None for v in rows[0].split()]
+    first = [float(v) if v != "-" else None for v in rows[0].split()[:5]]
     saved = json.loads((out / "modal.json").read_text())
     assert first[0] == pytest.approx(10.0) and first[1] == pytest.approx(saved["A"]["axial"][0],
                                                                           abs=1e-4)

@@ -25,24 +25,23 @@ FREQUENCY = "sqrt(k_a/m) (angular frequency, rad per time unit)"
 EIGENVALUE = "k_a/m (squared angular frequency)"
 FRACTION = "(fraction of the stress-free height)"
 SECONDS = "s (wall clock)"
-FORCE = "k_a h0"
-DEGREES = "deg"
 
-# The same units as figures write them on an axis (matplotlib mathtext), after the quantity:
-# ``axis_label("height $p_3$", LENGTH)`` is ``"height $p_3$ ($h_0$)"``.
+# The nondimensional units as figures write them on an axis (matplotlib mathtext), by quantity
+# kind (the kinds of `kresling_jax.units.KINDS`, and the angles): see `axis_label`.
 AXIS_UNITS = {
-    LENGTH: r"$h_0$",
-    ENERGY: r"$k_a h_0^2$",
-    FORCE: r"$k_a h_0$",
-    STIFFNESS: r"$k_a$",
-    TIME: r"$\sqrt{m/k_a}$",
-    FREQUENCY: r"$\sqrt{k_a/m}$",
-    EIGENVALUE: r"$k_a/m$",
-    ANGULAR_RATE: r"rad per $\sqrt{m/k_a}$",
-    FRACTION: r"$h_0$",
-    DIMENSIONLESS: "dimensionless",
-    ANGLE: "rad",
-    DEGREES: "deg",
+    "length": r"$h_0$",
+    "force": r"$k_a h_0$",
+    "torque": r"$k_a h_0^2$",
+    "energy": r"$k_a h_0^2$",
+    "stiffness": r"$k_a$",
+    "time": r"$\sqrt{m/k_a}$",
+    "frequency": r"$\sqrt{k_a/m}$",
+    "angular_rate": r"rad per $\sqrt{m/k_a}$",
+    "eigenvalue": r"$k_a/m$",
+    "velocity": r"$h_0\sqrt{k_a/m}$",
+    "dimensionless": "dimensionless",
+    "angle": "rad",
+    "degrees": "deg",
 }
 
 UNITS_LEGEND = ("units: h0 = stress-free module height, k_a = vertical truss stiffness, "
@@ -57,9 +56,9 @@ def _short_unit(unit: str) -> str:
 
 
 def axis_label(quantity: str, unit: str) -> str:
-    """The label of a figure's axis: ``"quantity (unit)"``, a unit of this module (`LENGTH`,
-    `TIME`, `ENERGY`, `FORCE`, `FREQUENCY`, ...) written as `AXIS_UNITS` has it, any other
-    string (``"mm"``) as it is."""
+    """The label of a figure's axis, ``"quantity (unit)"``: `unit` a kind of `AXIS_UNITS`
+    (``"length"``, ``"time"``, ``"energy"``, ...) for its nondimensional unit, any other
+    string (a physical unit, ``"mm"``) as it is."""
     return f"{quantity} ({AXIS_UNITS.get(unit, unit)})"
 
 

@@ -21,14 +21,24 @@ from kresling_jax import _io, plotting
 from kresling_jax._format import AXIS_UNITS
 from kresling_jax.cli import JSON_HELP, JSON_HELP_NO_FILES, SUMMARIES, build_parser, main
 from kresling_jax.dynamics import axial_to_full
+from kresling_jax.units import KINDS
+from kresling_jax.units import units as physical_units
 
 _UNIT = re.compile(r"\(([^()]+)\)$")
 
 
-def _has_unit(label: str) -> bool:
-    """`label` ends with ``(UNIT)``, UNIT one of the model's units as axes write them."""
+PHYSICAL = {physical for _, physical in KINDS.values()} | {"deg"}
+
+
+def _has_unit(label: str, units=AXIS_UNITS.values()) -> bool:
+    """`label` ends with ``(UNIT)``, UNIT one of `units` (default: the model's units as axes
+    write them), and holds no other unit before it."""
     found = _UNIT.search(label.strip())
-    return found is not None and found.group(1) in AXIS_UNITS.values()
+    if found is None or found.group(1) not in units:
+        return False
+    rest = label.strip()[:found.start()].rstrip()
+    return _UNIT.search(rest) is None or _UNIT.search(rest).group(1) not in (
+        set(AXIS_UNITS.values()) | PHYSICAL)
 
 
 def _number(text: str) -> bool:
@@ -39,10 +49,11 @@ def _number(text: str) -> bool:
     return True
 
 
-def unlabelled(fig) -> list[str]:
-    """The axes of `fig` (``"axes K x: LABEL"``) whose label names no unit. Hidden axes (a tile
-    of rendered figures) are skipped, an x axis shared with a labelled one (stacked panels) is
-    labelled, and a colour bar of category names (the basin map's) needs no unit."""
+def unlabelled(fig, units=AXIS_UNITS.values()) -> list[str]:
+    """The axes of `fig` (``"axes K x: LABEL"``) whose label names none of `units` (`_has_unit`).
+    Hidden axes (a tile of rendered figures) are skipped, an x axis shared with a labelled one
+    (stacked panels) is labelled, and a colour bar of category names (the basin map's) needs no
+    unit."""
     bad = []
     for k, ax in enumerate(fig.axes):
         if not (ax.get_visible() and ax.axison):
@@ -52,7 +63,7 @@ def unlabelled(fig) -> list[str]:
             ticks = [t.get_text() for t in ax.get_yticklabels() + ax.get_xticklabels()]
             if any(t and not _number(t) for t in ticks):
                 continue  # categories
-            if not _has_unit(label):
+            if not _has_unit(label, units):
                 bad.append(f"axes {k} colour bar: {label!r}")
             continue
         names = ("x", "y", "z") if hasattr(ax, "get_zlabel") else ("x", "y")
@@ -61,7 +72,7 @@ def unlabelled(fig) -> list[str]:
             if name == "x" and not label:
                 siblings = ax.get_shared_x_axes().get_siblings(ax)
                 label = next((s.get_xlabel() for s in siblings if s.get_xlabel()), "")
-            if not _has_unit(label):
+            if not _has_unit(label, units):
                 bad.append(f"axes {k} {name}: {label!r}")
     return bad
 
@@ -76,6 +87,9 @@ def test_unlabelled_finds_an_axis_without_a_unit():
     assert unlabelled(fig) == ["axes 0 y: '|T| (axial, top panel / base)'"]
     ax.set_ylabel("energy ($k_a h_0^2$)")
     assert unlabelled(fig) == []
+    ax.set_xlabel("time $t$ (s)")
+    ax.set_ylabel("energy ($k_a h_0^2$) (mJ)")  # a unit converted twice
+    assert unlabelled(fig, PHYSICAL) == ["axes 0 y: 'energy ($k_a h_0^2$) (mJ)'"]
 
 
 # --------------------------------------------------------------------------------------------
@@ -177,6 +191,9 @@ def test_every_json_option_states_the_rule():
     for name, sub in subs.items():
         options = {o: a for a in sub._actions for o in a.option_strings}
         assert "--json" in options, name
+        if name == "view":  # its files (into RUN_DIR, or --out) are what it is for
+            assert options["--json"].help.startswith(JSON_HELP_NO_FILES.split(" (")[0])
+            continue
         expected = JSON_HELP if "--out" in options else JSON_HELP_NO_FILES
         assert options["--json"].help == expected, name
 
@@ -260,6 +277,12 @@ def test_every_plotting_function_labels_its_axes_with_units(runs, written):
                                                              freqs("B"))
     for name, fig in figures.items():
         assert unlabelled(fig) == [], name
+    # In physical units: each axis says its unit once (the nondimensional one replaced).
+    u = physical_units(length_mm=50.0, stiffness_N_per_m=200.0, mass_g=5.0)
+    fig = plotting.plot_time_series(sols["full"], units=u)
+    assert unlabelled(fig, PHYSICAL) == []
+    assert [ax.get_ylabel().rsplit("(", 1)[1] for ax in fig.axes] == [
+        "mm)", "deg)", "mm)", "deg)", "mJ)"]
 
 
 def test_energy_colour_bar_ticks_are_distinct_and_the_saddle_is_dark(written):

@@ -149,6 +149,7 @@ assert gc.get_freeze_count() > 0
 """
 
 
+@pytest.mark.smoke
 def test_second_process_skips_tracing(tmp_path):
     cache_root = tmp_path / "cache"
     # The command line's error mode, set before equinox is imported (the second process

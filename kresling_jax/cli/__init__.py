@@ -34,9 +34,13 @@ SUMMARIES = {
     "grad": "value and gradient of a design quantity",
     "compress": "quasi-static compression test: force-displacement curve and snaps",
     "response": "frequency response of one module to base motion (transmissibility)",
+    "view": "a run's 3D view to turn in a browser (trajectory.html), or its FOLD file",
+    "calibrate": "fit k_a and r_k (and the damping) to a measured test of one module",
+    "pattern": "flat crease pattern to cut and fold (SVG, DXF), at physical size with --units",
 }
 # The rule of --json, the same in every command: stdout holds one JSON object (warnings and
-# progress go to stderr), and files are written only into a directory given with --out.
+# progress go to stderr), and files are written only where the command line names a place
+# (--out; kresling view's RUN_DIR), never into a default runs/CMD/TIMESTAMP.
 JSON_HELP = ("print one JSON object on stdout instead of the text report; with --json, files "
              "are written only into a directory given with --out")
 JSON_HELP_NO_FILES = ("print one JSON object on stdout instead of the text report (this "
@@ -129,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
 def _call(args) -> int:
     try:
         return int(args.func(args) or 0)
-    except (ValueError, TypeError, OSError, KeyError) as err:
+    except (ValueError, TypeError, OSError, KeyError, ImportError) as err:
         from ._words import in_option_words
 
         _discard_empty_out(args)

@@ -16,14 +16,24 @@ from . import JSON_HELP, SUMMARIES
 from ._common import (
     POSITIVE,
     add_solver_options,
+    add_units_option,
+    convert_output,
     count,
     output_dir,
     print_json,
     to_jsonable,
+    units_metadata,
+    units_of,
     wants_files,
     warn,
     warn_if_radians,
 )
+
+# The kind of every summary field (kresling_jax.units.KINDS: converted with --units), or its unit.
+FIELD_KINDS = {"final_heights": "length", "final_twists": "deg", "decided_at": "time",
+               "t_final": "time", "t1": "time", "scene_t1": "time", "rtol": "dimensionless",
+               "wall_time_s": "s (wall clock)",
+               "final_max_rate": "max |dy/dt| of the solver state (nondimensional)"}
 
 
 def register(sub) -> None:
@@ -55,7 +65,15 @@ def register(sub) -> None:
     p.add_argument("--frame-size", type=frame_size, default=DEFAULT_FRAME, metavar="WxH",
                    help="size of the animation's frames in pixels, e.g. 960x1080 (default "
                    f"{DEFAULT_FRAME[0]}x{DEFAULT_FRAME[1]}; the drawing scales with the height)")
+    p.add_argument("--html", action="store_true",
+                   help="also write trajectory.html, a 3D view to turn in a browser, with a "
+                   "time slider (self-contained, opens offline; at most 200 frames; needs "
+                   "pip install 'kresling_jax[view]')")
+    p.add_argument("--fold", action="store_true",
+                   help="also write trajectory.fold, the trajectory in the FOLD format of "
+                   "origami tools, one frame per saved time (docs/exchange.md)")
     add_solver_options(p)
+    add_units_option(p)
     p.set_defaults(func=_run)
 
 
@@ -96,10 +114,21 @@ def _frame_progress(stream=None):
 
 
 def _run(args) -> int:
+    from ..scenes import scene_units
+
     sc = get_scene(args.scene)
+    if args.html:
+        from ..plotting import require_plotly
+
+        require_plotly()  # before the run, not after it
+    # --units, else the scene file's [units] table, else nondimensional.
+    u = units_of(args) or scene_units(args.scene)
     _warn_scene(args, sc)
-    if args.animate and not wants_files(args):
-        raise ValueError("--animate writes animation.gif into --out: with --json, give --out DIR")
+    asked = {f"--{k}": f for k, f in (("animate", "animation.gif"), ("html", "trajectory.html"),
+                                        ("fold", "trajectory.fold")) if getattr(args, k)}
+    if asked and not wants_files(args):
+        raise ValueError(f"{', '.join(asked)} write{'s' if len(asked) == 1 else ''} "
+                         f"{', '.join(asked.values())} into --out: with --json, give --out DIR")
     out = None
     if wants_files(args):
         out = output_dir(args, Path("runs") / sc.name / time.strftime("%Y%m%d-%H%M%S"))
@@ -141,8 +170,10 @@ def _run(args) -> int:
     }
     rate = float(facts["final_max_rate"])
     summary["final_max_rate"] = rate
+    meta = _trajectory_metadata(args, res, summary)  # nondimensional, as the arrays
+    summary = convert_output(summary, FIELD_KINDS, u)
     if out is not None:
-        _save(args, out, res, summary)
+        _save(args, out, res, summary, meta, u)
     if args.json:
         print_json(summary)
     else:
@@ -154,8 +185,9 @@ def _run(args) -> int:
     return 0
 
 
-def _save(args, out: Path, res, summary: dict) -> None:
-    """trajectory.npz, trajectory.png, animation.gif (with --animate) and summary.json."""
+def _save(args, out: Path, res, summary: dict, meta: dict, u) -> None:
+    """trajectory.npz, trajectory.png, and with --animate, --html, --fold animation.gif,
+    trajectory.html, trajectory.fold; then summary.json."""
     sc, sol = res.scene, res.solution
     arrays = dict(ts=sol.ts, positions=sol.positions, euler_rad=sol.euler,
                   velocities=sol.velocities, omegas=sol.omegas,
@@ -167,10 +199,10 @@ def _save(args, out: Path, res, summary: dict) -> None:
         units.update(LOADED_UNITS)
     _io.save_described_npz(out / "trajectory.npz", arrays, units=units,
                            description=f"trajectory of scene {sc.name!r} ({res.model} model)",
-                           **_trajectory_metadata(args, res, summary))
+                           **meta, **units_metadata(u))
     from ..plotting import plot_time_series
 
-    fig = plot_time_series(sol, title=f"{sc.name}: {res.model} model, {args.solver}")
+    fig = plot_time_series(sol, title=f"{sc.name}: {res.model} model, {args.solver}", units=u)
     _io.save_figure(out / "trajectory.png", fig, dpi=120)
     if args.animate:
         from ..plotting import animate
@@ -180,6 +212,16 @@ def _save(args, out: Path, res, summary: dict) -> None:
         animate(sol, sc.chain, out / "animation.gif", every=max(1, len(sol.ts) // 100),
                 title=sc.name, dpi=dpi, figsize=(w / dpi, FRAME_HEIGHT_INCHES),
                 progress=_frame_progress())
+    if args.html:
+        from ..plotting import write_view
+
+        write_view(out / "trajectory.html", sol, sc.chain,
+                   title=f"{sc.name}: {res.model} model")
+    if args.fold:
+        from ..exchange import trajectory_fold, write_fold
+
+        write_fold(out / "trajectory.fold", trajectory_fold(sol, sc.chain,
+                                                            title=f"kresling_jax: {sc.name}"))
     _io.save_json(out / "summary.json", to_jsonable(summary))
 
 
@@ -203,10 +245,11 @@ def _print_summary(s: dict) -> None:
     print(f"scene {s['scene']}: {s['description']}")
     print(f"model {s['model']} ({s['model_reason']}); solver {s['solver']} rtol={s['rtol']:g} "
           f"atol={s['atol']:g} {s['precision']}")
-    print(f"status {s['status']} at t = {s['t_final']:.2f} after {s['num_steps']} steps "
-          f"({s['wall_time_s']:.2f} s incl. compilation)")
+    fu = s["field_units"]
+    print(f"status {s['status']} at t = {s['t_final']:.4g} {fu['t_final']} after "
+          f"{s['num_steps']} steps ({s['wall_time_s']:.2f} s incl. compilation)")
     if s["decided_at"] is not None:
-        when = f"final from t = {s['decided_at']:.2f}"
+        when = f"final from t = {s['decided_at']:.4g} {fu['decided_at']}"
     elif s.get("loaded"):
         when = ("undecided: a loaded scene is decided only once it has settled (driven scenes "
                 "never are)")
@@ -216,13 +259,14 @@ def _print_summary(s: dict) -> None:
                 "decided it yet (drop --no-until-decided)")
     print(f"outcome {when}")
     if s["t1"] > s["scene_t1"]:
-        print(f"ran on to t1 = {s['t1']:g} to decide it (the scene's t1 = {s['scene_t1']:g}; "
-              "--no-until-decided stops there)")
-    print("module  height   twist(deg)  outcome")
+        print(f"ran on to t1 = {s['t1']:.4g} {fu['t1']} to decide it (the scene's t1 = "
+              f"{s['scene_t1']:.4g} {fu['scene_t1']}; --no-until-decided stops there)")
+    print(f"module  height ({fu['final_heights']})  twist(deg)  outcome")
     for j, (h, g, o) in enumerate(zip(s["final_heights"], s["final_twists"], s["outcome"]),
                                   start=1):
-        print(f"{j:>6}  {h:7.4f}  {g:10.3f}  {o}")
-    extra = ", animation.gif" if Path(s["out"], "animation.gif").is_file() else ""
+        print(f"{j:>6}  {h:11.4f}  {g:10.3f}  {o}")
+    extra = "".join(f", {name}" for name in ("animation.gif", "trajectory.html",
+                                               "trajectory.fold") if Path(s["out"], name).is_file())
     print(f"wrote trajectory.npz, trajectory.png{extra}, summary.json to {s['out']}")
 
 

@@ -26,6 +26,24 @@ EIGENVALUE = "k_a/m (squared angular frequency)"
 FRACTION = "(fraction of the stress-free height)"
 SECONDS = "s (wall clock)"
 
+# The nondimensional units as figures write them on an axis (matplotlib mathtext), by quantity
+# kind (the kinds of `kresling_jax.units.KINDS`, and the angles): see `axis_label`.
+AXIS_UNITS = {
+    "length": r"$h_0$",
+    "force": r"$k_a h_0$",
+    "torque": r"$k_a h_0^2$",
+    "energy": r"$k_a h_0^2$",
+    "stiffness": r"$k_a$",
+    "time": r"$\sqrt{m/k_a}$",
+    "frequency": r"$\sqrt{k_a/m}$",
+    "angular_rate": r"rad per $\sqrt{m/k_a}$",
+    "eigenvalue": r"$k_a/m$",
+    "velocity": r"$h_0\sqrt{k_a/m}$",
+    "dimensionless": "dimensionless",
+    "angle": "rad",
+    "degrees": "deg",
+}
+
 UNITS_LEGEND = ("units: h0 = stress-free module height, k_a = vertical truss stiffness, "
                 "m = panel mass, time unit sqrt(m/k_a)")
 
@@ -35,6 +53,13 @@ MAX_LIST = 8  # arrays up to this many entries are printed in full
 def _short_unit(unit: str) -> str:
     """The unit without its parenthesised explanation (for derived units)."""
     return unit.split(" (", 1)[0] if not unit.startswith("(") else unit
+
+
+def axis_label(quantity: str, unit: str) -> str:
+    """The label of a figure's axis, ``"quantity (unit)"``: `unit` a kind of `AXIS_UNITS`
+    (``"length"``, ``"time"``, ``"energy"``, ...) for its nondimensional unit, any other
+    string (a physical unit, ``"mm"``) as it is."""
+    return f"{quantity} ({AXIS_UNITS.get(unit, unit)})"
 
 
 def gradient_unit(value_unit: str | None, param: str, *, degrees: bool = False) -> str:

@@ -13,7 +13,7 @@ import math
 from pathlib import Path
 
 from .. import _io
-from . import SUMMARIES
+from . import JSON_HELP, SUMMARIES
 from ._common import (
     add_units_option,
     design_radius,
@@ -41,7 +41,7 @@ def register(sub) -> None:
                    help="stress-free twist delta0 in degrees (default 55)")
     p.add_argument("--modules", type=int, default=1, help="modules in the tower (default 1)")
     add_units_option(p)
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.add_argument("--out", default=None, help="output directory for pattern.svg, pattern.dxf "
                    "and pattern.json (required unless --json)")
     p.add_argument("--force", action="store_true", help="overwrite results already in --out")

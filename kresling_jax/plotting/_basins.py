@@ -6,6 +6,8 @@ import numpy as np
 from matplotlib.colors import BoundaryNorm, ListedColormap
 from matplotlib.figure import Figure
 
+from .._format import axis_label
+from ._statics import HALO
 from ._units import label as unit_label
 from ._units import scale
 
@@ -36,10 +38,12 @@ def plot_basin_map(bm, *, title: str | None = None, degrees: bool = True,
     cl = scale("length", units)
     if bm.param == "R0":
         x = x * cl
-    xlabel = {"delta0": "$\\delta_0$ (deg)" if degrees else "$\\delta_0$ (rad)",
-              "R0": unit_label("$R_0$", "length", units), "r_k": "$r_k$",
-              "damping": "damping scale",
-              "omega2": "top-panel kick $\\omega_2(0)$ (rad per unit time)"}[bm.param]
+    # Only R0 and the heights take physical units; the kick stays in rad per time unit.
+    xlabel = {"delta0": axis_label("$\\delta_0$", "degrees" if degrees else "angle"),
+              "R0": unit_label("$R_0$", "length", units),
+              "r_k": axis_label("$r_k = k_b/k_a$", "dimensionless"),
+              "damping": axis_label("damping scale", "dimensionless"),
+              "omega2": axis_label("top-panel kick $\\omega_2(0)$", "angular_rate")}[bm.param]
     y = np.asarray(bm.compressions, float) * cl
     N = bm.num_modules
     # Grey only where the map has undecided cells (and then in the colour bar too).
@@ -63,7 +67,8 @@ def plot_basin_map(bm, *, title: str | None = None, degrees: bool = True,
     shown = False
     for field, style in (("other_height", dict(color="#d62728", lw=1.6, ls="--",
                                                 label="second stable state")),
-                         ("saddle_height", dict(color="k", lw=0.9, ls=":", label="saddle"))):
+                         ("saddle_height", dict(color="k", lw=1.2, ls=":", path_effects=HALO,
+                                                 label="saddle"))):
         line = np.where(bistable, np.asarray(getattr(bm, field))[:, index2], np.nan) * cl
         if np.any((line >= y_lo) & (line <= y_hi)):
             ax.plot(x, line, **style)
@@ -73,8 +78,8 @@ def plot_basin_map(bm, *, title: str | None = None, degrees: bool = True,
     ax.set_xlim(edges(x)[0], edges(x)[-1])
     ax.set_ylim(y_lo, y_hi)
     ax.set_xlabel(xlabel)
-    ax.set_ylabel("initial compression $p_3(0)$" if units is None
-                  else unit_label("initial module height $p_3(0)$", "length", units))
+    ax.set_ylabel(unit_label("initial height $p_3(0)$" if N == 1 else
+                             "initial height of each module", "length", units))
     ticks = np.arange(low, N + 1)
     cbar = fig.colorbar(mesh, ax=ax, ticks=ticks)
     names = ["undecided"] * (low < 0) + (["other state", "deployed"] if N == 1 else

@@ -11,8 +11,10 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
-from ._units import label, scale
+from .._format import axis_label
+from ._units import label, relabel, scale
 
+TIME_LABEL = axis_label("time $t$", "time")
 _LEGEND = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
                fontsize="small", frameon=False)
 
@@ -23,7 +25,7 @@ def _angle(values, degrees: bool):
 
 
 def _unit(degrees: bool) -> str:
-    return "(deg)" if degrees else "(rad)"
+    return "degrees" if degrees else "angle"
 
 
 def cumulative_twist(solution) -> np.ndarray:
@@ -58,9 +60,11 @@ def draw_heights(ax, solution, *, which: str = "panel", panels=None,
     top) selects some of them (default all)."""
     ts = np.asarray(solution.ts)
     if which == "panel":
-        values, name, label = np.asarray(solution.positions)[..., 2], "panel", "height $p_3$"
+        values, name = np.asarray(solution.positions)[..., 2], "panel"
+        label = axis_label("height $p_3$", "length")
     elif which == "module":
-        values, name, label = np.asarray(solution.module_heights), "module", "module height"
+        values, name = np.asarray(solution.module_heights), "module"
+        label = axis_label("module height $h_j$", "length")
     else:
         raise ValueError(f"which must be 'panel' or 'module', got {which!r}")
     _draw_columns(ax, ts, values, panels, name, label, legend)
@@ -84,10 +88,10 @@ def draw_twists(ax, solution, *, which: str = "panel", panels=None, degrees: boo
     ts = np.asarray(solution.ts)
     if which == "panel":
         values, name = _angle(cumulative_twist(solution), degrees), "panel"
-        label = f"absolute twist $\\gamma_j$ {_unit(degrees)}"
+        label = axis_label("absolute twist $\\gamma_j$", _unit(degrees))
     elif which == "module":
         values, name = _angle(solution.module_twists, degrees), "module"
-        label = f"relative twist $\\varphi_j$ {_unit(degrees)}"
+        label = axis_label("relative twist $\\varphi_j$", _unit(degrees))
     else:
         raise ValueError(f"which must be 'panel' or 'module', got {which!r}")
     _draw_columns(ax, ts, values, panels, name, label, legend)
@@ -100,7 +104,7 @@ def draw_lateral(ax, solution, *, panel: int = -1, legend: bool = True) -> None:
     p = np.asarray(solution.positions)[:, j, :2]
     ax.plot(ts, p[:, 0], color="C0", label="$p_1$")
     ax.plot(ts, p[:, 1], color="C3", ls="--", label="$p_2$")
-    ax.set_ylabel(f"panel {j + 1}: $p_1$, $p_2$")
+    ax.set_ylabel(axis_label(f"panel {j + 1}: $p_1$, $p_2$", "length"))
     ax.grid(alpha=0.3)
     if legend:
         ax.legend(**_LEGEND)
@@ -114,7 +118,7 @@ def draw_tilts(ax, solution, *, panel: int = -1, degrees: bool = True,
     e = _angle(np.asarray(solution.euler)[:, j, 1:], degrees)
     ax.plot(ts, e[:, 0], color="C0", label=r"$\beta$")
     ax.plot(ts, e[:, 1], color="C3", ls="--", label=r"$\alpha$")
-    ax.set_ylabel(f"panel {j + 1}: tilts {_unit(degrees)}")
+    ax.set_ylabel(axis_label(f"panel {j + 1}: tilts", _unit(degrees)))
     ax.grid(alpha=0.3)
     if legend:
         ax.legend(**_LEGEND)
@@ -128,7 +132,7 @@ def draw_energy(ax, solution) -> None:
     ax.plot(ts, E, color="k")
     if np.all(E > 0):
         ax.set_yscale("log")
-    ax.set_ylabel("total energy")
+    ax.set_ylabel(axis_label("total energy", "energy"))
     ax.grid(alpha=0.3)
 
 
@@ -169,7 +173,7 @@ def plot_time_series(solution, title: str | None = None, degrees: bool = True, *
             ax.relim()
             ax.autoscale_view()
             if kind is not None:
-                ax.set_ylabel(label(ax.get_ylabel(), kind, units))
+                ax.set_ylabel(relabel(ax.get_ylabel(), kind, units))
     axes[-1].set_xlabel(label("time $t$", "time", units))
     if title:
         fig.suptitle(title)

@@ -3,12 +3,8 @@
 
 from __future__ import annotations
 
+from .._format import AXIS_UNITS, axis_label
 from ..units import unit_name
-
-# Nondimensional units as the axis labels write them (mathtext).
-_TEX = {"length": r"$h_0$", "force": r"$k_a h_0$", "torque": r"$k_a h_0^2$",
-        "energy": r"$k_a h_0^2$", "stiffness": r"$k_a$", "time": r"$\sqrt{m/k_a}$",
-        "frequency": r"$\sqrt{k_a/m}$, angular", "velocity": r"$h_0\sqrt{k_a/m}$"}
 
 
 def scale(kind: str, units) -> float:
@@ -17,6 +13,15 @@ def scale(kind: str, units) -> float:
 
 
 def label(text: str, kind: str, units) -> str:
-    """``"TEXT (UNIT)"``: the physical unit with `units`, else the nondimensional one."""
-    unit = _TEX.get(kind, unit_name(kind, None)) if units is None else unit_name(kind, units)
-    return f"{text} ({unit})"
+    """``"TEXT (UNIT)"``: the physical unit of `kind` with `units`, else its nondimensional
+    one as `kresling_jax._format.AXIS_UNITS` writes it (`axis_label`)."""
+    if units is not None:
+        return axis_label(text, unit_name(kind, units))
+    return axis_label(text, kind if kind in AXIS_UNITS else unit_name(kind, None))
+
+
+def relabel(text: str, kind: str, units) -> str:
+    """An axis label ``"QUANTITY (UNIT)"`` with its unit replaced by that of `kind` in
+    `units` (`label`)."""
+    quantity = text.rsplit(" (", 1)[0] if text.endswith(")") else text
+    return label(quantity, kind, units)

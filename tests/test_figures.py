@@ -312,7 +312,7 @@ def test_modal_legend_stands_beside_the_region_names(written):
 
 
 @pytest.mark.parametrize("extra, words, python", [
-    (["--t1", "100", "--t-max", "50"], "--t-max must be a finite number >= --t1", "t_max"),
+    (["--t1", "100", "--t-max", "50"], "--t-max must be >= 100 (at least --t1)", "t_max"),
     (["--model", "axial", "--kick-omega", "0", "0.3", "0"],
      "--model axial cannot take an off-axis kick", "kick_omega"),
     ([], "holds chunks of a different map", "out_dir"),

@@ -74,6 +74,8 @@ plugins:
 
 nav:
   - Home: index.md
+  - The command line: cli.md
+  - Choosing speed or accuracy: speed.md
   - Theory: model.md
   - The paper, side by side: paper.md
   - Conventions the paper leaves open: conventions.md

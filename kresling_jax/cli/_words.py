@@ -39,8 +39,9 @@ _BEFORE, _AFTER = r"(?<![\w\-.'])", r"(?![\w'])"
 
 def in_option_words(command: str, message: str) -> str:
     """`message` with the Python argument names of `command`'s `OPTIONS`, bare or as fields of
-    an option group (``Integrator.t_max``), replaced by their options, and its `CHOICES` quoted with a value (``model='axial'``, ``model 'axial'``) by
-    the option and the value (``--model axial``). A command without a table, or a message
+    an option group (``Integrator.t_max``), replaced by their options, and its `CHOICES`
+    quoted with a value (``model='axial'``, ``model 'axial'``) by the option and the value
+    (``--model axial``). A command without a table, or a message
     without such a name, is returned as it is."""
     for name, option in CHOICES.get(command, {}).items():
         message = re.sub(rf"{_BEFORE}{name}(?:=| )'([^']*)'", rf"{option} \1", message)

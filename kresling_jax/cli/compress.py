@@ -23,9 +23,10 @@ from .. import _io
 from .._presets import _CONTACT
 from ..compression import TWIST_FIXTURES, compression_test, default_stop
 from ..geometry import chain, module
-from . import SUMMARIES
+from . import SUMMARIES, _diagram
 from ._common import add_design_options, print_json, to_jsonable, warn, warn_if_radians
 
+NUM = 201  # heights of the stable path
 FIELD_UNITS = {
     "height": "h0 (top-panel height, stress-free module heights)",
     "force": "k_a h0 (axial force of the chain on the top panel, F = -dU/dH; > 0 pushes it up)",
@@ -84,7 +85,11 @@ def register(sub) -> None:
         "following the stable branch), with the axial force and torque on the top panel, the "
         "stored energy, every module's height, the snaps where the chain jumps (and which "
         "module), and the snap-through and snap-back points under force control (limit "
-        "points of the force). Panel contact is on by default, as in the paper presets "
+        "points of the force). --path full traces the complete equilibrium diagram instead: "
+        "every branch connected to the start state by arc-length continuation, stable and "
+        "unstable, the number of unstable directions at every point under --control height "
+        "or force, its limit points and branch points, and every branch through each branch "
+        "point. Panel contact is on by default, as in the paper presets "
         "(k_c = 100, t0 = 0.02: a module stops at the flat state instead of passing through "
         "it); --no-contact gives the bare truss model. Heights in stress-free module heights "
         "h0, forces in k_a h0, angles in degrees.")
@@ -100,7 +105,8 @@ def register(sub) -> None:
                    help="last top-panel height in h0 (default 0.1 + (N - 1) t0: every module "
                    "but one pressed to the contact thickness, the last to 0.1; with "
                    "--no-contact 0.1 per module)")
-    p.add_argument("--num", type=int, default=201, help="number of heights (default 201)")
+    p.add_argument("--num", type=int, default=None,
+                   help=f"number of heights of --path stable (default {NUM})")
     p.add_argument("--contact-stiffness", type=float, default=None, metavar="K",
                    help=f"panel-contact stiffness k_c (default {_CONTACT['contact_stiffness']:g}, "
                    "as the paper presets: the panels never pass through each other)")
@@ -117,6 +123,7 @@ def register(sub) -> None:
     p.add_argument("--force", action="store_true", help="overwrite results already in --out")
     p.add_argument("--precision", choices=("f64", "f32"), default="f64",
                    help="floating-point precision (default f64)")
+    _diagram.add_options(p)
     p.set_defaults(func=_run)
 
 
@@ -124,7 +131,7 @@ def build_chain(args):
     """The chain of the arguments (validated by `kresling_jax.module` and `chain`)."""
     if args.modules < 1:
         raise ValueError(f"--modules must be >= 1, got {args.modules}")
-    if args.num < 2:
+    if args.num is not None and args.num < 2:
         raise ValueError(f"--num must be >= 2, got {args.num}")
     mod = module(n=args.n, R0=args.R0, delta0=math.radians(args.delta0), r_k=args.rk)
     if args.precision == "f32":
@@ -166,7 +173,8 @@ def summary(args):
     ch = build_chain(args)
     start, stop = _check_heights(args, ch)
     t0 = time.perf_counter()
-    test = compression_test(ch, start, stop, args.num, twist=args.twist)
+    test = compression_test(ch, start, stop, NUM if args.num is None else args.num,
+                            twist=args.twist)
     jax.block_until_ready(test.path)
     wall = time.perf_counter() - t0
     p = test.path.points
@@ -270,6 +278,11 @@ def _contact_words(data) -> str:
 
 
 def _run(args) -> int:
+    _diagram.check(args)
+    if args.path == "full":
+        warn_if_radians(args.command, "--delta0", args.delta0)
+        ch = build_chain(args)
+        return _diagram.run(args, ch, *_check_heights(args, ch))
     ch, test, data = summary(args)
     _warnings(args, data)
     out = None

@@ -300,7 +300,8 @@ class _Diagram:
                     continue
             else:
                 m = int(np.sum(on))
-            pc["end"] = self.register(y, on, m, pc["force"][-1], pc["energy"][-1])
+            pc["force"][-1], pc["energy"][-1] = float(an.force), float(an.energy)
+            pc["end"] = self.register(y, on, m, an.force, an.energy)
             bp = self.bps[pc["end"][0]]
             if bp.eigenvectors is None:
                 self.halves(bp, an)
@@ -360,7 +361,7 @@ def equilibrium_diagram(
     *,
     control: str = "height",
     twist: str = "free",
-    model: str = "axial",
+    model: str = "auto",
     deduplicate: bool = True,
     ds_max: float = 0.05,
     max_points: int = 400,
@@ -385,9 +386,10 @@ def equilibrium_diagram(
       decides stability (over ``x``, or over ``x`` and ``H``) and which folds are limit points
       (of ``H``, or of ``F``). The curve itself is the same.
     - `twist`: ``"free"`` (default) or ``"locked"`` (the top twist held at its start value).
-    - `model`: ``"axial"`` (default; heights and twists of the panels) or ``"full"`` (every
-      panel's six coordinates, the top panel free to shift and tilt: off-axis branch points,
-      such as tilting, appear).
+    - `model`: ``"auto"`` (default: ``"axial"`` for uniform trusses in each module, else
+      ``"full"``), ``"axial"`` (heights and twists of the panels) or ``"full"`` (every panel's
+      six coordinates, the top panel free to shift and tilt: off-axis branch points, such as
+      tilting, appear; a chain with one-sided defects starts at ``H = N``).
     - `deduplicate`: trace one branch of every set of copies with alike modules permuted
       (default True; the axial model only).
     - `ds_max`: the largest step in arc length (default 0.05; ``h0``, twists times ``R0``);
@@ -399,8 +401,10 @@ def equilibrium_diagram(
     """
     if not isinstance(ch, Chain):
         raise TypeError(f"ch must be a kresling_jax Chain, got {type(ch).__name__}")
-    if model not in MODELS:
-        raise ValueError(f"model must be one of {MODELS}, got {model!r}")
+    if model not in MODELS + ("auto",):
+        raise ValueError(f"model must be one of {MODELS + ('auto',)}, got {model!r}")
+    uniform = ch.is_uniform
+    model = ("axial" if uniform else "full") if model == "auto" else model
     if model == "axial":
         check_chain(ch)
     check_twist(twist)
@@ -417,6 +421,9 @@ def equilibrium_diagram(
     if start == stop:
         raise ValueError(f"start and stop must differ (the press must move), got {start:g} for "
                          "both")
+    if not uniform and start != N:
+        raise ValueError(f"start must be {N} (the stress-free state) for a chain with one-sided "
+                         f"defects, got {start:g}")
     dtype = jnp.result_type(ch.R0)
     ch = jax.tree_util.tree_map(
         lambda a: jnp.asarray(a, dtype=dtype if jnp.issubdtype(a.dtype, jnp.floating) else a.dtype),
@@ -498,7 +505,8 @@ def _assemble(dg: _Diagram, control: str, twist: str, complete: bool) -> Equilib
             kind="branch", height=arr(bp.y[-1]), force=arr(bp.force), energy=arr(bp.energy),
             coords=arr(bp.y), module_heights=arr(h), module_twists=arr(g),
             eigenvectors=arr(vecs), module_eigenvectors=arr(mod), branches=tuple(members),
-            multiplicity=int(bp.multiplicity), on_kink=bool(np.any(bp.on_kink))))
+            multiplicity=int(bp.multiplicity), on_kink=bool(np.any(bp.on_kink)),
+            unfollowed=sum(h.piece == -1 for h in bp.halves)))
     c = CONTROLS.index(control)
     branches = []
     for pc in pieces:
@@ -520,7 +528,7 @@ def _assemble(dg: _Diagram, control: str, twist: str, complete: bool) -> Equilib
                 energy=arr(pc["energy"][j]), coords=arr(y), module_heights=arr(h),
                 module_twists=arr(g), eigenvectors=arr(np.zeros((0, y.size))),
                 module_eigenvectors=arr(np.zeros((0, 2 * N))), branches=(bi,),
-                multiplicity=1, on_kink=bool(kink_fold)))
+                multiplicity=1, on_kink=bool(kink_fold), unfollowed=0))
         hs, gs = zip(*(space.modules(y) for y in pc["y"]))
         st = pc["start"]
         start = -1 if st.origin < 0 else bp_index.get(st.origin, -1)

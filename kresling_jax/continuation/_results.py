@@ -81,7 +81,9 @@ class SpecialPoint(eqx.Module):
     coordinates ``y`` (unit in the arc-length metric; a branch point's in the displacement
     control's Hessian, whose ``H`` entry is 0); `module_eigenvectors` ``(m, 2N)``: the same as
     changes of ``(h_1 … h_N, φ_1 … φ_N)``; `on_kink` (static): the point lies on a contact
-    kink (one-sided derivatives; no eigenvectors).
+    kink (one-sided derivatives; no eigenvectors); `unfollowed` (static): half-branches through
+    a branch point whose first step off it did not converge (the continuum of tilted branches
+    an off-axis branch point of an axisymmetric chain has; docs/model.md).
     """
 
     kind: str = eqx.field(static=True)
@@ -96,6 +98,7 @@ class SpecialPoint(eqx.Module):
     branches: tuple[int, ...] = eqx.field(static=True)
     multiplicity: int = eqx.field(static=True)
     on_kink: bool = eqx.field(static=True)
+    unfollowed: int = eqx.field(static=True)
 
     def __repr__(self) -> str:
         return (f"SpecialPoint({self.kind}, H = {float(self.height):.6g}, F = "

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._types import Array, Float
-from ._system import AUTO, OFF, ON, Problem, local, residual, switching
+from ._system import AUTO, OFF, ON, Problem, energy, force, local, residual, switching
 
 
 class Analysis(eqx.Module):
@@ -22,7 +22,7 @@ class Analysis(eqx.Module):
     considered, ``D`` coordinates, ``N`` modules):
 
     - `y`: the branch point, refined (`refine`; a point on a contact kink as given), and
-      `refined` the residual of the refinement there;
+      `refined` the residual of the refinement there; `force`, `energy` there;
     - `singular_values` ``(D,)``, descending, of the Jacobian in the arc-length metric;
     - `right` ``(M + 1, D + 1)``: the right singular vectors of the ``M + 1`` smallest (the
       smallest last; unscaled directions of ``y``, unit in the arc-length metric), `left`
@@ -40,6 +40,8 @@ class Analysis(eqx.Module):
 
     y: Float[Array, " D+1"]
     refined: Float[Array, ""]
+    force: Float[Array, ""]
+    energy: Float[Array, ""]
     singular_values: Float[Array, " D"]
     right: Float[Array, "M+1 D+1"]
     left: Float[Array, "M D"]
@@ -104,7 +106,8 @@ def _analyse_one(p: Problem, y, on_kink, projector, M: int) -> Analysis:
 
     patterns, gap = jax.vmap(pattern_tangent)(jnp.arange(2**N))
     Sg = jax.jacfwd(lambda v: switching(p, v))(y)
-    return Analysis(y=y, refined=jnp.where(jnp.any(on_kink), 0.0, res), singular_values=S,
+    return Analysis(y=y, refined=jnp.where(jnp.any(on_kink), 0.0, res), force=force(p, y),
+                    energy=energy(p, y, auto), singular_values=S,
                     right=right, left=left, tensor=tensor, patterns=patterns, pattern_gap=gap,
                     switching_gradient=jnp.where(jnp.isfinite(Sg), Sg, 0.0))
 

@@ -29,3 +29,4 @@ from ._chain3d import solution_poses as solution_poses
 from ._chain3d import truss_strains as truss_strains
 from ._response import plot_response as plot_response
 from ._compression import plot_compression as plot_compression
+from ._continuation import plot_equilibrium_diagram as plot_equilibrium_diagram

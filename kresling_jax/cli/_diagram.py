@@ -1,0 +1,188 @@
+"""``kresling compress --path full``: the complete equilibrium diagram of the press (every
+branch connected to the start state, stable and unstable, its limit and branch points) by
+arc-length continuation (docs/model.md, "Equilibrium paths"). Angles are **degrees** here.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .. import _io
+from ..continuation import CONTROLS, MODELS, equilibrium_diagram
+from ._common import print_json, to_jsonable, warn
+
+FIELD_UNITS = {
+    "branches.height": "h0 (top-panel height), per point",
+    "branches.force": "k_a h0 (axial force of the chain on the top panel, F = -dU/dH; > 0 "
+                      "pushes the press up), per point",
+    "branches.module_heights": "h0, per point, bottom module first",
+    "branches.module_twists_deg": "deg, per point, relative twist of each module",
+    "branches.unstable_directions": "count, per point: negative eigenvalues of the Hessian "
+                                    "under the control (0: stable)",
+    "bifurcations.kind": "limit (a fold of the control) or branch (branches cross)",
+    "bifurcations.branches": "indices into branches of those through the point",
+    "design.contact_stiffness": "k_a (panel-contact stiffness k_c; 0: the bare truss model)",
+    "design.thickness": "h0 (panel-contact thickness t0)",
+}
+NPZ_UNITS = {
+    "height": "h0, shape (P,): top-panel height of every point of every branch",
+    "force": "k_a h0, shape (P,): force of the chain on the top panel (> 0 pushes it up)",
+    "energy": "k_a h0^2, shape (P,): stored strain + contact energy",
+    "module_heights": "h0, shape (P, N): module heights, bottom first",
+    "module_twists_rad": "rad, shape (P, N): relative twists, bottom first",
+    "unstable_directions": "count, shape (P,): unstable directions under the control",
+    "unstable_height": "count, shape (P,): unstable directions under displacement control",
+    "unstable_force": "count, shape (P,): unstable directions under force control",
+    "branch": "index, shape (P,): the branch each point belongs to",
+    "point_height": "h0, shape (B,): limit and branch points",
+    "point_force": "k_a h0, shape (B,)",
+    "point_kind": "code, shape (B,): 0 a limit point of the control, 1 a branch point",
+    "point_branches": "index, shape (B, M): the branches through each point (-1: none)",
+    "point_multiplicity": "count, shape (B,): null directions of the Hessian there",
+}
+
+
+def add_options(p) -> None:
+    p.add_argument("--path", choices=("stable", "full"), default="stable",
+                   help="stable (default): follow the stable branch the press follows, "
+                   "jumping at snaps; full: the complete equilibrium diagram by arc-length "
+                   "continuation, every branch connected to the start state, stable (solid) "
+                   "and unstable (dashed), with its limit and branch points")
+    p.add_argument("--control", choices=CONTROLS, default=None,
+                   help="with --path full: height (default; displacement control: stability "
+                   "over the inner panels, limit points where H folds) or force (force "
+                   "control: stability with the top height free too, limit points at the "
+                   "extrema of F)")
+    p.add_argument("--model", choices=MODELS, default=None,
+                   help="with --path full: axial (default; heights and twists) or full (six "
+                   "coordinates per panel: off-axis branch points such as tilting appear)")
+    p.add_argument("--ds-max", type=float, default=None, metavar="DS",
+                   help="with --path full: the largest continuation step in arc length "
+                   "(default 0.05 h0)")
+
+
+def check(args) -> None:
+    """Options of ``--path full`` given without it are errors."""
+    if args.path == "full":
+        if args.num is not None:
+            raise ValueError("--num sets the heights of --path stable; --path full steps in "
+                             "arc length (see --ds-max)")
+        if args.ds_max is not None and not (math.isfinite(args.ds_max) and args.ds_max > 0):
+            raise ValueError(f"--ds-max must be a number > 0, got {args.ds_max:g}")
+        return
+    for name in ("control", "model", "ds_max"):
+        if getattr(args, name) is not None:
+            raise ValueError(f"--{name.replace('_', '-')} needs --path full")
+
+
+def summary(args, ch, start: float, stop: float):
+    """``(EquilibriumDiagram, JSON-ready dict)`` for the arguments."""
+    control = args.control or "height"
+    t0 = time.perf_counter()
+    dg = equilibrium_diagram(ch, start, stop, control=control, twist=args.twist,
+                             model=args.model or "axial",
+                             ds_max=0.05 if args.ds_max is None else args.ds_max)
+    wall = time.perf_counter() - t0
+    branches = [{
+        "height": np.asarray(b.height), "force": np.asarray(b.force),
+        "module_heights": np.asarray(b.module_heights),
+        "module_twists_deg": np.degrees(np.asarray(b.module_twists)),
+        "unstable_directions": np.asarray(b.unstable_directions),
+        "start": b.start, "end": b.end, "end_reason": b.end_reason,
+    } for b in dg.branches]
+    points = [{
+        "height": float(pt.height), "force": float(pt.force), "kind": pt.kind,
+        "branches": list(pt.branches), "multiplicity": pt.multiplicity,
+        "on_contact_kink": pt.on_kink, "module_heights": np.asarray(pt.module_heights),
+    } for pt in dg.points]
+    points.sort(key=lambda e: (abs(e["height"] - start), e["kind"]))
+    data = {
+        "modules": args.modules,
+        "path": "full",
+        "control": control,
+        "model": dg.model,
+        "twist": args.twist,
+        "design": {"n": args.n, "R0": args.R0, "delta0_deg": args.delta0, "r_k": args.rk,
+                   "contact_stiffness": float(ch.contact_stiffness),
+                   "thickness": float(ch.thickness)},
+        "contact": bool(float(ch.contact_stiffness) > 0),
+        "start": start, "stop": stop,
+        "branches": branches,
+        "bifurcations": points,
+        "permutations": dg.permutations,
+        "complete": dg.complete,
+        "precision": args.precision,
+        "seconds": wall,
+        "field_units": FIELD_UNITS,
+    }
+    return dg, data
+
+
+def save(args, ch, dg, data) -> Path:
+    from ..plotting import plot_equilibrium_diagram
+
+    out = Path("runs") / "compress" / time.strftime("%Y%m%d-%H%M%S") if args.out is None \
+        else Path(args.out)
+    out = _io.prepare_out_dir(out, args.force)
+    cat = {key: np.concatenate([np.asarray(getattr(b, key)) for b in dg.branches])
+           for key in ("height", "force", "energy", "module_heights", "module_twists",
+                       "unstable_directions", "unstable_height", "unstable_force")}
+    width = max([len(pt.branches) for pt in dg.points] + [1])
+    arrays = dict(
+        height=cat["height"], force=cat["force"], energy=cat["energy"],
+        module_heights=cat["module_heights"], module_twists_rad=cat["module_twists"],
+        unstable_directions=cat["unstable_directions"], unstable_height=cat["unstable_height"],
+        unstable_force=cat["unstable_force"],
+        branch=np.concatenate([np.full(np.asarray(b.height).size, i)
+                               for i, b in enumerate(dg.branches)]),
+        point_height=np.asarray([float(pt.height) for pt in dg.points]),
+        point_force=np.asarray([float(pt.force) for pt in dg.points]),
+        point_kind=np.asarray([int(pt.kind == "branch") for pt in dg.points], np.int32),
+        point_branches=np.asarray([list(pt.branches) + [-1] * (width - len(pt.branches))
+                                   for pt in dg.points], np.int64).reshape(-1, width),
+        point_multiplicity=np.asarray([pt.multiplicity for pt in dg.points], np.int32))
+    _io.save_described_npz(
+        out / "compress.npz", arrays, units=NPZ_UNITS,
+        description=f"equilibrium diagram of {ch.num_modules} module(s) pressed at the top "
+        f"panel, {data['control']} control, top twist {args.twist}, {data['model']} model "
+        "(kresling_jax.continuation.equilibrium_diagram)",
+        chain=_io.chain_metadata(ch), control=data["control"], model=data["model"],
+        twist=args.twist, start=data["start"], stop=data["stop"],
+        permutations=dg.permutations, precision=args.precision)
+    _io.save_json(out / "compress.json", to_jsonable(data))
+    _io.save_figure(out / "compress.png", plot_equilibrium_diagram(dg), dpi=120)
+    return out
+
+
+def run(args, ch, start: float, stop: float) -> int:
+    dg, data = summary(args, ch, start, stop)
+    if not dg.complete:
+        warn(args.command, "--path full", "the diagram met its limit on the number of branches "
+             "and is incomplete")
+    out = None
+    if args.out is not None or not args.json:
+        out = save(args, ch, dg, data)
+    if args.json:
+        print_json(data)
+        return 0
+    control = "displacement" if data["control"] == "height" else "force"
+    print(f"equilibrium diagram: {args.modules} module(s), n = {args.n}, R0 = {args.R0:g}, "
+          f"delta0 = {args.delta0:g} deg, r_k = {args.rk:g}, top twist {args.twist}, "
+          f"{control} control, {data['model']} model; H = {start:g} -> {stop:g} h0: "
+          f"{len(dg.branches)} branches, {sum(b['height'].size for b in data['branches'])} "
+          f"points ({data['seconds']:.2f} s) -> {out}")
+    if dg.permutations > 1:
+        print(f"branches related by a permutation of alike modules are traced once "
+              f"({dg.permutations} permutations)")
+    print(f"{'point':>7} {'height':>10} {'force':>12}  multiplicity  branches   module heights")
+    for e in data["bifurcations"]:
+        hs = " ".join(f"{h:.4f}" for h in e["module_heights"])
+        print(f"{e['kind']:>7} {e['height']:>10.6f} {e['force']:>12.6g}  {e['multiplicity']:>12}"
+              f"  {','.join(map(str, e['branches'])):<9}  {hs}"
+              f"{'  (contact kink)' if e['on_contact_kink'] else ''}")
+    print("wrote compress.npz, compress.json, compress.png")
+    return 0

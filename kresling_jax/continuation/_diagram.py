@@ -18,7 +18,7 @@ from ..compression._checks import check_chain, check_height, check_twist
 from ..geometry import Chain, stress_free_pose
 from ._results import CONTROLS, Branch, EquilibriumDiagram, SpecialPoint
 from ._switch import analyse, kink_candidates, smooth_candidates
-from ._system import MODELS, Problem, embed_axial, problem
+from ._system import MODELS, Problem, coordinate_count, embed_axial, padded, problem, slots
 from ._trace import (
     BOUNDARY,
     BRANCH,
@@ -76,39 +76,74 @@ class _BranchPoint:
 
 
 class _Space:
-    """Module coordinates ``(h_1 … h_N, R0 φ_1 … R0 φ_N)`` of ``y`` (axial model), on which
+    """The host's view of the padded coordinates ``y`` (`_system.padded`: ``S`` module slots,
+    the chain's ``N`` modules on top of ``S - N`` inert ones): the chain's own coordinates,
+    and its module coordinates ``(h_1 … h_N, R0 φ_1 … R0 φ_N)`` (axial model), on which
     permutations of alike modules act by permuting entries; in the full model ``W y`` (no
     permutations)."""
 
-    def __init__(self, p: Problem, deduplicate: bool):
+    def __init__(self, p: Problem, N: int, deduplicate: bool):
         ch = p.chain
-        N = ch.num_modules
-        self.N, self.model = N, p.model
+        S = ch.num_modules
+        self.S, self.N, self.pad, self.model = S, N, S - N, p.model
         self.R0 = float(ch.R0)
         self.w = np.asarray(p.weights)
         perms = [tuple(range(N))]
         if p.model == "axial" and deduplicate and N > 1:
-            kv = np.sum(np.asarray(ch.k_vertical), axis=1)
-            kd = np.sum(np.asarray(ch.k_diagonal), axis=1)
-            key = np.stack([np.asarray(ch.delta0), np.asarray(ch.r_k), kv, kd,
-                            np.asarray(ch.chirality_array, float)], axis=1)
+            own = slice(self.pad, S)
+            kv = np.sum(np.asarray(ch.k_vertical)[own], axis=1)
+            kd = np.sum(np.asarray(ch.k_diagonal)[own], axis=1)
+            key = np.stack([np.asarray(ch.delta0)[own], np.asarray(ch.r_k)[own], kv, kd,
+                            np.asarray(ch.chirality_array, float)[own]], axis=1)
             perms = [q for q in itertools.permutations(range(N))
                      if all(np.array_equal(key[i], key[q[i]]) for i in range(N))]
         self.perms = [np.asarray(q) for q in perms]
 
-    def modules(self, y) -> tuple[np.ndarray, np.ndarray]:
-        """Module heights and relative twists (radians) of ``y`` (or of a direction)."""
+    def _all(self, y) -> tuple[np.ndarray, np.ndarray]:
         y = np.asarray(y, float)
-        N = self.N
+        S = self.S
         if self.model == "axial":
-            z = np.concatenate([[0.0], y[: N - 1], [y[-1]]])
-            g = np.concatenate([[0.0], y[N - 1: 2 * N - 1]])
+            z = np.concatenate([[0.0], y[: S - 1], [y[-1]]])
+            g = np.concatenate([[0.0], y[S - 1: 2 * S - 1]])
         else:
-            i = 6 * (N - 1) + 2
-            q = np.concatenate([y[:i], y[-1:], y[i:-1]]).reshape(N, 6)
+            i = 6 * (S - 1) + 2
+            q = np.concatenate([y[:i], y[-1:], y[i:-1]]).reshape(S, 6)
             z = np.concatenate([[0.0], q[:, 2]])
             g = np.concatenate([[0.0], q[:, 3]])
         return np.diff(z), np.diff(g)
+
+    def modules(self, y) -> tuple[np.ndarray, np.ndarray]:
+        """The chain's module heights and relative twists (radians) of ``y`` (or of a
+        direction)."""
+        h, g = self._all(y)
+        return h[self.pad:], g[self.pad:]
+
+    def unpad(self, y) -> np.ndarray:
+        """The chain's own coordinates ``(x, H)`` of the padded ``y``."""
+        y = np.asarray(y, float)
+        S, pad = self.S, self.pad
+        if self.model == "axial":
+            return np.concatenate([y[pad:S - 1], y[S - 1 + pad:2 * S - 1], y[-1:]])
+        i = 6 * (S - 1) + 2
+        q = np.concatenate([y[:i], y[-1:], y[i:-1]]).reshape(S, 6)[pad:].reshape(-1)
+        j = 6 * (self.N - 1) + 2
+        return np.concatenate([np.delete(q, j), q[j:j + 1]])
+
+    def unpad_x(self, x) -> np.ndarray:
+        """The chain's own free coordinates of a padded ``x`` (a null vector)."""
+        return self.unpad(np.concatenate([np.asarray(x, float), [0.0]]))[:-1]
+
+    def pad_y(self, y) -> np.ndarray:
+        """The padded ``y`` of the chain's own ``(x, H)`` (inert panels on the base)."""
+        y = np.asarray(y, float)
+        N, pad = self.N, self.pad
+        if self.model == "axial":
+            return np.concatenate([np.zeros(pad), y[:N - 1], np.zeros(pad), y[N - 1:]])
+        j = 6 * (N - 1) + 2
+        q = np.concatenate([y[:j], y[-1:], y[j:-1]])
+        q = np.concatenate([np.zeros(6 * pad), q])
+        i = 6 * (self.S - 1) + 2
+        return np.concatenate([np.delete(q, i), q[i:i + 1]])
 
     def of(self, y) -> np.ndarray:
         if self.model != "axial":
@@ -143,24 +178,30 @@ class _Space:
         the axisymmetric states where `y` is one (full model)."""
         D1 = self.w.shape[0]
         if self.model != "axial":
-            q = np.delete(np.arange(6 * self.N), 6 * (self.N - 1) + 2)
+            q = np.delete(np.arange(6 * self.S), 6 * (self.S - 1) + 2)
             off = np.concatenate([np.isin(q % 6, (0, 1, 4, 5)), [False]])
-            keep = ~off if np.max(np.abs(np.asarray(y)[off]), initial=0.0) < 1e-7 else np.ones(
-                D1, bool)
-            return np.diag(keep.astype(float))
-        # In module coordinates the permutations act by permuting entries; y is linear in them.
-        L = np.stack([self._y_of(e) for e in np.eye(2 * self.N)], axis=1)  # y = L m
-        Linv = np.linalg.inv(L)
+            axisymmetric = np.max(np.abs(np.asarray(y)[off]), initial=0.0) < 1e-7
+            return np.diag(np.where(off & axisymmetric, 0.0, 1.0))
+        # y is linear in the module coordinates of every slot, m = (h, R0 φ); a permutation
+        # of the chain's modules permutes the entries of its slots.
+        S, pad = self.S, self.pad
+        L = np.stack([self._y_of(e) for e in np.eye(2 * S)], axis=1)  # y = L m
+        avg = np.zeros((2 * S, 2 * S))
         stab = self.stabiliser(self.of(y))
-        avg = sum(np.eye(2 * self.N)[np.concatenate([q, q + self.N])] for q in stab) / len(stab)
-        scale = np.concatenate([np.ones(self.N), np.full(self.N, self.R0)])
-        return L @ np.diag(1 / scale) @ avg @ np.diag(scale) @ Linv
+        for q in stab:
+            full = np.arange(S)
+            full[pad:] = pad + q
+            avg += np.eye(2 * S)[np.concatenate([full, full + S])]
+        scale = np.concatenate([np.ones(S), np.full(S, self.R0)])
+        P = L @ np.diag(1 / scale) @ (avg / len(stab)) @ np.diag(scale) @ np.linalg.inv(L)
+        assert P.shape == (D1, D1)
+        return P
 
     def _y_of(self, m) -> np.ndarray:
-        """``y`` of module coordinates ``m = (h, R0 φ)`` (axial model)."""
-        N = self.N
-        z = np.cumsum(m[:N])
-        g = np.cumsum(m[N:] / self.R0)
+        """Padded ``y`` of module coordinates ``m = (h, R0 φ)`` of every slot (axial)."""
+        S = self.S
+        z = np.cumsum(m[:S])
+        g = np.cumsum(m[S:] / self.R0)
         return np.concatenate([z[:-1], g, z[-1:]])
 
 
@@ -208,10 +249,13 @@ class _Diagram:
         return out
 
     def switching(self, y) -> np.ndarray:
+        """``h_j - t0`` of every slot (``inf`` for an inert module, or without contact)."""
         ch = self.p.chain
+        h = self.space._all(y)[0]
+        live = np.asarray(self.p.active) > 0
         if float(ch.contact_stiffness) <= 0:
-            return np.full(self.space.N, np.inf)
-        return self.space.modules(y)[0] - float(ch.thickness)
+            return np.full(h.shape, np.inf)
+        return np.where(live, h - float(ch.thickness), np.inf)
 
     def register(self, y, on_kink, m, force, energy) -> tuple[int, np.ndarray]:
         """The registered branch point at `y` or at a copy of it with alike modules permuted:
@@ -229,7 +273,7 @@ class _Diagram:
     def analyse(self, y, on_kink, near):
         """`analyse` at one point (host arrays), refined within the symmetry of the point
         `near` on the branch that arrived there."""
-        M = int(min(max(self.space.N - 1, 2), self.p.size))
+        M = int(min(max(self.space.S - 1, 2), self.p.size))
         an = analyse(self.p, jnp.asarray(y, self.dtype), jnp.asarray(on_kink),
                      jnp.asarray(self.space.projector(near), self.dtype), M)
         return jax.tree_util.tree_map(np.asarray, an)
@@ -429,13 +473,18 @@ def equilibrium_diagram(
         lambda a: jnp.asarray(a, dtype=dtype if jnp.issubdtype(a.dtype, jnp.floating) else a.dtype),
         ch)
     locked = twist == "locked"
-    y0 = _start_state(ch, start, stop, locked, model, dtype)
-    p = problem(ch, model, jnp.asarray(locked), y0[:-1])
+    y_own = _start_state(ch, start, stop, locked, model, dtype)
+    # Padded with inert modules to a few sizes: chains of up to four modules share one program.
+    big, active = padded(ch, slots(N))
+    space = _Space(problem(big, model, jnp.asarray(locked), jnp.zeros(
+        coordinate_count(big.num_modules, model), dtype), active), N, deduplicate)
+    y0 = jnp.asarray(space.pad_y(np.asarray(y_own)), dtype)
+    p = problem(big, model, jnp.asarray(locked), y0[:-1], active)
     s = Settings(ds_max=jnp.asarray(ds_max, dtype), ds_min=jnp.asarray(1e-10, dtype),
                  lo=jnp.asarray(min(start, stop), dtype), hi=jnp.asarray(max(start, stop), dtype),
                  h_max=jnp.asarray(MAX_HEIGHT_PER_MODULE, dtype),
                  control=jnp.asarray(CONTROLS.index(control), jnp.int32))
-    dg = _Diagram(p, s, _Space(p, deduplicate), int(max_points))
+    dg = _Diagram(p, s, space, int(max_points))
     direction = np.zeros(y0.shape[0])
     direction[-1] = math.copysign(1.0, stop - start)
     queue = [_Start(y=np.asarray(y0), t=direction, ds=0.2 * ds_max, origin=-1)]
@@ -499,11 +548,13 @@ def _assemble(dg: _Diagram, control: str, twist: str, complete: bool) -> Equilib
             continue
         bp_index[i] = len(points)
         h, g = space.modules(bp.y)
+        own = space.unpad(bp.y)
         vecs = bp.eigenvectors if bp.eigenvectors is not None else np.zeros((0, bp.y.size))
         mod = np.array([np.concatenate(space.modules(v)) for v in vecs]).reshape(-1, 2 * N)
+        vecs = np.array([space.unpad(v) for v in vecs]).reshape(-1, own.size)
         points.append(SpecialPoint(
             kind="branch", height=arr(bp.y[-1]), force=arr(bp.force), energy=arr(bp.energy),
-            coords=arr(bp.y), module_heights=arr(h), module_twists=arr(g),
+            coords=arr(own), module_heights=arr(h), module_twists=arr(g),
             eigenvectors=arr(vecs), module_eigenvectors=arr(mod), branches=tuple(members),
             multiplicity=int(bp.multiplicity), on_kink=bool(np.any(bp.on_kink)),
             unfollowed=sum(h.piece == -1 for h in bp.halves)))
@@ -523,10 +574,11 @@ def _assemble(dg: _Diagram, control: str, twist: str, complete: bool) -> Equilib
                 counts[j] = pc["counts_after"][j - 1]
             y = pc["y"][j]
             h, g = space.modules(y)
+            own = space.unpad(y)
             points.append(SpecialPoint(
                 kind="limit", height=arr(y[-1]), force=arr(pc["force"][j]),
-                energy=arr(pc["energy"][j]), coords=arr(y), module_heights=arr(h),
-                module_twists=arr(g), eigenvectors=arr(np.zeros((0, y.size))),
+                energy=arr(pc["energy"][j]), coords=arr(own), module_heights=arr(h),
+                module_twists=arr(g), eigenvectors=arr(np.zeros((0, own.size))),
                 module_eigenvectors=arr(np.zeros((0, 2 * N))), branches=(bi,),
                 multiplicity=1, on_kink=bool(kink_fold), unfollowed=0))
         hs, gs = zip(*(space.modules(y) for y in pc["y"]))
@@ -534,7 +586,8 @@ def _assemble(dg: _Diagram, control: str, twist: str, complete: bool) -> Equilib
         start = -1 if st.origin < 0 else bp_index.get(st.origin, -1)
         end = -1 if pc["end"] is None else bp_index.get(pc["end"][0], -1)
         branches.append(Branch(
-            coords=arr(pc["y"]), height=arr(pc["y"][:, -1]), force=arr(pc["force"]),
+            coords=arr(np.stack([space.unpad(y) for y in pc["y"]])),
+            height=arr(pc["y"][:, -1]), force=arr(pc["force"]),
             energy=arr(pc["energy"]), module_heights=arr(np.stack(hs)),
             module_twists=arr(np.stack(gs)), unstable_height=arr(counts[:, 0], jnp.int32),
             unstable_force=arr(counts[:, 1], jnp.int32),

@@ -16,6 +16,8 @@ import numpy as np
 from .._types import Array, Float
 from ._system import AUTO, OFF, ON, Problem, energy, force, local, residual, switching
 
+KINK_MAX = 4  # modules on one contact kink whose contact patterns are enumerated
+
 
 class Analysis(eqx.Module):
     """What `analyse` returns at a branch point ``y*`` (the largest multiplicity ``M``
@@ -31,10 +33,11 @@ class Analysis(eqx.Module):
       of multiplicity ``M``;
     - `tensor` ``(M, M + 1, M + 1)``: ``ψ_i · D²r(y*)[φ_k, φ_l]``, the coefficients of the
       algebraic bifurcation equation on those bases;
-    - `patterns` ``(2^N, D + 1)``: the tangent (unit, arc-length metric) of the curve of each
-      contact pattern of the modules on a kink (bit ``j`` of the row number: module ``j`` in
-      contact), `pattern_gap` ``(2^N,)`` the smallest singular value of that pattern's Jacobian
-      over the largest (not small: its tangent is well defined);
+    - `patterns` ``(2^KINK_MAX, D + 1)``: the tangent (unit, arc-length metric) of the curve
+      of each contact pattern of the modules on a kink (bit ``j`` of the row number: the
+      ``j``-th module on the kink in contact), `pattern_gap` ``(2^KINK_MAX,)`` the smallest
+      singular value of that pattern's Jacobian over the largest (not small: its tangent is
+      well defined);
     - `switching_gradient` ``(N, D + 1)``: the gradients of the switching functions.
     """
 
@@ -97,14 +100,16 @@ def _analyse_one(p: Problem, y, on_kink, projector, M: int) -> Analysis:
     pairs = jax.vmap(lambda u: jax.vmap(lambda v: second(u, v))(right))(right)
     tensor = jnp.einsum("id,kld->ikl", left, pairs)
 
+    rank = jnp.cumsum(on_kink) - 1  # of each module among those on the kink
+
     def pattern_tangent(q):
-        bits = (q >> jnp.arange(N)) & 1
+        bits = (q >> jnp.clip(rank, 0, KINK_MAX - 1)) & 1
         pattern = jnp.where(on_kink, jnp.where(bits == 1, ON, OFF), AUTO).astype(jnp.int32)
         Jq = local(p, y, pattern).jacobian / w[None, :]
         _, Sq, Vq = jnp.linalg.svd(Jq, full_matrices=True)
         return Vq[-1] / w, Sq[-1] / jnp.maximum(Sq[0], jnp.finfo(y.dtype).tiny)
 
-    patterns, gap = jax.vmap(pattern_tangent)(jnp.arange(2**N))
+    patterns, gap = jax.vmap(pattern_tangent)(jnp.arange(2**KINK_MAX))
     Sg = jax.jacfwd(lambda v: switching(p, v))(y)
     return Analysis(y=y, refined=jnp.where(jnp.any(on_kink), 0.0, res), force=force(p, y),
                     energy=energy(p, y, auto), singular_values=S,
@@ -188,25 +193,25 @@ def smooth_candidates(an: Analysis, m: int) -> np.ndarray:
 
 def kink_candidates(an: Analysis, on_kink: np.ndarray, weights: np.ndarray):
     """Unit directions (arc-length metric) of the half-branches leaving a branch point on a
-    contact kink: for every pattern of the modules on the kink (each in contact or not), the
-    tangent of that pattern's curve, in the sense that keeps every such module on its side.
-    **Returns** ``(directions (L, D + 1), patterns (L, N))``."""
+    contact kink: for every pattern of the modules on the kink (each in contact or not; the
+    first `KINK_MAX` of them), the tangent of that pattern's curve, in the sense that keeps
+    every such module on its side. **Returns** ``(directions (L, D + 1), patterns (L, N))``."""
     on_kink = np.asarray(on_kink, bool)
-    N = on_kink.shape[0]
-    G = np.asarray(an.switching_gradient)
+    where = np.flatnonzero(on_kink)[:KINK_MAX]
+    G = np.asarray(an.switching_gradient)[where]
     out, pats = [], []
-    for q in range(2**N):
-        bits = (q >> np.arange(N)) & 1
-        if np.any(bits[~on_kink]):
-            continue
+    for q in range(2 ** where.size):
+        bits = (q >> np.arange(where.size)) & 1
         t = np.asarray(an.patterns[q])
         t = t / np.sqrt(np.sum((weights * t) ** 2))
         for sgn in (1.0, -1.0):
             d = sgn * t
-            rate = G[on_kink] @ d
-            want = np.where(bits[on_kink] == 1, -1.0, 1.0)
+            rate = G @ d
+            want = np.where(bits == 1, -1.0, 1.0)
             if np.all(rate * want > 1e-6):
                 out.append(d)
-                pats.append(np.where(on_kink, np.where(bits == 1, ON, OFF), AUTO))
+                pattern = np.full(on_kink.shape, AUTO)
+                pattern[where] = np.where(bits == 1, ON, OFF)
+                pats.append(pattern)
     D1 = weights.shape[0]
-    return np.array(out).reshape(-1, D1), np.array(pats, int).reshape(-1, N)
+    return np.array(out).reshape(-1, D1), np.array(pats, int).reshape(-1, on_kink.shape[0])

@@ -11,6 +11,8 @@ comes last. Angles in **radians**. Everything is pure and traceable.
 
 from __future__ import annotations
 
+import dataclasses
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -30,15 +32,17 @@ AUTO, ON, OFF = 0, 1, 2
 
 class Problem(eqx.Module):
     """A chain under a top-panel constraint (`problem`): `mask` ``(D,)`` marks the free
-    coordinates of ``x`` (0: the held top twist), `held` ``(D,)`` the values the fixture holds,
-    `weights` ``(D + 1,)`` the arc-length metric of ``y`` (1 on lengths, ``R0`` on angles, so
-    that arc length is a displacement of the panels' rims), `model` (static) ``"axial"`` or
-    ``"full"``."""
+    coordinates of ``x`` (0: held: the top twist locked, and every coordinate of an inert
+    module's upper panel), `held` ``(D,)`` the values held, `weights` ``(D + 1,)`` the
+    arc-length metric of ``y`` (1 on lengths, ``R0`` on angles, so that arc length is a
+    displacement of the panels' rims), `active` ``(N,)`` 1 for a module of the chain and 0
+    for an inert one (`padded`), `model` (static) ``"axial"`` or ``"full"``."""
 
     chain: Chain
     mask: Float[Array, " D"]
     held: Float[Array, " D"]
     weights: Float[Array, " D+1"]
+    active: Float[Array, " N"]
     model: str = eqx.field(static=True)
 
     @property
@@ -59,23 +63,56 @@ def _top_index(N: int) -> int:
     return 6 * (N - 1) + 2  # the top panel's p3 among the full coordinates
 
 
-def problem(ch: Chain, model: str, locked, held_x: Float[Array, " D"]) -> Problem:
+def slots(N: int) -> int:
+    """The number of modules a chain of `N` is padded to (`padded`): 4, 8, 16, …; chains of
+    up to 4 modules share one compiled continuation."""
+    return max(4, 1 << (N - 1).bit_length())
+
+
+def padded(ch: Chain, num: int) -> tuple[Chain, Float[Array, " S"]]:
+    """`ch` with ``num - N`` inert modules below it (no trusses, no contact; the continuation
+    holds their upper panels on the base), so that chains of different sizes share one
+    compiled program; and the ``(num,)`` mask of the chain's own modules."""
+    pad = num - ch.num_modules
+    dtype = ch.delta0.dtype
+
+    def front(a, fill):
+        return jnp.concatenate([jnp.full((pad,) + a.shape[1:], fill, a.dtype), a])
+
+    out = dataclasses.replace(
+        ch, delta0=front(ch.delta0, ch.delta0[0]), r_k=front(ch.r_k, 1.0),
+        r_c=front(ch.r_c, 1.0), chirality=(1,) * pad + tuple(ch.chirality),
+        k_vertical=front(ch.k_vertical, 0.0), k_diagonal=front(ch.k_diagonal, 0.0),
+        c_vertical=front(ch.c_vertical, 0.0), c_diagonal=front(ch.c_diagonal, 0.0),
+        damping_scale=front(ch.damping_scale, 1.0))
+    return out, (jnp.arange(num) >= pad).astype(dtype)
+
+
+def problem(ch: Chain, model: str, locked, held_x: Float[Array, " D"],
+            active=None) -> Problem:
     """The `Problem` of `ch` in `model`, the top twist held at its value in `held_x` where
-    `locked` (a bool, may be traced)."""
+    `locked` (a bool, may be traced), and every coordinate of the upper panel of a module
+    that `active` ``(N,)`` marks inert held at its value in `held_x` too."""
     N = ch.num_modules
     dtype = held_x.dtype
     D = coordinate_count(N, model)
+    active = jnp.ones((N,), dtype) if active is None else jnp.asarray(active, dtype)
     if model == "axial":
-        twist = jnp.arange(D) == D - 1
-        angle = jnp.arange(D) >= N - 1
+        k = jnp.arange(D)
+        twist = k == D - 1
+        angle = k >= N - 1
+        panel = jnp.where(angle, k - (N - 1), k)  # 0-based module whose upper panel it moves
     else:
         k = jnp.delete(jnp.arange(6 * N), _top_index(N))
         twist = k == 6 * (N - 1) + 3
         angle = (k % 6) >= 3
-    mask = jnp.where(twist & locked, 0.0, 1.0).astype(dtype)
+        panel = k // 6
+    inert = active[panel] == 0
+    mask = jnp.where((twist & locked) | inert, 0.0, 1.0).astype(dtype)
     w = jnp.where(angle, ch.R0, 1.0).astype(dtype)
     return Problem(chain=ch, mask=mask, held=held_x * (1 - mask),
-                   weights=jnp.concatenate([w, jnp.ones((1,), dtype)]), model=model)
+                   weights=jnp.concatenate([w, jnp.ones((1,), dtype)]), active=active,
+                   model=model)
 
 
 def full_coords(N: int, y: Float[Array, " D+1"]) -> Float[Array, "N 6"]:
@@ -116,8 +153,9 @@ def _contact_term(ch: Chain, d, pattern):
 
 def energy(p: Problem, y: Float[Array, " D+1"], pattern: Int[Array, " N"]) -> Float[Array, ""]:
     """``U(y)``, strain plus contact energy (``k_a h0²``), the contact of each module as
-    `pattern` says (`AUTO` everywhere: the model's own energy)."""
+    `pattern` says (`AUTO` everywhere: the model's own energy; an inert module has none)."""
     ch = p.chain
+    pattern = jnp.where(p.active > 0, pattern, OFF)
     bare = eqx.tree_at(lambda c: c.contact_stiffness, ch, jnp.zeros_like(ch.contact_stiffness))
     N = ch.num_modules
     if p.model == "axial":
@@ -153,7 +191,7 @@ def switching(p: Problem, y) -> Float[Array, " N"]:
     (``inf`` without contact: no kink)."""
     h, _ = module_coords(p, y)
     ch = p.chain
-    return jnp.where(ch.contact_stiffness > 0, h - ch.thickness, jnp.inf)
+    return jnp.where((ch.contact_stiffness > 0) & (p.active > 0), h - ch.thickness, jnp.inf)
 
 
 class Local(eqx.Module):

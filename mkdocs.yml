@@ -79,6 +79,7 @@ nav:
   - Conventions the paper leaves open: conventions.md
   - Benchmarks: benchmarks.md
   - Basin maps on several processes: launch.md
+  - Views and files for other tools: exchange.md
   - Notebooks:
       - notebooks/README.md
       - Geometry and energy: notebooks/01_geometry_and_energy.ipynb
@@ -92,6 +93,7 @@ nav:
       - Conventions: notebooks/09_conventions.ipynb
       - Compression tests: notebooks/10_compression_test.ipynb
       - Loads and isolation: notebooks/11_isolation.ipynb
+      - Calibration to a bench test: notebooks/12_calibration.ipynb
   - API reference:
       - geometry: api/geometry.md
       - energy: api/energy.md
@@ -108,4 +110,8 @@ nav:
       - design: api/design.md
       - optimize: api/optimize.md
       - problems: api/problems.md
+      - units: api/units.md
+      - calibration: api/calibration.md
+      - pattern: api/pattern.md
       - plotting: api/plotting.md
+      - exchange: api/exchange.md

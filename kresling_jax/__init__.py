@@ -11,16 +11,15 @@ from __future__ import annotations
 
 import importlib
 
-from ._cache import cache_dir as cache_dir
-from ._cache import enable_cache as enable_cache
-from ._xla import prefer_fast_compile as prefer_fast_compile
-
-__version__ = "0.1.0"
+from ._runtime.cache import cache_dir as cache_dir
+from ._runtime.cache import enable_cache as enable_cache
+from ._runtime.xla import prefer_fast_compile as prefer_fast_compile
+from ._version import __version__ as __version__
 
 _SUBMODULES = (
-    "basins", "compression", "design", "dynamics", "energy", "geometry", "loads", "modes",
-    "optimize", "plotting", "problems", "response", "rotations", "scenes", "simulation",
-    "statics",
+    "basins", "compression", "design", "dynamics", "energy", "exchange", "geometry", "loads",
+    "modes", "optimize", "plotting", "problems", "response", "rotations", "scenes",
+    "simulation", "statics",
 )
 _NAMES = {
     "Chain": "geometry", "KreslingModule": "geometry", "chain": "geometry",

@@ -11,35 +11,39 @@ degrees).
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import io
 import json
 import math
 import os
-import tempfile
+import secrets
 from pathlib import Path
 
 import numpy as np
 
+from ._version import __version__
 
-def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
-    """Write `data` to `path` atomically (same-directory temporary file + `os.replace`)."""
+
+def atomic_write_bytes(path: str | Path, data: bytes, *, durable: bool = True) -> Path:
+    """Write `data` to `path` whole: to a temporary file in the same folder, renamed into place,
+    so that a concurrent reader finds the old file, the new one or none, never part of one, and
+    an interrupted write leaves no half-written file. The folder is created if missing; the
+    file gets the permissions `open` gives (the umask applies). With `durable` (default) the
+    data reach the disk before the rename (`os.fsync`); caches, which can be rebuilt, skip it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}-{secrets.token_hex(6)}.tmp")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        # mkstemp creates the file 0600; give results the permissions of an ordinary file.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
+            if durable:
+                f.flush()
+                os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    except BaseException:  # re-raised once the temporary file is gone
+        tmp.unlink(missing_ok=True)
         raise
     return path
 
@@ -61,15 +65,44 @@ def save_figure(path: str | Path, fig, **kwargs) -> Path:
     return atomic_write_bytes(path, buf.getvalue())
 
 
-def prepare_out_dir(out: str | Path, force: bool) -> Path:
-    """Create an output directory; refuse to reuse a non-empty one unless `force`."""
+def prepare_out_dir(out: str | Path, force: bool, *, resume: bool = False) -> Path:
+    """Create the output directory `out` (``--out``) and check that it takes files: one probe
+    file is written and deleted, so that a directory that cannot be written is found before
+    any computation, not after it. A directory that already holds files is refused unless
+    `force` (overwrite them) or `resume` (a computation that picks up what is there). Errors
+    are `ValueError`s naming ``--out``; a directory this call created is removed again when
+    the probe fails."""
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} exists and is not a directory")
-    if out.is_dir() and any(out.iterdir()) and not force:
+    if out.is_dir() and any(out.iterdir()) and not (force or resume):
         raise ValueError(f"--out {out} already holds results; pass --force to overwrite them")
-    out.mkdir(parents=True, exist_ok=True)
+    made = not out.exists()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ValueError(f"--out {out} cannot be created: {err.strerror or err}") from None
+    probe = out / f".kresling-write-probe-{os.getpid()}"
+    try:
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as err:
+        if made:
+            with contextlib.suppress(OSError):
+                out.rmdir()
+        raise ValueError(f"--out {out} is not writable ({err.strerror or err}); choose "
+                         "another directory") from None
     return out
+
+
+def remove_if_empty(out: str | Path) -> bool:
+    """Remove the directory `out` if it exists and is empty; **returns** whether it did."""
+    out = Path(out)
+    try:
+        out.rmdir()
+    except OSError:  # absent, not empty, or not ours to remove
+        return False
+    return True
 
 
 # --------------------------------------------------------------------------------------------
@@ -108,8 +141,6 @@ FULL_STATE_LAYOUT = ("per free panel j = 1..N (bottom first), 13 entries: [p (3)
 
 def package_info() -> dict:
     """``{"package": "kresling_jax", "version": ...}``."""
-    from . import __version__
-
     return {"package": "kresling_jax", "version": __version__}
 
 
@@ -147,20 +178,14 @@ def _derived_program():
     import equinox as eqx
 
     def derived(ch):
-        out = {}
-        for name in ("zeta", "inertia_body"):
-            try:
-                out[name] = getattr(ch, name)
-            except Exception:  # noqa: BLE001 - a derived value the chain cannot give
-                pass
-        return out
+        return {"zeta": ch.zeta, "inertia_body": ch.inertia_body}
 
     return eqx.filter_jit(derived)
 
 
 def _derived_chain_values(ch) -> dict:
-    """The chain's damping coefficients ``zeta`` and panel inertia ``inertia_body`` (those it
-    can give), as NumPy arrays, computed in one compiled program (operation by operation, each
+    """The chain's damping coefficients ``zeta`` and panel inertia ``inertia_body``, as NumPy
+    arrays, computed in one compiled program (operation by operation, each
     would compile on its own on a cold cache)."""
     import jax
 

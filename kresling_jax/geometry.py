@@ -49,10 +49,10 @@ import math
 from collections.abc import Sequence
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._checks import check_delta0, check_real, check_sides, is_traced
 from ._types import Array, Float, Int, RealLike
 
 DAMPING_RULES = ("critical", "upright", "axial_mode", "folding_mode", "absolute")
@@ -67,37 +67,9 @@ TRUSS_FAMILIES = ("vertical", "diagonal")
 # --------------------------------------------------------------------------------------------
 
 
-def _is_concrete(x) -> bool:
-    return not isinstance(x, jax.core.Tracer)
-
-
 def _check_real(name: str, value, *, low=None, high=None, low_open=False, allow_array=True):
     """Raise a ValueError naming ``name`` if a concrete value is non-finite or out of range."""
-    if not _is_concrete(value):
-        return
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise TypeError(f"{name} must be a real number, got {value!r}") from None
-    if not allow_array and arr.ndim != 0:
-        raise ValueError(f"{name} must be a scalar, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    if low is not None:
-        bad = arr <= low if low_open else arr < low
-        if np.any(bad):
-            rng = f"> {low}" if low_open else f">= {low}"
-            raise ValueError(f"{name} must be {rng}, got {value!r}")
-    if high is not None and np.any(arr > high):
-        raise ValueError(f"{name} must be <= {high}, got {value!r}")
-
-
-def _check_n(n) -> int:
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)):
-        raise TypeError(f"n (number of polygon sides) must be an integer >= 3, got {n!r}")
-    if n < 3:
-        raise ValueError(f"n (number of polygon sides) must be an integer >= 3, got {n}")
-    return int(n)
+    check_real(name, value, low=low, high=high, low_open=low_open, scalar=not allow_array)
 
 
 def _check_chirality(c) -> int:
@@ -163,12 +135,14 @@ def module(
 
     **Arguments:** (defaults: the paper's tote, ``n = 8``, ``R0 = 0.917``, ``δ0 = 55°``)
 
-    - `n`: number of polygon sides, integer ``>= 3``.
-    - `R0`: panel circumradius (in stress-free heights), ``> 0``.
-    - `delta0`: stress-free twist in **radians**; any finite value (``0 < δ0 < π - 2π/n`` is the
-      physically meaningful range, values outside it are allowed for studies).
-    - `r_k`: stiffness ratio ``k_b/k_a``, ``> 0``.
-    - `r_c`: damping ratio ``c_b/c_a``, ``>= 0``.
+    - `n`: number of polygon sides, integer in ``[3, 1024]``.
+    - `R0`: panel circumradius (in stress-free heights), finite, ``> 0``.
+    - `delta0`: stress-free twist in **radians**, in ``[0, π − 2π/n)`` (``[0, 135°)`` for
+      ``n = 8``): 0 is the untwisted prism; at ``π − 2π/n`` a diagonal truss spans the panels'
+      diameter (docs/model.md, "Allowed ranges"); the sign of the twist is `chirality`. A value
+      beyond ``π`` is refused as degrees given for radians (pass ``np.radians(55.0)``).
+    - `r_k`: stiffness ratio ``k_b/k_a``, finite, ``> 0``.
+    - `r_c`: damping ratio ``c_b/c_a``, finite, ``>= 0`` (0: undamped diagonals).
     - `chirality`: ``+1`` (default) or ``-1``.
 
     **Returns:** a `KreslingModule` whose parameters share one dtype, that of the floating
@@ -176,9 +150,9 @@ def module(
     a float32 module), never weakly typed, so a design given as Python or as NumPy numbers
     compiles the same programs. Raises `ValueError`/`TypeError` naming the bad parameter.
     """
-    n = _check_n(n)
+    n = check_sides("n", n)
     _check_real("R0", R0, low=0.0, low_open=True)
-    _check_real("delta0", delta0)
+    check_delta0("delta0", delta0, n)
     _check_real("r_k", r_k, low=0.0, low_open=True)
     _check_real("r_c", r_c, low=0.0)
     chirality = _check_chirality(chirality)
@@ -321,7 +295,7 @@ class Chain(eqx.Module):
     def inertia(self) -> str:
         """Name of the inertia rule (``"disk"``, ``"ring"``, or ``"custom"`` for another
         factor; concrete check, ``"custom"`` under tracing)."""
-        if _is_concrete(self.inertia_factor):
+        if not is_traced(self.inertia_factor):
             for name, f in INERTIA_FACTORS.items():
                 if np.all(np.asarray(self.inertia_factor) == f):
                     return name
@@ -335,7 +309,7 @@ class Chain(eqx.Module):
         Under tracing the answer cannot be known and ``False`` is returned.
         """
         arrays = (self.k_vertical, self.k_diagonal, self.c_vertical, self.c_diagonal)
-        if not all(_is_concrete(a) for a in arrays):
+        if is_traced(arrays):
             return False
         return all(bool(np.all(np.asarray(a) == np.asarray(a)[:, :1])) for a in arrays)
 
@@ -366,16 +340,20 @@ class Chain(eqx.Module):
 
         **Arguments:**
 
-        - `module`: module index, ``0 <= module < N`` (0 is the bottom module).
+        - `module`: module index, **0-based**, ``0 <= module < N`` (0 is the bottom module; TOML
+          scenes count from 1).
         - `family`: ``"vertical"`` or ``"diagonal"``.
-        - `truss`: truss index or indices, ``0 <= i < n``.
+        - `truss`: truss index or indices, **0-based**, ``0 <= i < n`` (truss ``i`` starts at
+          lower node ``i``; TOML scenes count from 1).
         - `stiffness`, `damping`: factors applied to those trusses (``>= 0``).
         """
         N = self.num_modules
         if isinstance(module, bool) or not isinstance(module, (int, np.integer)):
-            raise TypeError(f"module must be an integer index, got {module!r}")
+            raise TypeError(f"module must be an integer index (0-based: 0 is the bottom module), "
+                            f"got {module!r}")
         if not 0 <= module < N:
-            raise ValueError(f"module must be in [0, {N - 1}], got {module}")
+            raise ValueError(f"module must be in [0, {N - 1}] (0-based: 0 is the bottom "
+                             f"module), got {module}")
         if family not in TRUSS_FAMILIES:
             raise ValueError(f"family must be one of {TRUSS_FAMILIES}, got {family!r}")
         if isinstance(truss, (int, np.integer)):
@@ -388,10 +366,11 @@ class Chain(eqx.Module):
             raise ValueError("truss must name at least one truss index, got an empty sequence")
         for i in idx:
             if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < self.n:
-                raise ValueError(f"truss index must be an integer in [0, {self.n - 1}], got {i!r}")
+                raise ValueError(f"truss index must be an integer in [0, {self.n - 1}] (0-based),"
+                                 f" got {i!r}")
         for name, factor in (("stiffness", stiffness), ("damping", damping)):
             _check_real(name, factor, low=0.0)
-            if _is_concrete(factor) and np.ndim(factor) not in (0,) and np.shape(factor) != (
+            if not is_traced(factor) and np.ndim(factor) not in (0,) and np.shape(factor) != (
                     len(idx),):
                 raise ValueError(f"{name} must be a scalar or have one entry per truss "
                                  f"({len(idx)}), got shape {np.shape(factor)}")
@@ -437,7 +416,7 @@ def chain(
     - `mass`: panel mass (default 1, the paper's). Give at most one of `mass` or `density`.
     - `density`: planar density ``ρ/ρ0``; then ``m = ρ/ρ0 · π R0²``.
     - `contact_stiffness`: panel-contact stiffness ``k_c >= 0`` (0 = no contact, default).
-    - `thickness`: panel-contact thickness ``t0 > 0`` (default 0.02).
+    - `thickness`: panel-contact thickness ``t0`` in ``(0, 1)`` (default 0.02).
     - `inertia`: ``"disk"`` (default, ``I_B = m R0²/4 · diag(1, 1, 2)``) or ``"ring"`` (mass
       at the rim, ``m R0²/2 · diag(1, 1, 2)``).
     """
@@ -469,7 +448,7 @@ def chain(
                 f"modules[{j}] has n={m.n} but modules[{j - 1}] has n={modules[j - 1].n}: "
                 "neighbouring modules share a panel, so n must match"
             )
-        if _is_concrete(m.R0) and _is_concrete(first.R0) and not np.allclose(m.R0, first.R0):
+        if not is_traced(m.R0) and not is_traced(first.R0) and not np.allclose(m.R0, first.R0):
             raise ValueError(
                 f"modules[{j}] has R0={float(m.R0)} but modules[0] has R0={float(first.R0)}: "
                 "neighbouring modules share a panel, so R0 must match"
@@ -480,7 +459,8 @@ def chain(
         raise ValueError(f"inertia must be one of {INERTIA_RULES}, got {inertia!r}")
     _check_real("damping_scale", damping_scale, low=0.0)
     _check_real("contact_stiffness", contact_stiffness, low=0.0)
-    _check_real("thickness", thickness, low=0.0, low_open=True)
+    check_real("thickness", thickness, low=0.0, high=1.0, low_open=True, high_open=True,
+               why="a module at its stress-free height 1 is clear of contact")
     if mass is not None and density is not None:
         raise ValueError("give at most one of mass and density")
     R0 = first.R0

@@ -24,6 +24,8 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from ._checks import check_delta0, check_real
+from ._format import ANGLE, DIMENSIONLESS, LENGTH, concrete, pretty_repr
 from ._types import Array, Bool, Float
 from .design import check_params, with_params
 from .geometry import KreslingModule
@@ -72,9 +74,7 @@ class OptimizeResult(eqx.Module):
         return int(self.history_x.shape[0] - 1)
 
     def __repr__(self) -> str:
-        from ._pretty import repr_optimize_result
-
-        return repr_optimize_result(self)
+        return _repr_optimize_result(self)
 
 
 def _to_x(z, lo, hi):
@@ -136,7 +136,9 @@ def optimize(
       `mod` (the `base` with `params` set). Pass problem data through `args` (a pytree of
       arrays), not by closure, so that one compilation serves every value.
     - `x0`: ``(S, P)`` starting points (or ``(P,)`` for one), strictly inside `bounds`.
-    - `bounds`: ``P`` pairs ``(lo, hi)`` with ``lo < hi`` (radians for ``delta0``).
+    - `bounds`: ``P`` pairs ``(lo, hi)`` with ``lo < hi`` (radians for ``delta0``), within the
+      parameter's allowed range (docs/model.md, "Allowed ranges": ``δ0`` in ``[0, π − 2π/n)``,
+      ``R0``, ``r_k`` ``> 0``, ``r_c >= 0``).
     - `base`: the module whose other fields are held fixed (``n`` is always fixed).
     - `params`: names of the design parameters, default ``("delta0", "R0")``.
     - `rtol`, `atol`: BFGS tolerances (inner solve); `ctol`: feasibility tolerance on ``g``;
@@ -157,6 +159,13 @@ def optimize(
     x0 = np.atleast_2d(np.asarray(x0, dtype=float))
     if x0.shape[1] != P:
         raise ValueError(f"x0 must have {P} columns (params {params}), got shape {x0.shape}")
+    for i, name in enumerate(params):  # the box within each parameter's allowed range
+        if name == "delta0":
+            check_delta0("bounds (delta0)", b[i], base.n)
+        elif name in ("R0", "r_k"):
+            check_real(f"bounds ({name})", b[i], low=0.0, low_open=True)
+        elif name == "r_c":
+            check_real(f"bounds ({name})", b[i], low=0.0)
     if np.any(x0 <= b[:, 0]) or np.any(x0 >= b[:, 1]):
         raise ValueError(f"x0 must lie strictly inside bounds {b.tolist()}, got {x0.tolist()}")
     for name, v in (("rtol", rtol), ("atol", atol), ("ctol", ctol), ("xtol", xtol),
@@ -222,3 +231,20 @@ def optimize(
         history_x=jnp.asarray(np.stack(hx)), history_objective=jnp.asarray(np.stack(hf)),
         history_constraints=jnp.asarray(np.stack(hg)), converged=jnp.asarray(done),
         num_inner_steps=jnp.asarray(steps_total), best=best, message=message)
+
+
+# Readable summaries (`__repr__` of the result classes above)
+
+def _repr_optimize_result(r) -> str:
+    title = f"OptimizeResult (params {', '.join(r.params)}): {r.message}"
+    fields = []
+    for i, p in enumerate(r.params):
+        fields.append((f"x[{p}]", ANGLE if p == "delta0" else
+                       (LENGTH if p == "R0" else DIMENSIONLESS),
+                       lambda i=i: np.asarray(concrete(r.x))[..., i]))
+    fields += [("objective", None), ("constraints", "(<= 0 feasible)"), ("multipliers", None),
+               ("converged", None), ("best", None, lambda: r.best),
+               ("num_iterations", None, lambda: int(np.shape(r.history_x)[0]) - 1),
+               ("num_inner_steps", None)]
+    notes = ["one row per starting point"]
+    return pretty_repr(r, fields, title=title, notes=notes)

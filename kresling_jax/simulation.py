@@ -15,8 +15,6 @@ With ``loads`` (a `kresling_jax.loads.Loads`) it integrates the loaded vector fi
 
 from __future__ import annotations
 
-import contextlib
-
 import diffrax
 import equinox as eqx
 import jax
@@ -24,7 +22,8 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from . import _export
+from ._checks import is_traced
+from ._format import ANGLE, ENERGY, LENGTH, TIME, UNITS_LEGEND, concrete, pretty_repr, safe
 from ._types import Array, Bool, Float, Int
 from .dynamics import (
     AXIAL_STATE_SIZE,
@@ -51,6 +50,16 @@ SOLVERS = {
     "kvaerno5": diffrax.Kvaerno5,
 }
 IMPLICIT_SOLVERS = ("kvaerno5",)
+# Default step-size tolerances ``(rtol, atol)`` per float dtype: float32 gets ones it can reach
+# (its unit roundoff is 6e-8, so 1e-8 would only exhaust the step budget).
+DEFAULT_TOLERANCES = {"float64": (1e-8, 1e-10), "float32": (1e-5, 1e-7)}
+
+
+def default_tolerances(dtype) -> tuple[float, float]:
+    """The default ``(rtol, atol)`` of a run in `dtype` (`DEFAULT_TOLERANCES`)."""
+    return DEFAULT_TOLERANCES[jnp.dtype(dtype).name]
+
+
 # New vector-field evaluations per attempted step of the explicit solvers (FSAL tableaus).
 _EVALS_PER_STEP = {"tsit5": 6, "dopri5": 6, "dopri8": 13, "bosh3": 3}
 
@@ -139,9 +148,7 @@ class Solution(eqx.Module):
                          "not traced)")
 
     def __repr__(self) -> str:
-        from ._pretty import repr_solution
-
-        return repr_solution(self)
+        return _repr_solution(self)
 
 
 
@@ -187,8 +194,7 @@ def check_loads(loads, ch: Chain, model: str) -> None:
             raise ValueError(f"loads.panel_loads[{k}].panel must be in [1, {ch.num_modules}] "
                              f"(free panels of this chain), got {p.panel}")
     # Traced loads (inside a caller's program) were checked by that caller (`choose_model`).
-    traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(loads))
-    if model == "axial" and not traced and not loads.axisymmetric:
+    if model == "axial" and not is_traced(loads) and not loads.axisymmetric:
         raise ValueError("loads: model='axial' needs axial loads (forces along E3, torques "
                          "about E3, base motion along E3); these have off-axis components: "
                          "use model='full'")
@@ -238,7 +244,7 @@ def _option_value(v):
     """A scalar option as `_check_options` judges it: `_TRACED` for a traced 0-d array (one
     program for all values: its caller checked it), a concrete 0-d array as a Python float,
     anything else as it is."""
-    if isinstance(v, jax.core.Tracer) and v.shape == ():
+    if is_traced(v) and v.shape == ():
         return _TRACED
     if isinstance(v, jax.Array) and v.shape == ():
         return float(v)
@@ -273,8 +279,8 @@ def simulate(
     model: str = "full",
     ts: Float[Array, " T"] | None = None,
     solver: str = "tsit5",
-    rtol: float = 1e-8,
-    atol: float = 1e-10,
+    rtol: float | None = None,
+    atol: float | None = None,
     max_steps: int = 16384,
     settle_tol: float | None = None,
     dt0: float | None = None,
@@ -298,18 +304,21 @@ def simulate(
       the caller's `jax.jit` a violation gives ``Status.nonfinite``.
     - `solver`: ``"tsit5"`` (default), ``"dopri5"``, ``"dopri8"``, ``"bosh3"`` or ``"kvaerno5"``
       (implicit, for stiff chains such as large ``r_k``).
-    - `rtol`, `atol`: step-size controller tolerances (defaults ``1e-8``, ``1e-10``).
+    - `rtol`, `atol`: step-size controller tolerances (default `default_tolerances` of the run's
+      dtype: ``1e-8``, ``1e-10`` in float64; ``1e-5``, ``1e-7`` in float32).
     - `max_steps`: step budget (default 16384); reaching it is reported as ``Status.max_steps``.
     - `settle_tol`: if given, stop as soon as ``max |dy/dt| < settle_tol`` (velocities *and*
       accelerations small: the structure is at rest in an equilibrium); saved times after that
       hold the final state. Default ``None`` (integrate to ``t1``).
     - `dt0`: initial step (default: chosen by diffrax).
     - `adjoint`: diffrax adjoint (default ``RecursiveCheckpointAdjoint``, reverse mode for
-      `jax.grad`). For gradients with respect to a few design parameters prefer
-      ``diffrax.ForwardMode()`` with `jax.jacfwd`: it is cheaper and exact to the solver's
-      accuracy, whereas reverse mode through the adaptive step controller drifts at very tight
-      tolerances (measured with Tsit5 on one module: 6e-10 relative error at ``rtol = 1e-8``,
-      4e-5 at ``rtol = 1e-12``; cf. https://github.com/patrick-kidger/diffrax/issues/499).
+      `jax.grad` only: `jax.jacfwd` or `jax.jvp` through it is a `TypeError` that names
+      ``adjoint=diffrax.ForwardMode()``). For gradients with respect to a few design
+      parameters prefer ``diffrax.ForwardMode()`` with `jax.jacfwd`: it is cheaper and exact to
+      the solver's accuracy, whereas reverse mode through the adaptive step controller drifts at
+      very tight tolerances (measured with Tsit5 on one module: 6e-10 relative error at
+      ``rtol = 1e-8``, 4e-5 at ``rtol = 1e-12``; cf.
+      https://github.com/patrick-kidger/diffrax/issues/499).
     - `throw`: raise a runtime error if the run did not complete or settle (default ``False``:
       the failure is reported in ``Solution.status``, also per element under `vmap`).
     - `loads`: external loads (`kresling_jax.loads.loads`: gravity, payload, panel forces and
@@ -320,10 +329,14 @@ def simulate(
 
     **Returns:** a `Solution`.
     """
+    y0 = jnp.asarray(y0)
+    if jnp.issubdtype(y0.dtype, jnp.floating) and (rtol is None or atol is None):
+        rtol0, atol0 = default_tolerances(y0.dtype)
+        rtol = rtol0 if rtol is None else rtol
+        atol = atol0 if atol is None else atol
     _check_options(model, solver, rtol, atol, max_steps, settle_tol)
     check_loads(loads, ch, model)
     size = FULL_STATE_SIZE if model == "full" else AXIAL_STATE_SIZE
-    y0 = jnp.asarray(y0)
     if y0.shape != (ch.num_modules, size):
         raise ValueError(
             f"y0 must have shape ({ch.num_modules}, {size}) for model={model!r} with "
@@ -337,17 +350,25 @@ def simulate(
     if ts is not None:
         _check_saved_times(ts, t1, dtype)
         ts = jnp.asarray(ts, dtype)
-    # diffrax's own checks of the saved times are traced without a host callback, so that
-    # later processes read the program back (`_export.runtime_checks_as_nan`); `throw=True`
-    # asks for a raising check and keeps equinox's default.
-    checks = contextlib.nullcontext() if throw else _export.runtime_checks_as_nan()
-    with checks:  # tolerances travel as arrays: one compiled program serves every tolerance
+    # Tolerances travel as arrays: one compiled program serves every tolerance.
+    try:
         return _simulate(ch, y0, jnp.asarray(t1, dtype), ts, jnp.asarray(rtol, dtype),
                          jnp.asarray(atol, dtype),
                          None if settle_tol is None else jnp.asarray(settle_tol, dtype),
                          None if dt0 is None else jnp.asarray(dt0, dtype), model=model,
                          solver=solver, max_steps=max_steps, adjoint=adjoint, throw=throw,
                          loads=loads)
+    except TypeError as err:
+        # Forward mode (jax.jvp, jax.jacfwd) meets the checkpointed loop of the default
+        # reverse-mode adjoint, a custom_vjp, while it traces: say what to pass instead.
+        if "custom_vjp" not in str(err) or not isinstance(
+                adjoint, (type(None), diffrax.RecursiveCheckpointAdjoint)):
+            raise
+        raise TypeError(
+            "simulate: forward-mode differentiation (jax.jvp, jax.jacfwd) needs "
+            "adjoint=diffrax.ForwardMode(); the default adjoint, "
+            "diffrax.RecursiveCheckpointAdjoint(), serves reverse mode (jax.grad, jax.vjp) only"
+        ) from None
 
 
 def _check_saved_times(ts, t1, dtype) -> None:
@@ -356,7 +377,7 @@ def _check_saved_times(ts, t1, dtype) -> None:
     shape = jnp.shape(ts)
     if len(shape) != 1 or shape[0] < 1:
         raise ValueError(f"ts must be a non-empty 1-D array of times, got shape {shape}")
-    if _export.is_traced((ts, t1)):
+    if is_traced((ts, t1)):
         return
     t = np.asarray(ts, dtype)
     end = np.asarray(t1, dtype)
@@ -482,3 +503,37 @@ def _simulate(ch, y0, t1, ts, rtol, atol, settle_tol, dt0, *, model, solver, max
         out = eqx.error_if(out, ~ok, "simulate: the run did not complete (see Solution.status)")
     return out
 
+
+# Readable summaries (`__repr__` of the result classes above)
+
+def _status_text(status, enum) -> str:
+    parts = []
+    for name in STATUS_NAMES:
+        hit = concrete(status == getattr(enum, name))
+        if hit is None:
+            return "traced"
+        if hit.ndim == 0:
+            if bool(hit):
+                return f"{name} ({enum[getattr(enum, name)]})"
+        elif hit.any():
+            parts.append(f"{name}: {int(hit.sum())}")
+    return ", ".join(parts) if parts else "unknown"
+
+
+def _repr_solution(sol) -> str:
+    batch = tuple(np.shape(sol.t_final))
+    N = safe(lambda: str(np.shape(sol.final_module_heights)[-1]), "?")
+    T = safe(lambda: str(np.shape(sol.ts)[-1]), "?")
+    title = (f"Solution ({sol.model} model, {N} module(s), {T} saved times"
+             + (f", batch {batch})" if batch else ")"))
+    fields = [
+        ("status", None, lambda: _status_text(sol.status, Status)),
+        ("t_final", TIME), ("num_steps", None), ("num_accepted_steps", None),
+        ("num_rejected_steps", None), ("num_function_evals", None),
+        ("final_module_heights", LENGTH), ("final_module_twists", ANGLE), ("inverted", None),
+        ("final energy", ENERGY, lambda: sol.energy[..., -1]),
+        ("ts", TIME), ("ys", None),
+    ]
+    state = ("[z, twist, z rate, twist rate] per panel" if sol.model == "axial" else
+             "[p (3), quaternion (4, scalar first), v (3), body-frame omega (3)] per panel")
+    return pretty_repr(sol, fields, title=title, notes=[f"ys: {state}", UNITS_LEGEND])

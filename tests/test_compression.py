@@ -235,7 +235,7 @@ def test_bad_paths_and_chains_are_refused():
     (["--stop", "0"], "--stop"),
     (["--modules", "2", "--start", "4.5"], "--start"),
     (["--no-contact", "--contact-stiffness", "5"], "--no-contact"),
-    (["--contact-stiffness", "-1"], "contact_stiffness"),
+    (["--contact-stiffness", "-1"], "--contact-stiffness"),
 ])
 def test_cli_bad_input_names_the_option(capsys, argv, option):
     assert main(["compress", *argv, "--json"]) == 2
@@ -243,6 +243,7 @@ def test_cli_bad_input_names_the_option(capsys, argv, option):
     assert "kresling compress: error:" in err and option in err
 
 
+@pytest.mark.smoke
 def test_cli_json_and_out(single, tmp_path, capsys):
     out = tmp_path / "run"
     argv = ["compress", "--start", str(START), "--stop", str(STOP), "--num", str(NUM), "--json",

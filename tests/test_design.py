@@ -79,6 +79,7 @@ def test_static_gradients_match_central_differences(name):
     assert np.all(np.isfinite(np.asarray(jac)))
 
 
+@pytest.mark.smoke
 def test_deployed_height_gradient_through_simulation_matches_central_differences():
     x = jnp.asarray((math.radians(55.0), 0.917, 1.0))
     v, jac, d = _deploy_jac(x, 0.5)
@@ -122,7 +123,7 @@ def test_quantity_registry_and_validation():
         kd.value_and_grad("compaction_ratio", mod, params=("delta0", "n"))
     with pytest.raises(ValueError, match="takes no compression"):
         kd.value_and_grad("compaction_ratio", mod, compression=0.3)
-    with pytest.raises(ValueError, match="compression must be > 0"):
+    with pytest.raises(ValueError, match=r"compression must be in \(0, 2\]"):
         kd.value_and_grad("stored_energy", mod, compression=-0.3)
 
 
@@ -299,6 +300,7 @@ def test_cli_grad(capsys, monkeypatch):
     assert "no --compression" in capsys.readouterr().err
 
 
+@pytest.mark.smoke
 def test_cli_optimize(tmp_path, capsys, frequency):
     path = tmp_path / "p.toml"
     src = (Path(__file__).parents[1] / "examples" / "frequency_ratio.toml").read_text()

@@ -5,7 +5,7 @@ inside one `lax.while_loop`. A lane whose cell has met its event (or failed, or 
 writes its result and is refilled from the queue every few steps, so finished cells stop costing
 work; once the queue is empty the pool halves whenever half of its lanes are idle
 (``pool="halving"``: one while loop per width) or keeps its width (``pool="single"``: one while
-loop, compiled about twice as fast, solved up to 1.4× slower; `POOLS`). The solvers are
+loop, faster to compile, slower in a chunk's tail; `POOLS`). The solvers are
 diffrax's FSAL tableaux (Tsit5, Dopri5, Bosh3, Dopri8) with the error norm and I-controller of
 `diffrax.PIDController`.
 
@@ -13,7 +13,7 @@ The system is a `LaneSystem`: a right-hand side, observables (anything the event
 an energy), the event, and the error norm's weights. Arrays are **lanes-last**: a lane batch of
 states is ``(S, *B, W)`` (``S`` state entries, any batch axes ``B``, ``W`` lanes), parameters
 are pytrees with leaves ``(..., W)``, so that every elementwise operation runs contiguously over
-the lanes (about twice as fast on CPU as lanes-first).
+the lanes (faster on CPU than lanes-first: benchmarks/README.md, "Basin engine internals").
 
 What is static and what is traced: the solver, the pool width and strategy and the refill period
 change the program (static, `PoolConfig`); the tolerances, both horizons and the step budget are
@@ -123,10 +123,9 @@ def _rk_step(tab, rhs, p, y0, f0, dt):
     Every tableau of `_TABLEAUX` is FSAL with its last stage at ``y1`` (last row of ``a`` =
     ``b_sol``), so that stage gives ``f1`` and ``obs1``. The inner stages run in a
     `lax.fori_loop` over a stage buffer ``(stages, *y.shape)``, as diffrax does: one copy of
-    the right-hand side in the program instead of one per stage. Measured against the unrolled
-    stages (Tsit5, 2-core CPU, one process): a full-model halving pool compiled in 9.5 s against
-    25 s, an axial single pool in 2.6 s against 4.8 s, the 50,000-cell map traced in 1.8 s
-    against 10 s; solves no slower, labels identical."""
+    the right-hand side in the program instead of one per stage, which compiles several times
+    faster than unrolled stages and solves no slower (benchmarks/README.md, "Basin engine
+    internals")."""
     if not (tab.fsal and np.array_equal(tab.a_lower[-1], tab.b_sol[:-1]) and tab.b_sol[-1] == 0):
         raise NotImplementedError("the batched integrator needs an FSAL tableau")
     stages = len(tab.a_lower) + 1
@@ -154,10 +153,9 @@ def _pool_widths(W: int, pool: str = "halving", min_width: int = _MIN_WIDTH) -> 
     # "single": the full width to the end (one loop: the fastest compile). "halving": down to
     # a few lanes, so that the slow tail of a chunk (a few long transients) runs on a narrow
     # pool. Every width is a while loop of its own (one program, several copies of the step:
-    # most of the compile time). Measured in one process on a 2-core CPU
-    # (`benchmarks/basin_pools.py`): one width compiled about twice as fast and solved up to
-    # 1.4× slower (2 to 3× on a map of 120 cells, 0.2 s); the strategies give the same results.
-    # `basin_map`'s `pool="auto"` takes "single" below a break-even map size.
+    # most of the compile time). One width compiles faster and solves slower in a chunk's tail
+    # (`benchmarks/basin_pools.py`); the strategies give the same results.
+    # `basin_map`'s `Pool(strategy="auto")` takes "single" below a break-even map size.
     if pool not in POOLS:
         raise ValueError(f"pool must be one of {POOLS}, got {pool!r}")
     widths = [W]
@@ -172,6 +170,58 @@ def _take(tree, idx):
 
 def _where(mask, new, old):
     return jax.tree_util.tree_map(lambda a, b: jnp.where(mask, a, b), new, old)
+
+
+def _advance(tab, order: int, system: LaneSystem, ctl: LaneControls, lane: dict) -> dict:
+    """One Runge-Kutta step of every active lane, with the I-controller's new step size and the
+    lane's result code where its cell is done (event, non-finite step, horizon, step budget)."""
+    act = lane["active"]
+    # Each lane's horizon is `t1` first; a cell still running there carries on to `t_max`
+    # (same steps up to `t1`: cells done by then are unchanged).
+    t, t_end = lane["t"], lane["t_end"]
+    dt = jnp.minimum(lane["dt"], t_end - t)
+    y1, f1, err, obs1 = _rk_step(tab, system.rhs, lane["p"], lane["y"], lane["f"], dt)
+    scale = ctl.atol + ctl.rtol * jnp.maximum(jnp.abs(lane["y"]), jnp.abs(y1))
+    en = _rms(err / scale, system.weights)
+    finite = jnp.isfinite(en) & jnp.all(jnp.isfinite(y1), axis=tuple(range(y1.ndim - 1)))
+    accept = act & finite & (en <= 1.0)
+    safe_en = jnp.where(finite & (en > 0), en, 1.0)
+    factor = jnp.where(en > 0, _SAFETY * safe_en ** (-1.0 / order), _FACTOR_MAX)
+    factor = jnp.clip(factor, _FACTOR_MIN, _FACTOR_MAX)
+    factor = jnp.where(en <= 1.0, factor, jnp.minimum(factor, 1.0))
+    factor = jnp.where(finite, factor, _FACTOR_MIN)
+    tn = jnp.where(accept, t + dt, t)
+    # Only an accepted step can end a cell by its event; `obs` follows the current state.
+    event = system.event(lane["p"], obs1)
+    steps = lane["steps"] + act
+    at_end = tn >= t_end
+    status = jnp.where(
+        event & accept, EVENT,
+        jnp.where(~finite, NONFINITE,
+                  jnp.where(at_end & (t_end >= ctl.t_max), HORIZON,
+                            jnp.where(steps >= ctl.max_steps, MAX_STEPS, -1))))
+    done = act & (status >= 0)
+    return dict(
+        lane, active=act & ~done, t=tn, y=jnp.where(accept, y1, lane["y"]),
+        f=jnp.where(accept, f1, lane["f"]),
+        t_end=jnp.where(act & at_end & ~done, ctl.t_max, t_end),
+        dt=jnp.where(act, dt * factor, lane["dt"]), steps=steps,
+        rej=lane["rej"] + (act & ~accept),
+        status=jnp.where(done, status, lane["status"]),
+        obs=_where(accept, obs1, lane["obs"]),
+    )
+
+
+def _flush(system: LaneSystem, C: int, lane: dict, out: dict) -> tuple[dict, dict]:
+    """Lanes that finished since the last flush write their cell's result to `out` (``C``
+    cells) and become free."""
+    fin = (~lane["active"]) & (lane["cell"] >= 0) & (lane["status"] >= 0)
+    idx = jnp.where(fin, lane["cell"], C)
+    upd = dict(status=lane["status"], y=system.reduce(lane["y"]), t=lane["t"],
+               obs=lane["obs"], steps=lane["steps"], rej=lane["rej"])
+    out = jax.tree_util.tree_map(
+        lambda o, u: o.at[..., idx].set(u.astype(o.dtype), mode="drop"), out, upd)
+    return dict(lane, cell=jnp.where(fin, -1, lane["cell"])), out
 
 
 def integrate_lanes(system: LaneSystem, config: PoolConfig, controls: LaneControls,
@@ -231,51 +281,7 @@ def integrate_lanes(system: LaneSystem, config: PoolConfig, controls: LaneContro
         return _where(fill, new, lane), ptr + jnp.sum(free, dtype=jnp.int32)
 
     def step(_, lane):
-        act = lane["active"]
-        # Each lane's horizon is `t1` first; a cell still running there carries on to `t_max`
-        # (same steps up to `t1`: cells done by then are unchanged).
-        t, t_end = lane["t"], lane["t_end"]
-        dt = jnp.minimum(lane["dt"], t_end - t)
-        y1, f1, err, obs1 = _rk_step(tab, rhs, lane["p"], lane["y"], lane["f"], dt)
-        scale = ctl.atol + ctl.rtol * jnp.maximum(jnp.abs(lane["y"]), jnp.abs(y1))
-        en = _rms(err / scale, system.weights)
-        finite = jnp.isfinite(en) & jnp.all(jnp.isfinite(y1), axis=tuple(range(y1.ndim - 1)))
-        accept = act & finite & (en <= 1.0)
-        safe_en = jnp.where(finite & (en > 0), en, 1.0)
-        factor = jnp.where(en > 0, _SAFETY * safe_en ** (-1.0 / order), _FACTOR_MAX)
-        factor = jnp.clip(factor, _FACTOR_MIN, _FACTOR_MAX)
-        factor = jnp.where(en <= 1.0, factor, jnp.minimum(factor, 1.0))
-        factor = jnp.where(finite, factor, _FACTOR_MIN)
-        tn = jnp.where(accept, t + dt, t)
-        # Only an accepted step can end a cell by its event; `obs` follows the current state.
-        event = system.event(lane["p"], obs1)
-        steps = lane["steps"] + act
-        at_end = tn >= t_end
-        status = jnp.where(
-            event & accept, EVENT,
-            jnp.where(~finite, NONFINITE,
-                      jnp.where(at_end & (t_end >= ctl.t_max), HORIZON,
-                                jnp.where(steps >= ctl.max_steps, MAX_STEPS, -1))))
-        done = act & (status >= 0)
-        return dict(
-            lane, active=act & ~done, t=tn, y=jnp.where(accept, y1, lane["y"]),
-            f=jnp.where(accept, f1, lane["f"]),
-            t_end=jnp.where(act & at_end & ~done, ctl.t_max, t_end),
-            dt=jnp.where(act, dt * factor, lane["dt"]), steps=steps,
-            rej=lane["rej"] + (act & ~accept),
-            status=jnp.where(done, status, lane["status"]),
-            obs=_where(accept, obs1, lane["obs"]),
-        )
-
-    def flush(lane, out):
-        # Lanes that finished since the last flush write their cell's result.
-        fin = (~lane["active"]) & (lane["cell"] >= 0) & (lane["status"] >= 0)
-        idx = jnp.where(fin, lane["cell"], C)
-        upd = dict(status=lane["status"], y=system.reduce(lane["y"]), t=lane["t"],
-                   obs=lane["obs"], steps=lane["steps"], rej=lane["rej"])
-        out = jax.tree_util.tree_map(
-            lambda o, u: o.at[..., idx].set(u.astype(o.dtype), mode="drop"), out, upd)
-        return dict(lane, cell=jnp.where(fin, -1, lane["cell"])), out
+        return _advance(tab, order, system, ctl, lane)
 
     def body(carry):
         lane, ptr, out = carry
@@ -283,7 +289,7 @@ def integrate_lanes(system: LaneSystem, config: PoolConfig, controls: LaneContro
         lane = jax.lax.fori_loop(0, config.refill_every, step, lane)
         # Re-project the auxiliary entries on the integrated ones (no drift).
         lane = dict(lane, y=system.augment(system.reduce(lane["y"])))
-        lane, out = flush(lane, out)
+        lane, out = _flush(system, C, lane, out)
         return lane, ptr, out
 
     first = jnp.zeros(W, jnp.int32)

@@ -1,11 +1,11 @@
 """``kresling compress --path full``: the complete equilibrium diagram of the press (every
 branch connected to the start state, stable and unstable, its limit and branch points) by
-arc-length continuation (docs/model.md, "Equilibrium paths"). Angles are **degrees** here.
+arc-length continuation (docs/model.md, "Equilibrium paths"). Angles are **degrees** here;
+``--units`` converts the JSON and the figure's axes as for the stable path.
 """
 
 from __future__ import annotations
 
-import math
 import time
 from pathlib import Path
 
@@ -13,20 +13,29 @@ import numpy as np
 
 from .. import _io
 from ..continuation import CONTROLS, MODELS, equilibrium_diagram
-from ._common import print_json, to_jsonable, warn
+from ._common import (
+    POSITIVE,
+    convert_output,
+    print_json,
+    to_jsonable,
+    units_metadata,
+    warn,
+)
 
-FIELD_UNITS = {
-    "branches.height": "h0 (top-panel height), per point",
-    "branches.force": "k_a h0 (axial force of the chain on the top panel, F = -dU/dH; > 0 "
-                      "pushes the press up), per point",
-    "branches.module_heights": "h0, per point, bottom module first",
-    "branches.module_twists_deg": "deg, per point, relative twist of each module",
+DS_MAX = 0.05  # the largest continuation step by default (h0)
+# The kind of every JSON field (kresling_jax.units.KINDS: converted with --units), or its unit.
+FIELD_KINDS = {
+    "start": "length", "stop": "length",
+    "branches.height": "length", "branches.force": "force",
+    "branches.module_heights": "length", "branches.module_twists_deg": "deg",
     "branches.unstable_directions": "count, per point: negative eigenvalues of the Hessian "
                                     "under the control (0: stable)",
+    "bifurcations.height": "length", "bifurcations.force": "force",
+    "bifurcations.module_heights": "length",
     "bifurcations.kind": "limit (a fold of the control) or branch (branches cross)",
     "bifurcations.branches": "indices into branches of those through the point",
-    "design.contact_stiffness": "k_a (panel-contact stiffness k_c; 0: the bare truss model)",
-    "design.thickness": "h0 (panel-contact thickness t0)",
+    "design.R0": "length", "design.delta0_deg": "deg", "design.r_k": "dimensionless",
+    "design.contact_stiffness": "stiffness", "design.thickness": "length",
 }
 NPZ_UNITS = {
     "height": "h0, shape (P,): top-panel height of every point of every branch",
@@ -60,9 +69,9 @@ def add_options(p) -> None:
     p.add_argument("--model", choices=MODELS, default=None,
                    help="with --path full: axial (default; heights and twists) or full (six "
                    "coordinates per panel: off-axis branch points such as tilting appear)")
-    p.add_argument("--ds-max", type=float, default=None, metavar="DS",
+    p.add_argument("--ds-max", type=POSITIVE, default=None, metavar="DS",
                    help="with --path full: the largest continuation step in arc length "
-                   "(default 0.05 h0)")
+                   f"(default {DS_MAX:g} h0)")
 
 
 def check(args) -> None:
@@ -71,21 +80,20 @@ def check(args) -> None:
         if args.num is not None:
             raise ValueError("--num sets the heights of --path stable; --path full steps in "
                              "arc length (see --ds-max)")
-        if args.ds_max is not None and not (math.isfinite(args.ds_max) and args.ds_max > 0):
-            raise ValueError(f"--ds-max must be a number > 0, got {args.ds_max:g}")
         return
     for name in ("control", "model", "ds_max"):
         if getattr(args, name) is not None:
             raise ValueError(f"--{name.replace('_', '-')} needs --path full")
 
 
-def summary(args, ch, start: float, stop: float):
-    """``(EquilibriumDiagram, JSON-ready dict)`` for the arguments."""
+def summary(args, ch, start: float, stop: float, u=None):
+    """``(EquilibriumDiagram, JSON-ready dict)`` for the arguments: nondimensional, or in the
+    physical units of ``--units`` (`FIELD_KINDS`)."""
     control = args.control or "height"
     t0 = time.perf_counter()
     dg = equilibrium_diagram(ch, start, stop, control=control, twist=args.twist,
                              model=args.model or "axial",
-                             ds_max=0.05 if args.ds_max is None else args.ds_max)
+                             ds_max=DS_MAX if args.ds_max is None else args.ds_max)
     wall = time.perf_counter() - t0
     branches = [{
         "height": np.asarray(b.height), "force": np.asarray(b.force),
@@ -106,7 +114,7 @@ def summary(args, ch, start: float, stop: float):
         "control": control,
         "model": dg.model,
         "twist": args.twist,
-        "design": {"n": args.n, "R0": args.R0, "delta0_deg": args.delta0, "r_k": args.rk,
+        "design": {"n": args.n, "R0": float(ch.R0), "delta0_deg": args.delta0, "r_k": args.rk,
                    "contact_stiffness": float(ch.contact_stiffness),
                    "thickness": float(ch.thickness)},
         "contact": bool(float(ch.contact_stiffness) > 0),
@@ -117,17 +125,13 @@ def summary(args, ch, start: float, stop: float):
         "complete": dg.complete,
         "precision": args.precision,
         "seconds": wall,
-        "field_units": FIELD_UNITS,
     }
-    return dg, data
+    return dg, convert_output(data, FIELD_KINDS, u)
 
 
-def save(args, ch, dg, data) -> Path:
+def save(args, out: Path, ch, dg, data, u=None) -> Path:
     from ..plotting import plot_equilibrium_diagram
 
-    out = Path("runs") / "compress" / time.strftime("%Y%m%d-%H%M%S") if args.out is None \
-        else Path(args.out)
-    out = _io.prepare_out_dir(out, args.force)
     cat = {key: np.concatenate([np.asarray(getattr(b, key)) for b in dg.branches])
            for key in ("height", "force", "energy", "module_heights", "module_twists",
                        "unstable_directions", "unstable_height", "unstable_force")}
@@ -152,32 +156,35 @@ def save(args, ch, dg, data) -> Path:
         "(kresling_jax.continuation.equilibrium_diagram)",
         chain=_io.chain_metadata(ch), control=data["control"], model=data["model"],
         twist=args.twist, start=data["start"], stop=data["stop"],
-        permutations=dg.permutations, precision=args.precision)
+        permutations=dg.permutations, precision=args.precision, **units_metadata(u))
     _io.save_json(out / "compress.json", to_jsonable(data))
-    _io.save_figure(out / "compress.png", plot_equilibrium_diagram(dg), dpi=120)
+    _io.save_figure(out / "compress.png", plot_equilibrium_diagram(dg, units=u), dpi=120)
     return out
 
 
-def run(args, ch, start: float, stop: float) -> int:
-    dg, data = summary(args, ch, start, stop)
+def run(args, out: Path | None, ch, start: float, stop: float, u=None) -> int:
+    """The diagram of the arguments: files into `out` (None: none), the JSON or the report."""
+    dg, data = summary(args, ch, start, stop, u)
     if not dg.complete:
         warn(args.command, "--path full", "the diagram met its limit on the number of branches "
              "and is incomplete")
-    out = None
-    if args.out is not None or not args.json:
-        out = save(args, ch, dg, data)
+    if out is not None:
+        save(args, out, ch, dg, data, u)
     if args.json:
         print_json(data)
         return 0
     control = "displacement" if data["control"] == "height" else "force"
-    print(f"equilibrium diagram: {args.modules} module(s), n = {args.n}, R0 = {args.R0:g}, "
-          f"delta0 = {args.delta0:g} deg, r_k = {args.rk:g}, top twist {args.twist}, "
-          f"{control} control, {data['model']} model; H = {start:g} -> {stop:g} h0: "
+    fu = data["field_units"]
+    print(f"equilibrium diagram: {args.modules} module(s), n = {args.n}, R0 = "
+          f"{data['design']['R0']:g} {fu['design.R0']}, delta0 = {args.delta0:g} deg, r_k = "
+          f"{args.rk:g}, top twist {args.twist}, {control} control, {data['model']} model; H = "
+          f"{data['start']:g} -> {data['stop']:g} {fu['start']}: "
           f"{len(dg.branches)} branches, {sum(b['height'].size for b in data['branches'])} "
           f"points ({data['seconds']:.2f} s) -> {out}")
     if dg.permutations > 1:
         print(f"branches related by a permutation of alike modules are traced once "
               f"({dg.permutations} permutations)")
+    print(f"heights in {fu['bifurcations.height']}, forces in {fu['bifurcations.force']}")
     print(f"{'point':>7} {'height':>10} {'force':>12}  multiplicity  branches   module heights")
     for e in data["bifurcations"]:
         hs = " ".join(f"{h:.4f}" for h in e["module_heights"])

@@ -23,27 +23,43 @@ from .. import _io
 from .._presets import _CONTACT
 from ..compression import TWIST_FIXTURES, compression_test, default_stop
 from ..geometry import chain, module
-from . import SUMMARIES, _diagram
-from ._common import add_design_options, print_json, to_jsonable, warn, warn_if_radians
+from . import JSON_HELP, SUMMARIES, _diagram
+from ._common import (
+    FINITE,
+    NONNEGATIVE,
+    THICKNESS,
+    add_design_options,
+    add_units_option,
+    check_design,
+    convert_output,
+    count,
+    design_radius,
+    output_dir,
+    print_json,
+    radius_option,
+    timestamped,
+    to_jsonable,
+    units_metadata,
+    units_of,
+    wants_files,
+    warn,
+    warn_if_radians,
+)
 
 NUM = 201  # heights of the stable path
-FIELD_UNITS = {
-    "height": "h0 (top-panel height, stress-free module heights)",
-    "force": "k_a h0 (axial force of the chain on the top panel, F = -dU/dH; > 0 pushes it up)",
-    "torque": "k_a h0^2 (torque of the chain on the top panel about the axis, -dU/dgamma_N)",
-    "energy": "k_a h0^2 (stored strain + contact energy)",
-    "stiffness": "k_a (tangent stiffness k_t = -dF/dH)",
-    "work": "k_a h0^2 (work of the press from the start, -integral of F dH)",
-    "released": "k_a h0^2 (energy released by snaps from the start)",
-    "module_heights": "h0, per point, bottom module first",
-    "module_twists_deg": "deg, per point, relative twist phi of each module, bottom first",
-    "top_twist_deg": "deg (absolute twist of the top panel)",
-    "snaps.height": "h0", "snaps.force": "k_a h0", "snaps.force_after": "k_a h0",
-    "snaps.energy_released": "k_a h0^2",
-    "snaps.module": "1-based module number (1 = bottom)",
+# The kind of every JSON field (kresling_jax.units.KINDS: converted with --units), or its unit.
+FIELD_KINDS = {
+    "height": "length", "force": "force", "torque": "torque", "energy": "energy",
+    "stiffness": "stiffness", "work": "energy", "released": "energy",
+    "module_heights": "length", "module_twists_deg": "deg", "top_twist_deg": "deg",
+    "locked_top_twist_deg": "deg",
+    "snaps.height": "length", "snaps.force": "force", "snaps.force_after": "force",
+    "snaps.energy_released": "energy", "snaps.module_heights_before": "length",
+    "snaps.module_heights_after": "length", "snaps.module": "1-based module number (1 = bottom)",
     "snaps.tie": "alike modules in the same state: which one snaps is chosen (the lowest)",
-    "design.contact_stiffness": "k_a (panel-contact stiffness k_c; 0: the bare truss model)",
-    "design.thickness": "h0 (panel-contact thickness t0)",
+    "force_free.height": "length", "force_free.energy": "energy",
+    "design.R0": "length", "design.delta0_deg": "deg", "design.r_k": "dimensionless",
+    "design.contact_stiffness": "stiffness", "design.thickness": "length",
 }
 NPZ_UNITS = {
     "height": "h0, shape (K,): prescribed top-panel heights",
@@ -93,47 +109,51 @@ def register(sub) -> None:
         "(k_c = 100, t0 = 0.02: a module stops at the flat state instead of passing through "
         "it); --no-contact gives the bare truss model. Heights in stress-free module heights "
         "h0, forces in k_a h0, angles in degrees.")
-    p.add_argument("--modules", type=int, default=1, help="modules in the chain (default 1)")
+    p.add_argument("--modules", type=count(1), default=1,
+                   help="modules in the chain (default 1)")
     add_design_options(p)
     p.add_argument("--twist", choices=TWIST_FIXTURES, default="free",
                    help="top-panel fixture: free (it turns freely, default) or locked (its "
                    "twist held at its value at the start height)")
-    p.add_argument("--start", type=float, default=None,
+    p.add_argument("--start", type=FINITE, default=None,
                    help="first top-panel height in h0 (default: the number of modules, every "
                    "module stress-free)")
-    p.add_argument("--stop", type=float, default=None,
+    p.add_argument("--stop", type=FINITE, default=None,
                    help="last top-panel height in h0 (default 0.1 + (N - 1) t0: every module "
                    "but one pressed to the contact thickness, the last to 0.1; with "
                    "--no-contact 0.1 per module)")
-    p.add_argument("--num", type=int, default=None,
+    p.add_argument("--num", type=count(2), default=None,
                    help=f"number of heights of --path stable (default {NUM})")
-    p.add_argument("--contact-stiffness", type=float, default=None, metavar="K",
+    p.add_argument("--contact-stiffness", type=NONNEGATIVE, default=None, metavar="K",
                    help=f"panel-contact stiffness k_c (default {_CONTACT['contact_stiffness']:g}, "
                    "as the paper presets: the panels never pass through each other)")
-    p.add_argument("--thickness", type=float, default=_CONTACT["thickness"], metavar="T0",
+    p.add_argument("--thickness", type=THICKNESS, default=_CONTACT["thickness"], metavar="T0",
                    help=f"panel-contact thickness t0 in h0 (default {_CONTACT['thickness']:g})")
     p.add_argument("--no-contact", action="store_true",
                    help="no panel contact (k_c = 0): the bare truss model, in which a module "
                    "can be pressed through the flat state")
-    p.add_argument("--json", action="store_true",
-                   help="print one JSON object (files only with --out)")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.add_argument("--out", default=None,
                    help="output directory for compress.npz, compress.json and compress.png "
                    "(default runs/compress/TIMESTAMP unless --json)")
     p.add_argument("--force", action="store_true", help="overwrite results already in --out")
     p.add_argument("--precision", choices=("f64", "f32"), default="f64",
                    help="floating-point precision (default f64)")
+    add_units_option(p)
+    radius_option(p)
     _diagram.add_options(p)
     p.set_defaults(func=_run)
 
 
-def build_chain(args):
+def build_chain(args, u=None):
     """The chain of the arguments (validated by `kresling_jax.module` and `chain`)."""
     if args.modules < 1:
         raise ValueError(f"--modules must be >= 1, got {args.modules}")
     if args.num is not None and args.num < 2:
         raise ValueError(f"--num must be >= 2, got {args.num}")
-    mod = module(n=args.n, R0=args.R0, delta0=math.radians(args.delta0), r_k=args.rk)
+    check_design(args)
+    mod = module(n=args.n, R0=design_radius(args, u), delta0=math.radians(args.delta0),
+                 r_k=args.rk)
     if args.precision == "f32":
         mod = jax.tree_util.tree_map(lambda x: x.astype(jnp.float32), mod)
     return chain(mod, args.modules, contact_stiffness=contact_stiffness(args),
@@ -168,9 +188,11 @@ def _check_heights(args, ch) -> tuple[float, float]:
 
 
 def summary(args):
-    """``(chain, CompressionTest, JSON-ready dict)`` for the arguments."""
+    """``(chain, CompressionTest, JSON-ready dict)`` for the arguments: nondimensional, or in
+    the physical units of ``--units`` (`FIELD_KINDS`)."""
     warn_if_radians(args.command, "--delta0", args.delta0)
-    ch = build_chain(args)
+    u = units_of(args)
+    ch = build_chain(args, u)
     start, stop = _check_heights(args, ch)
     t0 = time.perf_counter()
     test = compression_test(ch, start, stop, NUM if args.num is None else args.num,
@@ -197,7 +219,7 @@ def summary(args):
     locked = args.twist == "locked"
     data = {
         "modules": args.modules,
-        "design": {"n": args.n, "R0": args.R0, "delta0_deg": args.delta0, "r_k": args.rk,
+        "design": {"n": args.n, "R0": float(ch.R0), "delta0_deg": args.delta0, "r_k": args.rk,
                    "contact_stiffness": float(ch.contact_stiffness),
                    "thickness": float(ch.thickness)},
         "contact": bool(float(ch.contact_stiffness) > 0),
@@ -223,9 +245,8 @@ def summary(args):
         "num_failed": int(np.sum(~np.asarray(p.ok))),
         "inverted": bool(np.any(np.asarray(test.path.inverted))),
         "seconds": wall,
-        "field_units": FIELD_UNITS,
     }
-    return ch, test, data
+    return ch, test, convert_output(data, FIELD_KINDS, u)
 
 
 def _warnings(args, data) -> None:
@@ -238,12 +259,9 @@ def _warnings(args, data) -> None:
              "--contact-stiffness) to keep the panels apart, or stop higher")
 
 
-def _save(args, ch, test, data) -> Path:
+def _save(args, out: Path, ch, test, data, u) -> Path:
     from ..plotting import plot_compression
 
-    out = Path("runs") / "compress" / time.strftime("%Y%m%d-%H%M%S") if args.out is None \
-        else Path(args.out)
-    out = _io.prepare_out_dir(out, args.force)
     p = test.path.points
     s, lp, ff = test.snaps, test.limit_points, test.force_free
     arrays = dict(
@@ -265,38 +283,40 @@ def _save(args, ch, test, data) -> Path:
                                       "at its value in the free-twist equilibrium at the start "
                                       "height"),
         chain=chain_meta, start=float(p.height[0]), stop=float(p.height[-1]),
-        precision=args.precision)
+        precision=args.precision, **units_metadata(u))
     _io.save_json(out / "compress.json", to_jsonable(data))
-    _io.save_figure(out / "compress.png", plot_compression(test), dpi=120)
+    _io.save_figure(out / "compress.png", plot_compression(test, units=u), dpi=120)
     return out
 
 
 def _contact_words(data) -> str:
-    d = data["design"]
-    return (f"panel contact k_c = {d['contact_stiffness']:g}, t0 = {d['thickness']:g}"
+    d, fu = data["design"], data["field_units"]
+    return (f"panel contact k_c = {d['contact_stiffness']:g} {fu['design.contact_stiffness']}, "
+            f"t0 = {d['thickness']:g} {fu['design.thickness']}"
             if data["contact"] else "no panel contact")
 
 
 def _run(args) -> int:
     _diagram.check(args)
+    ch = build_chain(args, units_of(args))
+    heights = _check_heights(args, ch)  # the arguments, before --out
+    out = output_dir(args, timestamped("compress")) if wants_files(args) else None
     if args.path == "full":
         warn_if_radians(args.command, "--delta0", args.delta0)
-        ch = build_chain(args)
-        return _diagram.run(args, ch, *_check_heights(args, ch))
+        return _diagram.run(args, out, ch, *heights, units_of(args))
     ch, test, data = summary(args)
     _warnings(args, data)
-    out = None
-    if args.out is not None or not args.json:
-        out = _save(args, ch, test, data)
+    if out is not None:
+        _save(args, out, ch, test, data, units_of(args))
     if args.json:
         print_json(data)
         return 0 if data["ok"] else 1
-    h = data["height"]
-    print(f"compression test: {args.modules} module(s), n = {args.n}, R0 = {args.R0:g}, "
-          f"delta0 = {args.delta0:g} deg, r_k = {args.rk:g}, top twist {args.twist}, "
-          f"{_contact_words(data)}; "
-          f"H = {h[0]:g} -> {h[-1]:g} h0 in {len(h)} points ({data['seconds']:.2f} s) -> {out}")
-    print("forces in k_a h0, heights in h0; modules 1-based (1 = bottom)")
+    h, fu = data["height"], data["field_units"]
+    print(f"compression test: {args.modules} module(s), n = {args.n}, R0 = "
+          f"{data['design']['R0']:g} {fu['design.R0']}, delta0 = {args.delta0:g} deg, r_k = "
+          f"{args.rk:g}, top twist {args.twist}, {_contact_words(data)}; H = {h[0]:g} -> "
+          f"{h[-1]:g} {fu['height']} in {len(h)} points ({data['seconds']:.2f} s) -> {out}")
+    print(f"forces in {fu['force']}, heights in {fu['height']}; modules 1-based (1 = bottom)")
     if data["snaps"]:
         print(f"{'event':>14} {'control':>12} {'height':>10} {'force':>12}  module")
         for e in data["snaps"]:
@@ -307,7 +327,7 @@ def _run(args) -> int:
         print("no snap and no limit point of the force on this path")
     for z in data["force_free"]:
         state = "stable" if z["stable"] else "unstable"
-        print(f"force-free state at H = {z['height']:.6f} ({state})")
-    print(f"force {np.min(data['force']):.6g} .. {np.max(data['force']):.6g} k_a h0; wrote "
+        print(f"force-free state at H = {z['height']:.6f} {fu['height']} ({state})")
+    print(f"force {np.min(data['force']):.6g} .. {np.max(data['force']):.6g} {fu['force']}; wrote "
           "compress.npz, compress.json, compress.png")
     return 0 if data["ok"] else 1

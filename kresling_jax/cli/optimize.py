@@ -15,26 +15,32 @@ error naming it):
   (``[lo, hi]``), and the optimiser's ``rtol``, ``atol``, ``ctol``, ``max_outer``.
 - ``most_robust_deployment``: ``brackets_deg`` (list of ``[lo, hi]``), ``num_modules`` (4),
   ``tol_deg`` (0.02), ``compression_bracket`` (``[lo, hi]`` height fractions), ``t1`` (30).
+- Any problem: a table ``[units]`` (``length_mm``, ``stiffness_N_per_m``, ``mass_g``) prints
+  the results in physical units (``R0`` in mm, frequencies in Hz, energies in mJ); the keys
+  above stay nondimensional.
 """
 
 from __future__ import annotations
 
 import math
-import sys
+import tomllib
 
 import numpy as np
 
 from .. import problems
+from .._checks import (
+    COMPRESSION_MAX,
+    check_compression,
+    check_delta0,
+    check_int,
+    check_real,
+    check_sides,
+)
 from ..geometry import module
-from . import SUMMARIES
-from ._common import plain, print_json, warn
+from . import JSON_HELP_NO_FILES, SUMMARIES
+from ._common import convert_output, plain, print_json, warn
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
-_BASE = ("problem", "n", "R0", "r_k", "r_c")
+_BASE = ("problem", "n", "R0", "r_k", "r_c", "units")
 _OPT = ("starts", "delta0_bounds_deg", "R0_bounds", "rtol", "atol", "ctol", "max_outer")
 KEYS = {
     "max_compaction": _BASE + _OPT + ("barrier_max", "min_height"),
@@ -51,7 +57,7 @@ def register(sub) -> None:
                        description=plain(__doc__.split("\n\n", 1)[1]),
                        formatter_class=__import__("argparse").RawDescriptionHelpFormatter)
     p.add_argument("problem", help="path to a problem .toml (see examples/)")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--json", action="store_true", help=JSON_HELP_NO_FILES)
     p.add_argument("--precision", choices=("f64", "f32"), default="f64",
                    help="floating-point precision (default f64)")
     p.set_defaults(func=_run)
@@ -67,13 +73,92 @@ def load_problem(path) -> dict:
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise ValueError(f"problem file {path} is not valid TOML: {err}") from None
     name = data.get("problem")
-    if name not in KEYS:
+    if not isinstance(name, str) or name not in KEYS:
         raise ValueError(f"problem must be one of {sorted(KEYS)}, got {name!r}")
     for key in data:
         if key not in KEYS[name]:
             raise ValueError(f"unknown key {key!r} for problem {name!r}; allowed: "
                              f"{', '.join(KEYS[name])}")
+    if "units" in data:
+        from ..units import units_from_table
+
+        data["units"] = units_from_table(data["units"], where=f"problem file {path} [units]")
+    check_problem(data)
     return data
+
+
+# Ranges of the numeric keys of a problem file (docs/model.md, "Allowed ranges"):
+# (low, high, low open, high open).
+_RANGES = {
+    "R0": (0.0, None, True, False), "r_k": (0.0, None, True, False),
+    "r_c": (0.0, None, False, False), "rtol": (0.0, 1.0, True, True),
+    "atol": (0.0, 1.0, True, True), "ctol": (0.0, 1.0, True, True),
+    "barrier_max": (0.0, None, True, False), "min_height": (0.0, COMPRESSION_MAX, True, False),
+    "ratio_max": (0.0, None, True, False), "target_frequency": (0.0, None, True, False),
+    "transmissibility_max": (0.0, None, True, False), "damping_scale": (0.0, None, False, False),
+    "payload_mass": (0.0, None, False, False), "tol_deg": (0.0, None, True, False),
+    "t1": (0.0, None, True, False),
+}
+
+
+def _key(name: str) -> str:
+    return f"problem key {name!r}"
+
+
+def _pair_in(name: str, v, check) -> None:
+    """`v` is ``[lo, hi]``, two numbers with ``lo < hi``, each passing `check(name, x)`."""
+    if not (isinstance(v, list) and len(v) == 2):
+        raise ValueError(f"{_key(name)} must be a list [lo, hi] of two numbers, got {v!r}")
+    for x in v:
+        check(_key(name), x)
+    if not v[0] < v[1]:
+        raise ValueError(f"{_key(name)} must have lo < hi, got {v!r}")
+
+
+def check_problem(data: dict) -> None:
+    """The values of a problem file's keys: types and ranges, each error naming its key (the
+    keys themselves are checked by `load_problem`). Angles are in degrees (``*_deg``)."""
+    n = check_sides(_key("n"), data.get("n", 8))
+
+    def delta0(name, x):
+        check_delta0(name, x, n, degrees=True)
+
+    def positive(name, x):
+        check_real(name, x, low=0.0, low_open=True, scalar=True)
+
+    def height(name, x):
+        check_compression(name, x)
+
+    for key, (low, high, low_open, high_open) in _RANGES.items():
+        if key in data:
+            check_real(_key(key), data[key], low=low, high=high, low_open=low_open,
+                       high_open=high_open, scalar=True)
+    if "max_outer" in data:
+        check_int(_key("max_outer"), data["max_outer"], low=1, high=10_000)
+    if "num_modules" in data:
+        check_int(_key("num_modules"), data["num_modules"], low=1, high=4096)
+    if "delta0_bounds_deg" in data:
+        _pair_in("delta0_bounds_deg", data["delta0_bounds_deg"], delta0)
+    if "R0_bounds" in data:
+        _pair_in("R0_bounds", data["R0_bounds"], positive)
+    if "compression_bracket" in data:
+        _pair_in("compression_bracket", data["compression_bracket"], height)
+    if "brackets_deg" in data:
+        brackets = data["brackets_deg"]
+        if not isinstance(brackets, list) or not brackets:
+            raise ValueError(f"{_key('brackets_deg')} must be a non-empty list of [lo, hi], "
+                             f"got {brackets!r}")
+        for b in brackets:
+            _pair_in("brackets_deg", b, delta0)
+    if "starts" in data:
+        starts = data["starts"]
+        if not isinstance(starts, list) or not starts or not all(
+                isinstance(x, list) and len(x) == 2 for x in starts):
+            raise ValueError(f"{_key('starts')} must be a non-empty list of [delta0_deg, R0], "
+                             f"got {starts!r}")
+        for d, r in starts:
+            delta0(_key("starts") + " delta0_deg", d)
+            positive(_key("starts") + " R0", r)
 
 
 def _pair(data, key, default, deg=False):
@@ -107,8 +192,6 @@ def solve(data: dict) -> dict:
         return {
             "problem": name,
             "optimum": {"delta0": d_opt, "R0": data.get("R0", 0.917)},
-            "units": {"delta0": "deg", "R0": "h0", "objective": "fraction of the stress-free "
-                      "height (deployment threshold)"},
             "objective": float(res.threshold[k]),
             "objective_name": "deploy_threshold (lowest initial height fraction that deploys)",
             "constraints": [],
@@ -157,7 +240,6 @@ def solve(data: dict) -> dict:
     return {
         "problem": name,
         "optimum": optimum,
-        "units": {"delta0": "deg", "R0": "h0", "objective": OBJECTIVES[name][1]},
         "objective": float(res.objective[k]),
         "objective_name": OBJECTIVES[name][0],
         "constraints": _constraints(name, data, np.asarray(res.constraints[k]), ctol),
@@ -214,14 +296,43 @@ def _constraints(name: str, data: dict, g: np.ndarray, ctol: float) -> list[dict
             for (n, rel, b, v, u, d), gi in zip(specs, g)]
 
 
+# The kind of the output's fields (kresling_jax.units.KINDS: converted by a [units] table), or
+# their unit; the objective's kind per problem.
+FIELD_KINDS = {"optimum.delta0": "deg", "optimum.R0": "length", "bounds.delta0.lower": "deg",
+               "bounds.delta0.upper": "deg", "bounds.R0.lower": "length",
+               "bounds.R0.upper": "length", "starts.delta0": "deg", "starts.R0": "length"}
+OBJECTIVE_KINDS = {"max_compaction": "dimensionless", "frequency_ratio": "frequency",
+                   "isolation_frequency": "frequency",
+                   "most_robust_deployment": "fraction of the stress-free height"}
+# The kind of a constraint's unit.
+_CONSTRAINT_KINDS = {"k_a h0^2": "energy", "h0": "length", "dimensionless": "dimensionless"}
+
+
+def physical(out: dict, u) -> dict:
+    """`solve`'s summary with ``units`` and ``field_units`` (every field in physical units
+    with `u`, a `kresling_jax.units.Units`; the frequency objectives in Hz, as maximised)."""
+    from ..units import unit_name
+
+    kinds = dict(FIELD_KINDS, objective=OBJECTIVE_KINDS[out["problem"]])
+    kinds["starts.objective"] = kinds["objective"]
+    out = convert_output(out, kinds, u)
+    for c in out["constraints"]:
+        kind = _CONSTRAINT_KINDS[c["unit"]]
+        if u is not None:
+            c["value"], c["bound"] = (v * u.factor(kind) for v in (c["value"], c["bound"]))
+        c["unit"] = unit_name(kind, u)
+    return out
+
+
 def _run(args) -> int:
-    out = solve(load_problem(args.problem))
+    data = load_problem(args.problem)
+    out = physical(solve(data), data.get("units"))
     if args.json:
         print_json(out)
     else:
-        o = out["optimum"]
-        print(f"{out['problem']}: delta0 = {o['delta0']:.6f} deg, R0 = {o['R0']:.6f}, "
-              f"objective = {out['objective']:.9g}")
+        o, fu = out["optimum"], out["field_units"]
+        print(f"{out['problem']}: delta0 = {o['delta0']:.6f} deg, R0 = {o['R0']:.6f} "
+              f"{fu['optimum.R0']}, objective = {out['objective']:.9g} {fu['objective']}")
         print(f"converged: {out['converged']} ({out['message']}); "
               f"history {out['history_length']} iterations")
         for c in out["constraints"]:

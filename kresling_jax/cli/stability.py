@@ -8,14 +8,25 @@ import jax
 import numpy as np
 
 from .. import _io
-from ..statics import energy_map, region_boundaries, stability_sweep
+from ..statics import region_boundaries
 from . import SUMMARIES
-from ._common import print_json, to_jsonable, warn
+from ._common import (
+    convert_output,
+    print_json,
+    to_jsonable,
+    units_metadata,
+    units_of,
+    wants_files,
+    warn,
+)
 from ._sweep import (
+    ENERGY_HEIGHTS,
     add_sweep_parser,
+    energies_of,
     out_dir,
     region_names,
     shown_value,
+    states_of,
     sweep_setup,
     warn_if_undefined,
 )
@@ -29,11 +40,12 @@ def register(sub) -> None:
                      _run)
 
 
-def summary(args):
-    """The sweep, its boundaries and the JSON-ready summary."""
-    base, values, shown = sweep_setup(args)
+def summary(args, setup=None):
+    """The sweep, its boundaries and the JSON-ready summary (`setup`: what `sweep_setup`
+    returned for `args`, when it has run)."""
+    base, values, shown = sweep_setup(args) if setup is None else setup
     t0 = time.perf_counter()
-    states = stability_sweep(args.param, values, base)
+    states = states_of(args.param, values, base)
     jax.block_until_ready(states)
     wall = time.perf_counter() - t0
     bounds = region_boundaries(args.param, values, base, sweep=states)
@@ -42,7 +54,6 @@ def summary(args):
     ext_e, oth_e = np.asarray(states.extended_energy), np.asarray(states.other_energy)
     data = {
         "param": args.param,
-        "units": "deg" if args.param == "delta0" else "1",
         "values": shown,
         "region": region_names(states.region),
         "stable_heights": [[ext_h[i], oth_h[i]] if has[i] else [ext_h[i]]
@@ -58,13 +69,12 @@ def summary(args):
                                np.asarray(bounds.to_region))
         ],
         "sweep_seconds": wall,
-        "field_units": {"values": "deg" if args.param == "delta0" else "h0",
-                        "stable_heights": "h0 (stress-free heights)",
-                        "energies": "k_a h0^2", "compaction_ratio": "dimensionless",
-                        "barrier_deploy": "k_a h0^2",
-                        "boundaries.value": "deg" if args.param == "delta0" else "h0"},
     }
-    return base, values, states, bounds, data
+    design = "deg" if args.param == "delta0" else "length"
+    kinds = {"values": design, "stable_heights": "length", "energies": "energy",
+             "compaction_ratio": "dimensionless", "barrier_deploy": "energy",
+             "boundaries.value": design}
+    return base, values, states, bounds, convert_output(data, kinds, units_of(args))
 
 
 def _warnings(args, states, data) -> None:
@@ -79,17 +89,31 @@ def _warnings(args, states, data) -> None:
 
 
 def _run(args) -> int:
-    base, values, states, bounds, data = summary(args)
+    setup = sweep_setup(args)
+    out = out_dir(args, "stability") if wants_files(args) else None
+    base, values, states, bounds, data = summary(args, setup)
     _warnings(args, states, data)
+    if out is not None:
+        _save(args, out, base, values, states, bounds, data)
     if args.json:
         print_json(data)
         return 0
+    unit = data["field_units"]["values"]
+    print(f"{len(data['values'])} designs in {data['sweep_seconds']:.2f} s -> {out}")
+    print(f"{'boundary (' + args.param + ')':>20}  from  to")
+    for b in data["boundaries"]:
+        print(f"{b['value']:>17.3f} {unit:<3} {b['from']:>4}  {b['to']}")
+    return 0
+
+
+def _save(args, out, base, values, states, bounds, data) -> None:
+    """stability.json, stability.npz, energy_vs_design.png and compaction.png."""
     from ..plotting import plot_compaction, plot_energy_vs_design
 
-    out = out_dir(args, "stability")
+    u = units_of(args)
     hmax = max(2.0, 1.2 * float(np.max(np.asarray(states.other_height))))
-    heights = np.linspace(0.0, hmax, 81)
-    energies = energy_map(args.param, values, base, heights)
+    heights = np.linspace(0.0, hmax, ENERGY_HEIGHTS)
+    energies = energies_of(args.param, values, base, heights)
     _io.save_json(out / "stability.json", to_jsonable(data))
     arrays = dict(values=values, heights=heights, energies=energies,
                   **{k: getattr(states, k) for k in states.__dataclass_fields__})
@@ -106,13 +130,9 @@ def _run(args) -> int:
         out / "stability.npz", arrays, units=units,
         description=f"stable states and regions over a sweep of {args.param} "
         "(kresling_jax.statics.StableStates fields, one entry per design)",
-        param=args.param, base=_io.module_metadata(base))
+        param=args.param, base=_io.module_metadata(base), **units_metadata(u))
     _io.save_figure(out / "energy_vs_design.png",
-                    plot_energy_vs_design(values, heights, energies, states, args.param, bounds))
-    _io.save_figure(out / "compaction.png", plot_compaction(values, states, args.param))
-    unit = "deg" if args.param == "delta0" else ""
-    print(f"{len(data['values'])} designs in {data['sweep_seconds']:.2f} s -> {out}")
-    print(f"{'boundary (' + args.param + ')':>20}  from  to")
-    for b in data["boundaries"]:
-        print(f"{b['value']:>17.3f} {unit:<3} {b['from']:>4}  {b['to']}")
-    return 0
+                    plot_energy_vs_design(values, heights, energies, states, args.param, bounds,
+                                          units=u))
+    _io.save_figure(out / "compaction.png", plot_compaction(values, states, args.param,
+                                                             units=u))

@@ -10,6 +10,8 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
+from ._units import label, scale
+
 
 def _runs(unstable: np.ndarray):
     """Index ranges ``[a, b]`` (points) of a branch over which the stability is constant: the
@@ -22,15 +24,18 @@ def _runs(unstable: np.ndarray):
     return [(a, b, bool(stable[a])) for a, b in zip(edges[:-1], edges[1:])]
 
 
-def plot_equilibrium_diagram(diagram, *, title: str | None = None, heights: bool = True) -> Figure:
+def plot_equilibrium_diagram(diagram, *, title: str | None = None, heights: bool = True,
+                             units=None) -> Figure:
     """The force–displacement diagram of an `EquilibriumDiagram`: every branch, solid where it
     is stable under the diagram's control and dashed where it is not (the colour says how many
     unstable directions), branch points ``●`` and limit points of the control ``▼``; below it
     (`heights`, default True) every module's height along the same branches.
 
     **Arguments:** `diagram`, a `kresling_jax.continuation.EquilibriumDiagram`; `title`
-    (default: the number of modules, the control and the fixture); `heights`.
+    (default: the number of modules, the control and the fixture); `heights`; `units`, a
+    `kresling_jax.units.Units` for axes in mm and N (default None: nondimensional).
     """
+    cl, cf = scale("length", units), scale("force", units)
     branches = diagram.branches
     N = int(np.asarray(branches[0].module_heights).shape[1]) if branches else 1
     rows = 2 if heights and N > 1 else 1
@@ -40,9 +45,9 @@ def plot_equilibrium_diagram(diagram, *, title: str | None = None, heights: bool
     shades = ["k", "C1", "C3", "C4", "C5", "C6"]
     most = 0
     for b in branches:
-        H, F = np.asarray(b.height), np.asarray(b.force)
+        H, F = cl * np.asarray(b.height), cf * np.asarray(b.force)
         u = np.asarray(b.unstable_directions)
-        mh = np.asarray(b.module_heights)
+        mh = cl * np.asarray(b.module_heights)
         for a, e, stable in _runs(u):
             k = 0 if stable else int(u[e])
             most = max(most, k)
@@ -55,12 +60,13 @@ def plot_equilibrium_diagram(diagram, *, title: str | None = None, heights: bool
     for kind, marker, face in (("branch", "o", "C0"), ("limit", "v", "C3")):
         pts = [pt for pt in diagram.points if pt.kind == kind]
         if pts:
-            ax_f.plot([float(pt.height) for pt in pts], [float(pt.force) for pt in pts], marker,
+            ax_f.plot([cl * float(pt.height) for pt in pts], [cf * float(pt.force) for pt in pts],
+                      marker,
                       ms=6, mfc=face, mec="k", mew=0.6, ls="none", zorder=5)
             if rows > 1:
                 for pt in pts:
-                    hs = np.asarray(pt.module_heights)
-                    axes[1].plot([float(pt.height)] * hs.size, hs, marker, ms=4, mfc=face,
+                    hs = cl * np.asarray(pt.module_heights)
+                    axes[1].plot([cl * float(pt.height)] * hs.size, hs, marker, ms=4, mfc=face,
                                  mec="k", mew=0.4, ls="none", zorder=5)
     handles = [Line2D([], [], color="k", lw=1.4, label="stable"),
                *[Line2D([], [], color=shades[min(k, len(shades) - 1)], ls="--",
@@ -71,12 +77,12 @@ def plot_equilibrium_diagram(diagram, *, title: str | None = None, heights: bool
                       label=f"limit point ({diagram.control} control)")]
     ax_f.legend(handles=handles, fontsize="small", loc="best")
     ax_f.axhline(0.0, color="k", lw=0.5)
-    ax_f.set_ylabel(r"force $F$ ($k_a h_0$)")
+    ax_f.set_ylabel(label("force $F$", "force", units))
     if rows > 1:
-        axes[1].set_ylabel(r"module heights $h_j$ ($h_0$)")
+        axes[1].set_ylabel(label("module heights $h_j$", "length", units))
     for ax in axes:
         ax.grid(alpha=0.3)
-    axes[-1].set_xlabel(r"top-panel height $H$ ($h_0$)")
+    axes[-1].set_xlabel(label("top-panel height $H$", "length", units))
     if branches and float(branches[0].height[-1]) < float(branches[0].height[0]):
         axes[-1].invert_xaxis()
     control = "displacement" if diagram.control == "height" else "force"

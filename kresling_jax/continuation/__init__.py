@@ -3,7 +3,7 @@ continuation of every branch connected to the start state, the number of unstabl
 under displacement or force control at every point, limit points and branch points located
 by bisection, branch switching at every branch point (`equilibrium_diagram`), and limit
 points differentiable in the design by the implicit function theorem (`limit_point`,
-`module_limit_loads`). Angles in **radians**.
+`module_limit_loads`, `module_snap_through`). Angles in **radians**.
 """
 
 from ._diagram import equilibrium_diagram as equilibrium_diagram
@@ -11,6 +11,7 @@ from ._limits import LimitLoads as LimitLoads
 from ._limits import LimitPoint as LimitPoint
 from ._limits import limit_point as limit_point
 from ._limits import module_limit_loads as module_limit_loads
+from ._limits import module_snap_through as module_snap_through
 from ._results import CONTROLS as CONTROLS
 from ._results import POINT_KINDS as POINT_KINDS
 from ._results import Branch as Branch
@@ -20,4 +21,4 @@ from ._system import MODELS as MODELS
 
 __all__ = ["CONTROLS", "MODELS", "POINT_KINDS", "Branch", "EquilibriumDiagram", "LimitLoads",
            "LimitPoint", "SpecialPoint", "equilibrium_diagram", "limit_point",
-           "module_limit_loads"]
+           "module_limit_loads", "module_snap_through"]

@@ -6,17 +6,18 @@ permutations of alike modules traced once (docs/model.md, "Equilibrium paths").
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import math
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._checks import check_int, check_real
 from ..compression import MAX_HEIGHT_PER_MODULE, compression_path, default_stop
 from ..compression._checks import check_chain, check_height, check_twist
 from ..geometry import Chain, stress_free_pose
 from ._results import CONTROLS, Branch, EquilibriumDiagram, SpecialPoint
+from ._space import Space
 from ._switch import analyse, kink_candidates, smooth_candidates
 from ._system import MODELS, Problem, coordinate_count, embed_axial, padded, problem, slots
 from ._trace import (
@@ -38,7 +39,6 @@ START_STEP = 1e-3  # arc length from a branch point to the first point of a bran
 _SINGULAR = 1e-7  # a singular value this small relative to the largest is a null direction
 _MIN_CAP = 1.0 / 600  # the smallest step cap of a continuation, relative to ds_max
 _CONTINUED = -1  # status of a piece cut and continued by another
-_MATCH = 1e-6  # branch points closer than this (module coordinates) are one
 _REASONS = {BOUNDARY: "boundary", BRANCH: "branch point", KINK: "branch point",
             CLOSED: "closed", FULL: "point limit", FAILED: "step below minimum"}
 
@@ -75,136 +75,6 @@ class _BranchPoint:
     pieces: set = dataclasses.field(default_factory=set)
 
 
-class _Space:
-    """The host's view of the padded coordinates ``y`` (`_system.padded`: ``S`` module slots,
-    the chain's ``N`` modules on top of ``S - N`` inert ones): the chain's own coordinates,
-    and its module coordinates ``(h_1 … h_N, R0 φ_1 … R0 φ_N)`` (axial model), on which
-    permutations of alike modules act by permuting entries; in the full model ``W y`` (no
-    permutations)."""
-
-    def __init__(self, p: Problem, N: int, deduplicate: bool):
-        ch = p.chain
-        S = ch.num_modules
-        self.S, self.N, self.pad, self.model = S, N, S - N, p.model
-        self.R0 = float(ch.R0)
-        self.w = np.asarray(p.weights)
-        perms = [tuple(range(N))]
-        if p.model == "axial" and deduplicate and N > 1:
-            own = slice(self.pad, S)
-            kv = np.sum(np.asarray(ch.k_vertical)[own], axis=1)
-            kd = np.sum(np.asarray(ch.k_diagonal)[own], axis=1)
-            key = np.stack([np.asarray(ch.delta0)[own], np.asarray(ch.r_k)[own], kv, kd,
-                            np.asarray(ch.chirality_array, float)[own]], axis=1)
-            perms = [q for q in itertools.permutations(range(N))
-                     if all(np.array_equal(key[i], key[q[i]]) for i in range(N))]
-        self.perms = [np.asarray(q) for q in perms]
-
-    def _all(self, y) -> tuple[np.ndarray, np.ndarray]:
-        y = np.asarray(y, float)
-        S = self.S
-        if self.model == "axial":
-            z = np.concatenate([[0.0], y[: S - 1], [y[-1]]])
-            g = np.concatenate([[0.0], y[S - 1: 2 * S - 1]])
-        else:
-            i = 6 * (S - 1) + 2
-            q = np.concatenate([y[:i], y[-1:], y[i:-1]]).reshape(S, 6)
-            z = np.concatenate([[0.0], q[:, 2]])
-            g = np.concatenate([[0.0], q[:, 3]])
-        return np.diff(z), np.diff(g)
-
-    def modules(self, y) -> tuple[np.ndarray, np.ndarray]:
-        """The chain's module heights and relative twists (radians) of ``y`` (or of a
-        direction)."""
-        h, g = self._all(y)
-        return h[self.pad:], g[self.pad:]
-
-    def unpad(self, y) -> np.ndarray:
-        """The chain's own coordinates ``(x, H)`` of the padded ``y``."""
-        y = np.asarray(y, float)
-        S, pad = self.S, self.pad
-        if self.model == "axial":
-            return np.concatenate([y[pad:S - 1], y[S - 1 + pad:2 * S - 1], y[-1:]])
-        i = 6 * (S - 1) + 2
-        q = np.concatenate([y[:i], y[-1:], y[i:-1]]).reshape(S, 6)[pad:].reshape(-1)
-        j = 6 * (self.N - 1) + 2
-        return np.concatenate([np.delete(q, j), q[j:j + 1]])
-
-    def unpad_x(self, x) -> np.ndarray:
-        """The chain's own free coordinates of a padded ``x`` (a null vector)."""
-        return self.unpad(np.concatenate([np.asarray(x, float), [0.0]]))[:-1]
-
-    def pad_y(self, y) -> np.ndarray:
-        """The padded ``y`` of the chain's own ``(x, H)`` (inert panels on the base)."""
-        y = np.asarray(y, float)
-        N, pad = self.N, self.pad
-        if self.model == "axial":
-            return np.concatenate([np.zeros(pad), y[:N - 1], np.zeros(pad), y[N - 1:]])
-        j = 6 * (N - 1) + 2
-        q = np.concatenate([y[:j], y[-1:], y[j:-1]])
-        q = np.concatenate([np.zeros(6 * pad), q])
-        i = 6 * (self.S - 1) + 2
-        return np.concatenate([np.delete(q, i), q[i:i + 1]])
-
-    def of(self, y) -> np.ndarray:
-        if self.model != "axial":
-            return self.w * np.asarray(y, float)
-        h, g = self.modules(y)
-        return np.concatenate([h, self.R0 * g])
-
-    def direction(self, d) -> np.ndarray:
-        v = self.of(d)
-        return v / max(float(np.linalg.norm(v)), 1e-300)
-
-    def act(self, q, v) -> np.ndarray:
-        if self.model != "axial":
-            return v
-        N = self.N
-        return np.concatenate([v[:N][q], v[N:][q]])
-
-    def match(self, a, b, tol=_MATCH):
-        """A permutation of alike modules taking point `a` onto `b` (module coordinates), or
-        None."""
-        for q in self.perms:
-            if np.max(np.abs(self.act(q, a) - b)) < tol:
-                return q
-        return None
-
-    def stabiliser(self, a):
-        return [q for q in self.perms if np.max(np.abs(self.act(q, a) - a)) < _MATCH]
-
-    def projector(self, y) -> np.ndarray:
-        """``(D + 1, D + 1)``: the projection of ``y`` onto the states with the symmetry of
-        `y`: the average over the permutations of alike modules that fix it (axial model), or
-        the axisymmetric states where `y` is one (full model)."""
-        D1 = self.w.shape[0]
-        if self.model != "axial":
-            q = np.delete(np.arange(6 * self.S), 6 * (self.S - 1) + 2)
-            off = np.concatenate([np.isin(q % 6, (0, 1, 4, 5)), [False]])
-            axisymmetric = np.max(np.abs(np.asarray(y)[off]), initial=0.0) < 1e-7
-            return np.diag(np.where(off & axisymmetric, 0.0, 1.0))
-        # y is linear in the module coordinates of every slot, m = (h, R0 φ); a permutation
-        # of the chain's modules permutes the entries of its slots.
-        S, pad = self.S, self.pad
-        L = np.stack([self._y_of(e) for e in np.eye(2 * S)], axis=1)  # y = L m
-        avg = np.zeros((2 * S, 2 * S))
-        stab = self.stabiliser(self.of(y))
-        for q in stab:
-            full = np.arange(S)
-            full[pad:] = pad + q
-            avg += np.eye(2 * S)[np.concatenate([full, full + S])]
-        scale = np.concatenate([np.ones(S), np.full(S, self.R0)])
-        P = L @ np.diag(1 / scale) @ (avg / len(stab)) @ np.diag(scale) @ np.linalg.inv(L)
-        assert P.shape == (D1, D1)
-        return P
-
-    def _y_of(self, m) -> np.ndarray:
-        """Padded ``y`` of module coordinates ``m = (h, R0 φ)`` of every slot (axial)."""
-        S = self.S
-        z = np.cumsum(m[:S])
-        g = np.cumsum(m[S:] / self.R0)
-        return np.concatenate([z[:-1], g, z[-1:]])
-
-
 def _start_state(ch: Chain, start: float, stop: float, locked: bool, model: str, dtype):
     """``y`` of the start state: the stress-free state at ``H = N``, else the stable
     equilibrium `kresling_jax.compression.compression_path` starts from."""
@@ -224,7 +94,7 @@ class _Diagram:
     """The state of `equilibrium_diagram` between generations: the traced pieces, the branch
     points with their half-branches, the queue."""
 
-    def __init__(self, p: Problem, s: Settings, space: _Space, num_points: int):
+    def __init__(self, p: Problem, s: Settings, space: Space, num_points: int):
         self.p, self.s, self.space, self.num_points = p, s, space, num_points
         self.dtype = p.weights.dtype
         self.pieces: list[dict] = []
@@ -251,7 +121,7 @@ class _Diagram:
     def switching(self, y) -> np.ndarray:
         """``h_j - t0`` of every slot (``inf`` for an inert module, or without contact)."""
         ch = self.p.chain
-        h = self.space._all(y)[0]
+        h = self.space.slot_modules(y)[0]
         live = np.asarray(self.p.active) > 0
         if float(ch.contact_stiffness) <= 0:
             return np.full(h.shape, np.inf)
@@ -440,8 +310,8 @@ def equilibrium_diagram(
       `max_points`: points per branch at most (default 400); `max_branches`: branches at most
       (default 2000; `EquilibriumDiagram.complete` is False where it was reached).
 
-    **Returns:** an `EquilibriumDiagram` (concrete; not jittable). Raises `ValueError` or
-    `TypeError` naming a bad argument.
+    **Returns:** an `EquilibriumDiagram` (concrete; not jittable; float64 only). Raises
+    `ValueError` or `TypeError` naming a bad argument.
     """
     if not isinstance(ch, Chain):
         raise TypeError(f"ch must be a kresling_jax Chain, got {type(ch).__name__}")
@@ -454,11 +324,10 @@ def equilibrium_diagram(
     check_twist(twist)
     if control not in CONTROLS:
         raise ValueError(f"control must be one of {CONTROLS}, got {control!r}")
-    for name, v, lo in (("ds_max", ds_max, 0.0), ("max_points", max_points, 2),
-                        ("max_branches", max_branches, 0)):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
-                math.isfinite(v) and v > lo):
-            raise ValueError(f"{name} must be a number > {lo:g}, got {v!r}")
+    ds_max = float(check_real("ds_max", ds_max, low=0.0, low_open=True, scalar=True,
+                              unit="h0"))
+    max_points = check_int("max_points", max_points, low=3)
+    max_branches = check_int("max_branches", max_branches, low=1)
     N = ch.num_modules
     start = check_height("start", float(N) if start is None else start, N)
     stop = check_height("stop", default_stop(ch) if stop is None else stop, N)
@@ -469,6 +338,9 @@ def equilibrium_diagram(
         raise ValueError(f"start must be {N} (the stress-free state) for a chain with one-sided "
                          f"defects, got {start:g}")
     dtype = jnp.result_type(ch.R0)
+    if dtype != jnp.float64:
+        raise ValueError(f"ch must be in float64 (jax_enable_x64), got {dtype}: in float32 the "
+                         "branch points and the unstable directions drown in round-off")
     ch = jax.tree_util.tree_map(
         lambda a: jnp.asarray(a, dtype=dtype if jnp.issubdtype(a.dtype, jnp.floating) else a.dtype),
         ch)
@@ -476,7 +348,7 @@ def equilibrium_diagram(
     y_own = _start_state(ch, start, stop, locked, model, dtype)
     # Padded with inert modules to a few sizes: chains of up to four modules share one program.
     big, active = padded(ch, slots(N))
-    space = _Space(problem(big, model, jnp.asarray(locked), jnp.zeros(
+    space = Space(problem(big, model, jnp.asarray(locked), jnp.zeros(
         coordinate_count(big.num_modules, model), dtype), active), N, deduplicate)
     y0 = jnp.asarray(space.pad_y(np.asarray(y_own)), dtype)
     p = problem(big, model, jnp.asarray(locked), y0[:-1], active)

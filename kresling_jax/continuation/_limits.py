@@ -163,14 +163,14 @@ def _twist_equilibria(mod: KreslingModule, h, num: int = 181):
     return phi
 
 
-@eqx.filter_jit
-def _module_limit_loads(mod: KreslingModule, twist: str) -> LimitLoads:
+def _scan(mod: KreslingModule, twist: str):
+    """The problem of one module and the starts of its two folds: a scan of the force along
+    the path on ``[max(h2, 0.3), 1)``, its largest value (the first maximum below 1) and the
+    least below it. **Returns** ``(problem, (snap-through start, snap-back start))``."""
     dtype = jnp.result_type(mod.R0)
     ch = chain(mod, 1)
     p = problem(ch, "axial", jnp.asarray(twist == "locked"), _stress_free(ch, dtype)[:-1])
     const, fixed = jax.lax.stop_gradient(p), jax.lax.stop_gradient(mod)
-    # A scan of the force along the path on [max(h2, 0.3), 1): its largest value (the first
-    # maximum below 1) and the least below it start Newton's iterations.
     _, h2sq = second_stress_free_state(fixed)
     lo = jnp.clip(jnp.sqrt(jnp.clip(h2sq, 0.0, 1.0)), 0.3, 0.9)
     h = lo + (1.0 - lo) * jnp.linspace(0.0, 1.0, _GRID + 1, dtype=dtype)[:-1]
@@ -180,9 +180,21 @@ def _module_limit_loads(mod: KreslingModule, twist: str) -> LimitLoads:
     F = jax.vmap(lambda y: force(const, y))(ys)
     top = jnp.argmax(F)
     bottom = jnp.argmin(jnp.where(jnp.arange(h.shape[0]) < top, F, jnp.inf))
-    both = jax.vmap(lambda y: solve_limit_point(p, y, "force"))(ys[jnp.stack([top, bottom])])
+    return p, (ys[top], ys[bottom])
+
+
+@eqx.filter_jit
+def _module_limit_loads(mod: KreslingModule, twist: str) -> LimitLoads:
+    p, starts = _scan(mod, twist)
+    both = jax.vmap(lambda y: solve_limit_point(p, y, "force"))(jnp.stack(starts))
     through, back = (jax.tree_util.tree_map(lambda a, k=k: a[k], both) for k in range(2))
     return LimitLoads(snap_through=through, snap_back=back)
+
+
+@eqx.filter_jit
+def _module_snap_through(mod: KreslingModule, twist: str) -> LimitPoint:
+    p, (start, _) = _scan(mod, twist)
+    return solve_limit_point(p, start, "force")
 
 
 def module_limit_loads(mod: KreslingModule, *, twist: str = "free") -> LimitLoads:
@@ -207,3 +219,14 @@ def module_limit_loads(mod: KreslingModule, *, twist: str = "free") -> LimitLoad
         raise TypeError(f"mod must be a KreslingModule, got {type(mod).__name__}")
     check_twist(twist)
     return _module_limit_loads(mod, twist)
+
+
+def module_snap_through(mod: KreslingModule, *, twist: str = "free") -> LimitPoint:
+    """The snap-through point of `module_limit_loads` alone (the snap-back is not solved for,
+    so that a design without one, whose Newton iterations for it fail, leaves the snap-through
+    and its gradient intact): a `LimitPoint`, differentiable in the design. Arguments as
+    `module_limit_loads`'."""
+    if not isinstance(mod, KreslingModule):
+        raise TypeError(f"mod must be a KreslingModule, got {type(mod).__name__}")
+    check_twist(twist)
+    return _module_snap_through(mod, twist)

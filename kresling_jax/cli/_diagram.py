@@ -30,10 +30,14 @@ FIELD_KINDS = {
     "branches.module_heights": "length", "branches.module_twists_deg": "deg",
     "branches.unstable_directions": "count, per point: negative eigenvalues of the Hessian "
                                     "under the control (0: stable)",
+    "branch_ends.start": "index into bifurcations of the point the branch starts at (-1: the "
+                         "start state)",
+    "branch_ends.end": "index into bifurcations of the point the branch ends at (-1: none)",
     "bifurcations.height": "length", "bifurcations.force": "force",
-    "bifurcations.module_heights": "length",
     "bifurcations.kind": "limit (a fold of the control) or branch (branches cross)",
     "bifurcations.branches": "indices into branches of those through the point",
+    "bifurcation_details.multiplicity": "count: null directions of the control's Hessian",
+    "bifurcation_details.module_heights": "length",
     "design.R0": "length", "design.delta0_deg": "deg", "design.r_k": "dimensionless",
     "design.contact_stiffness": "stiffness", "design.thickness": "length",
 }
@@ -80,6 +84,9 @@ def check(args) -> None:
         if args.num is not None:
             raise ValueError("--num sets the heights of --path stable; --path full steps in "
                              "arc length (see --ds-max)")
+        if args.precision != "f64":
+            raise ValueError("--path full needs --precision f64: in float32 the branch points "
+                             "and the counts of unstable directions drown in round-off")
         return
     for name in ("control", "model", "ds_max"):
         if getattr(args, name) is not None:
@@ -100,14 +107,18 @@ def summary(args, ch, start: float, stop: float, u=None):
         "module_heights": np.asarray(b.module_heights),
         "module_twists_deg": np.degrees(np.asarray(b.module_twists)),
         "unstable_directions": np.asarray(b.unstable_directions),
-        "start": b.start, "end": b.end, "end_reason": b.end_reason,
     } for b in dg.branches]
-    points = [{
-        "height": float(pt.height), "force": float(pt.force), "kind": pt.kind,
-        "branches": list(pt.branches), "multiplicity": pt.multiplicity,
-        "on_contact_kink": pt.on_kink, "module_heights": np.asarray(pt.module_heights),
-    } for pt in dg.points]
-    points.sort(key=lambda e: (abs(e["height"] - start), e["kind"]))
+    # The special points in the order the press meets them; the branches' ends index them.
+    order = sorted(range(len(dg.points)), key=lambda i: (
+        abs(float(dg.points[i].height) - start), dg.points[i].kind))
+    rank = {i: k for k, i in enumerate(order)}
+    ends = [{"start": rank.get(b.start, -1), "end": rank.get(b.end, -1),
+             "end_reason": b.end_reason} for b in dg.branches]
+    points = [dg.points[i] for i in order]
+    bifurcations = [{"height": float(pt.height), "force": float(pt.force), "kind": pt.kind,
+                     "branches": list(pt.branches)} for pt in points]
+    details = [{"multiplicity": pt.multiplicity, "on_contact_kink": pt.on_kink,
+                "module_heights": np.asarray(pt.module_heights)} for pt in points]
     data = {
         "modules": args.modules,
         "path": "full",
@@ -120,7 +131,9 @@ def summary(args, ch, start: float, stop: float, u=None):
         "contact": bool(float(ch.contact_stiffness) > 0),
         "start": start, "stop": stop,
         "branches": branches,
-        "bifurcations": points,
+        "branch_ends": ends,
+        "bifurcations": bifurcations,
+        "bifurcation_details": details,
         "permutations": dg.permutations,
         "complete": dg.complete,
         "precision": args.precision,
@@ -186,10 +199,10 @@ def run(args, out: Path | None, ch, start: float, stop: float, u=None) -> int:
               f"({dg.permutations} permutations)")
     print(f"heights in {fu['bifurcations.height']}, forces in {fu['bifurcations.force']}")
     print(f"{'point':>7} {'height':>10} {'force':>12}  multiplicity  branches   module heights")
-    for e in data["bifurcations"]:
-        hs = " ".join(f"{h:.4f}" for h in e["module_heights"])
-        print(f"{e['kind']:>7} {e['height']:>10.6f} {e['force']:>12.6g}  {e['multiplicity']:>12}"
-              f"  {','.join(map(str, e['branches'])):<9}  {hs}"
-              f"{'  (contact kink)' if e['on_contact_kink'] else ''}")
+    for e, more in zip(data["bifurcations"], data["bifurcation_details"]):
+        hs = " ".join(f"{h:.4f}" for h in more["module_heights"])
+        print(f"{e['kind']:>7} {e['height']:>10.6f} {e['force']:>12.6g}  "
+              f"{more['multiplicity']:>12}  {','.join(map(str, e['branches'])):<9}  {hs}"
+              f"{'  (contact kink)' if more['on_contact_kink'] else ''}")
     print("wrote compress.npz, compress.json, compress.png")
     return 0

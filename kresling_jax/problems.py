@@ -12,7 +12,9 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from ._checks import check_real
 from ._types import Array, Bool, Float
+from .continuation import module_snap_through
 from .design import release, stress_free_frequencies
 from .energy import module_energy
 from .geometry import KreslingModule, module
@@ -117,6 +119,56 @@ def frequency_ratio(
     base = module() if base is None else base
     args = jnp.asarray(ratio_max, jnp.result_type(base.R0))
     return optimize(frequency_fn, x0=x0, bounds=(delta0_bounds, R0_bounds), base=base,
+                    params=("delta0", "R0"), args=args, **options)
+
+
+# --------------------------------------------------------------------------------------------
+# 1b. A target snap-through force at the smallest compaction ratio
+# --------------------------------------------------------------------------------------------
+
+
+def snap_through_fn(mod: KreslingModule, args):
+    """Objective ``η = h2`` and constraints of `target_snap_through`: the snap-through force
+    ``F_st`` (`kresling_jax.continuation.module_snap_through`) within `force_rtol` of the
+    target, as two inequalities ``±(F_st / F_t - 1) / force_rtol - 1``, and
+    ``1 - h2² / h_min²``, with ``args = (F_t, force_rtol, h_min)``."""
+    target, rtol, h_min = args
+    _, h2sq = second_stress_free_state(mod)
+    miss = (module_snap_through(mod).force / target - 1.0) / rtol
+    eta = jnp.sqrt(jnp.maximum(h2sq, 1e-12))
+    return eta, jnp.stack([miss - 1.0, -miss - 1.0, 1.0 - h2sq / h_min**2])
+
+
+def target_snap_through(
+    x0=((math.radians(55.0), 0.8), (math.radians(57.0), 1.1), (math.radians(59.0), 1.4)),
+    *,
+    force: float = 1e-3,
+    force_rtol: float = 1e-3,
+    min_height: float = 0.05,
+    delta0_bounds=(math.radians(45.0), math.radians(66.0)),
+    R0_bounds=(0.6, 1.5),
+    base: KreslingModule | None = None,
+    **options,
+) -> OptimizeResult:
+    """Smallest compaction ratio ``η = h_c/h_d`` of a bistable module whose snap-through force
+    under force control (the first maximum of ``F`` below the stress-free height, ``k_a h0``)
+    is `force` to within the relative `force_rtol`, with ``h_c >= min_height`` and box bounds
+    on ``δ0`` (radians) and ``R0``. The snap-through force and its gradient come from the
+    extended system of the fold and the implicit function theorem (docs/model.md,
+    "Differentiable limit loads"). Starts `x0` ``(S, 2)`` as ``(δ0, R0)``; `options` go to
+    `optimize`.
+
+    A stronger module (smaller ``δ0``, larger ``R0``) also folds flatter, so the smallest
+    ratio for a given force lies where the force constraint meets the ``min_height`` one."""
+    check_real("force (snap-through force, k_a h0)", force, low=0.0, low_open=True, scalar=True)
+    check_real("force_rtol", force_rtol, low=0.0, high=1.0, low_open=True, high_open=True,
+               scalar=True)
+    check_real("min_height", min_height, low=0.0, high=1.0, low_open=True, high_open=True,
+               scalar=True)
+    base = module() if base is None else base
+    dtype = jnp.result_type(base.R0)
+    args = tuple(jnp.asarray(v, dtype) for v in (force, force_rtol, min_height))
+    return optimize(snap_through_fn, x0=x0, bounds=(delta0_bounds, R0_bounds), base=base,
                     params=("delta0", "R0"), args=args, **options)
 
 

@@ -14,13 +14,13 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from kresling_jax import _io, chain, module
+from kresling_jax import _io, chain, module, problems
 from kresling_jax.cli import main
 from kresling_jax.compression import compression_path
 from kresling_jax.compression._system import energy, free_mask, newton, tolerances
 from kresling_jax.continuation import equilibrium_diagram, module_limit_loads
 from kresling_jax.energy import axial_potential_energy
-from kresling_jax.statics import path_stiffness
+from kresling_jax.statics import path_stiffness, second_stress_free_state
 
 CONTACT = dict(contact_stiffness=100.0, thickness=0.02)  # as `kresling compress` presses
 
@@ -297,6 +297,10 @@ def test_locked_twist_single_module_is_the_truss_force(diagrams):
     assert np.all(np.asarray(b.unstable_height) == 0)
 
 
+BRANCH_KEYS = {"height", "force", "module_heights", "module_twists_deg", "unstable_directions"}
+BIFURCATION_KEYS = {"height", "force", "kind", "branches"}
+
+
 def test_cli_full_path_json_and_out(diagrams, tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["compress", "--path", "full", "--json", "--out", str(out)]) == 0
@@ -304,14 +308,17 @@ def test_cli_full_path_json_and_out(diagrams, tmp_path, capsys):
     d = diagrams[1]
     assert data["path"] == "full" and data["control"] == "height" and data["contact"]
     assert len(data["branches"]) == len(d.branches)
+    assert all(set(b) == BRANCH_KEYS for b in data["branches"])
+    assert all(set(p) == BIFURCATION_KEYS for p in data["bifurcations"])
     b = data["branches"][0]
-    for key in ("height", "force", "module_heights", "module_twists_deg", "unstable_directions"):
+    for key in BRANCH_KEYS:
         assert len(b[key]) == len(b["height"]), key
+    np.testing.assert_array_equal(b["unstable_directions"],
+                                  np.asarray(d.branches[0].unstable_height))
     np.testing.assert_allclose(b["force"], np.asarray(d.branches[0].force), rtol=1e-12,
                                atol=1e-16)
     np.testing.assert_allclose(b["module_twists_deg"],
                                np.degrees(np.asarray(d.branches[0].module_twists)), atol=1e-9)
-    assert all({"height", "force", "kind", "branches"} <= set(p) for p in data["bifurcations"])
     assert b["height"][0] == 1.0 and b["height"][-1] == pytest.approx(0.1)
     meta = _io.load_metadata(out / "compress.npz")
     with np.load(out / "compress.npz") as f:
@@ -322,6 +329,38 @@ def test_cli_full_path_json_and_out(diagrams, tmp_path, capsys):
     assert (out / "compress.png").stat().st_size > 10_000
 
 
+def test_cli_two_modules_under_force_control_in_physical_units(diagrams, single_force, capsys):
+    """The JSON of two modules under force control, with --units (heights in mm, forces in N):
+    the same curve as under displacement control (its extreme forces), every limit and branch
+    point off a contact kink at a limit force of one module alone, and the branches' ends
+    indexing the bifurcations they are listed at."""
+    mm, k = 40.0, 250.0  # h0 in mm, k_a in N/m: k_a h0 = 10 N
+    assert main(["compress", "--path", "full", "--modules", "2", "--control", "force",
+                 "--units", f"length_mm={mm},stiffness_N_per_m={k},mass_g=1", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    fu = data["field_units"]
+    assert data["control"] == "force" and fu["branches.force"] == "N"
+    assert fu["branches.height"] == "mm"
+    assert all(set(b) == BRANCH_KEYS for b in data["branches"])
+    newton = mm * 1e-3 * k
+    F = np.concatenate([b["force"] for b in data["branches"]]) / newton
+    want = np.concatenate([np.asarray(b.force) for b in diagrams[2].branches])
+    np.testing.assert_allclose([F.max(), F.min()], [want.max(), want.min()], rtol=1e-8)
+    H = np.concatenate([b["height"] for b in data["branches"]]) / mm
+    assert H.max() == pytest.approx(2.0) and H.min() == pytest.approx(0.12)
+    single = np.array([float(pt.force) for pt in single_force.limit_points()])
+    kinds = set()
+    for p, more in zip(data["bifurcations"], data["bifurcation_details"]):
+        if not more["on_contact_kink"]:
+            kinds.add(p["kind"])
+            assert np.min(np.abs(p["force"] / newton - single) / np.abs(single)) < 1e-7, p
+    assert kinds == {"limit", "branch"}
+    for i, end in enumerate(data["branch_ends"]):
+        for j in (end["start"], end["end"]):
+            if j >= 0:
+                assert i in data["bifurcations"][j]["branches"]
+
+
 @pytest.mark.parametrize("kwargs, words", [
     (dict(control="speed"), "control"),
     (dict(model="beam"), "model"),
@@ -329,18 +368,54 @@ def test_cli_full_path_json_and_out(diagrams, tmp_path, capsys):
     (dict(ds_max=0.0), "ds_max"),
     (dict(start=0.5, stop=0.5), "start and stop"),
     (dict(stop=3.0), "stop"),
+    (dict(max_points=1), "max_points"),
 ])
 def test_bad_input_names_the_parameter(kwargs, words):
     with pytest.raises((ValueError, TypeError), match=words):
         equilibrium_diagram(_chain(1), **kwargs)
 
 
+def test_float32_chain_is_refused():
+    ch = jax.tree_util.tree_map(lambda a: a.astype(jnp.float32), _chain(1))
+    with pytest.raises(ValueError, match="float64"):
+        equilibrium_diagram(ch)
+
+
 @pytest.mark.parametrize("argv, option", [
     (["--control", "force"], "--control"),
+    (["--path", "full", "--control", "torque"], "--control"),
+    (["--path", "full", "--model", "beam"], "--model"),
+    (["--path", "stable", "--ds-max", "0.01"], "--ds-max"),
     (["--path", "full", "--num", "11"], "--num"),
     (["--path", "full", "--ds-max", "-1"], "--ds-max"),
+    (["--path", "full", "--precision", "f32"], "--precision"),
 ])
 def test_cli_bad_input_names_the_option(capsys, argv, option):
-    assert main(["compress", *argv, "--json"]) == 2
+    try:
+        assert main(["compress", *argv, "--json"]) == 2
+    finally:  # the command line sets the process's precision from --precision
+        jax.config.update("jax_enable_x64", True)
     err = capsys.readouterr().err
     assert "kresling compress: error:" in err and option in err
+
+
+def test_target_snap_through_force_at_the_smallest_compaction_ratio():
+    """The worked design problem: the smallest compaction ratio of a module whose
+    snap-through force is 1e-3 k_a h0. Its optimum has that force on the module's own
+    equilibrium diagram under force control (located by bisection on dF/ds, independent of the
+    extended system the optimiser differentiates), and it is the lowest compressed height the
+    problem allows: a stronger module folds flatter."""
+    target, rtol, h_min = 1e-3, 1e-3, 0.05
+    res = problems.target_snap_through(force=target, force_rtol=rtol, min_height=h_min)
+    assert res.best >= 0 and bool(res.converged[res.best]), res.message
+    d0, r0 = (float(v) for v in res.optimum)
+    assert math.radians(45.0) < d0 < math.radians(66.0) and 0.6 < r0 < 1.5
+    best = float(res.objective[res.best])
+    assert all(float(f) >= best - 1e-9 for f, ok in zip(res.objective, res.converged) if ok)
+    mod = module(delta0=d0, R0=r0)
+    _, h2sq = second_stress_free_state(mod)
+    assert abs(math.sqrt(float(h2sq)) - best) < 1e-9 and abs(best - h_min) < 1e-5, res
+    d = equilibrium_diagram(chain(mod, 1, **CONTACT), control="force")
+    first = d.limit_points()[0]
+    assert float(first.height) > 0.5
+    assert abs(float(first.force) / target - 1.0) <= rtol * (1 + 1e-4)

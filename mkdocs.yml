@@ -104,6 +104,7 @@ nav:
       - scenes: api/scenes.md
       - statics: api/statics.md
       - compression: api/compression.md
+      - continuation: api/continuation.md
       - modes: api/modes.md
       - response: api/response.md
       - basins: api/basins.md

@@ -1,7 +1,7 @@
 """Branch switching at a branch point: the directions of every branch through it, from the
 algebraic bifurcation equation (smooth branch points) or from the one-sided tangents of the
-contact patterns (branch points on a contact kink) (docs/model.md, "Equilibrium paths",
-"Branch switching").
+contact patterns (branch points on a contact kink) (docs/model.md, "Equilibrium paths": its
+paragraph on branch switching).
 """
 
 from __future__ import annotations

@@ -23,7 +23,7 @@ from .. import _io
 from .._presets import _CONTACT
 from ..compression import TWIST_FIXTURES, compression_test, default_stop
 from ..geometry import chain, module
-from . import JSON_HELP, SUMMARIES
+from . import JSON_HELP, SUMMARIES, _diagram
 from ._common import (
     FINITE,
     NONNEGATIVE,
@@ -46,6 +46,7 @@ from ._common import (
     warn_if_radians,
 )
 
+NUM = 201  # heights of the stable path
 # The kind of every JSON field (kresling_jax.units.KINDS: converted with --units), or its unit.
 FIELD_KINDS = {
     "height": "length", "force": "force", "torque": "torque", "energy": "energy",
@@ -100,7 +101,11 @@ def register(sub) -> None:
         "following the stable branch), with the axial force and torque on the top panel, the "
         "stored energy, every module's height, the snaps where the chain jumps (and which "
         "module), and the snap-through and snap-back points under force control (limit "
-        "points of the force). Panel contact is on by default, as in the paper presets "
+        "points of the force). --path full traces the complete equilibrium diagram instead: "
+        "every branch connected to the start state by arc-length continuation, stable and "
+        "unstable, the number of unstable directions at every point under --control height "
+        "or force, its limit points and branch points, and every branch through each branch "
+        "point. Panel contact is on by default, as in the paper presets "
         "(k_c = 100, t0 = 0.02: a module stops at the flat state instead of passing through "
         "it); --no-contact gives the bare truss model. Heights in stress-free module heights "
         "h0, forces in k_a h0, angles in degrees.")
@@ -117,7 +122,8 @@ def register(sub) -> None:
                    help="last top-panel height in h0 (default 0.1 + (N - 1) t0: every module "
                    "but one pressed to the contact thickness, the last to 0.1; with "
                    "--no-contact 0.1 per module)")
-    p.add_argument("--num", type=count(2), default=201, help="number of heights (default 201)")
+    p.add_argument("--num", type=count(2), default=None,
+                   help=f"number of heights of --path stable (default {NUM})")
     p.add_argument("--contact-stiffness", type=NONNEGATIVE, default=None, metavar="K",
                    help=f"panel-contact stiffness k_c (default {_CONTACT['contact_stiffness']:g}, "
                    "as the paper presets: the panels never pass through each other)")
@@ -135,6 +141,7 @@ def register(sub) -> None:
                    help="floating-point precision (default f64)")
     add_units_option(p)
     radius_option(p)
+    _diagram.add_options(p)
     p.set_defaults(func=_run)
 
 
@@ -142,7 +149,7 @@ def build_chain(args, u=None):
     """The chain of the arguments (validated by `kresling_jax.module` and `chain`)."""
     if args.modules < 1:
         raise ValueError(f"--modules must be >= 1, got {args.modules}")
-    if args.num < 2:
+    if args.num is not None and args.num < 2:
         raise ValueError(f"--num must be >= 2, got {args.num}")
     check_design(args)
     mod = module(n=args.n, R0=design_radius(args, u), delta0=math.radians(args.delta0),
@@ -188,7 +195,8 @@ def summary(args):
     ch = build_chain(args, u)
     start, stop = _check_heights(args, ch)
     t0 = time.perf_counter()
-    test = compression_test(ch, start, stop, args.num, twist=args.twist)
+    test = compression_test(ch, start, stop, NUM if args.num is None else args.num,
+                            twist=args.twist)
     jax.block_until_ready(test.path)
     wall = time.perf_counter() - t0
     p = test.path.points
@@ -289,8 +297,13 @@ def _contact_words(data) -> str:
 
 
 def _run(args) -> int:
-    _check_heights(args, build_chain(args, units_of(args)))  # the arguments, before --out
+    _diagram.check(args)
+    ch = build_chain(args, units_of(args))
+    heights = _check_heights(args, ch)  # the arguments, before --out
     out = output_dir(args, timestamped("compress")) if wants_files(args) else None
+    if args.path == "full":
+        warn_if_radians(args.command, "--delta0", args.delta0)
+        return _diagram.run(args, out, ch, *heights, units_of(args))
     ch, test, data = summary(args)
     _warnings(args, data)
     if out is not None:

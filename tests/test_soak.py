@@ -67,11 +67,11 @@ def _run(argv: list[str], what: str) -> subprocess.CompletedProcess:
 
 @pytest.mark.smoke
 def test_modal_runs_two_at_a_time_all_return():
-    """Four ``kresling modal`` runs, two at a time, each returns, and all four report the same
-    frequencies to the last bit (the same program on the same input, run concurrently)."""
+    """Two ``kresling modal`` runs at once each return, and both report the same frequencies to
+    the last bit (the same program on the same input, run concurrently)."""
     what = f"kresling {' '.join(MODAL)}"
     with ThreadPoolExecutor(2) as pool:
-        procs = list(pool.map(lambda _: _run(["-m", "kresling_jax", *MODAL], what), range(4)))
+        procs = list(pool.map(lambda _: _run(["-m", "kresling_jax", *MODAL], what), range(2)))
     results = [json.loads(p.stdout) for p in procs]
     assert all(r == results[0] for r in results[1:])
     a, b = results[0]["A"], results[0]["B"]

@@ -1,9 +1,9 @@
 """Latency of the command line and of the import, cold (empty compilation cache) and warm.
 
-    python benchmarks/latency.py              # every row, 3 repeats (12 to 14 minutes on 2 cores)
+    python benchmarks/latency.py              # every row, 3 repeats (every row and the test suite's)
     python benchmarks/latency.py --quick      # a 5,000-cell basin map instead of 50,000
     python benchmarks/latency.py --repeat 1   # one cold and one warm call per row
-    python benchmarks/latency.py --no-suite   # without the test suite's row (5 to 7 minutes less)
+    python benchmarks/latency.py --no-suite   # without the test suite's row
 
 Every command runs as a subprocess in a fresh process, with a compilation-cache directory of
 its own (``KRESLING_CACHE_DIR``): "cold" is a first call on an empty cache directory, "warm" a
@@ -90,7 +90,24 @@ ROWS = [
 
 ROOT = Path(__file__).resolve().parents[1]
 # The suite's target: seconds in all, cold (an empty compilation cache), on 2 cores.
-SUITE_TARGET = 360.0
+SUITE_TARGET = 480.0
+# What the compile machinery no longer does since it uses public APIs only and lives apart from
+# the numerics (the rows above measure what is left).
+GIVEN_UP = [
+    "A cache store of the package's own in place of JAX's (it needed a private API): the cache "
+    "is JAX's own store, uncapped (a capped store lists the folder before every write), and "
+    "the package deletes the least recently used entries beyond 2 GiB at most once a day.",
+    "Export of programs that hold equinox's runtime checks in a process that did not ask for "
+    "it: the command line sets equinox's documented `EQX_ON_ERROR=nan` before equinox is "
+    "imported, so its programs are exported; from Python, with equinox's default error mode, "
+    "`kj.simulate` holds host callbacks, and a later process traces it again (its compilation "
+    "is still read from the cache): the row \"Python: enable_cache, simulate\".",
+    "Bucket padding and export of the stability, energy-map and modal sweeps inside the "
+    "library: the command line pads and exports them (`kresling stability`, `kresling "
+    "modal`); from Python, `stability_sweep` and `modal_sweep` are plain compiled functions, "
+    "and a new grid length compiles again. The frequency response's curves are no longer "
+    "padded to bucket sizes.",
+]
 # The machine-speed reference timed beside the suite (cache off: it compiles every time).
 REFERENCE = ["-m", "kresling_jax", "run", "single55", "--t1", "1", "--json",
              "--out", "{tmp}/reference-{call}"]
@@ -293,6 +310,8 @@ def main(argv=None) -> None:
         "alternating with one of the command's own:", "",
         *ratios, "",
         *suite_md,
+        "Given up to keep the compile machinery on public APIs and out of the numerics:", "",
+        *[f"- {line}" for line in GIVEN_UP], "",
         f"Machine: {info.get('cpu_model', info['processor'])}, {info['cpu_count']} cores, "
         f"jax {info['jax']}; {time.strftime('%Y-%m-%d')}; load average at the end "
         f"{os.getloadavg()[0]:.1f}.", ""])

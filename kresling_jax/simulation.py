@@ -50,6 +50,9 @@ SOLVERS = {
     "kvaerno5": diffrax.Kvaerno5,
 }
 IMPLICIT_SOLVERS = ("kvaerno5",)
+# Step-size control: diffrax's PID controller as it comes (RMS error norm), or the one of
+# MATLAB's ode45 (docs/model.md, "Rigid-panel dynamics").
+STEP_CONTROLS = ("diffrax", "ode45")
 # New vector-field evaluations per attempted step of the explicit solvers (FSAL tableaus).
 _EVALS_PER_STEP = {"tsit5": 6, "dopri5": 6, "dopri8": 13, "bosh3": 3}
 
@@ -277,6 +280,7 @@ def simulate(
     adjoint: diffrax.AbstractAdjoint | None = None,
     throw: bool = False,
     loads: Loads | None = None,
+    step_control: str = "diffrax",
 ) -> Solution:
     """Integrate a chain from ``y0`` at ``t = 0`` to ``t1``.
 
@@ -313,10 +317,16 @@ def simulate(
       they do and the dissipated energy are integrated with the state (`Solution.work`,
       `Solution.dissipated`); with base motion the state is relative to the base. The axial
       model takes axial loads only.
+    - `step_control`: ``"diffrax"`` (default: diffrax's `PIDController`, an integral controller
+      on the RMS norm of the error scaled by ``atol + rtol max(|y0|, |y1|)``) or ``"ode45"``
+      (MATLAB's ode45: the max norm of that scaled error, safety factor 0.8, each step between
+      0.1 and 5 times the last).
 
     **Returns:** a `Solution`.
     """
     _check_options(model, solver, rtol, atol, max_steps, settle_tol)
+    if step_control not in STEP_CONTROLS:
+        raise ValueError(f"step_control must be one of {STEP_CONTROLS}, got {step_control!r}")
     check_loads(loads, ch, model)
     size = FULL_STATE_SIZE if model == "full" else AXIAL_STATE_SIZE
     y0 = jnp.asarray(y0)
@@ -339,7 +349,7 @@ def simulate(
                      None if settle_tol is None else jnp.asarray(settle_tol, dtype),
                      None if dt0 is None else jnp.asarray(dt0, dtype), model=model,
                      solver=solver, max_steps=max_steps, adjoint=adjoint, throw=throw,
-                     loads=loads)
+                     loads=loads, step_control=step_control)
 
 
 def _check_saved_times(ts, t1, dtype) -> None:
@@ -368,7 +378,7 @@ def _cast(tree, dtype):
 
 @eqx.filter_jit
 def _simulate(ch, y0, t1, ts, rtol, atol, settle_tol, dt0, *, model, solver, max_steps, adjoint,
-              throw, loads=None):
+              throw, loads=None, step_control="diffrax"):
     dtype = y0.dtype
     ch = jax.tree_util.tree_map(lambda x: x.astype(dtype) if eqx.is_inexact_array(x) else x, ch)
     if loads is None:
@@ -388,7 +398,11 @@ def _simulate(ch, y0, t1, ts, rtol, atol, settle_tol, dt0, *, model, solver, max
         slv = SOLVERS[solver](root_finder=optx.Newton(rtol=rtol, atol=atol))
     else:
         slv = SOLVERS[solver]()
-    controller = diffrax.PIDController(rtol=rtol, atol=atol)
+    if step_control == "ode45":
+        controller = diffrax.PIDController(rtol=rtol, atol=atol, norm=optx.max_norm,
+                                           safety=0.8, factormin=0.1, factormax=5.0)
+    else:
+        controller = diffrax.PIDController(rtol=rtol, atol=atol)
     if ts is None:
         saveat = diffrax.SaveAt(t1=True)
         ts_out = t1[None]

@@ -127,6 +127,26 @@ def test_step_limit_is_reported_not_hidden():
                     max_steps=20, throw=True)
 
 
+def test_ode45_step_control():
+    """MATLAB's ode45 control (max norm of the scaled error, safety 0.8, steps 0.1-5 times the
+    last) at ode45's default tolerances: an error estimate at least as large as the RMS one and
+    a smaller safety factor give at least as many accepted steps as diffrax's control on the
+    same Dopri5 pair, and both stay within the tolerance's reach of a tight reference."""
+    sc = scenes.get_scene("single55")
+    y0 = scenes.initial_state(sc, "axial")
+    run = dict(model="axial", ts=jnp.linspace(0.0, 20.0, 5), solver="dopri5")
+    ref = kj.simulate(sc.chain, y0, 20.0, rtol=1e-10, atol=1e-12, **run)
+    pid = kj.simulate(sc.chain, y0, 20.0, rtol=1e-3, atol=1e-6, **run)
+    ode45 = kj.simulate(sc.chain, y0, 20.0, rtol=1e-3, atol=1e-6, step_control="ode45", **run)
+    assert bool(pid.ok) and bool(ode45.ok)
+    assert int(ode45.num_accepted_steps) >= int(pid.num_accepted_steps)
+    for sol in (pid, ode45):
+        err = float(jnp.max(jnp.abs(sol.module_heights - ref.module_heights)))
+        assert err < 1e-2
+    # The controllers differ: not the same trajectory to round-off.
+    assert float(jnp.max(jnp.abs(ode45.module_heights - pid.module_heights))) > 1e-12
+
+
 def test_saved_times_traced_by_the_caller_are_checked_in_the_program():
     """`simulate` checks concrete saved times on the host (a ValueError before compiling, see
     below); times traced by the caller's `jax.jit` are checked by diffrax inside the program:
@@ -156,6 +176,7 @@ def test_saved_times_traced_by_the_caller_are_checked_in_the_program():
         (dict(ts=[0.6, 0.2]), "ts must be non-decreasing"),
         (dict(ts=[0.0, math.nan]), "ts must be finite"),
         (dict(ts=[[0.5]]), "ts must be a non-empty 1-D array"),
+        (dict(step_control="matlab"), "step_control"),
     ],
 )
 def test_simulate_validation(kwargs, match):

@@ -1,6 +1,6 @@
 """The events of a compression path, read off on the host: snaps, bifurcations, limit points of
 the force and force-free states by cubic Hermite interpolation, and the work of the press by
-the matching quadrature (docs/model.md, "Compression tests", "Events").
+the matching quadrature (docs/model.md, "Compression tests", its paragraph on events).
 """
 
 from __future__ import annotations

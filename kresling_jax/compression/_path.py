@@ -1,6 +1,6 @@
 """The stable equilibrium path of a compression test: natural-parameter continuation in the top
 height, across the snaps and bifurcations where the followed branch ends, and the differentiable
-evaluation of its points (docs/model.md, "Compression tests", "Continuation").
+evaluation of its points (docs/model.md, "Compression tests", its paragraph on continuation).
 """
 
 from __future__ import annotations

@@ -236,3 +236,76 @@ def test_study_script_tiny_run(tmp_path):
     assert data["default"]["conventions"]["inertia"] == "disk"
     assert js["all_reproduced"] == (data["closest"]["matches"] == 1)
     assert "Verdict" in (tmp_path / "conventions.md").read_text()
+
+
+@pytest.fixture(scope="module")
+def study():
+    spec = importlib.util.spec_from_file_location("conventions_study_readings",
+                                                  ROOT / "benchmarks" / "conventions.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_one_side_of_the_tube(study):
+    """"The two vertical trusses along one side": the pair nearest one azimuth in every module
+    is within half a pair spacing (π/n) of it at the stress-free state, whereas the preset's
+    trusses 0 and 1 of every module wind round the tube (a helix: module 4's pair stands
+    3·δ0 = 165° further round)."""
+    R = study._readings
+    for chirality in ("same", "alternating"):
+        ch = study.build_scene("fig12c", dict(study.DEFAULT, chirality=chirality)).chain
+        n = ch.n
+        _, g = (np.asarray(x) for x in kj.geometry.stress_free_pose(ch))
+        mid = 0.5 * (g[:-1] + g[1:])
+        target = math.pi / n + mid[0]
+
+        def gap(j, i):
+            c = 2 * math.pi * i / n + math.pi / n + mid[j]
+            return abs((c - target + math.pi) % (2 * math.pi) - math.pi)
+
+        pairs = R.side_trusses(ch)
+        assert pairs[0] == [0, 1]
+        for j, (i, k) in enumerate(pairs):
+            assert k == (i + 1) % n and gap(j, i) <= math.pi / n + 1e-12
+        if chirality == "same":
+            assert gap(3, 0) > 2 * math.pi / n
+        defects = R.defects_for("side", ch)
+        assert [d["trusses"] for d in defects] == pairs and len(defects) == ch.num_modules
+    assert [d["module"] for d in R.defects_for("bottom", ch)] == [1]
+    assert [d["module"] for d in R.defects_for("top", ch)] == [4]
+
+
+def test_paper_body_frame_kick(study):
+    """The paper's body frame is unturned at the stress-free state (its nodes carry δ0): there
+    a kick in it is the space-frame kick; elsewhere it is the project's body-frame kick turned
+    back by the panel's stress-free twist."""
+    R = study._readings
+    ch = scenes.get_scene("fig12a").chain
+    _, g = (np.asarray(x) for x in kj.geometry.stress_free_pose(ch))
+    omega = np.tile([0.0, 0.3, 0.0], (4, 1))
+    pose = np.zeros((4, 6))
+    pose[:, 2], pose[:, 3] = np.arange(1, 5), g[1:]
+    np.testing.assert_allclose(R.paper_body_to_space(omega, pose, ch), omega, atol=1e-15)
+    pose[:, 3] = g[1:] + np.radians([10.0, 20.0, 30.0, 95.0])
+    body = np.asarray(scenes.kick_to_space(jnp.asarray(omega), jnp.asarray(pose[:, 3:6]), "body"))
+    c, s = np.cos(-g[1:]), np.sin(-g[1:])
+    turned = np.stack([c * body[:, 0] - s * body[:, 1], s * body[:, 0] + c * body[:, 1],
+                       body[:, 2]], -1)
+    np.testing.assert_allclose(R.paper_body_to_space(omega, pose, ch), turned, atol=1e-14)
+
+
+def test_targeted_design(study):
+    """Around the defaults every later level appears once, alone; the press is not run on the
+    damaged chain (it needs uniform trusses)."""
+    levels = {k: list(v) for k, v in study.FACTORS.items()}
+    for name in study.PAPER:
+        design = study.scene_conventions(name, levels, targeted=dict(refs=("default",)))
+        base = {k: study.DEFAULT[k] for k in study.scene_keys(name)}
+        assert design[0] == base
+        changed = [tuple((k, v) for k, v in c.items() if base[k] != v) for c in design[1:]]
+        assert all(len(d) == 1 for d in changed) and len(set(changed)) == len(changed)
+        later = {(k, v) for k, v in study.LATER if k in base}
+        if name == "fig12c":
+            later -= {("initial", "press_free"), ("initial", "press_locked")}
+        assert {d[0] for d in changed} == later

@@ -9,7 +9,7 @@
 # %% [markdown]
 # # 01 · Geometry and energy of one Kresling module
 #
-# The paper's Figs. 5 and 6 (`docs/model.md`, "The paper's scenes"): one module (`n = 8`,
+# The paper's Fig. 5 (`docs/model.md`, "The paper's scenes"): one module (`n = 8`,
 # `R0 = 0.917`, `δ0 = 32°`). We draw it in 3D, map its strain energy over height `p3` and twist `γ`
 # (zero at the stress-free state), follow the minimum-energy deployment path `γ*(p3)` and read the
 # vertical and diagonal truss strains along it. Angles are radians in the Python API; figures use

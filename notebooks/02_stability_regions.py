@@ -9,10 +9,10 @@
 # %% [markdown]
 # # 02 · Stability regions
 #
-# The paper's Figs. 7 and 8 (`docs/model.md`, "The paper's scenes"): the energy along the
+# The paper's Figs. 6 and 8 (`docs/model.md`, "The paper's scenes"): the energy along the
 # minimum-energy path `E(p3)` over the stress-free twist `δ0` (10°–85°) and over the panel radius
 # `R0` (0.6–1.8, at `δ0 = 53°`), with the stable branches, the regions I–IV and the compaction
-# ratio `η = h_c/h_d`; then the six energy curves of the paper.
+# ratio `η = h_c/h_d`; then the six energy curves of the paper (its Fig. 7).
 
 # %%
 import jax

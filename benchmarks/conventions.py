@@ -550,6 +550,34 @@ READING_TEXT = {
 }
 
 
+def rerun_section(reruns) -> list[str]:
+    """docs/conventions.md's section on runs measured twice (the reference sets of the later
+    design repeat runs of the first study, in other batches: the same equations, the same
+    tolerances, other round-off)."""
+    if not reruns:
+        return []
+    changed = [r for r in reruns if r["first"] != r["again"]]
+    count = [r for r in changed if r["first"].count("deployed") != r["again"].count("deployed")]
+    L = ["", "## The same run twice", "",
+         f"The later design's reference sets repeat {len(reruns)} runs of the first study, with "
+         f"the same conventions, equations and tolerances but other batch companions in the "
+         f"vmapped solve (so other round-off). {len(changed)} end with other modules deployed, "
+         f"{len(count)} with another count. The tables above keep the first measurement.", "",
+         "| scene | conventions (changed from the defaults) | first | again | steps |",
+         "|---|---|---|---|---|"]
+    for r in reruns:
+        diff = ", ".join(f"{k} = {v}" for k, v in r["conventions"].items() if DEFAULT[k] != v)
+        L.append(f"| {r['scene']} | {diff or 'defaults'} | {', '.join(r['first'])} | "
+                 f"{', '.join(r['again'])} | {r['first_steps']}, {r['again_steps']} |")
+    return L
+
+
+def _crit(r):
+    """The energy criterion's count of the run that gave a record's window counts (a rerun's,
+    where the merge kept the first measurement)."""
+    return r.get("window_criterion", r["deployed"])
+
+
 def _key(scene, conv):
     return (scene, tuple(sorted(conv.items())))
 
@@ -578,13 +606,13 @@ def later_readings(records, scene_names) -> list[str]:
             rows.append(f"| {k} = {v} | {s} | {len(rs)} | {good} | " + " | ".join(cells) + " |")
     if not rows:
         return []
+    later_runs = [r for r in records if r.get("window_deployed") is not None]
     L = ["", "## Readings added later", "",
-         "Readings of the paper that the first study had not tried, run in a targeted design "
-         "(`targeted_design`: each later level one at a time around the default set and around "
-         "the first study's closest set; for the axial scenes also the full factorial of the "
-         "first study's levels with the damping at `absolute` and with each press; for "
-         "fig12a/b the compressions crossed with every kick frame and panel; for fig12c the "
-         "defects crossed with the initial states). The readings:", ""]
+         f"Readings of the paper that the first study had not tried, run in the targeted "
+         f"design of `targeted_design` ({len(later_runs)} runs: each later level one at a time "
+         f"around the default set and around the first study's closest set, and both sets "
+         f"themselves, whose counts repeat the first study's; its crossings, `--crossings`, "
+         f"were not run). The readings:", ""]
     L += [f"- `{k} = {v}`: {text}." for (k, v), text in READING_TEXT.items()]
     L += ["", "Per reading and scene: the runs with that level, how many match the paper, and "
           "the modules deployed with only that factor changed from the default set and from "
@@ -602,15 +630,15 @@ def later_readings(records, scene_names) -> list[str]:
               f"`t_w` it stands on the extended side of its saddle height, upright; windows "
               f"{', '.join(f'{w:g}' for w in WINDOWS)}. Runs with window data: {len(wr)} (the "
               "later design). Per scene: how often the window's count equals the energy "
-              "criterion's, how often it matches the paper, and the two reference sets' counts "
-              "per window (energy criterion in brackets).", "",
+              "criterion's (of the same run), how often it matches the paper, and the two "
+              "reference sets' counts per window (energy criterion in brackets).", "",
               "| scene | runs | window equals criterion | window matches the paper | "
               "defaults | closest set |", "|---|---|---|---|---|---|"]
         for s in scene_names:
             rs = [r for r in wr if r["scene"] == s]
             if not rs:
                 continue
-            eq = ", ".join(f"{w:g}: {sum(r['window_deployed'][i] == r['deployed'] for r in rs)}"
+            eq = ", ".join(f"{w:g}: {sum(r['window_deployed'][i] == _crit(r) for r in rs)}"
                            for i, w in enumerate(WINDOWS))
             pm = ", ".join(f"{w:g}: {sum(paper_match(s, r['window_deployed'][i]) for r in rs)}"
                            for i, w in enumerate(WINDOWS))
@@ -619,7 +647,7 @@ def later_readings(records, scene_names) -> list[str]:
                 hit = idx.get(_key(s, {q: ref[q] for q in scene_keys(s)}))
                 cells.append("–" if hit is None or hit.get("window_deployed") is None else
                              "/".join(str(x) for x in hit["window_deployed"])
-                             + f" ({_fmt_dep(hit['deployed'])})")
+                             + f" ({_fmt_dep(_crit(hit))})")
             L.append(f"| {s} | {len(rs)} | {eq} | {pm} | " + " | ".join(cells) + " |")
     return L
 
@@ -673,7 +701,10 @@ def write(records, combos, scene_names, levels, out_dir: Path, timing: dict):
          "decided.", "",
          f"Runs: {len(records)} (scene, convention) simulations, {len(combos)} combinations of "
          f"all factors; wall time {timing.get('total_s', float('nan')):.0f} s on "
-         f"{timing.get('device', '?')}.", "",
+         f"{timing.get('device', '?')}"
+         + ("" if not timing.get("parts") else " (" + "; ".join(
+             f"{p['runs']} runs in {p['total_s']:.0f} s" for p in timing["parts"])
+            + ", a run measured twice counted once)") + ".", "",
          "Design per scene (runs): " + "; ".join(
              f"{s} ({sum(r['scene'] == s for r in records)}): "
              f"{timing.get('design', {}).get(s, 'full factorial')}" for s in scene_names)
@@ -685,11 +716,15 @@ def write(records, combos, scene_names, levels, out_dir: Path, timing: dict):
     else:
         L.append(f"**No combination reproduces all {n_sc} outcomes.**")
     if axial_best is not None and len(axial) == 4:
-        L += ["", f"The axial scenes ({', '.join(axial)}) were run under all {len(by)} "
-              f"combinations of the shared factors; the best of them matches {axial_best} of 4 "
-              f"({js['axial_best']['num_tied']} tie)."
-              + (" So no combination of these conventions can reproduce all seven outcomes, "
-                 "whatever the full-model scenes do." if axial_best < 4 else "")]
+        first = sum(all(v in FIRST_LEVELS[k] for k, v in key) for key in by)
+        L += ["", f"The axial scenes ({', '.join(axial)}) were run under {len(by)} "
+              f"combinations of their factors: all {first} of the first study's levels, and "
+              f"{len(by) - first} with a later reading; the best of them matches {axial_best} "
+              f"of 4 ({js['axial_best']['num_tied']} tie)."
+              + (" So no combination of the first study's levels can reproduce all seven "
+                 "outcomes, whatever the full-model scenes do; the later readings were run "
+                 "around two reference sets only (see \"Readings added later\")."
+                 if axial_best < 4 else "")]
     L += ["", f"The closest combination measured on all {n_sc} scenes matches {best} of {n_sc} "
           f"({len(closest)} combination(s) tie); the first of them:"]
     c0 = closest[0]
@@ -789,6 +824,7 @@ def write(records, combos, scene_names, levels, out_dir: Path, timing: dict):
                                  + f" | {float(eq.min_eigenvalue):.3g} | "
                                  f"{'yes' if bool(eq.stable) else 'no'} |")
     L += later_readings(records, scene_names)
+    L += rerun_section(timing.get("reruns") or [])
     if any(s in KICKED for s in scene_names):
         L += ["", "## Notes on the kick readings", "",
               "At zero tilt a body-frame `ω2` and an Euler rate `β̇` are the same kick "
@@ -856,15 +892,29 @@ def main(argv=None):
             part = json.loads(f.read_text())
             records += part["runs"]
             timing["total_s"] += part["timing"]["total_s"]
+            timing.setdefault("parts", []).append(dict(
+                runs=len(part["runs"]), total_s=part["timing"]["total_s"],
+                device=part["timing"]["device"]))
             timing["device"] = part["timing"]["device"]
             for sc_name, text in part["timing"].get("design", {}).items():
                 old = timing["design"].get(sc_name)
                 timing["design"][sc_name] = text if old is None else f"{old}; and {text}"
-        unique = {}
+        unique, reruns = {}, []
         records = [complete(r) for r in records]
-        for r in records:  # a run measured by two designs counts once
-            unique[(r["scene"], tuple(sorted(r["conventions"].items())))] = r
+        for r in records:  # a run measured by two designs counts once: the first measurement
+            key = (r["scene"], tuple(sorted(r["conventions"].items())))
+            if key in unique:
+                old = unique[key]
+                reruns.append(dict(scene=r["scene"], conventions=r["conventions"],
+                                   first=old["outcome"], again=r["outcome"],
+                                   first_steps=old["steps"], again_steps=r["steps"]))
+                # The later run's window counts join the first measurement.
+                unique[key] = dict(old, window_deployed=r.get("window_deployed"),
+                                   window_criterion=r["deployed"])
+            else:
+                unique[key] = r
         records = list(unique.values())
+        timing["reruns"] = reruns
         scene_names = [s for s in PAPER if any(r["scene"] == s for r in records)]
         levels = {k: [v for v in FACTORS[k] if any(r["conventions"].get(k) == v for r in records)]
                   for k in FACTORS}

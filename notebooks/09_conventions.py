@@ -171,7 +171,8 @@ show(fig)
 # %%
 runs = study["runs"]
 defaults = dict(chirality="same", damping="critical", inertia="disk", solver="tight",
-                kick_frame="space", kick_panel="top")
+                kick_frame="space", kick_panel="top", compression="preset", defect="helix",
+                model="axial")
 inits = study["factors"]["initial"]
 fig = Figure(figsize=(12, 2.6))
 axes = fig.subplots(1, len(scene_names))

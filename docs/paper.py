@@ -701,10 +701,11 @@ def extra_dynamic_rows(dyn: dict, saddle55: float) -> list[Row]:
                  f"h_s from t = {ca:.1f}" if not math.isnan(cb) else
                  "; closest conventions: no snap-back")
         if math.isnan(t_back):
-            reason = ("under the presets nothing snaps back (see the fig10c row); under the "
-                      "closest conventions " + ("it does, after all four stood deployed"
-                                                if not math.isnan(cb) and cb > ca else
-                                                "the timing differs too"))
+            reason = (f"under the presets no module falls back (all four above h_s = "
+                      f"{saddle55:.3f} from t = {t_all:.0f}); under the closest conventions "
+                      + (f"module 1 falls back at t = {cb:.0f}, {cb - ca:.0f} after all four "
+                         f"stood above h_s, as the paper says" if not math.isnan(cb) and cb > ca
+                         else "the timing differs too"))
     rows.append(Row(c["fig10c_after"], text, verdict, reason))
     amp = {}
     for name in ("fig12a", "fig12b", "fig12c"):
@@ -718,9 +719,13 @@ def extra_dynamic_rows(dyn: dict, saddle55: float) -> list[Row]:
         + "; ".join(f"{k[-1]} {math.degrees(p):.2f}°, {r:.3g}" for k, (p, r) in amp.items()),
         "agrees" if smaller and faster else "differs",
         "" if smaller and faster else
-        ("12a's tilt is not the smallest" if not smaller else "12a's does not die out fastest")
-        + f" (the rates are those of our runs, whose outcomes differ from the paper's: 12a "
-          f"{sum(o == 'deployed' for o in dyn['fig12a']['outcome'])} deployed)"))
+        (f"12a's peak tilt {math.degrees(a[0]):.1f}° is not the smallest (12b "
+         f"{math.degrees(b[0]):.1f}°, 12c {math.degrees(cc[0]):.1f}°)" if not smaller else
+         f"12a's envelope decays at {a[1]:.3g}, not faster than 12b's {b[1]:.3g} and 12c's "
+         f"{cc[1]:.3g}")
+        + f"; these are our runs, whose outcomes differ from the paper's (12a: "
+          f"{sum(o == 'deployed' for o in dyn['fig12a']['outcome'])} deployed, not "
+          f"{PAPER_DEPLOYED['fig12a']})"))
     return rows
 
 
@@ -918,10 +923,11 @@ def modal_rows(md: dict) -> list[Row]:
         f"grid); least off-axis eigenvalue {float(np.min(lam[ii])):.3g} to "
         f"{float(np.max(lam[ii])):.3g}" if ii.any() else "no region II design on the grid",
         "differs" if unstable.any() else "agrees",
-        "a qualitative difference: the flat state of region II is stable along the path but "
-        "tilts in the bare truss model (a negative off-axis eigenvalue of the Hessian, "
-        "docs/model.md, \"Modal analysis\"), so branch B has no off-axis frequency there; the "
-        "paper's figure draws one" if unstable.any() else ""))
+        f"a qualitative difference: the flat state of region II is stable along the path but "
+        f"tilts in the bare truss model (a negative off-axis eigenvalue of the Hessian at "
+        f"{int(np.sum(unstable))} of {int(np.sum(ii))} designs, docs/model.md, \"Modal "
+        f"analysis\"), so branch B has no off-axis frequency there; the paper's figure draws "
+        f"one" if unstable.any() else ""))
     k = int(np.nanargmin(A[:, 0]))
     split = np.nanmax(np.abs(A[:, 1] - A[:, 2]) / A[:, 1])
     rows.append(Row(c["modal_zero"], f"minimum of the axial A frequency on the grid "

@@ -739,11 +739,14 @@ def basin_results(res: Resolution) -> dict:
     paper's R0 study) and at 55° (that of its chain scenes)."""
     comps = np.linspace(*res.basin_compressions)
     d0, d1, dk = res.basin_delta0
-    bm_d = basins.basin_map("delta0", np.radians(np.linspace(d0, d1, dk)), comps, t1=res.basin_t1)
+    horizon = basins.Integrator(t1=res.basin_t1)
+    bm_d = basins.basin_map("delta0", np.radians(np.linspace(d0, d1, dk)), comps,
+                            integrator=horizon)
     r0, r1, rk = res.basin_R0
     out = dict(delta0=bm_d)
     for deg in (53, 55):
-        out[f"R0_{deg}"] = basins.basin_map("R0", np.linspace(r0, r1, rk), comps, t1=res.basin_t1,
+        out[f"R0_{deg}"] = basins.basin_map("R0", np.linspace(r0, r1, rk), comps,
+                                            integrator=horizon,
                                             base=kj.module(delta0=math.radians(float(deg))))
     return out
 

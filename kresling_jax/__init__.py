@@ -17,9 +17,9 @@ from ._runtime.xla import prefer_fast_compile as prefer_fast_compile
 from ._version import __version__ as __version__
 
 _SUBMODULES = (
-    "basins", "compression", "design", "dynamics", "energy", "geometry", "loads", "modes",
-    "optimize", "plotting", "problems", "response", "rotations", "scenes", "simulation",
-    "statics",
+    "basins", "compression", "design", "dynamics", "energy", "exchange", "geometry", "loads",
+    "modes", "optimize", "plotting", "problems", "response", "rotations", "scenes",
+    "simulation", "statics",
 )
 _NAMES = {
     "Chain": "geometry", "KreslingModule": "geometry", "chain": "geometry",

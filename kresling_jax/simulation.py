@@ -53,6 +53,16 @@ IMPLICIT_SOLVERS = ("kvaerno5",)
 # Step-size control: diffrax's PID controller as it comes (RMS error norm), or the one of
 # MATLAB's ode45 (docs/model.md, "Rigid-panel dynamics").
 STEP_CONTROLS = ("diffrax", "ode45")
+# Default step-size tolerances ``(rtol, atol)`` per float dtype: float32 gets ones it can reach
+# (its unit roundoff is 6e-8, so 1e-8 would only exhaust the step budget).
+DEFAULT_TOLERANCES = {"float64": (1e-8, 1e-10), "float32": (1e-5, 1e-7)}
+
+
+def default_tolerances(dtype) -> tuple[float, float]:
+    """The default ``(rtol, atol)`` of a run in `dtype` (`DEFAULT_TOLERANCES`)."""
+    return DEFAULT_TOLERANCES[jnp.dtype(dtype).name]
+
+
 # New vector-field evaluations per attempted step of the explicit solvers (FSAL tableaus).
 _EVALS_PER_STEP = {"tsit5": 6, "dopri5": 6, "dopri8": 13, "bosh3": 3}
 
@@ -272,8 +282,8 @@ def simulate(
     model: str = "full",
     ts: Float[Array, " T"] | None = None,
     solver: str = "tsit5",
-    rtol: float = 1e-8,
-    atol: float = 1e-10,
+    rtol: float | None = None,
+    atol: float | None = None,
     max_steps: int = 16384,
     settle_tol: float | None = None,
     dt0: float | None = None,
@@ -298,18 +308,21 @@ def simulate(
       the caller's `jax.jit` a violation gives ``Status.nonfinite``.
     - `solver`: ``"tsit5"`` (default), ``"dopri5"``, ``"dopri8"``, ``"bosh3"`` or ``"kvaerno5"``
       (implicit, for stiff chains such as large ``r_k``).
-    - `rtol`, `atol`: step-size controller tolerances (defaults ``1e-8``, ``1e-10``).
+    - `rtol`, `atol`: step-size controller tolerances (default `default_tolerances` of the run's
+      dtype: ``1e-8``, ``1e-10`` in float64; ``1e-5``, ``1e-7`` in float32).
     - `max_steps`: step budget (default 16384); reaching it is reported as ``Status.max_steps``.
     - `settle_tol`: if given, stop as soon as ``max |dy/dt| < settle_tol`` (velocities *and*
       accelerations small: the structure is at rest in an equilibrium); saved times after that
       hold the final state. Default ``None`` (integrate to ``t1``).
     - `dt0`: initial step (default: chosen by diffrax).
     - `adjoint`: diffrax adjoint (default ``RecursiveCheckpointAdjoint``, reverse mode for
-      `jax.grad`). For gradients with respect to a few design parameters prefer
-      ``diffrax.ForwardMode()`` with `jax.jacfwd`: it is cheaper and exact to the solver's
-      accuracy, whereas reverse mode through the adaptive step controller drifts at very tight
-      tolerances (measured with Tsit5 on one module: 6e-10 relative error at ``rtol = 1e-8``,
-      4e-5 at ``rtol = 1e-12``; cf. https://github.com/patrick-kidger/diffrax/issues/499).
+      `jax.grad` only: `jax.jacfwd` or `jax.jvp` through it is a `TypeError` that names
+      ``adjoint=diffrax.ForwardMode()``). For gradients with respect to a few design
+      parameters prefer ``diffrax.ForwardMode()`` with `jax.jacfwd`: it is cheaper and exact to
+      the solver's accuracy, whereas reverse mode through the adaptive step controller drifts at
+      very tight tolerances (measured with Tsit5 on one module: 6e-10 relative error at
+      ``rtol = 1e-8``, 4e-5 at ``rtol = 1e-12``; cf.
+      https://github.com/patrick-kidger/diffrax/issues/499).
     - `throw`: raise a runtime error if the run did not complete or settle (default ``False``:
       the failure is reported in ``Solution.status``, also per element under `vmap`).
     - `loads`: external loads (`kresling_jax.loads.loads`: gravity, payload, panel forces and
@@ -324,12 +337,16 @@ def simulate(
 
     **Returns:** a `Solution`.
     """
+    y0 = jnp.asarray(y0)
+    if jnp.issubdtype(y0.dtype, jnp.floating) and (rtol is None or atol is None):
+        rtol0, atol0 = default_tolerances(y0.dtype)
+        rtol = rtol0 if rtol is None else rtol
+        atol = atol0 if atol is None else atol
     _check_options(model, solver, rtol, atol, max_steps, settle_tol)
     if step_control not in STEP_CONTROLS:
         raise ValueError(f"step_control must be one of {STEP_CONTROLS}, got {step_control!r}")
     check_loads(loads, ch, model)
     size = FULL_STATE_SIZE if model == "full" else AXIAL_STATE_SIZE
-    y0 = jnp.asarray(y0)
     if y0.shape != (ch.num_modules, size):
         raise ValueError(
             f"y0 must have shape ({ch.num_modules}, {size}) for model={model!r} with "
@@ -344,12 +361,24 @@ def simulate(
         _check_saved_times(ts, t1, dtype)
         ts = jnp.asarray(ts, dtype)
     # Tolerances travel as arrays: one compiled program serves every tolerance.
-    return _simulate(ch, y0, jnp.asarray(t1, dtype), ts, jnp.asarray(rtol, dtype),
-                     jnp.asarray(atol, dtype),
-                     None if settle_tol is None else jnp.asarray(settle_tol, dtype),
-                     None if dt0 is None else jnp.asarray(dt0, dtype), model=model,
-                     solver=solver, max_steps=max_steps, adjoint=adjoint, throw=throw,
-                     loads=loads, step_control=step_control)
+    try:
+        return _simulate(ch, y0, jnp.asarray(t1, dtype), ts, jnp.asarray(rtol, dtype),
+                         jnp.asarray(atol, dtype),
+                         None if settle_tol is None else jnp.asarray(settle_tol, dtype),
+                         None if dt0 is None else jnp.asarray(dt0, dtype), model=model,
+                         solver=solver, max_steps=max_steps, adjoint=adjoint, throw=throw,
+                         loads=loads, step_control=step_control)
+    except TypeError as err:
+        # Forward mode (jax.jvp, jax.jacfwd) meets the checkpointed loop of the default
+        # reverse-mode adjoint, a custom_vjp, while it traces: say what to pass instead.
+        if "custom_vjp" not in str(err) or not isinstance(
+                adjoint, (type(None), diffrax.RecursiveCheckpointAdjoint)):
+            raise
+        raise TypeError(
+            "simulate: forward-mode differentiation (jax.jvp, jax.jacfwd) needs "
+            "adjoint=diffrax.ForwardMode(); the default adjoint, "
+            "diffrax.RecursiveCheckpointAdjoint(), serves reverse mode (jax.grad, jax.vjp) only"
+        ) from None
 
 
 def _check_saved_times(ts, t1, dtype) -> None:

@@ -13,7 +13,7 @@ import pytest
 
 import kresling_jax as kj
 from kresling_jax import _io, design, scenes
-from kresling_jax.basins import CELL_STATUS, BasinMap
+from kresling_jax.basins import CELL_STATUS_NAMES, BasinMap
 from kresling_jax.cli import build_parser, main
 from kresling_jax.cli import run as cli_run
 from kresling_jax.cli._common import warn_if_radians
@@ -114,7 +114,7 @@ def test_basin_map_and_optimize_result_reprs_count_and_name():
     assert _line(text, "labels").endswith(
         "-1 (undecided/failed): 1, 0 (other stable state): 2, 1 (deployed): 3")
     assert _number(_line(text, "undecided")) == 1
-    assert f"{CELL_STATUS[0]}: 5, {CELL_STATUS[1]}: 1" in _line(text, "status")
+    assert f"{CELL_STATUS_NAMES[0]}: 5, {CELL_STATUS_NAMES[1]}: 1" in _line(text, "status")
 
     r = OptimizeResult(params=("delta0", "R0"), x=jnp.array([[np.radians(60.0), 0.9]]),
                        objective=jnp.array([0.4]), constraints=jnp.array([[-0.1, 0.0]]),
@@ -162,7 +162,8 @@ def test_described_npz_names_a_unit_for_every_array(tmp_path):
 
 def test_cli_run_trajectory_is_self_describing_and_unsettled_run_warns(tmp_path, capsys):
     out = tmp_path / "run"
-    assert main(["run", "single55", "--t1", "5", "--json", "--out", str(out)]) == 0
+    assert main(["run", "single55", "--t1", "5", "--no-until-decided", "--json",
+                 "--out", str(out)]) == 0
     captured = capsys.readouterr()
     summary = json.loads(captured.out)
     (line,) = [ln for ln in captured.err.splitlines() if "did not settle" in ln]
@@ -266,10 +267,11 @@ def test_cli_modal_states_the_frequency_unit_and_every_row(tmp_path, capsys):
                  str(out)]) == 0
     text = capsys.readouterr().out.splitlines()
     assert "angular frequency omega (rad per time unit) in units of sqrt(k_a/m)" in text[1]
-    rows = [ln for ln in text if len(ln.split()) == 5 and ln.split()[0][0].isdigit()]
+    # value, four frequencies, and whether B is stable, unstable or none
+    rows = [ln for ln in text if len(ln.split()) == 6 and ln.split()[0][0].isdigit()]
     left_out = 60 - len(rows)
     assert 0 < left_out and f"{left_out} left out" in text[-1]
-    first = [float(v) if v != "-" else None for v in rows[0].split()]
+    first = [float(v) if v != "-" else None for v in rows[0].split()[:5]]
     saved = json.loads((out / "modal.json").read_text())
     assert first[0] == pytest.approx(10.0) and first[1] == pytest.approx(saved["A"]["axial"][0],
                                                                           abs=1e-4)

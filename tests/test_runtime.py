@@ -16,6 +16,7 @@ import pytest
 import kresling_jax as kj
 from kresling_jax import basins, modes, statics
 from kresling_jax._runtime import batching, cache, programs, xla
+from kresling_jax.basins._designs import prepare_cells
 from kresling_jax.cli.basin import available_cores
 
 
@@ -58,8 +59,8 @@ def test_disabled_cache_writes_nothing_and_default_emitters_agree(tmp_path):
     # The command runs with XLA's default CPU emitters (its XLA_FLAGS name the choice, so the
     # command keeps it); the suite compiles with the faster-compiling ones. Same physics.
     env = _env(tmp_path, KRESLING_CACHE_DIR="none", XLA_FLAGS=f"{xla.FLAG}=true")
-    cmd = [sys.executable, "-m", "kresling_jax", "run", "single55", "--t1", "1", "--json",
-           "--out", str(tmp_path / "run")]
+    cmd = [sys.executable, "-m", "kresling_jax", "run", "single55", "--t1", "1",
+           "--no-until-decided", "--json", "--out", str(tmp_path / "run")]
     out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True, timeout=600)
     assert not list(tmp_path.rglob("kresling_jax"))
     assert not [p for p in tmp_path.rglob("*-cache") if p.is_file()]  # no JAX cache entry
@@ -126,7 +127,7 @@ if sys.argv[1] == "second":
     # again: it runs their serialized programs (both routes to the pool are patched: the
     # serialized one and the plain runner a failed export would fall back to).
     from kresling_jax import design, scenes
-    from kresling_jax.basins import _designs, _map, _partition
+    from kresling_jax.basins import _chunks, _designs, _partition
     from kresling_jax.scenes import _run
 
     def traced_again(*args, **kwargs):
@@ -135,7 +136,7 @@ if sys.argv[1] == "second":
     design.QUANTITIES["stored_energy"] = traced_again
     _designs.design_statics = _designs._initial_twists = traced_again
     _run._run_program = _run.chain_criterion = traced_again
-    _map._pool = _partition._pool = traced_again
+    _chunks._pool = _partition._pool = traced_again
 # The basin map comes first, while JAX's backend has not started: it splits the map over one
 # CPU device per core. The second map differs in its tolerance only: its statics and initial
 # twists are read back (stored results), and its pool is the same program (tolerances are
@@ -143,12 +144,13 @@ if sys.argv[1] == "second":
 which, out = sys.argv[1:3]
 kresling("basin", "--start", "50", "--stop", "66", "--num", "3", "--compression-num", "4",
          "--rtol", "1e-6" if which == "first" else "1e-7", "--json", "--out", out)
-kresling("run", "single55", "--t1", "2", "--json", "--out", out + "-run")
+kresling("run", "single55", "--t1", "2", "--no-until-decided", "--json", "--out", out + "-run")
 kresling("grad", "stored_energy", "--compression", "0.6", "--json")
 assert gc.get_freeze_count() > 0
 """
 
 
+@pytest.mark.smoke
 def test_second_process_skips_tracing(tmp_path):
     cache_root = tmp_path / "cache"
     # The command line's error mode, set before equinox is imported (the second process
@@ -276,8 +278,10 @@ def test_basin_statics_and_twists_are_read_back_across_damping_and_kicks(monkeyp
     grid, comps = np.radians([50.0, 60.0])[:, None], np.array([0.3, 0.6])
 
     def prepare(damping, omega2=0.0, comps=comps):
-        return basins._prepare(kj.module(), damping, grid, ("delta0",), comps, 1, np.float64,
-                               kick_omega=(0.0, omega2, 0.0))
+        designs = basins.design_rows(len(grid), np.float64, delta0=grid[:, 0], damping=damping,
+                                     omega2=omega2)
+        return prepare_cells(designs, np.tile(comps, len(grid)),
+                             np.repeat(np.arange(len(grid)), len(comps)), n=8, num_modules=1)
 
     def stored():
         return sorted(p.name.split("-")[0] for p in (tmp_path / "results").glob("*.pkl"))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 import time
 from pathlib import Path
@@ -11,8 +12,28 @@ import numpy as np
 
 from .. import _io
 from ..scenes import DEFAULT_SCENE, MODEL_CHOICES, get_scene, run_scene
-from . import SUMMARIES
-from ._common import add_solver_options, print_json, warn, warn_if_radians
+from . import JSON_HELP, SUMMARIES
+from ._common import (
+    POSITIVE,
+    add_solver_options,
+    add_units_option,
+    convert_output,
+    count,
+    output_dir,
+    print_json,
+    to_jsonable,
+    units_metadata,
+    units_of,
+    wants_files,
+    warn,
+    warn_if_radians,
+)
+
+# The kind of every summary field (kresling_jax.units.KINDS: converted with --units), or its unit.
+FIELD_KINDS = {"final_heights": "length", "final_twists": "deg", "decided_at": "time",
+               "t_final": "time", "t1": "time", "scene_t1": "time", "rtol": "dimensionless",
+               "wall_time_s": "s (wall clock)",
+               "final_max_rate": "max |dy/dt| of the solver state (nondimensional)"}
 
 
 def register(sub) -> None:
@@ -25,32 +46,92 @@ def register(sub) -> None:
     p.add_argument("--out", default=None,
                    help="output directory (default: a new runs/SCENE/TIMESTAMP directory)")
     p.add_argument("--force", action="store_true", help="overwrite results already in --out")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.add_argument("--model", choices=MODEL_CHOICES, default="auto",
                    help="auto (default: axial when the scene is axisymmetric), axial or full")
-    p.add_argument("--t1", type=float, default=None,
-                   help="override the scene's duration (time units sqrt(m/k_a))")
-    p.add_argument("--max-steps", type=int, default=65536, help="solver step budget")
-    p.add_argument("--until-decided", action="store_true",
+    p.add_argument("--t1", type=POSITIVE, default=None,
+                   help="override the scene's duration, > 0 (time units sqrt(m/k_a))")
+    p.add_argument("--max-steps", type=count(1), default=65536, help="solver step budget")
+    p.add_argument("--until-decided", action=argparse.BooleanOptionalAction, default=True,
                    help="if the outcome is still undecided at t1, run again with the duration "
-                   "doubled until it is decided or the duration would pass --t-max")
-    p.add_argument("--t-max", type=float, default=1e4,
+                   "doubled until it is decided or the duration would pass --t-max (default "
+                   "on; --no-until-decided stops at t1)")
+    p.add_argument("--t-max", type=POSITIVE, default=1e4,
                    help="cap on the duration with --until-decided (default 10000)")
     p.add_argument("--animate", action="store_true",
                    help="also write animation.gif, a 3D animation of the trajectory (at most "
-                   "about 100 frames; trusses coloured by strain)")
+                   "about 100 frames; trusses coloured by strain; a frame k/K line on stderr "
+                   "while it draws)")
+    p.add_argument("--frame-size", type=frame_size, default=DEFAULT_FRAME, metavar="WxH",
+                   help="size of the animation's frames in pixels, e.g. 960x1080 (default "
+                   f"{DEFAULT_FRAME[0]}x{DEFAULT_FRAME[1]}; the drawing scales with the height)")
+    p.add_argument("--html", action="store_true",
+                   help="also write trajectory.html, a 3D view to turn in a browser, with a "
+                   "time slider (self-contained, opens offline; at most 200 frames; needs "
+                   "pip install 'kresling_jax[view]')")
+    p.add_argument("--fold", action="store_true",
+                   help="also write trajectory.fold, the trajectory in the FOLD format of "
+                   "origami tools, one frame per saved time (docs/exchange.md)")
     add_solver_options(p)
+    add_units_option(p)
     p.set_defaults(func=_run)
 
 
+DEFAULT_FRAME = (320, 360)  # pixels of an animation frame (4 x 4.5 inches at 80 dpi)
+FRAME_HEIGHT_INCHES = 4.5  # the frame's drawing is laid out at this height, then scaled
+MAX_FRAME_PIXELS = 4096
+
+
+def frame_size(text: str) -> tuple[int, int]:
+    """An argparse type: ``WxH``, two pixel counts in ``[16, 4096]``."""
+    w, sep, h = text.lower().partition("x")
+    try:
+        size = (int(w), int(h)) if sep else None
+    except ValueError:
+        size = None
+    if size is None or not all(16 <= v <= MAX_FRAME_PIXELS for v in size):
+        raise argparse.ArgumentTypeError(f"must be WxH, two pixel counts in [16, "
+                                         f"{MAX_FRAME_PIXELS}] (e.g. 960x1080), got {text!r}")
+    return size
+
+
+def _frame_progress(stream=None):
+    """``progress(k, K)`` for `kresling_jax.plotting.animate`: on a terminal one line
+    ``kresling run: animation frame k/K`` rewritten in place, elsewhere a line at every tenth
+    of the frames."""
+    stream = sys.stderr if stream is None else stream
+    tty = stream.isatty()
+
+    def report(k: int, total: int) -> None:
+        line = f"kresling run: animation frame {k}/{total}"
+        if tty:
+            stream.write(f"\r{line}" + ("\n" if k == total else ""))
+        elif k == total or 10 * k // total > 10 * (k - 1) // total:
+            stream.write(line + "\n")
+        stream.flush()
+
+    return report
+
+
 def _run(args) -> int:
+    from ..scenes import scene_units
+
     sc = get_scene(args.scene)
+    if args.html:
+        from ..plotting import require_plotly
+
+        require_plotly()  # before the run, not after it
+    # --units, else the scene file's [units] table, else nondimensional.
+    u = units_of(args) or scene_units(args.scene)
     _warn_scene(args, sc)
-    if args.out is None:
-        out = Path("runs") / sc.name / time.strftime("%Y%m%d-%H%M%S")
-    else:
-        out = Path(args.out)
-    out = _io.prepare_out_dir(out, args.force)
+    asked = {f"--{k}": f for k, f in (("animate", "animation.gif"), ("html", "trajectory.html"),
+                                        ("fold", "trajectory.fold")) if getattr(args, k)}
+    if asked and not wants_files(args):
+        raise ValueError(f"{', '.join(asked)} write{'s' if len(asked) == 1 else ''} "
+                         f"{', '.join(asked.values())} into --out: with --json, give --out DIR")
+    out = None
+    if wants_files(args):
+        out = output_dir(args, Path("runs") / sc.name / time.strftime("%Y%m%d-%H%M%S"))
     t0 = time.perf_counter()
     res = run_scene(sc, model=args.model, solver=args.solver, rtol=args.rtol, atol=args.atol,
                     precision=args.precision, max_steps=args.max_steps, t1=args.t1,
@@ -74,18 +155,40 @@ def _run(args) -> int:
         "deployed": np.asarray(res.deployed),
         "inverted": facts["inverted"],
         "t_final": float(sol.t_final),
+        "t1": float(res.scene.t1),
+        "scene_t1": float(sc.t1 if args.t1 is None else args.t1),
         "num_steps": int(sol.num_steps),
         "num_accepted_steps": int(sol.num_accepted_steps),
         "num_rejected_steps": int(sol.num_rejected_steps),
         "solver": args.solver,
-        "rtol": args.rtol,
-        "atol": args.atol,
+        "rtol": res.rtol,
+        "atol": res.atol,
         "precision": args.precision,
+        "until_decided": bool(args.until_decided),
         "wall_time_s": wall,
-        "out": str(out),
+        "out": None if out is None else str(out),
     }
     rate = float(facts["final_max_rate"])
     summary["final_max_rate"] = rate
+    meta = _trajectory_metadata(args, res, summary)  # nondimensional, as the arrays
+    summary = convert_output(summary, FIELD_KINDS, u)
+    if out is not None:
+        _save(args, out, res, summary, meta, u)
+    if args.json:
+        print_json(summary)
+    else:
+        _print_summary(summary)
+    _warn_unsettled(args, res, rate)
+    if not summary["ok"]:
+        print(f"kresling run: error: {_failure_advice(summary, args)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _save(args, out: Path, res, summary: dict, meta: dict, u) -> None:
+    """trajectory.npz, trajectory.png, and with --animate, --html, --fold animation.gif,
+    trajectory.html, trajectory.fold; then summary.json."""
+    sc, sol = res.scene, res.solution
     arrays = dict(ts=sol.ts, positions=sol.positions, euler_rad=sol.euler,
                   velocities=sol.velocities, omegas=sol.omegas,
                   module_heights=sol.module_heights, module_twists_rad=sol.module_twists,
@@ -96,49 +199,74 @@ def _run(args) -> int:
         units.update(LOADED_UNITS)
     _io.save_described_npz(out / "trajectory.npz", arrays, units=units,
                            description=f"trajectory of scene {sc.name!r} ({res.model} model)",
-                           **_trajectory_metadata(args, res, summary))
+                           **meta, **units_metadata(u))
     from ..plotting import plot_time_series
 
-    fig = plot_time_series(sol, title=f"{sc.name}: {res.model} model, {args.solver}")
+    fig = plot_time_series(sol, title=f"{sc.name}: {res.model} model, {args.solver}", units=u)
     _io.save_figure(out / "trajectory.png", fig, dpi=120)
     if args.animate:
         from ..plotting import animate
 
-        animate(sol, res.scene.chain, out / "animation.gif",
-                every=max(1, len(sol.ts) // 100), title=sc.name)
-    from ._common import to_jsonable
+        w, h = args.frame_size
+        dpi = h / FRAME_HEIGHT_INCHES
+        animate(sol, sc.chain, out / "animation.gif", every=max(1, len(sol.ts) // 100),
+                title=sc.name, dpi=dpi, figsize=(w / dpi, FRAME_HEIGHT_INCHES),
+                progress=_frame_progress())
+    if args.html:
+        from ..plotting import write_view
 
+        write_view(out / "trajectory.html", sol, sc.chain,
+                   title=f"{sc.name}: {res.model} model")
+    if args.fold:
+        from ..exchange import trajectory_fold, write_fold
+
+        write_fold(out / "trajectory.fold", trajectory_fold(sol, sc.chain,
+                                                            title=f"kresling_jax: {sc.name}"))
     _io.save_json(out / "summary.json", to_jsonable(summary))
-    if args.json:
-        print_json(summary)
-    else:
-        _print_summary(summary)
-    _warn_unsettled(args, res, rate)
-    if not summary["ok"]:
-        print(f"kresling run: error: {summary['status']}", file=sys.stderr)
-        return 1
-    return 0
+
+
+def _failure_advice(s: dict, args) -> str:
+    """What a failed run's status means and which option can help."""
+    at = f"at t = {s['t_final']:.4g} after {s['num_steps']} steps"
+    if s["status"] == "max_steps":
+        tol = (f"--rtol {s['rtol']:g}/--atol {s['atol']:g}"
+               + (" (float32 cannot resolve tolerances much below 1e-6)"
+                  if args.precision == "f32" else ""))
+        return (f"max_steps: the solver used its --max-steps {args.max_steps} {at}; raise "
+                f"--max-steps or loosen {tol}")
+    if s["status"] == "nonfinite":
+        return (f"nonfinite: the state became NaN or Inf {at} (a kick or load too large for "
+                "the model, or a tolerance too loose: try a smaller --rtol)")
+    return (f"{s['status']}: the solver failed {at} (its step size collapsed); try "
+            "--solver kvaerno5 for a stiff design or a smaller --rtol")
 
 
 def _print_summary(s: dict) -> None:
     print(f"scene {s['scene']}: {s['description']}")
     print(f"model {s['model']} ({s['model_reason']}); solver {s['solver']} rtol={s['rtol']:g} "
           f"atol={s['atol']:g} {s['precision']}")
-    print(f"status {s['status']} at t = {s['t_final']:.2f} after {s['num_steps']} steps "
-          f"({s['wall_time_s']:.2f} s incl. compilation)")
+    fu = s["field_units"]
+    print(f"status {s['status']} at t = {s['t_final']:.4g} {fu['t_final']} after "
+          f"{s['num_steps']} steps ({s['wall_time_s']:.2f} s incl. compilation)")
     if s["decided_at"] is not None:
-        when = f"final from t = {s['decided_at']:.2f}"
+        when = f"final from t = {s['decided_at']:.4g} {fu['decided_at']}"
     elif s.get("loaded"):
         when = ("undecided: a loaded scene is decided only once it has settled (driven scenes "
                 "never are)")
     else:
-        when = "undecided: the energy criterion has not decided it yet (try --until-decided)"
+        when = ("undecided: the energy criterion has not decided it by --t-max (try a larger "
+                "--t-max)" if s["until_decided"] else "undecided: the energy criterion has not "
+                "decided it yet (drop --no-until-decided)")
     print(f"outcome {when}")
-    print("module  height   twist(deg)  outcome")
+    if s["t1"] > s["scene_t1"]:
+        print(f"ran on to t1 = {s['t1']:.4g} {fu['t1']} to decide it (the scene's t1 = "
+              f"{s['scene_t1']:.4g} {fu['scene_t1']}; --no-until-decided stops there)")
+    print(f"module  height ({fu['final_heights']})  twist(deg)  outcome")
     for j, (h, g, o) in enumerate(zip(s["final_heights"], s["final_twists"], s["outcome"]),
                                   start=1):
-        print(f"{j:>6}  {h:7.4f}  {g:10.3f}  {o}")
-    extra = ", animation.gif" if Path(s["out"], "animation.gif").is_file() else ""
+        print(f"{j:>6}  {h:11.4f}  {g:10.3f}  {o}")
+    extra = "".join(f", {name}" for name in ("animation.gif", "trajectory.html",
+                                               "trajectory.fold") if Path(s["out"], name).is_file())
     print(f"wrote trajectory.npz, trajectory.png{extra}, summary.json to {s['out']}")
 
 
@@ -196,7 +324,7 @@ def _trajectory_metadata(args, res, summary: dict) -> dict:
         states_layout=layout,
         euler_angles=_io.CONVENTIONS["euler_angles"],
         conventions=_io.CONVENTIONS,
-        solver=dict(name=args.solver, rtol=args.rtol, atol=args.atol,
+        solver=dict(name=args.solver, rtol=res.rtol, atol=res.atol,
                     precision=args.precision, max_steps=args.max_steps,
                     settle_tol=res.scene.settle_tol),
         status=summary["status"], status_message=Status[sol.status],
@@ -244,5 +372,7 @@ def _warn_unsettled(args, res, rate: float) -> None:
         # which `final_max_rate` in the summary reports. Nothing for the user to fix.
         return
     decided = ", and the outcome is still undecided"
+    advice = ("a larger --t-max" if args.until_decided
+              else "dropping --no-until-decided, or a longer --t1")
     warn("run", "--t1", f"the run did not settle: still moving at t1 = {t:g} ({why}){decided}; "
-         f"try --until-decided or a longer --t1 (e.g. --t1 {4 * t:g})")
+         f"try {advice} (e.g. --t-max {4 * t:g})")

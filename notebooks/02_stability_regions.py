@@ -66,7 +66,7 @@ for v, a, b, w in zip(np.degrees(np.asarray(rb_d.value)), np.asarray(rb_d.from_r
                       np.asarray(rb_d.to_region), np.degrees(np.asarray(rb_d.width))):
     print(f"{statics.REGION_NAMES[a - 1]:>3} -> {statics.REGION_NAMES[b - 1]:<3} "
           f"at δ0 = {v:7.3f}° (± {w / 2:.3f}°)")
-print("paper: I|II 24°, II|III 49.5°, III|IV 67.5°")
+print("paper: I|II 24°, II|III 49° (once 49.5°), III|IV 67.5°")
 show(plotting.plot_compaction(d_vals, st_d, "delta0"))
 
 # %% [markdown]

@@ -680,8 +680,8 @@ def extra_dynamic_rows(dyn: dict, saddle55: float) -> list[Row]:
                     f"{', '.join(map(str, order))}, spread {spread:.1f})",
                     "agrees" if not (simultaneous or sequential) else "differs",
                     "" if not (simultaneous or sequential) else
-                    ("all within 10 % of the mean time" if simultaneous else
-                     "they deploy in order along the chain")))
+                    (f"all within 10 % of the mean time (spread {spread:.1f})" if simultaneous
+                     else f"they deploy in order along the chain ({', '.join(map(str, order))})")))
     peak = np.max(np.asarray(sol9.module_heights), axis=0) - 1.0
     small = 0.0 < float(np.max(peak)) < 0.1
     rows.append(Row(c["fig9_overshoot"], "peak height above 1: " + ", ".join(
@@ -693,7 +693,9 @@ def extra_dynamic_rows(dyn: dict, saddle55: float) -> list[Row]:
             f"presets: module 1 falls back at t = {t_back:.1f}, all four above h_s from "
             f"t = {t_all:.1f}")
     verdict, reason = ("differs", "") if math.isnan(t_back) else (
-        "agrees" if t_back > t_all else "differs", "")
+        ("agrees", "") if t_back > t_all else
+        ("differs", f"module 1 falls back at t = {t_back:.1f}, before all four stood above "
+                    f"h_s = {saddle55:.3f} (t = {t_all:.1f})"))
     cl = dyn.get("fig10c_closest")
     if cl is not None:
         ca, cb = snap_back_timing(cl["solution"], saddle55)

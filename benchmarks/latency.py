@@ -100,8 +100,10 @@ GIVEN_UP = [
     "Export of programs that hold equinox's runtime checks in a process that did not ask for "
     "it: the command line sets equinox's documented `EQX_ON_ERROR=nan` before equinox is "
     "imported, so its programs are exported; from Python, with equinox's default error mode, "
-    "`kj.simulate` holds host callbacks, and a later process traces it again (its compilation "
-    "is still read from the cache): the row \"Python: enable_cache, simulate\".",
+    "`kj.simulate` holds host callbacks, whose addresses enter the compilation cache's key, so "
+    "a later process traces and compiles it again (the row \"Python: enable_cache, simulate\", "
+    "warm as slow as cold); `run_scene`, `basin_map`, `design.value_and_grad` and the "
+    "command line are exported as before.",
     "Bucket padding and export of the stability, energy-map and modal sweeps inside the "
     "library: the command line pads and exports them (`kresling stability`, `kresling "
     "modal`); from Python, `stability_sweep` and `modal_sweep` are plain compiled functions, "

@@ -2,7 +2,9 @@
 and total energy of lane batches of uniform chains, forces by autodiff of lane-wise energies.
 
 The per-lane parameters ``p`` are any object with the fields of `_Cells` that the physics reads
-(``R0``, ``r_k``, ``r_c``, ``a0``, ``b0``, ``zeta``), each ``(W,)``.
+(``R0``, ``r_k``, ``r_c``, ``a0``, ``b0``, ``zeta``), each ``(W,)`` (or ``(N, W)`` per module
+in a chain of unlike modules), and optionally the per-module stiffness and damping factors of
+the two truss families ``k_a``, ``k_b``, ``c_a``, ``c_b`` ``(N, W)``.
 """
 
 from __future__ import annotations
@@ -58,7 +60,11 @@ def _axial_potential(n, p, h, c, s, contact=None):
     (`kresling_jax.energy.module_energy`), plus the panel contact ``½ k_c n Σ max(t0 - h, 0)²``
     (`kresling_jax.energy.axial_potential_energy`) when ``contact = (k_c, t0)`` is given."""
     La, Lb = _axial_lengths(n, p, h, c, s)
-    U = 0.5 * n * jnp.sum((La - p.a0) ** 2 + p.r_k * (Lb - p.b0) ** 2, axis=0)
+    if getattr(p, "k_a", None) is None:
+        U = 0.5 * n * jnp.sum((La - p.a0) ** 2 + p.r_k * (Lb - p.b0) ** 2, axis=0)
+    else:  # stiffness factors of each module's vertical and diagonal trusses
+        U = 0.5 * n * jnp.sum(p.k_a * (La - p.a0) ** 2 + p.r_k * p.k_b * (Lb - p.b0) ** 2,
+                              axis=0)
     if contact is not None:
         kc, t0 = contact
         U = U + 0.5 * kc * n * jnp.sum(jnp.maximum(t0 - h, 0.0) ** 2, axis=0)
@@ -95,7 +101,9 @@ def _axial_rhs(n, p, y, with_energy=False, contact=None):
 
     def dissipation(zd, gd):
         _, (rate_a, rate_b) = jax.jvp(lengths, (z0, dg0), (zd, gd))
-        return jnp.sum(p.zeta * n * (rate_a**2 + p.r_c * rate_b**2))
+        if getattr(p, "c_a", None) is None:
+            return jnp.sum(p.zeta * n * (rate_a**2 + p.r_c * rate_b**2))
+        return jnp.sum(p.zeta * n * (p.c_a * rate_a**2 + p.r_c * p.c_b * rate_b**2))
 
     uz, ug = jax.grad(potential, argnums=(0, 1))(z0, dg0)
     dz, dg = jax.grad(dissipation, argnums=(0, 1))(y[4], y[5])

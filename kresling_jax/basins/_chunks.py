@@ -75,7 +75,8 @@ class _Plan(eqx.Module):
 def solve_cells(prepare: Callable, total: int, config: dict, *, n: int, num_modules: int,
                 model: str, dtype, integrator: Integrator, contact: Contact, pool: Pool,
                 storage: Storage, assemble: Callable[[_Solved], Any],
-                write: Callable[[Path, Any], Any] | None = None):
+                write: Callable[[Path, Any], Any] | None = None, per_module: bool = False,
+                factors: tuple | None = None):
     """Solve `total` cells in chunks and return ``assemble(solved)``.
 
     `prepare(share)` returns ``(statics, cells)`` of all cells (`prepare_cells`, `share` as
@@ -83,7 +84,8 @@ def solve_cells(prepare: Callable, total: int, config: dict, *, n: int, num_modu
     contact (on where its stiffness is positive). `config` (JSON-able)
     fixes every cell and the chunk boundaries: its fingerprint keys the chunks on disk. With
     ``storage.out_dir`` finished chunks are written there and read back by a rerun, and
-    ``write(out_dir, result)`` stores the finished result (process 0 only)."""
+    ``write(out_dir, result)`` stores the finished result (process 0 only). `per_module`,
+    `factors`: the cells' layout (`kresling_jax.basins._solve._cells_like`)."""
     layout = _layout(pool.devices, pool.partition)
     fp = _fingerprint(config)
     _check_same(layout, fp)
@@ -106,7 +108,8 @@ def solve_cells(prepare: Callable, total: int, config: dict, *, n: int, num_modu
     # initial states of every cell are computed (one compiled, vmapped computation; with
     # several processes process 0 computes them and hands them out).
     if not np.all(on_disk) and _exported(layout):
-        stand_in = _put(layout, _cells_like(plan.padded, num_modules, S, dtype), plan.scalars)
+        stand_in = _put(layout, _cells_like(plan.padded, num_modules, S, dtype, per_module,
+                                              factors), plan.scalars)
         compiled = _compile(runner, plan.cfg, layout, stand_in, pool.partition, background=True)
     share = ((layout.writer, lambda arrays: _broadcast(layout, arrays))
              if layout.multiprocess else None)

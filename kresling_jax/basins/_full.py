@@ -52,8 +52,12 @@ def _full_lengths(base, X_up):
 
 
 def _full_strain(p, La, Lb):
-    """Strain energy ``(W,)`` of uniform trusses of lengths ``La, Lb (n, N, W)``."""
-    return 0.5 * jnp.sum((La - p.a0) ** 2 + p.r_k * (Lb - p.b0) ** 2, axis=(0, 1))
+    """Strain energy ``(W,)`` of trusses of lengths ``La, Lb (n, N, W)``: uniform, or with the
+    per-truss stiffness factors ``p.k_a``, ``p.k_b`` ``(n, N, W)``."""
+    if getattr(p, "k_a", None) is None:
+        return 0.5 * jnp.sum((La - p.a0) ** 2 + p.r_k * (Lb - p.b0) ** 2, axis=(0, 1))
+    return 0.5 * jnp.sum(p.k_a * (La - p.a0) ** 2 + p.r_k * p.k_b * (Lb - p.b0) ** 2,
+                         axis=(0, 1))
 
 
 def _full_contact(contact, y, R, r, base, dx=None, dth=None):
@@ -82,8 +86,11 @@ def _full_contact(contact, y, R, r, base, dx=None, dth=None):
 
 def _full_rayleigh(p, rate_a, rate_b):
     """Rayleigh function ``(W,)`` ``D = ζ Σ (L̇_a² + r_c L̇_b²)`` of truss length rates
-    ``(n, N, W)`` (`kresling_jax.energy.dissipation`)."""
-    return jnp.sum(p.zeta * (rate_a**2 + p.r_c * rate_b**2), axis=(0, 1))
+    ``(n, N, W)`` (`kresling_jax.energy.dissipation`), with the per-truss damping factors
+    ``p.c_a``, ``p.c_b`` ``(n, N, W)`` where given."""
+    if getattr(p, "c_a", None) is None:
+        return jnp.sum(p.zeta * (rate_a**2 + p.r_c * rate_b**2), axis=(0, 1))
+    return jnp.sum(p.zeta * (p.c_a * rate_a**2 + p.r_c * p.c_b * rate_b**2), axis=(0, 1))
 
 
 def _full_rhs(n, p, y, with_energy=False, contact=None):

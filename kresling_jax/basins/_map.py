@@ -15,6 +15,7 @@ from ..geometry import KreslingModule, module
 from ._chunks import _Solved, solve_cells
 from ._designs import (
     _check_designs,
+    check_cell_extras,
     _check_param_values,
     _check_values,
     _float_dtype,
@@ -140,6 +141,9 @@ def basin_cells(
     integrator: Integrator = Integrator(),
     pool: Pool = Pool(),
     storage: Storage = Storage(),
+    kicks: np.ndarray | None = None,
+    truss_factors: np.ndarray | None = None,
+    statics: dict | None = None,
 ) -> BasinCells:
     """Label cells of any designs by the energy criterion, as `basin_map` labels a grid's: each
     cell is a module (or a chain of `num_modules` alike) of a design row, released from rest at
@@ -155,26 +159,52 @@ def basin_cells(
     - `compressions`: ``(C,)`` every cell's initial height, a fraction of the stress-free height
       in ``(0, 2]`` (docs/model.md, "Allowed ranges").
     - `design_index`: ``(C,)`` every cell's row of `designs` (default: cell ``i`` is design
-      ``i``, ``D = C``). The statics are computed once per design row.
+      ``i``, ``D = C``), or ``(C, N)`` every module's row (bottom first; the rows of one cell
+      must share ``R0``): a chain of unlike modules. The statics are computed once per design
+      row.
     - `n`: polygon sides of every design, an integer ``>= 3`` (default 8).
     - `num_modules`, `model`, `kick`, `contact`, `integrator`, `pool`: as `basin_map`'s;
       ``model="auto"`` takes the full model where the kick or a row's ``omega2`` is off-axis.
     - `storage`: as `basin_map`'s, except that no finished file is written: the chunks in
       ``out_dir`` are the stored result, and a rerun with the same arguments reads them back.
+    - `kicks`: ``(C, 6)`` every cell's own kick of the top panel, added to `kick`: velocity
+      (E1, E2, E3) then space-frame angular velocity (radians per time unit); or None.
+    - `truss_factors`: ``(C, 4, N, n)`` every truss's stiffness factor (vertical, then
+      diagonal trusses) and damping factor (vertical, diagonal), as `Chain.k_vertical`,
+      `Chain.k_diagonal`, `Chain.c_vertical`, `Chain.c_diagonal` of a right-handed chain; or
+      None (all 1). The axial model takes factors alike within each family of a module;
+      ``model="auto"`` takes the full model otherwise. Each module's barrier and other-state
+      energy are scaled by its smallest stiffness factor (docs/model.md, "A chain").
+    - `statics`: the criterion inputs of `designs` if computed already, a dict of ``(D,)``
+      arrays with the keys of `kresling_jax.basins._designs.design_statics` (``h_s``, ``e_s``,
+      ``e_o``, ``ext_above``, ``ok``, ``region``, ``other_height``, ``a0``, ``b0``); default:
+      computed here.
 
     **Returns:** a `BasinCells` (the same one on every process).
     """
     n = check_sides("n", n)
-    designs, comps, index = _check_designs(designs, compressions, design_index, n)
+    N = _count("num_modules", num_modules)
+    designs, comps, index = _check_designs(designs, compressions, design_index, n, N)
     opts = dict(kick=kick, contact=contact, integrator=integrator, pool=pool, storage=storage)
     _check_groups(opts)
     contact = _OFF if contact is None else contact
     dtype = _float_dtype(designs.dtype)
-    model = _check_model(model, kick.off_axis or bool(np.any(designs[:, 5] != 0)))
-    N = _count("num_modules", num_modules)
-    _check_size("compressions", comps.shape[0], N, model)
+    C = comps.shape[0]
+    kicks, factors = check_cell_extras(kicks, truss_factors, C, N, n, dtype)
+    statics = _check_statics(statics, designs.shape[0])
+    off_axis = (kick.off_axis or bool(np.any(designs[:, 5] != 0))
+                or (kicks is not None and bool(np.any(kicks[:, [0, 1, 3, 4]] != 0))))
+    uneven = factors is not None and bool(np.any(factors != factors[..., :1]))
+    if model == "axial" and uneven:
+        raise ValueError("model 'axial' needs truss_factors alike within each family of a "
+                         "module (the axisymmetric reduction); use 'full'")
+    model = _check_model(model, off_axis or uneven)
+    _check_size("compressions", C, N, model)
     digest = hashlib.sha256()
-    for a in (designs, index, comps):
+    extras = [a for a in (kicks, factors) if a is not None]
+    if statics is not None:
+        extras += [statics[k] for k in sorted(statics)]
+    for a in (designs, index, comps, *extras):
         digest.update(repr((a.shape, str(a.dtype))).encode() + a.tobytes())
     config = dict(cells=digest.hexdigest(), n=int(n), N=N, model=model,
                   solver=integrator.solver, rtol=integrator.rtol, atol=integrator.atol,
@@ -185,7 +215,8 @@ def basin_cells(
 
     def prepare(share):
         return prepare_cells(designs, comps, index, n=int(n), num_modules=N, model=model,
-                             kick=kick, contact=_active(contact), share=share)
+                             kick=kick, contact=_active(contact), share=share, kicks=kicks,
+                             factors=factors, statics=statics)
 
     def assemble(solved: _Solved) -> BasinCells:
         D, C = designs.shape[0], comps.shape[0]
@@ -195,7 +226,27 @@ def basin_cells(
 
     return solve_cells(prepare, comps.shape[0], config, n=int(n), num_modules=N, model=model,
                        dtype=dtype, integrator=integrator, contact=contact, pool=pool,
-                       storage=storage, assemble=assemble)
+                       storage=storage, assemble=assemble,
+                       per_module=index.ndim == 2 or factors is not None,
+                       factors=None if factors is None else ((N,) if model == "axial"
+                                                              else (n, N)))
+
+
+_STATICS_KEYS = ("h_s", "e_s", "e_o", "ext_above", "ok", "region", "other_height", "a0", "b0")
+
+
+def _check_statics(statics, D: int) -> dict | None:
+    if statics is None:
+        return None
+    if not isinstance(statics, dict) or set(statics) != set(_STATICS_KEYS):
+        got = sorted(statics) if isinstance(statics, dict) else type(statics).__name__
+        raise ValueError(f"statics must be a dict with the keys {_STATICS_KEYS}, got {got}")
+    out = {k: np.asarray(v) for k, v in statics.items()}
+    for k, v in out.items():
+        if v.shape != (D,):
+            raise ValueError(f"statics[{k!r}] must be ({D},) (one per design row), got "
+                             f"{v.shape}")
+    return out
 
 
 class _Grid(eqx.Module):

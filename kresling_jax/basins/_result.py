@@ -196,8 +196,9 @@ class BasinCells(AbstractBasinResult):
     **Fields:**
 
     - `designs` ``(D, 6)``: the design rows (`DESIGN_COLUMNS`; ``delta0`` in **radians**).
-    - `design_index` ``(C,)``: every cell's row of `designs`. `compressions` ``(C,)``: its
-      initial height, a fraction of the stress-free height (every module).
+    - `design_index` ``(C,)``: every cell's row of `designs` (or ``(C, N)``: every module's).
+      `compressions` ``(C,)``: its initial height, a fraction of the stress-free height (every
+      module).
     - `labels`, `status`, `inverted`, `final_states`, `t_final`, `energy_final`, `num_steps`,
       `num_rejected_steps`: per cell (leading axis ``C``), as the fields of `BasinMap`.
     - `region`, `saddle_height`, `other_height`, `barrier`, `other_energy`, `ok_statics`
@@ -209,7 +210,7 @@ class BasinCells(AbstractBasinResult):
     """
 
     designs: Float[Array, "D 6"]
-    design_index: Int[Array, " C"]
+    design_index: Int[Array, "C *N"]
     compressions: Float[Array, " C"]
     labels: Int[Array, " C"]
     status: Int[Array, " C"]

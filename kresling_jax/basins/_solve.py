@@ -7,6 +7,7 @@ import dataclasses
 import functools
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -33,16 +34,39 @@ class _Cells(eqx.Module):
     ext_above: Array  # bool: the stress-free well is on the side |p3| > h_s
     y0: Array  # (C, N, S)
     ok: Array  # bool: statics succeeded
+    # Per-truss stiffness and damping factors of the vertical (a) and diagonal (b) trusses,
+    # ``(C, N)`` (axial model: one per family and module) or ``(C, n, N)`` (full model), or
+    # None (every factor 1: the physics is then the uniform one, unchanged).
+    k_a: Array | None = None
+    k_b: Array | None = None
+    c_a: Array | None = None
+    c_b: Array | None = None
 
 
-def _cells_like(C: int, N: int, S: int, dtype) -> _Cells:
+# Fields of `_Cells` that are per module, ``(C, N)``, in a chain of unlike modules.
+PER_MODULE = ("delta0", "r_k", "r_c", "damping", "a0", "b0", "zeta", "h_s", "e_s", "e_o",
+              "ext_above")
+FACTORS = ("k_a", "k_b", "c_a", "c_b")
+
+
+def _cells_like(C: int, N: int, S: int, dtype, per_module: bool = False,
+                factors: tuple | None = None) -> _Cells:
     """Zeros with the structure, shapes and dtypes of a chunk of `C` cells of `N` modules with
     states of `S` entries (`kresling_jax.basins._designs._prepare`): the stand-in on which a
-    map's chunk program compiles while its cells are computed."""
+    map's chunk program compiles while its cells are computed. `per_module`: the fields
+    `PER_MODULE` are ``(C, N)`` (modules unlike); `factors`: the trailing shape of the truss
+    factors (``(N,)`` or ``(n, N)``), or None (none)."""
     zeros, false = np.zeros(C, dtype), np.zeros(C, bool)
-    return _Cells(R0=zeros, delta0=zeros, r_k=zeros, r_c=zeros, damping=zeros, a0=zeros,
-                  b0=zeros, zeta=zeros, h_s=zeros, e_s=zeros, e_o=zeros, ext_above=false,
-                  y0=np.zeros((C, N, S), dtype), ok=false)
+    cells = _Cells(R0=zeros, delta0=zeros, r_k=zeros, r_c=zeros, damping=zeros, a0=zeros,
+                   b0=zeros, zeta=zeros, h_s=zeros, e_s=zeros, e_o=zeros, ext_above=false,
+                   y0=np.zeros((C, N, S), dtype), ok=false)
+    if per_module:
+        cells = dataclasses.replace(cells, **{
+            k: np.zeros((C, N), bool if k == "ext_above" else dtype) for k in PER_MODULE})
+    if factors is not None:
+        cells = dataclasses.replace(cells, **{k: np.zeros((C, *factors), dtype)
+                                              for k in FACTORS})
+    return cells
 
 
 class _Config(eqx.Module):
@@ -80,8 +104,14 @@ def _classify(p, e, h):
     ``decided (W,)``, ``label (W,)`` (modules on the stress-free side), ``inverted (W,)``."""
     a = jnp.abs(h)
     on_ext = jnp.where(p.ext_above, a > p.h_s, a < p.h_s)
-    n_other = jnp.sum(~on_ext, axis=0)
-    thr = p.e_s + jnp.maximum(n_other - 1, 0) * jnp.maximum(p.e_o, 0.0)
+    if jnp.ndim(p.e_s) == 2:
+        # Unlike modules ``(N, W)``: module ``k`` crosses its saddle only with at least
+        # ``E_s,k + Σ_{j ∈ O, j ≠ k} E_o,j`` (docs/model.md, "A chain").
+        held = jnp.where(on_ext, 0.0, jnp.maximum(p.e_o, 0.0))
+        thr = jnp.min(p.e_s + jnp.sum(held, axis=0) - held, axis=0)
+    else:
+        n_other = jnp.sum(~on_ext, axis=0)
+        thr = p.e_s + jnp.maximum(n_other - 1, 0) * jnp.maximum(p.e_o, 0.0)
     decided = (e < thr) & p.ok
     return decided, jnp.sum(on_ext, axis=0).astype(jnp.int32), jnp.any(h < 0, axis=0)
 
@@ -126,7 +156,9 @@ def _pool(cfg: _Config, cells: _Cells, scalars: _Scalars) -> tuple[
     False), its `CELL_STATUS` code, the state, time and total energy when it was decided (or
     stopped), and its attempted and rejected steps.
     """
-    params = dataclasses.replace(cells, y0=None)
+    # Per-module and per-truss fields ``(C, ...)`` go lanes-last, ``(..., C)``.
+    params = jax.tree_util.tree_map(lambda x: jnp.moveaxis(x, 0, -1) if x.ndim > 1 else x,
+                                    dataclasses.replace(cells, y0=None))
     res = integrate_lanes(
         _system(cfg, scalars), PoolConfig(cfg.solver, cfg.lanes, cfg.refill_every, cfg.pool),
         LaneControls(scalars.rtol, scalars.atol, scalars.t1, scalars.t_max, scalars.max_steps),

@@ -38,6 +38,13 @@ SUMMARIES = {
     "calibrate": "fit k_a and r_k (and the damping) to a measured test of one module",
     "pattern": "flat crease pattern to cut and fold (SVG, DXF), at physical size with --units",
 }
+# The rule of --json, the same in every command: stdout holds one JSON object (warnings and
+# progress go to stderr), and files are written only where the command line names a place
+# (--out; kresling view's RUN_DIR), never into a default runs/CMD/TIMESTAMP.
+JSON_HELP = ("print one JSON object on stdout instead of the text report; with --json, files "
+             "are written only into a directory given with --out")
+JSON_HELP_NO_FILES = ("print one JSON object on stdout instead of the text report (this "
+                      "command writes no files)")
 _COMMANDS = tuple(SUMMARIES)
 # Subcommands that run no numerics (no jax import, no compilation cache).
 _LIGHT = ("scenes",)
@@ -127,8 +134,11 @@ def _call(args) -> int:
     try:
         return int(args.func(args) or 0)
     except (ValueError, TypeError, OSError, KeyError, ImportError) as err:
+        from ._words import in_option_words
+
         _discard_empty_out(args)
-        print(f"kresling {args.command}: error: {err}", file=sys.stderr)
+        print(f"kresling {args.command}: error: {in_option_words(args.command, str(err))}",
+              file=sys.stderr)
         return 2
 
 

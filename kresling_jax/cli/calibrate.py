@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 
-from . import SUMMARIES
+from . import JSON_HELP_NO_FILES, SUMMARIES
 from ._common import print_json, warn_if_radians
 
 
@@ -39,7 +39,7 @@ def register(sub) -> None:
     p.add_argument("--mass-g", type=float, default=None,
                    help="panel mass in g (needed with --free-decay; printed in the --units "
                    "line)")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--json", action="store_true", help=JSON_HELP_NO_FILES)
     p.add_argument("--precision", choices=("f64",), default="f64",
                    help="floating-point precision (f64 only)")
     p.set_defaults(func=_run)

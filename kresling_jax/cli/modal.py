@@ -11,7 +11,14 @@ import numpy as np
 
 from .. import _io
 from . import SUMMARIES
-from ._common import convert_output, print_json, to_jsonable, units_metadata, units_of
+from ._common import (
+    convert_output,
+    print_json,
+    to_jsonable,
+    units_metadata,
+    units_of,
+    wants_files,
+)
 from ._sweep import (
     add_sweep_parser,
     modes_of,
@@ -43,9 +50,17 @@ def _branch(freq, valid):
     return [float(f) if v and np.isfinite(f) else None for f, v in zip(freq, valid)]
 
 
+def branch_states(data: dict) -> list[str]:
+    """Per design, what the JSON says of branch B: ``"stable"``, ``"unstable"`` (a state with
+    ``B.stable`` false: stable along the path, unstable to tilting; its off-axis frequency is
+    null) or ``"none"`` (no other state, ``B.height`` null)."""
+    return ["none" if h is None else "stable" if st else "unstable"
+            for h, st in zip(data["B"]["height"], data["B"]["stable"])]
+
+
 def _run(args) -> int:
     base, values, shown = sweep_setup(args)
-    out = None if args.json else out_dir(args, "modal")
+    out = out_dir(args, "modal") if wants_files(args) else None
     states = states_of(args.param, values, base)
     ms = modes_of(args.param, values, base, states)
     va, vb = np.asarray(ms.valid_A), np.asarray(ms.valid_B)
@@ -67,9 +82,34 @@ def _run(args) -> int:
     unit = FREQUENCY_UNIT if u is None else ("Hz (cycles per second, omega/(2 pi) "
                                              "sqrt(k_a/m))")
     data["frequency_unit"] = unit
+    if out is not None:
+        _save(args, out, base, ms, states, data, u)
     if args.json:
         print_json(data)
         return 0
+    print(f"{len(shown)} designs -> {out}")
+    print(f"frequencies: {unit}; A = stress-free state, B = other stable state, "
+          "- = none or unstable; B state: stable, none, or unstable (stable along the path, "
+          "unstable to tilting: B.stable false in modal.json)")
+    shown = data["values"]
+    name = f"{args.param} ({data['field_units']['values']})"
+    print(f"{name:>12} {'A axial':>9} {'A off':>9} {'B axial':>9} {'B off':>9}  B state")
+    step = 1 if len(shown) <= MAX_ROWS else -(-len(shown) // MAX_ROWS)
+    rows = range(0, len(shown), step)
+    marks = branch_states(data)
+    for i in rows:
+        row = [data["A"]["axial"][i], data["A"]["off_axis"][i], data["B"]["axial"][i],
+               data["B"]["off_axis"][i]]
+        cells = " ".join(f"{x:>9.4f}" if x is not None else f"{'-':>9}" for x in row)
+        print(f"{shown[i]:>12.4f} {cells}  {marks[i]}")
+    if len(rows) < len(shown):
+        print(f"(showed {len(rows)} of {len(shown)} rows, one every {step} designs; "
+              f"{len(shown) - len(rows)} left out: every row is in modal.json)")
+    return 0
+
+
+def _save(args, out, base, ms, states, data, u) -> None:
+    """modal.json, modal.npz and modal.png."""
     from ..plotting import plot_modal
 
     _io.save_json(out / "modal.json", to_jsonable(data))
@@ -83,20 +123,3 @@ def _run(args) -> int:
         "branch A the stress-free state, branch B the other stable state (NaN: none or "
         "unstable)", param=args.param, base=_io.module_metadata(base), **units_metadata(u))
     _io.save_figure(out / "modal.png", plot_modal(ms, args.param, states, units=u))
-    print(f"{len(shown)} designs -> {out}")
-    print(f"frequencies: {unit}; A = stress-free state, B = other stable state, "
-          "- = none or unstable")
-    shown = data["values"]
-    name = f"{args.param} ({data['field_units']['values']})"
-    print(f"{name:>12} {'A axial':>9} {'A off':>9} {'B axial':>9} {'B off':>9}")
-    step = 1 if len(shown) <= MAX_ROWS else -(-len(shown) // MAX_ROWS)
-    rows = range(0, len(shown), step)
-    for i in rows:
-        row = [data["A"]["axial"][i], data["A"]["off_axis"][i], data["B"]["axial"][i],
-               data["B"]["off_axis"][i]]
-        cells = " ".join(f"{x:>9.4f}" if x is not None else f"{'-':>9}" for x in row)
-        print(f"{shown[i]:>12.4f} {cells}")
-    if len(rows) < len(shown):
-        print(f"(showed {len(rows)} of {len(shown)} rows, one every {step} designs; "
-              f"{len(shown) - len(rows)} left out: every row is in modal.json)")
-    return 0

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from . import SUMMARIES
+from . import JSON_HELP_NO_FILES, SUMMARIES
 from ._common import count, print_json
 
 
@@ -24,7 +24,9 @@ def register(sub) -> None:
     p.add_argument("--fold", action="store_true",
                    help="also write RUN_DIR/trajectory.fold (FOLD format, one frame per saved "
                    "time; docs/exchange.md)")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--json", action="store_true",
+                   help=JSON_HELP_NO_FILES.split(" (")[0] + " (the view is written as without "
+                   "--json: into RUN_DIR, or --out; its files are what this command is for)")
     p.set_defaults(func=_view)
 
 

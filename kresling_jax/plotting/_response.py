@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
+from .._format import axis_label
 from ._units import label as unit_label
 from ._units import scale
 
@@ -48,9 +49,10 @@ def plot_response(transmissibility, nonlinear=None, *, title: str | None = None,
             amp = f"{amp * scale('length', units):.3g}" + (" mm" if units is not None else "")
             ax.loglog(wn[sel], ratio[i][sel], "o", ms=4, mfc="none", color=f"C{i + 1}",
                       label=f"simulated, amplitude {amp} ({nonlinear.sweep})")
-    ax.set_ylabel(f"|T| ({tr.direction.replace('_', '-')}, top panel / base)")
-    axp.set_ylabel("phase (deg)")
-    axp.set_xlabel("angular frequency Ω (rad per time unit, sqrt(k_a/m))" if units is None
+    ax.set_ylabel(axis_label(f"|T|, {tr.direction.replace('_', '-')}: top panel / base",
+                             "dimensionless"))
+    axp.set_ylabel(axis_label("phase", "degrees"))
+    axp.set_xlabel(unit_label("angular frequency Ω", "frequency", None) if units is None
                    else unit_label("frequency Ω/2π", "frequency", units))
     for a in (ax, axp):
         a.grid(alpha=0.3, which="both")

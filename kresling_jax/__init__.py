@@ -18,8 +18,8 @@ from ._version import __version__ as __version__
 
 _SUBMODULES = (
     "basins", "compression", "design", "dynamics", "energy", "exchange", "geometry", "loads",
-    "modes", "optimize", "plotting", "problems", "response", "rotations", "scenes",
-    "simulation", "statics",
+    "modes", "optimize", "plotting", "problems", "reliability", "response", "rotations",
+    "scenes", "simulation", "statics",
 )
 _NAMES = {
     "Chain": "geometry", "KreslingModule": "geometry", "chain": "geometry",

@@ -12,6 +12,7 @@ probability".
 from ._probability import Gradient as Gradient
 from ._probability import Reliability as Reliability
 from ._probability import deployment_probability as deployment_probability
+from ._probability import sample as sample
 from ._probability import widened_interval as widened_interval
 from ._probability import wilson_interval as wilson_interval
 from ._scatter import DISTRIBUTIONS as DISTRIBUTIONS
@@ -23,5 +24,6 @@ from ._scatter import Spread as Spread
 
 __all__ = [
     "DISTRIBUTIONS", "GRAD_PARAMS", "TRUSS_SCOPES", "Gradient", "Reliability", "Samples",
-    "Scatter", "Spread", "deployment_probability", "widened_interval", "wilson_interval",
+    "Scatter", "Spread", "deployment_probability", "sample", "widened_interval",
+    "wilson_interval",
 ]

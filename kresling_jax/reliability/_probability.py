@@ -271,6 +271,25 @@ def gradient_of(deployed: np.ndarray, undecided: np.ndarray, score: np.ndarray) 
     return Gradient(value=value, stderr=stderr)
 
 
+def _key(key):
+    if isinstance(key, (int, np.integer)) and not isinstance(key, bool):
+        return jax.random.key(int(key))
+    return key
+
+
+def sample(design, scatter: Scatter, num_samples: int, key, *, compression: float | None = None,
+           num_modules: int | None = None, kick: Kick | None = None) -> Samples:
+    """The samples `deployment_probability` would draw (same arguments, same key): sample ``i``
+    comes from ``jax.random.fold_in(key, i)`` alone, so a longer run starts with a shorter
+    one's samples. Raises `ValueError` for a scatter that can leave a quantity's allowed range
+    without ``truncate=True`` (docs/model.md, "Deployment probability")."""
+    S = check_int("num_samples", num_samples, low=1)
+    if not isinstance(scatter, Scatter):
+        raise TypeError(f"scatter must be a Scatter, got {type(scatter).__name__}")
+    nom, _ = nominal_of(design, compression=compression, num_modules=num_modules, kick=kick)
+    return draw(scatter, nom, S, _key(key))
+
+
 def deployment_probability(
     design,
     scatter: Scatter,
@@ -315,8 +334,7 @@ def deployment_probability(
     """
     t0 = time.perf_counter()
     S = check_int("num_samples", num_samples, low=1)
-    if isinstance(key, (int, np.integer)) and not isinstance(key, bool):
-        key = jax.random.key(int(key))
+    key = _key(key)
     if not isinstance(scatter, Scatter):
         raise TypeError(f"scatter must be a Scatter, got {type(scatter).__name__}")
     nom, contact = nominal_of(design, compression=compression, num_modules=num_modules,

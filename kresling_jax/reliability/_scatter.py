@@ -21,12 +21,6 @@ TRUSS_SCOPES = ("truss", "module")
 # A distribution "can cross" a bound when more than this much of its mass lies beyond it
 # (about 7 standard deviations of a normal): below it no run of any size sees a crossing.
 NEGLIGIBLE_MASS = 1e-12
-# Draw streams of one sample (`jax.random.fold_in` indices): fixed, so that the draws of one
-# quantity never depend on the spread of another.
-_STREAMS = dict(delta0=0, R0=1, r_k=2, compression=3, k_vertical=4, k_diagonal=5,
-                c_vertical=6, c_diagonal=7, velocity=8, omega=9)
-
-
 class Spread(eqx.Module):
     """One scattered quantity: a distribution whose mean is the nominal value.
 
@@ -171,21 +165,23 @@ def allowed_ranges(n: int) -> dict[str, tuple[float, float, bool, bool]]:
                 c_vertical=(0.0, inf, False, False), c_diagonal=(0.0, inf, False, False))
 
 
-def _params(sp: Spread, mean):
-    """The distribution's own parameters at `mean`: ``(loc, scale)`` of the normal (of
-    ``log x`` for the lognormal), or the interval ``(a, b)`` of the uniform."""
+def _params(sp: Spread, mean, sd=None):
+    """The distribution's own parameters at `mean` (spread `sd`, default ``sp.sd``):
+    ``(loc, scale)`` of the normal (of ``log x`` for the lognormal), or the interval ``(a, b)``
+    of the uniform."""
+    sd = sp.sd if sd is None else sd
     if sp.kind == "normal":
-        return mean, sp.sd
+        return mean, sd
     if sp.kind == "uniform":
-        half = math.sqrt(3.0) * sp.sd
+        half = math.sqrt(3.0) * sd
         return mean - half, mean + half
-    s2 = jnp.log1p((sp.sd / mean) ** 2)
+    s2 = jnp.log1p((sd / mean) ** 2)
     return jnp.log(mean) - 0.5 * s2, jnp.sqrt(s2)
 
 
-def _cdf(sp: Spread, mean, x):
+def _cdf(sp: Spread, mean, x, sd=None):
     """The distribution's CDF at `x` (bounds may be ±inf)."""
-    p, q = _params(sp, mean)
+    p, q = _params(sp, mean, sd)
     if sp.kind == "uniform":
         return jnp.clip((x - p) / (q - p), 0.0, 1.0)
     if sp.kind == "lognormal":
@@ -193,12 +189,28 @@ def _cdf(sp: Spread, mean, x):
     return ndtr((x - p) / q)
 
 
-def _icdf(sp: Spread, mean, u):
-    p, q = _params(sp, mean)
+def _icdf(sp: Spread, mean, u, sd):
+    p, q = _params(sp, mean, sd)
     if sp.kind == "uniform":
         return p + (q - p) * u
     z = p + q * ndtri(u)
     return jnp.exp(z) if sp.kind == "lognormal" else z
+
+
+def _mass_outside(sp: Spread, mean: float, low: float, high: float) -> float:
+    """The distribution's mass below `low` and above `high` (host arithmetic, no program)."""
+    if sp.kind == "uniform":
+        a, b = mean - math.sqrt(3.0) * sp.sd, mean + math.sqrt(3.0) * sp.sd
+        return (max(0.0, min(low, b) - a) + max(0.0, b - max(high, a))) / (b - a)
+    if sp.kind == "lognormal":
+        s = math.sqrt(math.log1p((sp.sd / mean) ** 2))
+        loc = math.log(mean) - 0.5 * s * s
+        z_lo = (math.log(low) - loc) / s if low > 0 else -math.inf
+        z_hi = (math.log(high) - loc) / s if math.isfinite(high) else math.inf
+    else:
+        z_lo, z_hi = (low - mean) / sp.sd, (high - mean) / sp.sd
+    tail = lambda z: 0.5 * math.erfc(z / math.sqrt(2.0))  # noqa: E731  P(Z > z)
+    return tail(-z_lo) + tail(z_hi)
 
 
 def check_spread(name: str, sp: Spread, nominal, bounds, unit: str = "") -> None:
@@ -212,9 +224,8 @@ def check_spread(name: str, sp: Spread, nominal, bounds, unit: str = "") -> None
     relative = name in RELATIVE
     if not relative and sp.kind == "lognormal" and np.any(mean <= 0):
         raise ValueError(f"Scatter.{name}: a lognormal needs a positive nominal value")
-    m = jnp.ones_like(mean) if relative else jnp.asarray(mean)
-    out = np.asarray(_cdf(sp, m, low) + 1.0 - _cdf(sp, m, high))
-    worst = float(np.max(out))
+    worst = max(_mass_outside(sp, 1.0 if relative else float(m), low, high)
+                for m in np.ravel(mean))
     if worst > NEGLIGIBLE_MASS and not sp.truncate:
         what = "coefficient of variation" if relative else f"standard deviation ({unit})"
         raise ValueError(
@@ -227,27 +238,25 @@ def check_spread(name: str, sp: Spread, nominal, bounds, unit: str = "") -> None
         raise ValueError(f"Scatter.{name}: no mass of the {sp.kind} lies in the allowed range")
 
 
-def _draw(sp: Spread, mean, key, shape, bounds, common: bool = False):
-    """Draws of `shape` with mean `mean` (broadcast to `shape`), truncated to `bounds` where
-    ``sp.truncate`` (inverse CDF of a uniform on the range's part of ``[0, 1]``); `common`:
-    one uniform for all of them (perfectly correlated draws, each with its own mean)."""
-    dtype = jnp.result_type(float)
-    mean = jnp.broadcast_to(jnp.asarray(mean, dtype), shape)
-    v = jax.random.uniform(key, (1,) * len(shape) if common else shape, dtype,
-                           minval=jnp.finfo(dtype).tiny, maxval=1.0)
-    v = jnp.broadcast_to(v, shape)
-    if sp.sd == 0:
-        return mean
-    lo, hi = jnp.zeros(shape, dtype), jnp.ones(shape, dtype)
+def _draw(sp: Spread, sd, mean, v, bounds):
+    """Draws with mean `mean` and spread `sd` (traced: one program for every spread of a kind)
+    from uniforms `v` in ``(0, 1)`` (all broadcast together), truncated to `bounds` where
+    ``sp.truncate`` (inverse CDF of a uniform on the range's part of ``[0, 1]``). A zero spread
+    gives `mean`."""
+    dtype = v.dtype
+    mean = jnp.asarray(mean, dtype)
+    on = sd > 0
+    sd = jnp.where(on, sd, 1.0)  # a stand-in: zero spreads take the mean below
+    lo, hi = 0.0, 1.0
     if sp.truncate:
-        lo, hi = _cdf(sp, mean, bounds[0]), _cdf(sp, mean, bounds[1])
-    x = _icdf(sp, mean, lo + (hi - lo) * v)
+        lo, hi = _cdf(sp, mean, bounds[0], sd), _cdf(sp, mean, bounds[1], sd)
+    x = _icdf(sp, mean, lo + (hi - lo) * v, sd)
     if sp.truncate:  # open bounds stay open under rounding
         eps = jnp.finfo(dtype).eps
         a, b, a_open, b_open = bounds
         x = jnp.clip(x, a + (eps * max(abs(a), 1.0) if a_open else 0.0),
                      b - (eps * max(abs(b), 1.0) if b_open and math.isfinite(b) else 0.0))
-    return x
+    return jnp.where(on, x, mean)
 
 
 class Samples(eqx.Module):
@@ -282,38 +291,79 @@ def check_scatter(scatter: Scatter, nom: Nominal) -> None:
         check_spread(name, getattr(scatter, name), nominal.get(name, 1.0), ranges[name], unit)
 
 
-def _sample_one(scatter: Scatter, nom: Nominal, key, shift):
-    """One sample's quantities from its key (streams `_STREAMS`) and the mean shifts `shift`
-    (``delta0``, ``R0``, ``compression``)."""
+def _columns(N: int, n: int) -> dict[str, tuple[int, int]]:
+    """Every quantity's columns ``[start, stop)`` of one sample's uniforms, in a fixed order:
+    the draws of one quantity never depend on the spread of another."""
+    sizes = dict(delta0=N, R0=1, compression=1, r_k=N, **{t: N * n for t in TRUSSES},
+                 velocity=3, omega=3)
+    out, start = {}, 0
+    for name, size in sizes.items():
+        out[name] = (start, start + size)
+        start += size
+    return out
+
+
+_BUCKET = 256  # the fewest samples one compiled draw makes (counts round up to 2^k of them)
+_SCALAR = ("delta0", "R0", "compression")
+
+
+def draw(scatter: Scatter, nom: Nominal, num_samples: int, key) -> Samples:
+    """`num_samples` samples of `scatter` about `nom` from `key`: one uniform array
+    ``(S, M)`` of `jax.random.uniform` (``M`` numbers per sample in the fixed columns of
+    `_columns`), each column mapped through its distribution's inverse CDF. The same key gives
+    the same samples; with JAX's partitionable Threefry (its default) row ``i`` depends on
+    ``i`` alone, so a longer run starts with a shorter one's samples."""
+    check_scatter(scatter, nom)
+    padded = max(_BUCKET, 1 << (num_samples - 1).bit_length())
+    sd = {name: jnp.asarray(getattr(scatter, name).sd) for name in (*_SCALAR, *RELATIVE)}
+    sd.update(kick_velocity=jnp.asarray(scatter.kick_velocity),
+              kick_omega=jnp.asarray(scatter.kick_omega))
+    # The program depends on the kinds, truncations and scopes, not on the spreads' values.
+    skeleton = Scatter(**{name: Spread(0.0, getattr(scatter, name).kind,
+                                       getattr(scatter, name).truncate)
+                          for name in (*_SCALAR, *RELATIVE)},
+                       delta0_per_module=scatter.delta0_per_module,
+                       truss_scope=scatter.truss_scope)
+    nom = jax.tree_util.tree_map(jnp.asarray, nom)
+    out = _draw_all(skeleton, nom, key, padded, sd)
+    return jax.tree_util.tree_map(lambda x: np.asarray(x)[:num_samples], out)
+
+
+@eqx.filter_jit
+def _draw_all(scatter: Scatter, nom: Nominal, key, S: int, sd) -> Samples:
     ranges = allowed_ranges(nom.n)
     N, n = nom.num_modules, nom.n
-    k = {name: jax.random.fold_in(key, i) for name, i in _STREAMS.items()}
-    delta0 = _draw(scatter.delta0, nom.delta0 + shift[0], k["delta0"], (N,), ranges["delta0"],
-                   common=not scatter.delta0_per_module)
-    R0 = _draw(scatter.R0, nom.R0 + shift[1], k["R0"], (), ranges["R0"])
-    comp = _draw(scatter.compression, nom.compression + shift[2], k["compression"], (),
-                 ranges["compression"])
-    r_k = nom.r_k * _draw(scatter.r_k, 1.0, k["r_k"], (N,), ranges["r_k"])
-    per = (N, n) if scatter.truss_scope == "truss" else (N, 1)
-    f = jnp.stack([jnp.broadcast_to(_draw(getattr(scatter, t), 1.0, k[t], per, ranges[t]),
-                                    (N, n)) for t in TRUSSES])
-    vel = nom.velocity + jnp.asarray(scatter.kick_velocity) * jax.random.normal(k["velocity"],
-                                                                                (3,))
-    om = nom.omega + jnp.asarray(scatter.kick_omega) * jax.random.normal(k["omega"], (3,))
-    return Samples(delta0=delta0, R0=R0, r_k=r_k, compression=comp, factors=nom.factors * f,
-                   velocity=vel, omega=om)
+    cols = _columns(N, n)
+    dtype = jnp.result_type(float)
+    u = jax.random.uniform(key, (S, max(b for _, b in cols.values())), dtype,
+                           minval=jnp.finfo(dtype).tiny, maxval=1.0)
 
+    def one(name, mean, shape=None):
+        a, b = cols[name]
+        v = u[:, a:b] if shape is None else u[:, a:b].reshape(S, *shape)
+        return _draw(getattr(scatter, name), sd[name], mean, v, ranges[name])
 
-def draw(scatter: Scatter, nom: Nominal, num_samples: int, key, start: int = 0) -> Samples:
-    """`num_samples` samples of `scatter` about `nom` from `key`: sample ``i`` is drawn from
-    ``jax.random.fold_in(key, start + i)`` alone, so the same key gives the same samples, and
-    the first samples of a longer run are those of a shorter one."""
-    check_scatter(scatter, nom)
-    index = jnp.arange(start, start + num_samples)
-    keys = jax.vmap(lambda i: jax.random.fold_in(key, i))(index)
-    shift = jnp.zeros(3)
-    out = jax.jit(jax.vmap(lambda k: _sample_one(scatter, nom, k, shift)))(keys)
-    return jax.tree_util.tree_map(np.asarray, out)
+    if scatter.delta0_per_module:
+        delta0 = one("delta0", nom.delta0)
+    else:  # one uniform per structure: every module's twist moves together
+        a = cols["delta0"][0]
+        delta0 = _draw(scatter.delta0, sd["delta0"], nom.delta0, u[:, a:a + 1],
+                       ranges["delta0"])
+    R0 = one("R0", nom.R0)[:, 0]
+    comp = one("compression", nom.compression)[:, 0]
+    r_k = nom.r_k * one("r_k", 1.0)
+    f = []
+    for t in TRUSSES:
+        if scatter.truss_scope == "truss":
+            f.append(one(t, 1.0, (N, n)))
+        else:  # the first truss's uniform serves its whole family in the module
+            f.append(jnp.broadcast_to(one(t, 1.0, (N, n))[..., :1], (S, N, n)))
+    a, b = cols["velocity"]
+    vel = nom.velocity + sd["kick_velocity"] * ndtri(u[:, a:b])
+    a, b = cols["omega"]
+    om = nom.omega + sd["kick_omega"] * ndtri(u[:, a:b])
+    return Samples(delta0=delta0, R0=R0, r_k=r_k, compression=comp,
+                   factors=nom.factors * jnp.stack(f, 1), velocity=vel, omega=om)
 
 
 def _log_density(sp: Spread, mean, x, bounds):

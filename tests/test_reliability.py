@@ -203,3 +203,40 @@ def test_bad_scatter_is_refused():
     with pytest.raises(ValueError, match="model 'axial' needs"):
         deployment_probability(MOD57, Scatter(k_vertical=0.05), 4, 0, compression=0.4,
                                model="axial")
+
+
+def test_cli_json_npz_and_figure(tmp_path, capsys):
+    import json
+
+    from kresling_jax import _io
+    from kresling_jax.cli import main
+
+    out = tmp_path / "rel"
+    argv = ["reliability", "--delta0", "57", "--compression", "0.3", "--delta0-sd", "0.5",
+            "--samples", "40", "--seed", "3", "--grad", "--json", "--out", str(out)]
+    assert main(argv) == 0
+    got = json.loads(capsys.readouterr().out)
+    for k in ("probability", "ci95", "num_samples", "num_deployed", "num_undecided",
+              "per_module", "model", "seconds", "grad", "grad_stderr"):
+        assert k in got, k
+    assert got["num_samples"] == 40 and got["model"] == "axial"
+    assert got["ci95"][0] <= got["probability"] <= got["ci95"][1]
+    assert got["probability"] == got["num_deployed"] / 40 == got["per_module"][0]
+    assert got["grad"]["R0"] is None and got["grad_stderr"]["delta0"] > 0
+    # The same samples as the Python API's (degrees at the CLI, radians there).
+    res = deployment_probability(MOD57, Scatter(delta0=SD), 40, key=3, compression=0.3,
+                                 grad=True)
+    assert res.num_deployed == got["num_deployed"]
+    assert got["grad"]["delta0"] == pytest.approx(res.gradient.value[0] * math.pi / 180)
+    with np.load(out / "reliability.npz") as z:
+        assert np.allclose(z["delta0_deg"], np.degrees(res.samples.delta0))
+        assert np.array_equal(z["deployed"], res.deployed)
+    meta = _io.load_metadata(out / "reliability.npz")
+    assert "outcomes" in meta["units"] and meta["summary"]["num_samples"] == 40
+    assert (out / "reliability.png").stat().st_size > 0
+    # Bad scatter: one line, status 2, before any work.
+    assert main(["reliability", "--rk-cv", "1.0", "--json"]) == 2
+    assert main(["reliability", "--compression", "1.5", "--compression-sd", "0.5",
+                 "--json"]) == 2
+    err = capsys.readouterr().err
+    assert "truncate" in err and "compression" in err

@@ -15,10 +15,10 @@ from ..geometry import KreslingModule, module
 from ._chunks import _Solved, solve_cells
 from ._designs import (
     _check_designs,
-    check_cell_extras,
     _check_param_values,
     _check_values,
     _float_dtype,
+    check_cell_extras,
     grid_designs,
     prepare_cells,
 )

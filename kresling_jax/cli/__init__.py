@@ -30,6 +30,7 @@ SUMMARIES = {
     "stability": "stable states and regions over delta0 or R0",
     "modal": "modal frequencies over delta0 or R0 on both branches",
     "basin": "basin-of-attraction map (design × initial compression)",
+    "reliability": "probability of deploying under manufacturing scatter",
     "optimize": "solve a declarative design problem (TOML)",
     "grad": "value and gradient of a design quantity",
     "compress": "quasi-static compression test: force-displacement curve and snaps",

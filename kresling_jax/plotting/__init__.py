@@ -25,6 +25,8 @@ from ._paper import plot_energy_curves as plot_energy_curves
 from ._paper import plot_modal_branches as plot_modal_branches
 from ._paper import plot_panel_motion as plot_panel_motion
 from ._paper import tile_figures as tile_figures
+from ._reliability import plot_probability_map as plot_probability_map
+from ._reliability import plot_reliability as plot_reliability
 from ._response import plot_response as plot_response
 from ._statics import plot_compaction as plot_compaction
 from ._statics import plot_energy_vs_design as plot_energy_vs_design

@@ -1,0 +1,229 @@
+"""``kresling reliability [SCENE|file.toml]``: the probability that a structure deploys when it is
+built and released with manufacturing scatter (`kresling_jax.reliability`).
+
+Angles are **degrees** here (``--delta0``, ``--delta0-sd``; the gradient's ``delta0`` is per
+degree). The structure is a preset or TOML scene, or a module (``--n --R0 --delta0 --rk``, a
+chain of ``--modules`` alike) released at ``--compression``. ``--out`` receives
+``reliability.npz`` (self-describing: entry ``metadata``; every sample and its outcome) and
+``reliability.png``; the basin engine's chunks go to ``--out``'s ``chunks`` folder, so that a
+rerun of the same command resumes.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .. import _io
+from .._checks import check_delta0
+from ..basins import DEFAULT_T_MAX, Contact, Integrator, Storage
+from . import JSON_HELP, SUMMARIES
+from ._common import (
+    COMPRESSION,
+    FINITE,
+    NONNEGATIVE,
+    POSITIVE,
+    SIDES,
+    THICKNESS,
+    TOLERANCE,
+    count,
+    number,
+    output_dir,
+    print_json,
+    timestamped,
+    wants_files,
+)
+
+CV = number(0.0, 1.0, high_open=True)  # a coefficient of variation
+_DESIGN = ("n", "R0", "delta0", "rk", "modules")
+
+
+def register(sub) -> None:
+    p = sub.add_parser("reliability", help=SUMMARIES["reliability"],
+                       description="Sample a structure's manufacturing and release scatter and "
+                       "release every sample through the basin engine: the probability that "
+                       "every module deploys, with a 95 %% interval (Wilson, widened over the "
+                       "undecided samples). Angles in degrees.")
+    p.add_argument("scene", nargs="?", default=None,
+                   help="preset name (see: kresling scenes) or a .toml scene file; default: "
+                   "the module of --n --R0 --delta0 --rk")
+    p.add_argument("--n", type=SIDES, default=None, help="polygon sides (default 8)")
+    p.add_argument("--R0", type=POSITIVE, default=None,
+                   help="panel radius in stress-free heights (default 0.917)")
+    p.add_argument("--delta0", type=FINITE, default=None,
+                   help="stress-free twist in degrees, in [0, 180 - 360/n) (default 55)")
+    p.add_argument("--rk", type=POSITIVE, default=None, help="stiffness ratio (default 1)")
+    p.add_argument("--modules", type=count(1), default=None,
+                   help="modules of the chain (default 1)")
+    p.add_argument("--compression", type=COMPRESSION, default=None,
+                   help="release height, fraction of the stress-free height, in (0, 2] "
+                   "(default 0.3; a scene's own)")
+    g = p.add_argument_group("scatter (standard deviations; CV = coefficient of variation)")
+    g.add_argument("--delta0-sd", type=NONNEGATIVE, default=0.0, metavar="DEG",
+                   help="delta0, degrees, one draw per module (default 0)")
+    g.add_argument("--delta0-per-structure", action="store_true",
+                   help="one delta0 draw for the whole structure instead of one per module")
+    g.add_argument("--R0-sd", type=NONNEGATIVE, default=0.0, metavar="S",
+                   help="R0, stress-free heights, one draw per structure (default 0)")
+    g.add_argument("--rk-cv", type=CV, default=0.0, metavar="V", help="r_k, per module")
+    g.add_argument("--truss-cv", type=CV, default=0.0, metavar="V",
+                   help="every truss's stiffness factor (both families)")
+    g.add_argument("--damping-cv", type=CV, default=0.0, metavar="V",
+                   help="every truss's damping factor (both families)")
+    g.add_argument("--truss-scope", choices=("truss", "module"), default="truss",
+                   help="one truss factor per truss (default: the full model) or per module "
+                   "and family (axisymmetric: the axial model)")
+    g.add_argument("--compression-sd", type=NONNEGATIVE, default=0.0, metavar="S",
+                   help="release height, one draw per structure (default 0)")
+    g.add_argument("--kick-velocity-sd", type=NONNEGATIVE, nargs=3, default=(0.0, 0.0, 0.0),
+                   metavar=("VX", "VY", "VZ"), help="top panel's initial velocity")
+    g.add_argument("--kick-omega-sd", type=NONNEGATIVE, nargs=3, default=(0.0, 0.0, 0.0),
+                   metavar=("WX", "WY", "WZ"),
+                   help="top panel's initial angular velocity, rad per unit time")
+    g.add_argument("--distribution", choices=("normal", "lognormal", "uniform"),
+                   default="normal", help="of every scattered quantity but the kicks "
+                   "(default normal; mean at the nominal value)")
+    g.add_argument("--truncate", action="store_true",
+                   help="confine draws to the allowed ranges (the distribution conditioned on "
+                   "them); without it a scatter that can leave a range is refused")
+    p.add_argument("--samples", type=count(1), default=1000, help="samples (default 1000)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--grad", action="store_true",
+                   help="also dP/d(delta0, R0, compression) of the nominal values "
+                   "(likelihood ratio) with standard errors")
+    p.add_argument("--model", choices=("auto", "axial", "full"), default="auto",
+                   help="auto (default: axial for axisymmetric scatter, else full)")
+    p.add_argument("--t1", type=POSITIVE, default=1000.0, help="first horizon (default 1000)")
+    p.add_argument("--t-max", type=POSITIVE, default=None,
+                   help=f"cap of the adaptive horizon (default max({DEFAULT_T_MAX:g}, --t1))")
+    p.add_argument("--rtol", type=TOLERANCE, default=1e-6, help="default 1e-6")
+    p.add_argument("--atol", type=TOLERANCE, default=1e-8, help="default 1e-8")
+    p.add_argument("--contact-stiffness", type=NONNEGATIVE, default=None,
+                   help="panel-contact stiffness (default: the scene's, else 0: off)")
+    p.add_argument("--thickness", type=THICKNESS, default=0.02,
+                   help="panel-contact thickness (default 0.02)")
+    p.add_argument("--precision", choices=("f64", "f32"), default="f64",
+                   help="floating-point precision (default f64)")
+    p.add_argument("--out", default=None, help="output directory (default "
+                   "runs/reliability/TIMESTAMP; with --json only if given)")
+    p.add_argument("--force", action="store_true", help="overwrite files in --out")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
+    p.add_argument("--progress", action="store_true", help="progress line on stderr")
+    p.set_defaults(func=_run)
+
+
+def _design(args):
+    import kresling_jax as kj
+
+    from ..scenes import get_scene
+
+    given = [f"--{k}" for k in _DESIGN if getattr(args, k) is not None]
+    if args.scene is not None:
+        if given:
+            raise ValueError(f"give a scene or the design options, not both: {given} with "
+                             f"scene {args.scene!r}")
+        return get_scene(args.scene), None
+    n = 8 if args.n is None else args.n
+    delta0 = 55.0 if args.delta0 is None else args.delta0
+    check_delta0("--delta0", delta0, n, degrees=True, n_name="--n")
+    mod = kj.module(n=n, R0=0.917 if args.R0 is None else args.R0,
+                    delta0=math.radians(delta0), r_k=1.0 if args.rk is None else args.rk)
+    return mod, (1 if args.modules is None else args.modules)
+
+
+def _scatter(args):
+    from ..reliability import Scatter, Spread
+
+    def sp(sd):
+        return Spread(float(sd), args.distribution, args.truncate)
+
+    return Scatter(delta0=sp(math.radians(args.delta0_sd)), R0=sp(args.R0_sd),
+                   r_k=sp(args.rk_cv), compression=sp(args.compression_sd),
+                   k_vertical=sp(args.truss_cv), k_diagonal=sp(args.truss_cv),
+                   c_vertical=sp(args.damping_cv), c_diagonal=sp(args.damping_cv),
+                   kick_velocity=tuple(args.kick_velocity_sd),
+                   kick_omega=tuple(args.kick_omega_sd),
+                   delta0_per_module=not args.delta0_per_structure,
+                   truss_scope=args.truss_scope)
+
+
+def _run(args) -> int:
+    from ..reliability import deployment_probability, sample
+
+    design, modules = _design(args)
+    scatter = _scatter(args)
+    compression = args.compression if args.compression is not None or modules is None else 0.3
+    sample(design, scatter, 1, args.seed, compression=compression, num_modules=modules)
+    contact = (None if args.contact_stiffness is None or args.contact_stiffness == 0
+               else Contact(args.contact_stiffness, args.thickness))
+    out = output_dir(args, timestamped("reliability"), resume=True) if wants_files(
+        args) else None
+    storage = Storage(out_dir=None if out is None else out / "chunks",
+                      progress=bool(args.progress))
+    res = deployment_probability(
+        design, scatter, args.samples, args.seed, compression=compression,
+        num_modules=modules, model=args.model, grad=args.grad, contact=contact,
+        integrator=Integrator(t1=args.t1, t_max=args.t_max, rtol=args.rtol, atol=args.atol),
+        storage=storage)
+    summary = dict(probability=res.probability, ci95=list(res.ci95),
+                   num_samples=res.num_samples, num_deployed=res.num_deployed,
+                   num_undecided=res.num_undecided, per_module=np.asarray(res.per_module),
+                   model=res.model, seconds=res.seconds, seed=args.seed,
+                   out=None if out is None else str(out))
+    if res.gradient is not None:
+        summary["grad"], summary["grad_stderr"] = res.gradient.as_dict(degrees=True)
+    if out is not None:
+        _save(out, res, summary, args)
+    if args.json:
+        print_json(summary)
+    else:
+        _print(summary)
+    return 0
+
+
+def _save(out: Path, res, summary: dict, args) -> None:
+    from ..plotting import plot_reliability
+    from ..scenes import OUTCOMES
+
+    s = res.samples
+    arrays = dict(delta0_deg=np.degrees(s.delta0), R0=s.R0, r_k=s.r_k,
+                  compression=s.compression, truss_factors=s.factors, kick_velocity=s.velocity,
+                  kick_omega=s.omega, outcomes=res.outcomes, deployed=res.deployed,
+                  status=res.status, t_final=np.asarray(res.cells.t_final))
+    units = dict(delta0_deg="degrees, (samples, modules)", R0="stress-free heights",
+                 r_k="dimensionless, (samples, modules)",
+                 compression="fraction of the stress-free height",
+                 truss_factors="dimensionless, (samples, 4, modules, n): stiffness factors of "
+                 "the vertical and diagonal trusses, then damping factors of both",
+                 kick_velocity="stress-free heights per time unit, space frame",
+                 kick_omega="radians per time unit, space frame",
+                 outcomes=f"index into {list(OUTCOMES)}, (samples, modules), bottom first",
+                 deployed="bool: every module deployed", status="basin CellStatus code",
+                 t_final="time units sqrt(m/k_a): when decided (or stopped)")
+    _io.save_described_npz(out / "reliability.npz", arrays, units=units,
+                           description="deployment probability under scatter: every sample "
+                           "and its outcome", summary={k: v for k, v in summary.items()
+                                                        if k != "per_module"} | dict(
+                               per_module=list(map(float, summary["per_module"]))),
+                           command={k: v for k, v in vars(args).items()
+                                    if k not in ("func", "created_out")})
+    _io.save_figure(out / "reliability.png", plot_reliability(res), dpi=120)
+
+
+def _print(s: dict) -> None:
+    lo, hi = s["ci95"]
+    print(f"P(deploy) = {s['probability']:.4f}, 95 % interval [{lo:.4f}, {hi:.4f}] "
+          f"({s['num_deployed']} of {s['num_samples']} samples deployed, "
+          f"{s['num_undecided']} undecided; {s['model']} model, {s['seconds']:.1f} s)")
+    if len(s["per_module"]) > 1:
+        print("per module (bottom first): " + ", ".join(f"{p:.4f}" for p in s["per_module"]))
+    if "grad" in s:
+        for k in ("delta0", "R0", "compression"):
+            v, e = s["grad"][k], s["grad_stderr"][k]
+            unit = " per degree" if k == "delta0" else ""
+            print(f"dP/d{k} = " + ("not estimable (not scattered)" if v is None
+                                    else f"{v:.4g} ± {e:.2g}{unit}"))
+    if s["out"]:
+        print(f"wrote {s['out']}/reliability.npz and reliability.png")

@@ -1,0 +1,100 @@
+"""Deployment-probability figures: the samples of one structure by outcome
+(`plot_reliability`), and a probability map beside the deterministic basin map
+(`plot_probability_map`) (docs/model.md, "Deployment probability")."""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.colors import ListedColormap
+from matplotlib.figure import Figure
+
+from .._format import axis_label
+
+_DEPLOYED, _FAILED, _UNDECIDED = "#f4a300", "#1f4e79", "#9e9e9e"
+CONTOURS = (0.5, 0.9, 0.99)
+
+
+def _most_scattered(res):
+    """The sampled quantity that varies most relative to its mean: ``(values, label)``."""
+    s = res.samples
+    candidates = [
+        (np.degrees(s.delta0[:, 0]), axis_label("$\\delta_0$ of the bottom module", "degrees")),
+        (s.compression, axis_label("initial height $p_3(0)$", "length")),
+        (s.R0, axis_label("$R_0$", "length")),
+        (s.r_k[:, 0], axis_label("$r_k$ of the bottom module", "dimensionless")),
+        (s.factors[:, :2].min(axis=(1, 2, 3)),
+         axis_label("weakest truss stiffness factor", "dimensionless")),
+        (s.velocity[:, 2], axis_label("top-panel kick $v_3(0)$", "velocity")),
+    ]
+    spread = [np.std(v) / max(abs(np.mean(v)), 1e-12) if np.mean(v) else np.std(v)
+              for v, _ in candidates]
+    return candidates[int(np.argmax(spread))]
+
+
+def plot_reliability(res, *, title: str | None = None) -> Figure:
+    """The samples of a `kresling_jax.reliability.Reliability` by outcome: a stacked histogram
+    over the quantity that scatters most (deployed amber, not deployed blue, undecided grey),
+    with the probability and its 95 % interval in the title.
+
+    **Arguments:** `res`; `title` (default: the probability and interval).
+    **Returns:** the Figure.
+    """
+    values, xlabel = _most_scattered(res)
+    undecided = np.asarray(res.outcomes)[:, 0] == 3
+    deployed = np.asarray(res.deployed) & ~undecided
+    failed = ~deployed & ~undecided
+    fig = Figure(figsize=(7, 4), layout="constrained")
+    ax = fig.subplots()
+    bins = np.histogram_bin_edges(values, bins=min(60, max(10, values.size // 20)))
+    ax.hist([values[deployed], values[failed], values[undecided]], bins=bins, stacked=True,
+            color=[_DEPLOYED, _FAILED, _UNDECIDED],
+            label=["deployed", "not deployed", "undecided"])
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(axis_label("samples", "dimensionless"))
+    ax.legend(fontsize="small")
+    lo, hi = res.ci95
+    ax.set_title(title or f"P(deploy) = {res.probability:.3f}, 95 % [{lo:.3f}, {hi:.3f}], "
+                 f"{res.num_samples} samples ({res.model} model)")
+    return fig
+
+
+def plot_probability_map(pm, basin=None, *, title: str | None = None) -> Figure:
+    """A probability map (`kresling_jax.reliability.probability_map`): P(deploy) over the
+    design parameter × initial compression, with contour lines at 0.5, 0.9 and 0.99, beside
+    the deterministic basin map `basin` (a `kresling_jax.basins.BasinMap`) where given.
+
+    **Arguments:** `pm`; `basin` (optional); `title`.
+    **Returns:** the Figure.
+    """
+    x = np.asarray(pm.values, float)
+    xlabel = axis_label("$\\delta_0$", "degrees") if pm.param == "delta0" else axis_label(
+        pm.param, "length" if pm.param == "R0" else "dimensionless")
+    if pm.param == "delta0":
+        x = np.degrees(x)
+    y = np.asarray(pm.compressions, float)
+    P = np.asarray(pm.probability, float)  # (K, M)
+    fig = Figure(figsize=(12 if basin is not None else 7, 4.5), layout="constrained")
+    axes = fig.subplots(1, 2 if basin is not None else 1, squeeze=False)[0]
+    ax = axes[-1]
+    mesh = ax.pcolormesh(x, y, P.T, cmap="cividis", vmin=0.0, vmax=1.0, shading="nearest")
+    if P.shape[0] > 1 and P.shape[1] > 1:
+        cs = ax.contour(x, y, P.T, levels=CONTOURS, colors=["w", "#f4a300", "#c0392b"],
+                        linewidths=1.2)
+        ax.clabel(cs, fmt="%.2f", fontsize="small")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(axis_label("initial height $p_3(0)$", "length"))
+    fig.colorbar(mesh, ax=ax, label=axis_label("P(deploy)", "dimensionless"))
+    ax.set_title(title or f"P(deploy), {pm.num_samples} samples per cell")
+    if basin is not None:
+        lab = np.asarray(basin.labels)[:, 0, :]
+        shown = np.where(lab < 0, np.nan, ((lab == basin.num_modules)
+                                           & ~np.asarray(basin.inverted)[:, 0, :]).astype(float))
+        bx = np.asarray(basin.values, float)
+        bx = np.degrees(bx) if basin.param == "delta0" else bx
+        axes[0].pcolormesh(bx, np.asarray(basin.compressions, float), shown.T,
+                           cmap=ListedColormap([_FAILED, _DEPLOYED]), vmin=0, vmax=1,
+                           shading="nearest")
+        axes[0].set_xlabel(xlabel)
+        axes[0].set_ylabel(axis_label("initial height $p_3(0)$", "length"))
+        axes[0].set_title("deterministic map (amber: deployed, blue: not; no scatter)")
+    return fig

@@ -152,7 +152,7 @@ def prepare_cells(designs: np.ndarray, compressions: np.ndarray, design_index: n
     - `factors`: ``(C, 4, N, n)`` per-truss stiffness factors of the vertical and the diagonal
       trusses, then damping factors of both (`Chain.k_vertical`'s layout, right-handed), or
       None (all 1). The barrier and the other state's energy of every module are scaled by its
-      smallest stiffness factor (docs/model.md, "A chain").
+      smallest stiffness factor (docs/model.md, "Outcome and basin criterion").
     - `statics`: the `design_statics` dict of `designs` if known already (then not computed).
 
     **Returns:** ``(statics, cells)``: a dict of NumPy ``(D,)`` arrays (`design_statics`, with

@@ -106,7 +106,7 @@ def _classify(p, e, h):
     on_ext = jnp.where(p.ext_above, a > p.h_s, a < p.h_s)
     if jnp.ndim(p.e_s) == 2:
         # Unlike modules ``(N, W)``: module ``k`` crosses its saddle only with at least
-        # ``E_s,k + Σ_{j ∈ O, j ≠ k} E_o,j`` (docs/model.md, "A chain").
+        # ``E_s,k + Σ_{j ∈ O, j ≠ k} E_o,j`` (docs/model.md, "Outcome and basin criterion").
         held = jnp.where(on_ext, 0.0, jnp.maximum(p.e_o, 0.0))
         thr = jnp.min(p.e_s + jnp.sum(held, axis=0) - held, axis=0)
     else:

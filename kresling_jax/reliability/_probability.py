@@ -84,6 +84,8 @@ class Reliability(eqx.Module):
       deployed; `status` ``(S,)``: the basin engine's `kresling_jax.basins.CellStatus` codes.
     - `cells`: the engine's `BasinCells` (final states, times, step counts).
     - `gradient`: a `Gradient`, or None.
+    - `nominal`: the nominal structure the samples were drawn about; `contact`: its `Contact`
+      or None. `scene(i)` rebuilds sample ``i`` as a scene to run and look at.
     - `model` (static): ``"axial"`` or ``"full"``. `seconds`: wall time of the whole call.
     """
 
@@ -100,8 +102,32 @@ class Reliability(eqx.Module):
     status: Int[Array, " S"]
     cells: BasinCells
     gradient: Gradient | None
+    nominal: Nominal
+    contact: Contact | None
     model: str = eqx.field(static=True)
     seconds: float = eqx.field(static=True)
+
+    def scene(self, i: int, t1: float = 1000.0) -> Scene:
+        """Sample `i` as a `kresling_jax.scenes.Scene` (its chain with every truss factor, its
+        release height and top-panel kick, the contact, duration `t1`), to run and look at
+        with `kresling_jax.scenes.run_scene`."""
+        from ..geometry import chain, module
+        from ..scenes import scene
+
+        s, nom, N = self.samples, self.nominal, self.nominal.num_modules
+        mods = [module(n=nom.n, R0=float(s.R0[i]), delta0=float(s.delta0[i, j]),
+                       r_k=float(s.r_k[i, j]), r_c=float(nom.r_c[j])) for j in range(N)]
+        c = self.contact
+        ch = chain(mods, damping_scale=list(map(float, nom.damping)),
+                   contact_stiffness=0.0 if c is None else c.stiffness,
+                   thickness=0.02 if c is None else c.thickness)
+        f = np.asarray(s.factors[i])
+        ch = eqx.tree_at(lambda c: (c.k_vertical, c.k_diagonal, c.c_vertical, c.c_diagonal),
+                         ch, tuple(jax.numpy.asarray(f[k], ch.R0.dtype) for k in range(4)))
+        kick = dict(panel=N, velocity=tuple(map(float, s.velocity[i])),
+                    omega=tuple(map(float, s.omega[i])))
+        return scene(ch, float(s.compression[i]), kicks=[kick], t1=t1,
+                     name=f"sample {i}", num_saves=2)
 
     @property
     def half_width(self) -> float:
@@ -365,4 +391,4 @@ def deployment_probability(
                        per_module_ci95=np.array(per_ci), num_samples=S, num_deployed=k,
                        num_undecided=u, samples=samples, outcomes=outcomes, deployed=deployed,
                        status=np.asarray(cells.status), cells=cells, gradient=gradient,
-                       model=model, seconds=time.perf_counter() - t0)
+                       nominal=nom, contact=contact, model=model, seconds=time.perf_counter() - t0)

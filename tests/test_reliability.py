@@ -240,3 +240,14 @@ def test_cli_json_npz_and_figure(tmp_path, capsys):
                  "--json"]) == 2
     err = capsys.readouterr().err
     assert "truncate" in err and "compression" in err
+
+
+def test_probability_map_without_scatter_is_the_basin_map(delta0_map):
+    from kresling_jax.reliability import probability_map
+
+    deg, comps, labels, inverted = delta0_map
+    pm = probability_map("delta0", np.radians(deg), comps, Scatter(), 1, 0, base=MOD57,
+                         integrator=INTEGRATOR)
+    assert pm.probability.shape == labels.shape and pm.model == "axial"
+    assert np.array_equal(pm.probability, ((labels == 1) & ~inverted).astype(float))
+    assert np.all(pm.ci95[..., 0] <= pm.probability) and np.all(pm.probability <= pm.ci95[..., 1])

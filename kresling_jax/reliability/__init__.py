@@ -9,6 +9,9 @@ samples, the truncation rule and the gradient are explained in docs/model.md, "D
 probability".
 """
 
+from ._map import MAP_PARAMS as MAP_PARAMS
+from ._map import ProbabilityMap as ProbabilityMap
+from ._map import probability_map as probability_map
 from ._probability import Gradient as Gradient
 from ._probability import Reliability as Reliability
 from ._probability import deployment_probability as deployment_probability
@@ -23,7 +26,7 @@ from ._scatter import Scatter as Scatter
 from ._scatter import Spread as Spread
 
 __all__ = [
-    "DISTRIBUTIONS", "GRAD_PARAMS", "TRUSS_SCOPES", "Gradient", "Reliability", "Samples",
-    "Scatter", "Spread", "deployment_probability", "sample", "widened_interval",
-    "wilson_interval",
+    "DISTRIBUTIONS", "GRAD_PARAMS", "MAP_PARAMS", "TRUSS_SCOPES", "Gradient",
+    "ProbabilityMap", "Reliability", "Samples", "Scatter", "Spread", "deployment_probability",
+    "probability_map", "sample", "widened_interval", "wilson_interval",
 ]

@@ -6,8 +6,9 @@ against the number of samples.
 1. δ0 scatter only, one module released from rest, at (δ0 = 57° ± 0.5°, compression 0.3) and
    (60° ± 0.3°, 0.5): 20,000 samples each (``--quick``: 4,000); the quadrature of the project's
    own labels (`basin_cells`) over a 0.01° grid (±5 SD) against the normal density, and its
-   derivative against the likelihood-ratio gradient. Warm rate = samples / wall time of a
-   second call (sampling, statics, integration and classification included).
+   derivative (on that grid and a 0.002° one) against the likelihood-ratio gradient. Warm
+   rate = samples / wall time of a second call (sampling, statics, integration and
+   classification included).
 2. The statics of 2,000 sampled designs: exact per design (`design_statics`) against the
    lattice-and-Newton route of `kresling_jax.reliability`.
 3. Full model: per-truss stiffness and damping scatter (CV 5 %) with δ0 ± 0.5°, 2,000 samples
@@ -50,11 +51,12 @@ from kresling_jax.scenes import initial_state, outcome_codes, outcome_of  # noqa
 INTEGRATOR = Integrator(t1=1000.0, rtol=1e-6, atol=1e-8)
 
 
-def quadrature(delta0_deg: float, sd_deg: float, compression: float) -> tuple[float, float]:
-    """``P`` and ``∂P/∂δ0`` (per degree) of the deterministic labels over a 0.01° grid (±5 SD)
-    against the normal density."""
+def quadrature(delta0_deg: float, sd_deg: float, compression: float,
+               step_deg: float = 0.01) -> tuple[float, float]:
+    """``P`` and ``∂P/∂δ0`` (per degree) of the deterministic labels over a grid of `step_deg`
+    (±5 SD) against the normal density."""
     mu, sd = math.radians(delta0_deg), math.radians(sd_deg)
-    grid = mu + np.radians(np.arange(-5 * sd_deg, 5 * sd_deg + 1e-9, 0.01))
+    grid = mu + np.radians(np.arange(-5 * sd_deg, 5 * sd_deg + 1e-9, step_deg))
     cells = basin_cells(design_rows(grid.size, delta0=grid), np.full(grid.size, compression),
                         integrator=INTEGRATOR)
     lab = np.asarray(cells.labels)
@@ -77,14 +79,18 @@ def axial_point(delta0_deg, sd_deg, comp, S):
     run()
     first = time.perf_counter() - t
     res = run()
-    P, dP = quadrature(delta0_deg, sd_deg, comp)
+    P, dP_coarse = quadrature(delta0_deg, sd_deg, comp)
+    # The derivative weighs every stripe edge by the density there: a 0.01° grid places the
+    # edges within ±0.005°, which moves it by several per cent; 0.002° settles it.
+    _, dP = quadrature(delta0_deg, sd_deg, comp, 0.002)
     g, se = res.gradient.as_dict(degrees=True)
     return res, dict(delta0_deg=delta0_deg, sd_deg=sd_deg, compression=comp, samples=S,
                      probability=res.probability, ci95=list(res.ci95),
                      undecided=res.num_undecided, quadrature=P,
                      contains=bool(res.ci95[0] <= P <= res.ci95[1]), grad=g["delta0"],
                      grad_stderr=se["delta0"], quadrature_grad=dP,
-                     grad_within_stderr=bool(abs(g["delta0"] - dP) <= se["delta0"]),
+                     quadrature_grad_001=dP_coarse,
+                     grad_z=abs(g["delta0"] - dP) / se["delta0"],
                      grad_rel_error=abs(g["delta0"] - dP) / abs(dP), first_call_s=first,
                      warm_s=res.seconds, samples_per_s=S / res.seconds)
 
@@ -186,19 +192,24 @@ def main():
     md = ["## Deployment probability under δ0 scatter (one module from rest, axial model, "
           "float64, Tsit5, rtol 1e-6)", "",
           C.md_table(["δ0", "compression", "samples", "P", "95 % interval", "undecided",
-                      "quadrature", "contains", "dP/dδ0 (per °)", "± stderr", "quadrature",
+                      "quadrature", "contains", "dP/dδ0 (per °)", "± stderr",
+                      "quadrature 0.01°", "quadrature 0.002°", "|error| / stderr",
                       "rel. error", "first call s", "warm s", "samples/s"],
                      [[f"{p['delta0_deg']:g}° ± {p['sd_deg']:g}°", p["compression"],
                        p["samples"], C.fmt(p["probability"], ".4f"),
                        f"[{p['ci95'][0]:.4f}, {p['ci95'][1]:.4f}]", p["undecided"],
                        C.fmt(p["quadrature"], ".4f"), p["contains"], C.fmt(p["grad"], ".4f"),
-                       C.fmt(p["grad_stderr"], ".2g"), C.fmt(p["quadrature_grad"], ".4f"),
+                       C.fmt(p["grad_stderr"], ".2g"), C.fmt(p["quadrature_grad_001"], ".4f"),
+                       C.fmt(p["quadrature_grad"], ".4f"), C.fmt(p["grad_z"], ".2f"),
                        C.fmt(p["grad_rel_error"], ".2f"), C.fmt(p["first_call_s"]),
                        C.fmt(p["warm_s"]), f"{p['samples_per_s']:,.0f}"] for p in points]), "",
           "- Quadrature: the project's own deterministic labels (`basin_cells`) over a 0.01° "
-          "grid of ±5 SD against the normal density; its derivative weighs them with the "
-          "normal's score. The gradient is the likelihood-ratio estimate with its standard "
-          "error (`--grad`).",
+          "grid of ±5 SD against the normal density (P); its derivative weighs them with the "
+          "normal's score, on that grid and on a 0.002° one (every stripe edge counts with "
+          "the density there, and the coarse grid misplaces edges by up to 0.005°: several "
+          "per cent of the derivative). The gradient is the likelihood-ratio estimate with "
+          "its standard error (`--grad`), compared with the 0.002° quadrature; relative error "
+          "against it.",
           f"- Statics of sampled designs: exact per design {data['statics']['exact_per_s']:,.0f}"
           f" designs/s; lattice and Newton {data['statics']['lattice_per_s']:,.0f} designs/s.",
           "", "## Samples per second against vmap(simulate) of the same samples", "",

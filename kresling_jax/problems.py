@@ -1,5 +1,6 @@
 """Worked design problems, each a function returning an `OptimizeResult` (or, for the
-deployment threshold, a `DeployThreshold`). Angles in **radians**; see `kresling_jax.optimize`.
+deployment threshold, a `DeployThreshold`; for a reliable release under scatter, a
+`ReliableCompaction`). Angles in **radians**; see `kresling_jax.optimize`.
 """
 
 from __future__ import annotations
@@ -354,3 +355,63 @@ def most_robust_deployment(
         history_delta0=jnp.asarray(np.array(hd).reshape(-1, len(a))),
         history_threshold=jnp.asarray(np.array(hf).reshape(-1, len(a))),
         width=jnp.asarray(c - a), converged=jnp.asarray(conv), message=message)
+
+
+# --------------------------------------------------------------------------------------------
+# 5. The most compact release that deploys reliably under manufacturing scatter
+# --------------------------------------------------------------------------------------------
+
+
+class ReliableCompaction(eqx.Module):
+    """Result of `reliable_compaction` (``M`` release heights).
+
+    **Fields:** `compressions` ``(M,)`` (release heights tried, fractions of the stress-free
+    height), `probability` ``(M,)`` and `ci95` ``(M, 2)`` (every module deploys, under the
+    scatter), `height` (the lowest release height whose whole 95 % interval lies at or above
+    `target`; NaN if none does), `target`, `num_samples` (per height), `model` (static).
+    """
+
+    compressions: Float[Array, " M"]
+    probability: Float[Array, " M"]
+    ci95: Float[Array, "M 2"]
+    height: float
+    target: float
+    num_samples: int
+    model: str = eqx.field(static=True)
+
+
+def reliable_compaction(scatter, *, base: KreslingModule | None = None, num_modules: int = 1,
+                        target: float = 0.99, compressions=None, num_samples: int = 400,
+                        key=0, **options) -> ReliableCompaction:
+    """The most compact release (lowest initial height) of a chain of ``num_modules`` modules
+    `base` (default `kresling_jax.module()`) that deploys with probability at least `target`
+    under `scatter` (a `kresling_jax.reliability.Scatter`), certified by the interval: the
+    lowest height of `compressions` (default 0.05 … 0.95 in steps of 0.05) whose 95 % interval
+    (`kresling_jax.reliability.probability_map`, `num_samples` per height, `key`) lies at or
+    above `target`. All heights run in one call of the basin engine. The deploying heights form
+    stripes (docs/model.md, "Deployment probability"), so every height of the grid is tried,
+    not bisected. `options` go to `probability_map` (``model``, ``contact``, ``integrator``, …).
+
+    With ``N`` samples of which all deploy, Wilson's lower bound is ``N / (N + 1.96²)``: a
+    target of 0.99 needs ``N >= 381``; fewer samples cannot certify it (a `ValueError`)."""
+    from .reliability import probability_map
+
+    if not 0 < target < 1:
+        raise ValueError(f"target must be in (0, 1), got {target!r}")
+    z2 = 1.959963984540054**2
+    if num_samples / (num_samples + z2) < target:
+        need = math.ceil(target * z2 / (1 - target))
+        raise ValueError(f"num_samples={num_samples} cannot certify target={target:g} (the "
+                         f"interval's lower end stays below it even if every sample deploys); "
+                         f"use num_samples >= {need}")
+    base = module() if base is None else base
+    comps = (np.round(np.arange(0.05, 0.95 + 1e-9, 0.05), 10) if compressions is None
+             else np.asarray(compressions, float).ravel())
+    pm = probability_map("delta0", [float(base.delta0)], comps, scatter, num_samples, key,
+                         base=base, num_modules=num_modules, **options)
+    P, ci = np.asarray(pm.probability)[0], np.asarray(pm.ci95)[0]
+    good = np.flatnonzero(ci[:, 0] >= target)
+    height = float(comps[good].min()) if good.size else math.nan
+    return ReliableCompaction(compressions=comps, probability=P, ci95=ci, height=height,
+                              target=float(target), num_samples=int(num_samples),
+                              model=pm.model)

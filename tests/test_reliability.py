@@ -251,3 +251,18 @@ def test_probability_map_without_scatter_is_the_basin_map(delta0_map):
     assert pm.probability.shape == labels.shape and pm.model == "axial"
     assert np.array_equal(pm.probability, ((labels == 1) & ~inverted).astype(float))
     assert np.all(pm.ci95[..., 0] <= pm.probability) and np.all(pm.probability <= pm.ci95[..., 1])
+
+
+def test_reliable_compaction_without_scatter_is_the_lowest_deploying_height(delta0_map):
+    from kresling_jax.problems import reliable_compaction
+
+    deg, comps, labels, inverted = delta0_map
+    i = int(np.flatnonzero(deg == 57.0)[0])
+    deployed = (labels[i] == 1) & ~inverted[i]
+    assert deployed.any()
+    res = reliable_compaction(Scatter(), base=MOD57, compressions=comps, num_samples=400,
+                              integrator=INTEGRATOR)
+    assert res.height == comps[deployed].min()
+    assert np.array_equal(res.probability, deployed.astype(float))
+    with pytest.raises(ValueError, match="num_samples >= 381"):
+        reliable_compaction(Scatter(), base=MOD57, num_samples=100)

@@ -266,3 +266,26 @@ def test_reliable_compaction_without_scatter_is_the_lowest_deploying_height(delt
     assert np.array_equal(res.probability, deployed.astype(float))
     with pytest.raises(ValueError, match="num_samples >= 381"):
         reliable_compaction(Scatter(), base=MOD57, num_samples=100)
+
+
+def test_cli_map_mode(tmp_path, capsys, delta0_map):
+    import json
+
+    from kresling_jax.cli import main
+
+    deg, comps, labels, inverted = delta0_map
+    out = tmp_path / "map"
+    argv = ["reliability", "--param", "delta0", "--start", "55", "--stop", "57", "--num", "2",
+            "--compression-start", "0.2", "--compression-stop", "0.4", "--compression-num", "2",
+            "--samples", "3", "--t1", "600", "--json", "--out", str(out)]
+    assert main(argv) == 0
+    got = json.loads(capsys.readouterr().out)
+    assert got["values"] == [55.0, 57.0] and got["compressions"] == [0.2, 0.4]
+    # No scatter: the deterministic labels of the same cells (rows 55°, 57° of the fixture).
+    rows = [int(np.flatnonzero(deg == d)[0]) for d in (55.0, 57.0)]
+    expected = ((labels == 1) & ~inverted)[rows][:, :2].astype(float)
+    assert np.array_equal(np.array(got["probability"]), expected)
+    with np.load(out / "reliability_map.npz") as z:
+        assert np.array_equal(z["probability"], expected)
+        assert np.array_equal(z["basin_labels"], labels[rows][:, :2])
+    assert (out / "reliability_map.png").stat().st_size > 0

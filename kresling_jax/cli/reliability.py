@@ -88,7 +88,21 @@ def register(sub) -> None:
     g.add_argument("--truncate", action="store_true",
                    help="confine draws to the allowed ranges (the distribution conditioned on "
                    "them); without it a scatter that can leave a range is refused")
-    p.add_argument("--samples", type=count(1), default=1000, help="samples (default 1000)")
+    m = p.add_argument_group("map mode (P over a design parameter × release height)")
+    m.add_argument("--param", choices=("delta0", "R0", "r_k"), default=None,
+                   help="swept design parameter (delta0 in degrees); with --start --stop --num "
+                   "and --compression-start --compression-stop --compression-num")
+    m.add_argument("--start", type=FINITE, default=None, help="first parameter value")
+    m.add_argument("--stop", type=FINITE, default=None, help="last parameter value")
+    m.add_argument("--num", type=count(1), default=None, help="number of parameter values")
+    m.add_argument("--compression-start", type=COMPRESSION, default=0.1,
+                   help="first release height (default 0.1)")
+    m.add_argument("--compression-stop", type=COMPRESSION, default=0.9,
+                   help="last release height (default 0.9)")
+    m.add_argument("--compression-num", type=count(1), default=9,
+                   help="number of release heights (default 9)")
+    p.add_argument("--samples", type=count(1), default=1000,
+                   help="samples (default 1000; per cell in map mode)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--grad", action="store_true",
                    help="also dP/d(delta0, R0, compression) of the nominal values "
@@ -152,6 +166,8 @@ def _scatter(args):
 def _run(args) -> int:
     from ..reliability import deployment_probability, sample
 
+    if args.param is not None:
+        return _run_map(args)
     design, modules = _design(args)
     scatter = _scatter(args)
     compression = args.compression if args.compression is not None or modules is None else 0.3
@@ -227,3 +243,69 @@ def _print(s: dict) -> None:
                                     else f"{v:.4g} ± {e:.2g}{unit}"))
     if s["out"]:
         print(f"wrote {s['out']}/reliability.npz and reliability.png")
+
+
+def _run_map(args) -> int:
+    """Map mode: `kresling_jax.reliability.probability_map` beside the deterministic map."""
+    from ..basins import basin_map
+    from ..plotting import plot_probability_map
+    from ..reliability import probability_map, sample
+
+    if None in (args.start, args.stop, args.num):
+        raise ValueError("--param needs --start, --stop and --num")
+    if args.scene is not None or args.grad:
+        raise ValueError("map mode (--param) takes a module design, and no --grad")
+    args.delta0 = args.start if args.param == "delta0" and args.delta0 is None else args.delta0
+    base, modules = _design(args)
+    values = np.linspace(args.start, args.stop, args.num)
+    if args.param == "delta0":
+        for v in (args.start, args.stop):
+            check_delta0("--start/--stop", v, base.n, degrees=True, n_name="--n")
+        values = np.radians(values)
+    elif np.any(values <= 0):
+        raise ValueError(f"--start/--stop for {args.param} must be > 0")
+    comps = np.linspace(args.compression_start, args.compression_stop, args.compression_num)
+    scatter = _scatter(args)
+    sample(base, scatter, 1, args.seed, compression=float(comps[0]), num_modules=modules)
+    contact = (None if not args.contact_stiffness
+               else Contact(args.contact_stiffness, args.thickness))
+    out = output_dir(args, timestamped("reliability")) if wants_files(args) else None
+    integrator = Integrator(t1=args.t1, t_max=args.t_max, rtol=args.rtol, atol=args.atol)
+    pm = probability_map(args.param, values, comps, scatter, args.samples, args.seed, base=base,
+                         num_modules=modules, contact=contact, integrator=integrator,
+                         storage=Storage(progress=bool(args.progress)))
+    shown = np.linspace(args.start, args.stop, args.num)  # as given (degrees for delta0)
+    summary = dict(param=args.param, values=shown, compressions=comps,
+                   probability=np.asarray(pm.probability), ci95=np.asarray(pm.ci95),
+                   num_undecided=np.asarray(pm.num_undecided), num_samples=pm.num_samples,
+                   model=pm.model, seconds=pm.seconds, seed=args.seed,
+                   out=None if out is None else str(out))
+    if out is not None:
+        bm = basin_map(args.param, values, comps, base=base, num_modules=modules,
+                       contact=contact, integrator=integrator)
+        _io.save_described_npz(
+            out / "reliability_map.npz",
+            dict(values=shown, compressions=comps, probability=np.asarray(pm.probability),
+                 ci95=np.asarray(pm.ci95), num_deployed=np.asarray(pm.num_deployed),
+                 num_undecided=np.asarray(pm.num_undecided), basin_labels=np.asarray(
+                     bm.labels)[:, 0, :]),
+            units=dict(values="degrees" if args.param == "delta0" else "design units",
+                       compressions="fraction of the stress-free height",
+                       probability="P(every module deploys), (values, compressions)",
+                       ci95="95 % interval, (values, compressions, 2)",
+                       num_deployed="count", num_undecided="count",
+                       basin_labels="deterministic map's labels (modules deployed; -1 "
+                       "undecided)"),
+            description="deployment probability map under scatter",
+            command={k: v for k, v in vars(args).items() if k not in ("func", "created_out")})
+        _io.save_figure(out / "reliability_map.png", plot_probability_map(pm, bm), dpi=120)
+    if args.json:
+        print_json(summary)
+    else:
+        print(f"P(deploy) over {args.param} × release height: {pm.probability.shape[0]} × "
+              f"{pm.probability.shape[1]} cells, {pm.num_samples} samples each, {pm.model} "
+              f"model, {pm.seconds:.1f} s; P from {pm.probability.min():.3f} to "
+              f"{pm.probability.max():.3f}")
+        if out is not None:
+            print(f"wrote {out}/reliability_map.npz and reliability_map.png")
+    return 0

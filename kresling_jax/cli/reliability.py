@@ -11,6 +11,7 @@ rerun of the same command resumes.
 
 from __future__ import annotations
 
+import argparse
 import math
 from pathlib import Path
 
@@ -120,6 +121,9 @@ def register(sub) -> None:
                    help="panel-contact thickness (default 0.02)")
     p.add_argument("--precision", choices=("f64", "f32"), default="f64",
                    help="floating-point precision (default f64)")
+    p.add_argument("--devices", type=count(1), default=None, metavar="K",
+                   help="CPU devices (one core each) the samples are split over (default: "
+                   "one per core, as kresling basin)")
     p.add_argument("--out", default=None, help="output directory (default "
                    "runs/reliability/TIMESTAMP; with --json only if given)")
     p.add_argument("--force", action="store_true", help="overwrite files in --out")
@@ -165,7 +169,9 @@ def _scatter(args):
 
 def _run(args) -> int:
     from ..reliability import deployment_probability, sample
+    from .basin import _use_cores
 
+    _use_cores(argparse.Namespace(devices=args.devices, coordinator=None))
     if args.param is not None:
         return _run_map(args)
     design, modules = _design(args)

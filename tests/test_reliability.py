@@ -289,3 +289,16 @@ def test_cli_map_mode(tmp_path, capsys, delta0_map):
         assert np.array_equal(z["probability"], expected)
         assert np.array_equal(z["basin_labels"], labels[rows][:, :2])
     assert (out / "reliability_map.png").stat().st_size > 0
+
+
+def test_sequential_sampling_stops_at_the_half_width():
+    # No scatter: every sample alike, so the Wilson interval of 0 (or N) of N, half-width
+    # (z²/2) / (N + z²) in closed form, at most 0.05 from N = 35 on: 8 → 16 → 32 → 64.
+    res = deployment_probability(MOD57, Scatter(), 8, 0, compression=0.8,
+                                 integrator=INTEGRATOR, half_width=0.05)
+    z2 = 1.959963984540054**2
+    assert res.probability in (0.0, 1.0) and res.num_samples == 64
+    assert res.half_width == pytest.approx(0.5 * z2 / (64 + z2)) and res.half_width <= 0.05
+    capped = deployment_probability(MOD57, Scatter(), 8, 0, compression=0.8,
+                                    integrator=INTEGRATOR, half_width=0.05, max_samples=20)
+    assert capped.num_samples == 20 and capped.half_width > 0.05

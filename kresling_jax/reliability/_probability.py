@@ -5,6 +5,7 @@ respect to the nominal values (docs/model.md, "Deployment probability")."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -332,6 +333,8 @@ def deployment_probability(
     integrator: Integrator = Integrator(),
     pool: Pool = Pool(),
     storage: Storage = Storage(),
+    half_width: float | None = None,
+    max_samples: int = 1 << 20,
 ) -> Reliability:
     """The probability that a structure deploys (every module to its stress-free well) when it
     is built and released with `scatter`, from `num_samples` samples through the basin engine
@@ -355,12 +358,28 @@ def deployment_probability(
       (default: the chain's, else none).
     - `integrator`, `pool`, `storage`: the basin engine's options (`basin_cells`); with
       ``storage.out_dir`` the cells' chunks are kept there and a rerun resumes.
+    - `half_width`: sequential sampling: double the sample count from `num_samples` until the
+      interval's half-width is at most this (in ``(0, 0.5)``), or `max_samples` is reached
+      (the result's `num_samples` says where it stopped). A longer run starts with a shorter
+      one's samples, so each round adds samples to the last one's.
 
     **Returns:** a `Reliability`.
     """
     t0 = time.perf_counter()
     S = check_int("num_samples", num_samples, low=1)
     key = _key(key)
+    if half_width is not None:
+        if not 0 < half_width < 0.5:
+            raise ValueError(f"half_width must be in (0, 0.5), got {half_width!r}")
+        top = check_int("max_samples", max_samples, low=S)
+        kw = dict(compression=compression, num_modules=num_modules, damping=damping,
+                  model=model, grad=grad, kick=kick, contact=contact, integrator=integrator,
+                  pool=pool, storage=storage)
+        while True:
+            res = deployment_probability(design, scatter, S, key, **kw)
+            if res.half_width <= half_width or S >= top:
+                return dataclasses.replace(res, seconds=time.perf_counter() - t0)
+            S = min(2 * S, top)
     if not isinstance(scatter, Scatter):
         raise TypeError(f"scatter must be a Scatter, got {type(scatter).__name__}")
     nom, contact = nominal_of(design, compression=compression, num_modules=num_modules,

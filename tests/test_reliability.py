@@ -239,7 +239,7 @@ def test_cli_json_npz_and_figure(tmp_path, capsys):
     assert main(["reliability", "--compression", "1.5", "--compression-sd", "0.5",
                  "--json"]) == 2
     err = capsys.readouterr().err
-    assert "truncate" in err and "compression" in err
+    assert "--truncate" in err and "--compression-sd" in err
 
 
 def test_probability_map_without_scatter_is_the_basin_map(delta0_map):

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -167,8 +168,29 @@ def _scatter(args):
                    truss_scope=args.truss_scope)
 
 
+# The scatter's fields and the options that set them (for its errors in the CLI's words).
+_SCATTER_OPTIONS = {"delta0": "--delta0-sd", "R0": "--R0-sd", "r_k": "--rk-cv",
+                    "compression": "--compression-sd", "k_vertical": "--truss-cv",
+                    "k_diagonal": "--truss-cv", "c_vertical": "--damping-cv",
+                    "c_diagonal": "--damping-cv"}
+
+
+def _checked_sample(*a, **kw) -> None:
+    """`kresling_jax.reliability.sample` of one sample, before any work: the scatter's range
+    errors in the command line's words."""
+    from ..reliability import sample
+
+    try:
+        sample(*a, **kw)
+    except ValueError as err:
+        text = re.sub(r"Scatter\.(\w+)", lambda m: _SCATTER_OPTIONS.get(m[1], m[0]), str(err))
+        text = re.sub(r"pass Spread\([^)]*\)", "pass --truncate (or --distribution "
+                      "lognormal for a factor)", text)
+        raise ValueError(text) from None
+
+
 def _run(args) -> int:
-    from ..reliability import deployment_probability, sample
+    from ..reliability import deployment_probability
     from .basin import _use_cores
 
     _use_cores(argparse.Namespace(devices=args.devices, coordinator=None))
@@ -177,7 +199,8 @@ def _run(args) -> int:
     design, modules = _design(args)
     scatter = _scatter(args)
     compression = args.compression if args.compression is not None or modules is None else 0.3
-    sample(design, scatter, 1, args.seed, compression=compression, num_modules=modules)
+    _checked_sample(design, scatter, 1, args.seed, compression=compression,
+                    num_modules=modules)
     contact = (None if args.contact_stiffness is None or args.contact_stiffness == 0
                else Contact(args.contact_stiffness, args.thickness))
     out = output_dir(args, timestamped("reliability"), resume=True) if wants_files(
@@ -255,7 +278,7 @@ def _run_map(args) -> int:
     """Map mode: `kresling_jax.reliability.probability_map` beside the deterministic map."""
     from ..basins import basin_map
     from ..plotting import plot_probability_map
-    from ..reliability import probability_map, sample
+    from ..reliability import probability_map
 
     if None in (args.start, args.stop, args.num):
         raise ValueError("--param needs --start, --stop and --num")
@@ -272,7 +295,8 @@ def _run_map(args) -> int:
         raise ValueError(f"--start/--stop for {args.param} must be > 0")
     comps = np.linspace(args.compression_start, args.compression_stop, args.compression_num)
     scatter = _scatter(args)
-    sample(base, scatter, 1, args.seed, compression=float(comps[0]), num_modules=modules)
+    for c in (comps.min(), comps.max()):
+        _checked_sample(base, scatter, 1, args.seed, compression=float(c), num_modules=modules)
     contact = (None if not args.contact_stiffness
                else Contact(args.contact_stiffness, args.thickness))
     out = output_dir(args, timestamped("reliability")) if wants_files(args) else None

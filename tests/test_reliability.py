@@ -302,3 +302,17 @@ def test_sequential_sampling_stops_at_the_half_width():
     capped = deployment_probability(MOD57, Scatter(), 8, 0, compression=0.8,
                                     integrator=INTEGRATOR, half_width=0.05, max_samples=20)
     assert capped.num_samples == 20 and capped.half_width > 0.05
+
+
+def test_family_factors_fold_into_the_axial_design_as_the_full_model_sees_them():
+    # One factor per module and family: axisymmetric, so the axial model runs with r_k times
+    # k_diagonal/k_vertical and the energy scaled by k_vertical; the full model, given the same
+    # samples as per-truss factors, must agree sample by sample.
+    sc = Scatter(delta0=SD, k_vertical=0.1, k_diagonal=0.1, c_vertical=0.1, truss_scope="module")
+    kw = dict(compression=0.3, integrator=Integrator(t1=600.0, rtol=1e-8, atol=1e-10))
+    axial = deployment_probability(MOD57, sc, 6, 4, **kw)
+    full = deployment_probability(MOD57, sc, 6, 4, model="full", **kw)
+    assert axial.model == "axial" and full.model == "full"
+    assert np.ptp(axial.samples.factors[:, 0, 0, 0]) > 0
+    assert np.array_equal(axial.outcomes, full.outcomes)
+    assert 0 < axial.num_deployed < 6  # both outcomes among the samples

@@ -14,32 +14,53 @@ _DEPLOYED, _FAILED, _UNDECIDED = "#f4a300", "#1f4e79", "#9e9e9e"
 CONTOURS = (0.5, 0.9, 0.99)
 
 
-def _most_scattered(res):
-    """The sampled quantity that varies most relative to its mean: ``(values, label)``."""
+_QUANTITIES = ("delta0", "compression", "R0", "r_k", "weakest_truss", "kick_v3")
+
+
+def _quantity(res, name: str | None):
+    """A sampled quantity ``(values, axis label)``: `name` (one of `_QUANTITIES`), or the
+    scattered one that best tells the deployed samples from the others (largest difference of
+    the two groups' means over its standard deviation)."""
     s = res.samples
-    candidates = [
-        (np.degrees(s.delta0[:, 0]), axis_label("$\\delta_0$ of the bottom module", "degrees")),
-        (s.compression, axis_label("initial height $p_3(0)$", "length")),
-        (s.R0, axis_label("$R_0$", "length")),
-        (s.r_k[:, 0], axis_label("$r_k$ of the bottom module", "dimensionless")),
-        (s.factors[:, :2].min(axis=(1, 2, 3)),
-         axis_label("weakest truss stiffness factor", "dimensionless")),
-        (s.velocity[:, 2], axis_label("top-panel kick $v_3(0)$", "velocity")),
-    ]
-    spread = [np.std(v) / max(abs(np.mean(v)), 1e-12) if np.mean(v) else np.std(v)
-              for v, _ in candidates]
-    return candidates[int(np.argmax(spread))]
+    candidates = dict(
+        delta0=(np.degrees(s.delta0[:, 0]), axis_label("$\\delta_0$ of the bottom module",
+                                                        "degrees")),
+        compression=(s.compression, axis_label("initial height $p_3(0)$", "length")),
+        R0=(s.R0, axis_label("$R_0$", "length")),
+        r_k=(s.r_k[:, 0], axis_label("$r_k$ of the bottom module", "dimensionless")),
+        weakest_truss=(s.factors[:, :2].min(axis=(1, 2, 3)),
+                       axis_label("weakest truss stiffness factor", "dimensionless")),
+        kick_v3=(s.velocity[:, 2], axis_label("top-panel kick $v_3(0)$", "velocity")))
+    if name is not None:
+        if name not in candidates:
+            raise ValueError(f"quantity must be one of {_QUANTITIES}, got {name!r}")
+        return candidates[name]
+    dep = np.asarray(res.deployed)
+
+    def score(v):
+        sd = np.std(v)
+        if sd == 0:
+            return -1.0
+        if dep.all() or not dep.any():
+            return sd / max(abs(np.mean(v)), 1e-12)
+        return abs(v[dep].mean() - v[~dep].mean()) / sd
+
+    best = max(candidates, key=lambda k: score(candidates[k][0]))
+    return candidates[best]
 
 
-def plot_reliability(res, *, title: str | None = None) -> Figure:
+def plot_reliability(res, *, quantity: str | None = None, title: str | None = None) -> Figure:
     """The samples of a `kresling_jax.reliability.Reliability` by outcome: a stacked histogram
-    over the quantity that scatters most (deployed amber, not deployed blue, undecided grey),
-    with the probability and its 95 % interval in the title.
+    over one sampled quantity (deployed amber, not deployed blue, undecided grey), with the
+    probability and its 95 % interval in the title.
 
-    **Arguments:** `res`; `title` (default: the probability and interval).
+    **Arguments:** `res`; `quantity`: ``"delta0"`` (degrees), ``"compression"``, ``"R0"``,
+    ``"r_k"``, ``"weakest_truss"`` or ``"kick_v3"`` (default: the scattered one that best
+    separates the deployed samples from the others); `title` (default: the probability and
+    interval).
     **Returns:** the Figure.
     """
-    values, xlabel = _most_scattered(res)
+    values, xlabel = _quantity(res, quantity)
     undecided = np.asarray(res.outcomes)[:, 0] == 3
     deployed = np.asarray(res.deployed) & ~undecided
     failed = ~deployed & ~undecided

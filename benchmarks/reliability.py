@@ -193,7 +193,7 @@ def main():
           "float64, Tsit5, rtol 1e-6)", "",
           C.md_table(["δ0", "compression", "samples", "P", "95 % interval", "undecided",
                       "quadrature", "contains", "dP/dδ0 (per °)", "± stderr",
-                      "quadrature 0.01°", "quadrature 0.002°", "|error| / stderr",
+                      "quadrature 0.01°", "quadrature 0.002°", "error / stderr",
                       "rel. error", "first call s", "warm s", "samples/s"],
                      [[f"{p['delta0_deg']:g}° ± {p['sd_deg']:g}°", p["compression"],
                        p["samples"], C.fmt(p["probability"], ".4f"),

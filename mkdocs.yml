@@ -74,6 +74,8 @@ plugins:
 
 nav:
   - Home: index.md
+  - The command line: cli.md
+  - Choosing speed or accuracy: speed.md
   - Theory: model.md
   - The paper, side by side: paper.md
   - Conventions the paper leaves open: conventions.md
@@ -104,9 +106,11 @@ nav:
       - scenes: api/scenes.md
       - statics: api/statics.md
       - compression: api/compression.md
+      - continuation: api/continuation.md
       - modes: api/modes.md
       - response: api/response.md
       - basins: api/basins.md
+      - reliability: api/reliability.md
       - design: api/design.md
       - optimize: api/optimize.md
       - problems: api/problems.md

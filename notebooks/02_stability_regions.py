@@ -9,10 +9,10 @@
 # %% [markdown]
 # # 02 · Stability regions
 #
-# The paper's Figs. 7 and 8 (`docs/model.md`, "The paper's scenes"): the energy along the
+# The paper's Figs. 6 and 8 (`docs/model.md`, "The paper's scenes"): the energy along the
 # minimum-energy path `E(p3)` over the stress-free twist `δ0` (10°–85°) and over the panel radius
 # `R0` (0.6–1.8, at `δ0 = 53°`), with the stable branches, the regions I–IV and the compaction
-# ratio `η = h_c/h_d`; then the six energy curves of the paper.
+# ratio `η = h_c/h_d`; then the six energy curves of the paper (its Fig. 7).
 
 # %%
 import jax
@@ -66,7 +66,7 @@ for v, a, b, w in zip(np.degrees(np.asarray(rb_d.value)), np.asarray(rb_d.from_r
                       np.asarray(rb_d.to_region), np.degrees(np.asarray(rb_d.width))):
     print(f"{statics.REGION_NAMES[a - 1]:>3} -> {statics.REGION_NAMES[b - 1]:<3} "
           f"at δ0 = {v:7.3f}° (± {w / 2:.3f}°)")
-print("paper: I|II 24°, II|III 49.5°, III|IV 67.5°")
+print("paper: I|II 24°, II|III 49° (once 49.5°), III|IV 67.5°")
 show(plotting.plot_compaction(d_vals, st_d, "delta0"))
 
 # %% [markdown]

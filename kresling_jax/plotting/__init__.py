@@ -13,6 +13,7 @@ from ._chain3d import plot_snapshots as plot_snapshots
 from ._chain3d import solution_poses as solution_poses
 from ._chain3d import truss_strains as truss_strains
 from ._compression import plot_compression as plot_compression
+from ._continuation import plot_equilibrium_diagram as plot_equilibrium_diagram
 from ._dynamics import cumulative_twist as cumulative_twist
 from ._dynamics import draw_energy as draw_energy
 from ._dynamics import draw_heights as draw_heights

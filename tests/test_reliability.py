@@ -205,6 +205,7 @@ def test_bad_scatter_is_refused():
                                model="axial")
 
 
+@pytest.mark.smoke
 def test_cli_json_npz_and_figure(tmp_path, capsys):
     import json
 

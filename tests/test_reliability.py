@@ -294,13 +294,13 @@ def test_cli_map_mode(tmp_path, capsys, delta0_map):
 
 def test_sequential_sampling_stops_at_the_half_width():
     # No scatter: every sample alike, so the Wilson interval of 0 (or N) of N, half-width
-    # (z²/2) / (N + z²) in closed form, at most 0.05 from N = 35 on: 8 → 16 → 32 → 64.
-    res = deployment_probability(MOD57, Scatter(), 8, 0, compression=0.8,
+    # (z²/2) / (N + z²) in closed form, at most 0.05 from N = 35 on: 16 → 32 → 64.
+    res = deployment_probability(MOD57, Scatter(), 16, 0, compression=0.8,
                                  integrator=INTEGRATOR, half_width=0.05)
     z2 = 1.959963984540054**2
     assert res.probability in (0.0, 1.0) and res.num_samples == 64
     assert res.half_width == pytest.approx(0.5 * z2 / (64 + z2)) and res.half_width <= 0.05
-    capped = deployment_probability(MOD57, Scatter(), 8, 0, compression=0.8,
+    capped = deployment_probability(MOD57, Scatter(), 16, 0, compression=0.8,
                                     integrator=INTEGRATOR, half_width=0.05, max_samples=20)
     assert capped.num_samples == 20 and capped.half_width > 0.05
 
@@ -317,3 +317,16 @@ def test_family_factors_fold_into_the_axial_design_as_the_full_model_sees_them()
     assert np.ptp(axial.samples.factors[:, 0, 0, 0]) > 0
     assert np.array_equal(axial.outcomes, full.outcomes)
     assert 0 < axial.num_deployed < 6  # both outcomes among the samples
+
+
+def test_a_kicked_scene_without_scatter_is_its_run():
+    # A scene's chain, release height and off-axis kick of the top panel go to the full model;
+    # with no scatter every module's outcome is run_scene's.
+    from kresling_jax.scenes import run_scene
+
+    sc = scene(kj.chain(MOD57, contact_stiffness=100.0), 0.3,
+               kicks=[dict(panel=1, velocity=(0.0, 0.0, 0.1), omega=(0.0, 0.3, 0.0))])
+    res = deployment_probability(sc, Scatter(), 1, 0, integrator=INTEGRATOR)
+    run = run_scene(sc, until_decided=True)
+    assert res.model == "full" == run.model
+    assert [OUTCOMES[k] for k in res.outcomes[0]] == list(run.outcome)

@@ -174,7 +174,8 @@ def basin_cells(
       `Chain.k_diagonal`, `Chain.c_vertical`, `Chain.c_diagonal` of a right-handed chain; or
       None (all 1). The axial model takes factors alike within each family of a module;
       ``model="auto"`` takes the full model otherwise. Each module's barrier and other-state
-      energy are scaled by its smallest stiffness factor (docs/model.md, "Outcome and basin criterion").
+      energy are scaled by its smallest stiffness factor (docs/model.md, "Outcome and basin
+      criterion").
     - `statics`: the criterion inputs of `designs` if computed already, a dict of ``(D,)``
       arrays with the keys of `kresling_jax.basins._designs.design_statics` (``h_s``, ``e_s``,
       ``e_o``, ``ext_above``, ``ok``, ``region``, ``other_height``, ``a0``, ``b0``); default:

@@ -210,7 +210,7 @@ class BasinCells(AbstractBasinResult):
     """
 
     designs: Float[Array, "D 6"]
-    design_index: Int[Array, "C *N"]
+    design_index: Int[Array, " C *N"]
     compressions: Float[Array, " C"]
     labels: Int[Array, " C"]
     status: Int[Array, " C"]

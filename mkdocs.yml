@@ -110,6 +110,7 @@ nav:
       - modes: api/modes.md
       - response: api/response.md
       - basins: api/basins.md
+      - reliability: api/reliability.md
       - design: api/design.md
       - optimize: api/optimize.md
       - problems: api/problems.md

@@ -4,15 +4,14 @@ a time and call after call.
 jaxlib 0.10 splits a large batch of LAPACK work (a batched eigenproblem or LU factorisation)
 over XLA's CPU threads and blocks the calling thread until the parts are done; two such calls
 that XLA runs at once (nothing orders them) can block every thread of a 2-core machine, and
-the process then waits for ever. A hang shows here as a subprocess timeout. Each check runs at
-a size where the batch is split (`benchmarks/soak.py` soaks every command at length).
+the process then waits for ever. A hang shows here as a subprocess timeout. The check runs at
+a size where the batch is split; `benchmarks/soak.py` soaks every command at length, several
+processes at a time.
 """
 
-import json
 import os
 import subprocess
 import sys
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -21,9 +20,6 @@ ROOT = Path(__file__).resolve().parents[1]
 # Seconds per subprocess: a warm call takes a few, a cold one (empty compilation cache, on a
 # loaded 2-core machine) under a minute.
 TIMEOUT = 150
-
-# 192 designs: two branches of 6 x 6 eigenproblems, a batch that jaxlib splits over threads.
-MODAL = ["modal", "--num", "192", "--start", "20", "--stop", "80", "--json"]
 
 # Calls repeated in one process: 320 designs' modes (6 x 6 eigenproblems), and a 4-module
 # compression path (603 points of 7 x 7 systems: a tangent solve and an eigenproblem each).
@@ -63,22 +59,6 @@ def _run(argv: list[str], what: str) -> subprocess.CompletedProcess:
                     "LAPACK calls at once can block every XLA CPU thread)")
     assert proc.returncode == 0, f"{what} failed ({proc.returncode}):\n{proc.stderr[-2000:]}"
     return proc
-
-
-@pytest.mark.smoke
-def test_modal_runs_two_at_a_time_all_return():
-    """Two ``kresling modal`` runs at once each return, and both report the same frequencies to
-    the last bit (the same program on the same input, run concurrently)."""
-    what = f"kresling {' '.join(MODAL)}"
-    with ThreadPoolExecutor(2) as pool:
-        procs = list(pool.map(lambda _: _run(["-m", "kresling_jax", *MODAL], what), range(2)))
-    results = [json.loads(p.stdout) for p in procs]
-    assert all(r == results[0] for r in results[1:])
-    a, b = results[0]["A"], results[0]["B"]
-    # Both branches are computed: the stress-free state of every design, the other stable state
-    # where there is one.
-    assert all(f is not None and f > 0 for f in a["axial"])
-    assert any(f is not None for f in b["axial"])
 
 
 @pytest.mark.smoke

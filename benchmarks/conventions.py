@@ -652,6 +652,21 @@ def later_readings(records, scene_names) -> list[str]:
     return L
 
 
+def design_text(records, scene_names, designs) -> str:
+    """The designs the scenes were run in, scenes with the same designs named together:
+    "fig9, fig10a (266 runs each): full factorial; ...". ``designs[scene]`` is the list of the
+    designs of the parts merged (one string from a single run)."""
+    groups: dict = {}
+    for s in scene_names:
+        d = designs.get(s, ["full factorial"])
+        d = [d] if isinstance(d, str) else d
+        runs = sum(r["scene"] == s for r in records)
+        groups.setdefault((tuple(d), runs), []).append(s)
+    return " ".join(
+        f"{', '.join(names)} ({runs} runs{' each' if len(names) > 1 else ''}): "
+        + "; ".join(d) + "." for (d, runs), names in groups.items())
+
+
 def write(records, combos, scene_names, levels, out_dir: Path, timing: dict):
     out_dir.mkdir(parents=True, exist_ok=True)
     best = max(c["matches"] for c in combos)
@@ -705,10 +720,8 @@ def write(records, combos, scene_names, levels, out_dir: Path, timing: dict):
          + ("" if not timing.get("parts") else " (" + "; ".join(
              f"{p['runs']} runs in {p['total_s']:.0f} s" for p in timing["parts"])
             + ", a run measured twice counted once)") + ".", "",
-         "Design per scene (runs): " + "; ".join(
-             f"{s} ({sum(r['scene'] == s for r in records)}): "
-             f"{timing.get('design', {}).get(s, 'full factorial')}" for s in scene_names)
-         + ". A combination counts only where every scene was run under it.", "",
+         "Design per scene: " + design_text(records, scene_names, timing.get("design", {}))
+         + " A combination counts only where every scene was run under it.", "",
          "Default conventions: " + ", ".join(f"{k} {v}" for k, v in DEFAULT.items()) + ".", ""]
     L += ["## Verdict", ""]
     if best == n_sc:
@@ -861,6 +874,30 @@ def write(records, combos, scene_names, levels, out_dir: Path, timing: dict):
     return js
 
 
+OLD_TARGETED = "targeted design of the later readings: each later level one at a time"
+
+
+def rewrite(path: Path, out_dir: Path) -> dict:
+    """The results written again from a conventions.json: its runs, design and timing as
+    stored (designs once stored as one string joined by "; and " are split back, in the
+    present wording)."""
+    js = json.loads(path.read_text())
+    timing = js["timing"]
+    timing["design"] = {
+        s: [t.strip().replace(OLD_TARGETED, "the later readings, each level one at a time")
+            for t in (d.split("; and ") if isinstance(d, str) else d)]
+        for s, d in timing.get("design", {}).items()}
+    records = js["runs"]
+    scene_names = [s for s in PAPER if any(r["scene"] == s for r in records)]
+    levels = {k: [v for v in FACTORS[k] if any(r["conventions"].get(k) == v for r in records)]
+              for k in FACTORS}
+    combos = combine(records, scene_names, levels)
+    out = write(records, combos, scene_names, levels, out_dir, timing)
+    print(f"best {out['closest']['matches']} of {len(scene_names)}; "
+          f"{len(combos)} complete combinations")
+    return out
+
+
 def main(argv=None):
     global T1
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -883,9 +920,14 @@ def main(argv=None):
                     help="with --targeted: also the crossings of targeted_design")
     ap.add_argument("--t1", type=float, default=T1, help=f"duration of every run (default {T1})")
     ap.add_argument("--records", type=Path, help="also save the runs to this JSON file")
+    ap.add_argument("--rewrite", type=Path, metavar="JSON",
+                    help="no runs: write the results again from a conventions.json this script "
+                         "wrote (after a change to how they are written)")
     ap.add_argument("--merge", type=Path, nargs="+",
                     help="no runs: write the results from saved --records files")
     args = ap.parse_args(argv)
+    if args.rewrite:
+        return rewrite(args.rewrite, args.out)
     if args.merge:
         records, timing = [], dict(total_s=0.0, design={})
         for f in args.merge:
@@ -897,8 +939,9 @@ def main(argv=None):
                 device=part["timing"]["device"]))
             timing["device"] = part["timing"]["device"]
             for sc_name, text in part["timing"].get("design", {}).items():
-                old = timing["design"].get(sc_name)
-                timing["design"][sc_name] = text if old is None else f"{old}; and {text}"
+                texts = timing["design"].setdefault(sc_name, [])
+                texts += [t for t in ([text] if isinstance(text, str) else text)
+                          if t not in texts]
         unique, reruns = {}, []
         records = [complete(r) for r in records]
         for r in records:  # a run measured by two designs counts once: the first measurement
@@ -949,10 +992,9 @@ def main(argv=None):
                   f"{args.min_matches} of the 4 axial scenes match the paper, crossed with the "
                   "kick factors")
     elif targeted is not None:
-        design = ("targeted design of the later readings: each later level one at a time "
-                  "around " + " and ".join({"default": "the defaults", "closest":
-                                            "the first study's closest set"}[r]
-                                           for r in args.targeted)
+        design = ("the later readings, each level one at a time around "
+                  + " and ".join({"default": "the defaults", "closest":
+                                  "the first study's closest set"}[r] for r in args.targeted)
                   + (", and the crossings of `targeted_design`" if args.crossings else ""))
     elif args.factorial is None:
         design = "full factorial"

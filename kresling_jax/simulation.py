@@ -324,7 +324,9 @@ def simulate(
       ``rtol = 1e-8``, 4e-5 at ``rtol = 1e-12``; cf.
       https://github.com/patrick-kidger/diffrax/issues/499).
     - `throw`: raise a runtime error if the run did not complete or settle (default ``False``:
-      the failure is reported in ``Solution.status``, also per element under `vmap`).
+      the failure is reported in ``Solution.status``, also per element under `vmap`). Under
+      equinox's ``EQX_ON_ERROR=nan`` (the command line's mode) the solution's floating-point
+      fields come back NaN instead, and its integer fields are not to be read.
     - `loads`: external loads (`kresling_jax.loads.loads`: gravity, payload, panel forces and
       torques, base motion), or None (default: the unloaded program). With loads the work
       they do and the dissipated energy are integrated with the state (`Solution.work`,

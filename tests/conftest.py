@@ -26,6 +26,19 @@ from kresling_jax import prefer_fast_compile
 
 prefer_fast_compile()  # before any backend starts; no jax import
 
+# Equinox's runtime checks as the command line runs them (`EQX_ON_ERROR=nan`, its documented
+# switch, read when equinox is imported): a failed check gives non-finite values instead of a
+# host callback that raises. Programs with host callbacks carry the callbacks' addresses into
+# their compilation-cache key, so every process compiled every simulation again; without them
+# the suite's processes share their compiled programs through the cache (a cold suite ran
+# about a seventh faster). The checks that raise in equinox's default mode, the mode of the
+# Python API, run in a process of their own (`test_simulation.py`,
+# `test_runtime_checks_raise_in_equinox_default_mode`); tests that see a failed check read
+# the mode from `EQX_ON_ERROR`. A mode already set is kept.
+if "equinox" in sys.modules:
+    raise pytest.UsageError("equinox was imported before tests/conftest.py set its error mode")
+os.environ.setdefault("EQX_ON_ERROR", "nan")
+
 _CACHE = os.environ.setdefault(
     "JAX_COMPILATION_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".jax_cache")
 )

@@ -620,9 +620,15 @@ def test_failures_are_flagged_per_element_and_do_not_poison_the_batch(axial8):
     one = kj.simulate(ch, y0[2], 30.0, model="axial", ts=jnp.linspace(0, 30.0, T_SAVES),
                       max_steps=20000, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(one.ys, sol.ys[2], rtol=1e-12, atol=1e-13)
-    # throw=True raises for the bad one instead of returning it.
-    with pytest.raises(Exception, match="did not complete"):
-        kj.simulate(ch, y0[6], 30.0, model="axial", throw=True)
+    # throw=True fails the bad one instead of returning it: a runtime error in equinox's
+    # default mode (tests/test_simulation.py checks it in a process of its own), non-finite
+    # values in the command line's mode that the suite runs in.
+    if os.environ.get("EQX_ON_ERROR", "raise") == "raise":
+        with pytest.raises(Exception, match="did not complete"):
+            kj.simulate(ch, y0[6], 30.0, model="axial", throw=True)
+    else:
+        thrown = kj.simulate(ch, y0[6], 30.0, model="axial", throw=True)
+        assert np.all(np.isnan(np.asarray(thrown.ys)))
 
 
 def test_huge_kick_overflow_is_nonfinite_not_completed(axial8):

@@ -1,6 +1,9 @@
 """Simulation of scenes: model choice, the paper's Fig. 9, jit/vmap/grad, failures reported."""
 
 import math
+import os
+import subprocess
+import sys
 
 import diffrax
 import equinox as eqx
@@ -11,6 +14,9 @@ import pytest
 
 import kresling_jax as kj
 from kresling_jax import scenes
+
+# Equinox's error mode of this process (tests/conftest.py): runtime checks raise, or give NaN.
+RAISES = os.environ.get("EQX_ON_ERROR", "raise") == "raise"
 
 
 @pytest.fixture(scope="module")
@@ -122,9 +128,17 @@ def test_step_limit_is_reported_not_hidden():
                       max_steps=20)
     assert sol.status == kj.Status.max_steps
     assert not bool(sol.ok)
-    with pytest.raises(Exception, match="did not complete"):
-        kj.simulate(sc.chain, scenes.initial_state(sc, "axial"), 100.0, model="axial",
-                    max_steps=20, throw=True)
+    # throw=True: a runtime error in equinox's default mode (checked in a process of its own,
+    # below), non-finite values in the command line's mode (`EQX_ON_ERROR=nan`).
+    if RAISES:
+        with pytest.raises(Exception, match="did not complete"):
+            kj.simulate(sc.chain, scenes.initial_state(sc, "axial"), 100.0, model="axial",
+                        max_steps=20, throw=True)
+    else:
+        thrown = kj.simulate(sc.chain, scenes.initial_state(sc, "axial"), 100.0,
+                             model="axial", max_steps=20, throw=True)
+        assert np.all(np.isnan(np.asarray(thrown.ys)))
+        assert np.all(np.isnan(np.asarray(thrown.final_module_heights)))
 
 
 def test_ode45_step_control():
@@ -150,15 +164,62 @@ def test_ode45_step_control():
 def test_saved_times_traced_by_the_caller_are_checked_in_the_program():
     """`simulate` checks concrete saved times on the host (a ValueError before compiling, see
     below); times traced by the caller's `jax.jit` are checked by diffrax inside the program:
-    a runtime error by default, a non-finite result under ``EQX_ON_ERROR=nan`` (the command
-    line's mode), never a number."""
+    a runtime error by default (checked by `test_runtime_checks_raise_in_equinox_default_mode`),
+    non-finite saved states and the status ``nonfinite`` under ``EQX_ON_ERROR=nan`` (the command
+    line's mode, that of the suite), never a run that says it completed."""
     sc = scenes.get_scene("single55")
     y0 = scenes.initial_state(sc, "axial")
-    status = jax.jit(lambda ts: kj.simulate(sc.chain, y0, 2.0, model="axial", ts=ts).status)
-    assert status(jnp.linspace(0.0, 2.0, 3)) == kj.Status.completed
+    run = jax.jit(lambda ts: kj.simulate(sc.chain, y0, 2.0, model="axial", ts=ts))
+    assert run(jnp.linspace(0.0, 2.0, 3)).status == kj.Status.completed
     for bad in (jnp.array([0.0, 1.5, 1.0]), jnp.array([0.0, 1.0, 3.0])):  # unordered, past t1
-        with pytest.raises(Exception, match="saveat.ts must"):
-            jax.block_until_ready(status(bad))
+        if RAISES:
+            with pytest.raises(Exception, match="saveat.ts must"):
+                jax.block_until_ready(run(bad))
+        else:
+            sol = run(bad)  # the saved states come back non-finite, and the run says so
+            assert sol.status == kj.Status.nonfinite and not bool(sol.ok)
+            assert not np.all(np.isfinite(np.asarray(sol.module_heights)))
+
+
+_DEFAULT_MODE_CHECKS = """
+import jax, jax.numpy as jnp
+jax.config.update("jax_enable_x64", True)
+import kresling_jax as kj
+from kresling_jax import scenes
+
+sc = scenes.get_scene("single55")
+y0 = scenes.initial_state(sc, "axial")
+
+
+def raises(match, f):
+    try:
+        jax.block_until_ready(f())
+    except Exception as err:
+        assert match in str(err), (match, str(err)[:500])
+    else:
+        raise AssertionError(f"no error: {match}")
+
+
+raises("did not complete", lambda: kj.simulate(sc.chain, y0, 100.0, model="axial",
+                                               max_steps=20, throw=True).ys)
+raises("did not complete", lambda: kj.simulate(sc.chain, y0.at[0, 0].set(jnp.nan), 30.0,
+                                               model="axial", throw=True).ys)
+run = jax.jit(lambda ts: kj.simulate(sc.chain, y0, 2.0, model="axial", ts=ts).status)
+for bad in (jnp.array([0.0, 1.5, 1.0]), jnp.array([0.0, 1.0, 3.0])):
+    raises("saveat.ts must", lambda: run(bad))
+print("ok")
+"""
+
+
+def test_runtime_checks_raise_in_equinox_default_mode():
+    """In equinox's default error mode (the Python API's), a failed run with ``throw=True``
+    (out of steps; a non-finite initial state) and saved times traced by the caller that
+    diffrax refuses are runtime errors. A process of its own: the suite runs in the command
+    line's mode (tests/conftest.py)."""
+    env = dict(os.environ, EQX_ON_ERROR="raise")
+    proc = subprocess.run([sys.executable, "-c", _DEFAULT_MODE_CHECKS], env=env,
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr[-3000:]
 
 
 @pytest.mark.parametrize(

@@ -339,3 +339,11 @@ def test_run_and_response_errors_name_their_options(tmp_path):
     line = err.strip().splitlines()[-1]
     assert code == 2 and line.startswith("kresling response: error: --state B: ")
     assert "use --state A" in line
+
+
+def test_every_help_text_reads_as_written():
+    # argparse %-formats the options' help but not a description: a "%%" there shows as typed.
+    subs = build_parser()._subparsers._group_actions[0].choices
+    for name, sub in subs.items():
+        text = sub.format_help()
+        assert "%%" not in text and "%(" not in text, name

@@ -46,7 +46,7 @@ def register(sub) -> None:
     p = sub.add_parser("reliability", help=SUMMARIES["reliability"],
                        description="Sample a structure's manufacturing and release scatter and "
                        "release every sample through the basin engine: the probability that "
-                       "every module deploys, with a 95 %% interval (Wilson, widened over the "
+                       "every module deploys, with a 95 % interval (Wilson, widened over the "
                        "undecided samples). Angles in degrees.")
     p.add_argument("scene", nargs="?", default=None,
                    help="preset name (see: kresling scenes) or a .toml scene file; default: "

@@ -5,8 +5,11 @@ contact as `kresling compress` presses) is traced once and shared: the tracer an
 branch-point analysis compile once per size (the control and the fixture are traced
 arguments)."""
 
+import contextlib
+import io
 import json
 import math
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -419,3 +422,23 @@ def test_target_snap_through_force_at_the_smallest_compaction_ratio():
     first = d.limit_points()[0]
     assert float(first.height) > 0.5
     assert abs(float(first.force) / target - 1.0) <= rtol * (1 + 1e-4)
+    # The same problem from its file (examples/target_snap_through.toml, the defaults above):
+    # the same optimum, and the constraints in their own terms.
+    code, out = _optimize("target_snap_through.toml")
+    assert code == 0 and out["converged"]
+    assert out["optimum"]["delta0"] == pytest.approx(math.degrees(d0), abs=1e-9)
+    assert out["optimum"]["R0"] == pytest.approx(r0, abs=1e-9)
+    assert out["objective"] == pytest.approx(best, abs=1e-12)
+    cons = {(c["name"], c["relation"]): c for c in out["constraints"]}
+    force = cons["snap_through_force", "<="]
+    assert force["unit"] == "k_a h0" and force["satisfied"]
+    assert abs(force["value"] / target - 1.0) <= rtol * (1 + 1e-4)
+    assert cons["snap_through_force", ">="]["satisfied"]
+    assert cons["stable_height_compressed", ">="]["value"] == pytest.approx(best, rel=1e-6)
+
+
+def _optimize(name: str):
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        code = main(["optimize", str(Path(__file__).parents[1] / "examples" / name), "--json"])
+    return code, json.loads(buf.getvalue())

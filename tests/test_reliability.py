@@ -269,6 +269,34 @@ def test_reliable_compaction_without_scatter_is_the_lowest_deploying_height(delt
         reliable_compaction(Scatter(), base=MOD57, num_samples=100)
 
 
+def test_reliable_compaction_from_a_problem_file(delta0_map, tmp_path, capsys):
+    import json
+
+    from kresling_jax.cli import main
+
+    deg, comps, labels, inverted = delta0_map
+    i = int(np.flatnonzero(deg == 57.0)[0])
+    deployed = (labels[i] == 1) & ~inverted[i]
+    path = tmp_path / "p.toml"
+    path.write_text('problem = "reliable_compaction"\ndelta0_deg = 57.0\n'
+                    f"compressions = {[float(c) for c in comps]}\nnum_samples = 400\n"
+                    "t1 = 600.0\n[scatter]\n")  # an empty table: no scatter
+    assert main(["optimize", str(path), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["converged"] and out["objective"] == comps[deployed].min()
+    assert [h["probability"] for h in out["heights"]] == deployed.astype(float).tolist()
+    assert out["constraints"][0]["satisfied"] and out["model"] == "axial"
+    assert out["field_units"]["optimum.height"] == "fraction of the stress-free height"
+    # Too few samples to certify 0.99, and a spread outside its range: one line each, in the
+    # file's words, before any work.
+    path.write_text('problem = "reliable_compaction"\nnum_samples = 100\n')
+    assert main(["optimize", str(path)]) == 2
+    path.write_text('problem = "reliable_compaction"\n[scatter]\nrk_cv = 1.5\n')
+    assert main(["optimize", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "num_samples >= 381" in err and "[scatter]: rk_cv" in err
+
+
 def test_cli_map_mode(tmp_path, capsys, delta0_map):
     import json
 

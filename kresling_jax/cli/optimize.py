@@ -3,18 +3,30 @@
 TOML keys (angles in **degrees**; every key optional except ``problem``; any other key is an
 error naming it):
 
-- ``problem``: ``"max_compaction"``, ``"frequency_ratio"``, ``"isolation_frequency"`` or
-  ``"most_robust_deployment"``.
+- ``problem``: ``"max_compaction"``, ``"frequency_ratio"``, ``"isolation_frequency"``,
+  ``"target_snap_through"``, ``"most_robust_deployment"`` or ``"reliable_compaction"``.
 - Base module: ``n`` (8), ``R0`` (0.917; the fixed ``R0`` of ``most_robust_deployment``),
   ``r_k`` (1), ``r_c`` (1).
 - ``max_compaction``: ``barrier_max`` (2e-4), ``min_height`` (0.05).
   ``frequency_ratio``: ``ratio_max`` (0.3).
   ``isolation_frequency``: ``target_frequency`` (0.1, angular), ``transmissibility_max``
   (0.5), ``damping_scale`` (1), ``payload_mass`` (1).
-  All three: ``starts`` (list of ``[delta0_deg, R0]``), ``delta0_bounds_deg``, ``R0_bounds``
-  (``[lo, hi]``), and the optimiser's ``rtol``, ``atol``, ``ctol``, ``max_outer``.
+  ``target_snap_through``: ``force`` (1e-3, the snap-through force, k_a h0),
+  ``force_rtol`` (1e-3), ``min_height`` (0.05, below 1).
+  These four: ``starts`` (list of ``[delta0_deg, R0]``), ``delta0_bounds_deg``,
+  ``R0_bounds`` (``[lo, hi]``), and the optimiser's ``rtol``, ``atol``, ``ctol``,
+  ``max_outer``.
 - ``most_robust_deployment``: ``brackets_deg`` (list of ``[lo, hi]``), ``num_modules`` (4),
   ``tol_deg`` (0.02), ``compression_bracket`` (``[lo, hi]`` height fractions), ``t1`` (30).
+- ``reliable_compaction`` (the lowest release height certified to deploy under scatter):
+  ``delta0_deg`` (55), ``num_modules`` (1), ``target`` (0.99, for the lower end of the 95 %
+  interval), ``compressions`` (release heights tried; default 0.05 to 0.95 in steps of
+  0.05), ``num_samples`` (400 per height), ``seed`` (0), ``contact_stiffness`` (0: no panel
+  contact), ``t1`` (1000, the integrator's first horizon) and a table ``[scatter]`` with the
+  spreads of ``kresling reliability``: ``delta0_sd_deg``, ``delta0_per_structure``,
+  ``R0_sd``, ``rk_cv``, ``truss_cv``, ``damping_cv``, ``truss_scope``, ``compression_sd``,
+  ``kick_velocity_sd``, ``kick_omega_sd`` (lists of three), ``distribution``, ``truncate``
+  (every spread 0 unless given).
 - Any problem: a table ``[units]`` (``length_mm``, ``stiffness_N_per_m``, ``mass_g``) prints
   the results in physical units (``R0`` in mm, frequencies in Hz, energies in mJ); the keys
   above stay nondimensional.
@@ -47,8 +59,12 @@ KEYS = {
     "frequency_ratio": _BASE + _OPT + ("ratio_max",),
     "isolation_frequency": _BASE + _OPT + ("target_frequency", "transmissibility_max",
                                            "damping_scale", "payload_mass"),
+    "target_snap_through": _BASE + _OPT + ("force", "force_rtol", "min_height"),
     "most_robust_deployment": _BASE + ("brackets_deg", "num_modules", "tol_deg",
                                        "compression_bracket", "t1"),
+    "reliable_compaction": _BASE + ("delta0_deg", "num_modules", "target", "compressions",
+                                    "num_samples", "seed", "contact_stiffness", "t1",
+                                    "scatter"),
 }
 
 
@@ -97,7 +113,9 @@ _RANGES = {
     "ratio_max": (0.0, None, True, False), "target_frequency": (0.0, None, True, False),
     "transmissibility_max": (0.0, None, True, False), "damping_scale": (0.0, None, False, False),
     "payload_mass": (0.0, None, False, False), "tol_deg": (0.0, None, True, False),
-    "t1": (0.0, None, True, False),
+    "t1": (0.0, None, True, False), "force": (0.0, None, True, False),
+    "force_rtol": (0.0, 1.0, True, True), "target": (0.0, 1.0, True, True),
+    "contact_stiffness": (0.0, None, False, False),
 }
 
 
@@ -116,8 +134,16 @@ def _pair_in(name: str, v, check) -> None:
 
 
 def check_problem(data: dict) -> None:
-    """The values of a problem file's keys: types and ranges, each error naming its key (the
-    keys themselves are checked by `load_problem`). Angles are in degrees (``*_deg``)."""
+    """The values of a problem file's keys: types and ranges, each a `ValueError` naming its
+    key (the keys themselves are checked by `load_problem`). Angles are in degrees
+    (``*_deg``). A ``[scatter]`` table becomes its `kresling_jax.reliability.Scatter`."""
+    try:
+        _check_values(data)
+    except TypeError as err:  # a value of the wrong type: the same error as a bad value
+        raise ValueError(str(err)) from None
+
+
+def _check_values(data: dict) -> None:
     n = check_sides(_key("n"), data.get("n", 8))
 
     def delta0(name, x):
@@ -135,6 +161,26 @@ def check_problem(data: dict) -> None:
                        high_open=high_open, scalar=True)
     if "max_outer" in data:
         check_int(_key("max_outer"), data["max_outer"], low=1, high=10_000)
+    if data["problem"] == "target_snap_through" and "min_height" in data:
+        check_real(_key("min_height"), data["min_height"], low=0.0, high=1.0, low_open=True,
+                   high_open=True, scalar=True, why="a compressed height of one module")
+    if "delta0_deg" in data:
+        delta0(_key("delta0_deg"), data["delta0_deg"])
+    if "num_samples" in data:
+        check_int(_key("num_samples"), data["num_samples"], low=1, high=MAX_SAMPLES)
+    if "seed" in data:
+        check_int(_key("seed"), data["seed"], low=0, high=2**32 - 1)
+    if "compressions" in data:
+        c = data["compressions"]
+        if not (isinstance(c, list) and c and len(c) <= 1000):
+            raise ValueError(f"{_key('compressions')} must be a list of 1 to 1000 release "
+                             f"heights, got {c!r}")
+        for x in c:
+            height(_key("compressions"), x)
+    if "scatter" in data:
+        from .reliability import scatter_from_table
+
+        data["scatter"] = scatter_from_table(data["scatter"], "problem table [scatter]")
     if "num_modules" in data:
         check_int(_key("num_modules"), data["num_modules"], low=1, high=4096)
     if "delta0_bounds_deg" in data:
@@ -159,6 +205,9 @@ def check_problem(data: dict) -> None:
         for d, r in starts:
             delta0(_key("starts") + " delta0_deg", d)
             positive(_key("starts") + " R0", r)
+
+
+MAX_SAMPLES = 10_000_000  # samples per release height of reliable_compaction
 
 
 def _pair(data, key, default, deg=False):
@@ -205,11 +254,14 @@ def solve(data: dict) -> dict:
             "converged": bool(np.all(conv)),
             "message": res.message,
         }
+    if name == "reliable_compaction":
+        return _reliable(data)
     opts = {k: data[k] for k in ("rtol", "atol", "ctol") if k in data}
     if "max_outer" in data:
         opts["max_outer"] = int(data["max_outer"])
-    d_default = [45.0, 66.0] if name == "max_compaction" else [40.0, 66.0]
-    r_default = [0.6, 1.2] if name == "max_compaction" else [0.6, 1.6]
+    d_default = [40.0, 66.0] if name in ("frequency_ratio", "isolation_frequency") else [45.0, 66.0]
+    r_default = {"max_compaction": [0.6, 1.2], "target_snap_through": [0.6, 1.5]}.get(
+        name, [0.6, 1.6])
     opts["delta0_bounds"] = _pair(data, "delta0_bounds_deg", d_default, deg=True)
     opts["R0_bounds"] = _pair(data, "R0_bounds", r_default)
     if "starts" in data:
@@ -221,6 +273,10 @@ def solve(data: dict) -> dict:
         res = problems.max_compaction(barrier_max=float(data.get("barrier_max", 2e-4)),
                                       min_height=float(data.get("min_height", 0.05)),
                                       base=base, **opts)
+    elif name == "target_snap_through":
+        res = problems.target_snap_through(
+            force=float(data.get("force", 1e-3)), force_rtol=float(data.get("force_rtol", 1e-3)),
+            min_height=float(data.get("min_height", 0.05)), base=base, **opts)
     elif name == "isolation_frequency":
         res = problems.isolation_frequency(
             target_frequency=float(data.get("target_frequency", 0.1)),
@@ -253,9 +309,56 @@ def solve(data: dict) -> dict:
     }
 
 
+def _reliable(data: dict) -> dict:
+    """`problems.reliable_compaction` of a validated problem dict: the summary."""
+    from ..basins import Contact, Integrator
+    from ..reliability import Scatter
+    from .reliability import in_table_words
+
+    base = module(n=data.get("n", 8), R0=data.get("R0", 0.917), r_k=data.get("r_k", 1.0),
+                  r_c=data.get("r_c", 1.0), delta0=math.radians(data.get("delta0_deg", 55.0)))
+    target = float(data.get("target", 0.99))
+    k_c = float(data.get("contact_stiffness", 0.0))
+    try:
+        res = problems.reliable_compaction(
+            data.get("scatter", Scatter()), base=base,
+            num_modules=int(data.get("num_modules", 1)), target=target,
+            compressions=data.get("compressions"), num_samples=int(data.get("num_samples", 400)),
+            key=int(data.get("seed", 0)), contact=Contact(k_c) if k_c > 0 else None,
+            integrator=Integrator(t1=float(data.get("t1", 1000.0))))
+    except ValueError as err:
+        raise ValueError(in_table_words(str(err))) from None
+    comps, P, ci = (np.asarray(a) for a in (res.compressions, res.probability, res.ci95))
+    found = not math.isnan(res.height)
+    k = int(np.flatnonzero(comps == res.height)[0]) if found else int(np.argmax(ci[:, 0]))
+    return {
+        "problem": "reliable_compaction",
+        "optimum": {"height": res.height if found else None,
+                    "delta0": math.degrees(float(base.delta0))},
+        "objective": res.height if found else None,
+        "objective_name": "lowest release height whose 95 % interval of P(every module "
+                          "deploys) lies at or above target",
+        "constraints": [{
+            "name": "deployment_probability", "description": "lower end of the 95 % interval "
+            "of the probability that every module deploys >= target",
+            "value": float(ci[k, 0]), "relation": ">=", "bound": target, "unit": "dimensionless",
+            "g": target - float(ci[k, 0]), "tolerance": 0.0, "satisfied": found}],
+        "bounds": {}, "on_bound": [],
+        "heights": [{"compression": float(c), "probability": float(p), "ci95": [float(a), float(b)]}
+                    for c, p, (a, b) in zip(comps, P, ci)],
+        "num_samples": res.num_samples, "num_modules": int(data.get("num_modules", 1)),
+        "model": res.model, "converged": found,
+        "message": (f"certified at height {res.height:g}" if found else
+                    f"no height of the grid is certified (the highest lower end is "
+                    f"{float(ci[k, 0]):.4f} at {float(comps[k]):g}, below target {target:g}): "
+                    "more samples or other heights"),
+    }
+
+
 # Objective of each optimisation problem: (name, unit).
 OBJECTIVES = {
     "max_compaction": ("compaction_ratio (minimised)", "dimensionless"),
+    "target_snap_through": ("compaction_ratio (minimised)", "dimensionless"),
     "frequency_ratio": ("minus off_axis_frequency (minimised, i.e. the off-axis frequency "
                         "maximised)", "sqrt(k_a/m), angular frequency"),
     "isolation_frequency": ("minus off_axis_frequency with the payload (minimised, i.e. the "
@@ -282,6 +385,17 @@ def _constraints(name: str, data: dict, g: np.ndarray, ctol: float) -> list[dict
                  ("stable_height_compressed", ">=", h_min,
                   h_min * math.sqrt(max(1.0 - g[1], 0.0)), "h0",
                   "compressed stable height >= min_height")]
+    elif name == "target_snap_through":
+        f_t, rtol = float(data.get("force", 1e-3)), float(data.get("force_rtol", 1e-3))
+        h_min = float(data.get("min_height", 0.05))
+        # g = ±(F/F_t - 1)/rtol - 1: the force from the upper inequality.
+        specs = [("snap_through_force", "<=", f_t * (1 + rtol), f_t * (1 + (g[0] + 1) * rtol),
+                  "k_a h0", "snap-through force <= force (1 + force_rtol)"),
+                 ("snap_through_force", ">=", f_t * (1 - rtol), f_t * (1 + (g[0] + 1) * rtol),
+                  "k_a h0", "snap-through force >= force (1 - force_rtol)"),
+                 ("stable_height_compressed", ">=", h_min,
+                  h_min * math.sqrt(max(1.0 - g[2], 0.0)), "h0",
+                  "compressed stable height >= min_height")]
     elif name == "isolation_frequency":
         t_max = float(data.get("transmissibility_max", 0.5))
         specs = [("transmissibility", "<=", t_max, (g[0] + 1.0) * t_max, "dimensionless",
@@ -302,10 +416,12 @@ FIELD_KINDS = {"optimum.delta0": "deg", "optimum.R0": "length", "bounds.delta0.l
                "bounds.delta0.upper": "deg", "bounds.R0.lower": "length",
                "bounds.R0.upper": "length", "starts.delta0": "deg", "starts.R0": "length"}
 OBJECTIVE_KINDS = {"max_compaction": "dimensionless", "frequency_ratio": "frequency",
-                   "isolation_frequency": "frequency",
-                   "most_robust_deployment": "fraction of the stress-free height"}
+                   "isolation_frequency": "frequency", "target_snap_through": "dimensionless",
+                   "most_robust_deployment": "fraction of the stress-free height",
+                   "reliable_compaction": "fraction of the stress-free height"}
 # The kind of a constraint's unit.
-_CONSTRAINT_KINDS = {"k_a h0^2": "energy", "h0": "length", "dimensionless": "dimensionless"}
+_CONSTRAINT_KINDS = {"k_a h0^2": "energy", "k_a h0": "force", "h0": "length",
+                     "dimensionless": "dimensionless"}
 
 
 def physical(out: dict, u) -> dict:
@@ -314,6 +430,9 @@ def physical(out: dict, u) -> dict:
     from ..units import unit_name
 
     kinds = dict(FIELD_KINDS, objective=OBJECTIVE_KINDS[out["problem"]])
+    if out["problem"] == "reliable_compaction":
+        kinds.update({"optimum.height": kinds["objective"],
+                      "heights.compression": kinds["objective"]})
     kinds["starts.objective"] = kinds["objective"]
     out = convert_output(out, kinds, u)
     for c in out["constraints"]:
@@ -329,6 +448,13 @@ def _run(args) -> int:
     out = physical(solve(data), data.get("units"))
     if args.json:
         print_json(out)
+    elif out["problem"] == "reliable_compaction":
+        print(f"reliable_compaction: delta0 = {out['optimum']['delta0']:g} deg, "
+              f"{out['num_modules']} module(s), {out['num_samples']} samples per height "
+              f"({out['model']} model): {out['message']}")
+        for h in out["heights"]:
+            print(f"  height {h['compression']:.4g}: P = {h['probability']:.4f}, 95 % "
+                  f"[{h['ci95'][0]:.4f}, {h['ci95'][1]:.4f}]")
     else:
         o, fu = out["optimum"], out["field_units"]
         print(f"{out['problem']}: delta0 = {o['delta0']:.6f} deg, R0 = {o['R0']:.6f} "

@@ -168,11 +168,78 @@ def _scatter(args):
                    truss_scope=args.truss_scope)
 
 
+# A problem file's [scatter] table (`kresling optimize`, problem "reliable_compaction"): its
+# keys, the options above they stand for, and their defaults.
+SCATTER_TABLE = {"delta0_sd_deg": 0.0, "delta0_per_structure": False, "R0_sd": 0.0,
+                 "rk_cv": 0.0, "truss_cv": 0.0, "damping_cv": 0.0, "truss_scope": "truss",
+                 "compression_sd": 0.0, "kick_velocity_sd": [0.0, 0.0, 0.0],
+                 "kick_omega_sd": [0.0, 0.0, 0.0], "distribution": "normal", "truncate": False}
+
+
+def scatter_from_table(table, where: str):
+    """The `Scatter` of a TOML table with the keys of `SCATTER_TABLE` (each optional; angles
+    in degrees), or a `ValueError` that names `where` and the key."""
+    from .._checks import check_real
+
+    if not isinstance(table, dict):
+        raise ValueError(f"{where} must be a table of {', '.join(SCATTER_TABLE)}, got {table!r}")
+    for key in table:
+        if key not in SCATTER_TABLE:
+            raise ValueError(f"unknown key {key!r} in {where}; allowed: "
+                             f"{', '.join(SCATTER_TABLE)}")
+    v = dict(SCATTER_TABLE, **table)
+    choices = {"truss_scope": ("truss", "module"),
+               "distribution": ("normal", "lognormal", "uniform")}
+    for key, allowed in choices.items():
+        if v[key] not in allowed:
+            raise ValueError(f"{where} {key} must be one of {allowed}, got {v[key]!r}")
+    for key in ("delta0_per_structure", "truncate"):
+        if not isinstance(v[key], bool):
+            raise ValueError(f"{where} {key} must be true or false, got {v[key]!r}")
+    for key in ("kick_velocity_sd", "kick_omega_sd"):
+        if not (isinstance(v[key], list) and len(v[key]) == 3):
+            raise ValueError(f"{where} {key} must be a list of three numbers, got {v[key]!r}")
+    try:
+        for key in ("delta0_sd_deg", "R0_sd", "rk_cv", "truss_cv", "damping_cv",
+                    "compression_sd"):
+            check_real(f"{where} {key}", v[key], low=0.0, scalar=True)
+        for key in ("kick_velocity_sd", "kick_omega_sd"):
+            check_real(f"{where} {key}", v[key], low=0.0)
+        return _scatter(argparse.Namespace(
+            delta0_sd=v["delta0_sd_deg"], R0_sd=v["R0_sd"], rk_cv=v["rk_cv"],
+            compression_sd=v["compression_sd"], truss_cv=v["truss_cv"],
+            damping_cv=v["damping_cv"], kick_velocity_sd=v["kick_velocity_sd"],
+            kick_omega_sd=v["kick_omega_sd"], delta0_per_structure=v["delta0_per_structure"],
+            truss_scope=v["truss_scope"], distribution=v["distribution"],
+            truncate=v["truncate"]))
+    except (TypeError, ValueError) as err:
+        msg = in_table_words(str(err)).replace("[scatter] ", "")
+        if not msg.startswith(where):
+            msg = f"{where}: {msg}"
+        raise ValueError(msg) from None
+
+
 # The scatter's fields and the options that set them (for its errors in the CLI's words).
 _SCATTER_OPTIONS = {"delta0": "--delta0-sd", "R0": "--R0-sd", "r_k": "--rk-cv",
                     "compression": "--compression-sd", "k_vertical": "--truss-cv",
                     "k_diagonal": "--truss-cv", "c_vertical": "--damping-cv",
                     "c_diagonal": "--damping-cv"}
+
+
+# The same fields as a problem file's [scatter] keys.
+_SCATTER_KEYS = {"delta0": "delta0_sd_deg", "R0": "R0_sd", "r_k": "rk_cv",
+                 "compression": "compression_sd", "k_vertical": "truss_cv",
+                 "k_diagonal": "truss_cv", "c_vertical": "damping_cv",
+                 "c_diagonal": "damping_cv"}
+
+
+def in_table_words(text: str) -> str:
+    """A scatter's error in the words of a problem file's [scatter] table."""
+    text = re.sub(r"Scatter\.(\w+)",
+                  lambda m: f"[scatter] {_SCATTER_KEYS[m[1]]}" if m[1] in _SCATTER_KEYS
+                  else m[0], text)
+    return re.sub(r"pass Spread\([^)]*\)", "set truncate = true in [scatter] (or "
+                  "distribution = \"lognormal\" for a factor)", text)
 
 
 def _checked_sample(*a, **kw) -> None:

@@ -325,6 +325,8 @@ _COMPUTE = {
     "grad": ("kresling_jax.cli.grad", "value_and_grad"),
     "compress": ("kresling_jax.cli.compress", "compression_test"),
     "response": ("kresling_jax.response", "equilibrium_coords"),
+    # the first draw, before either mode's engine call
+    "reliability": ("kresling_jax.reliability", "sample"),
 }
 # Options that change the process (float policy, device count, distributed start): not fuzzed.
 _PROCESS_OPTIONS = {"--precision", "--devices", "--coordinator", "--num-processes",

@@ -171,7 +171,7 @@ def cluster_environment() -> str | None:
         except (TypeError, ValueError):
             return 1
 
-    # The variables jax's own detection reads (jax._src.clusters), and more than one task.
+    # The variables jax's own cluster detection reads (Slurm, Open MPI), and more than one task.
     slurm = ("SLURM_JOB_ID", "SLURM_STEP_NODELIST", "SLURM_NTASKS", "SLURM_PROCID",
              "SLURM_LOCALID")
     if all(k in env for k in slurm) and count(

@@ -214,7 +214,8 @@ def test_cli_json_npz_and_figure(tmp_path, capsys):
 
     out = tmp_path / "rel"
     argv = ["reliability", "--delta0", "57", "--compression", "0.3", "--delta0-sd", "0.5",
-            "--samples", "40", "--seed", "3", "--grad", "--json", "--out", str(out)]
+            "--compression-sd", "0.005", "--samples", "40", "--seed", "3", "--grad", "--json",
+            "--out", str(out)]
     assert main(argv) == 0
     got = json.loads(capsys.readouterr().out)
     for k in ("probability", "ci95", "num_samples", "num_deployed", "num_undecided",
@@ -225,8 +226,8 @@ def test_cli_json_npz_and_figure(tmp_path, capsys):
     assert got["probability"] == got["num_deployed"] / 40 == got["per_module"][0]
     assert got["grad"]["R0"] is None and got["grad_stderr"]["delta0"] > 0
     # The same samples as the Python API's (degrees at the CLI, radians there).
-    res = deployment_probability(MOD57, Scatter(delta0=SD), 40, key=3, compression=0.3,
-                                 grad=True)
+    res = deployment_probability(MOD57, Scatter(delta0=SD, compression=0.005), 40, key=3,
+                                 compression=0.3, grad=True)
     assert res.num_deployed == got["num_deployed"]
     assert got["grad"]["delta0"] == pytest.approx(res.gradient.value[0] * math.pi / 180)
     with np.load(out / "reliability.npz") as z:
@@ -235,6 +236,32 @@ def test_cli_json_npz_and_figure(tmp_path, capsys):
     meta = _io.load_metadata(out / "reliability.npz")
     assert "outcomes" in meta["units"] and meta["summary"]["num_samples"] == 40
     assert (out / "reliability.png").stat().st_size > 0
+    assert got["units"] == "nondimensional" and got["field_units"]["grad.R0"] == "per h0"
+    # In physical units (h0 = 50 mm, the radius given in mm): the same samples and outcomes,
+    # the release height in mm and the gradients per mm.
+    si = ["--units", "length_mm=50,stiffness_N_per_m=200,mass_g=2", "--radius-mm", "45.85"]
+    assert main([a for a in argv if a not in ("--out", str(out))] + si) == 0
+    phys = json.loads(capsys.readouterr().out)
+    assert phys["num_deployed"] == got["num_deployed"] and phys["compression"] == 0.3 * 50
+    assert phys["grad"]["delta0"] == pytest.approx(got["grad"]["delta0"], rel=1e-12)
+    assert phys["grad_stderr"]["compression"] == pytest.approx(
+        got["grad_stderr"]["compression"] / 50, rel=1e-12)
+    assert phys["grad"]["compression"] == pytest.approx(got["grad"]["compression"] / 50,
+                                                        rel=1e-12)
+    assert phys["grad"]["R0"] is None
+    # The figure's histogram is over a scattered quantity, never the nominal R0 (whose
+    # standard deviation is round-off); its axis in mm where it is a length.
+    from kresling_jax.plotting import plot_reliability
+    from kresling_jax.units import units
+
+    si = units(50.0, 200.0, 2.0)
+    for u in (None, si):
+        xlabel = plot_reliability(res, units=u).axes[0].get_xlabel()
+        assert "R_0" not in xlabel, xlabel
+    assert "(mm)" in plot_reliability(res, quantity="compression", units=si).axes[0].get_xlabel()
+    assert phys["field_units"]["compression"] == "mm"
+    assert phys["field_units"]["grad.compression"] == "per mm"
+    assert phys["units"]["length_mm"] == 50
     # Bad scatter: one line, status 2, before any work.
     assert main(["reliability", "--rk-cv", "1.0", "--json"]) == 2
     assert main(["reliability", "--compression", "1.5", "--compression-sd", "0.5",

@@ -6,7 +6,8 @@ degree). The structure is a preset or TOML scene, or a module (``--n --R0 --delt
 chain of ``--modules`` alike) released at ``--compression``. ``--out`` receives
 ``reliability.npz`` (self-describing: entry ``metadata``; every sample and its outcome) and
 ``reliability.png``; the basin engine's chunks go to ``--out``'s ``chunks`` folder, so that a
-rerun of the same command resumes.
+rerun of the same command resumes. With ``--units`` the release heights and ``R0`` print in mm
+and the gradients per mm (``--radius-mm`` gives ``R0``); the other inputs stay nondimensional.
 """
 
 from __future__ import annotations
@@ -30,11 +31,17 @@ from ._common import (
     SIDES,
     THICKNESS,
     TOLERANCE,
+    add_units_option,
+    convert_output,
     count,
+    design_radius,
     number,
     output_dir,
     print_json,
+    radius_option,
     timestamped,
+    units_metadata,
+    units_of,
     wants_files,
 )
 
@@ -56,6 +63,7 @@ def register(sub) -> None:
                    help="panel radius in stress-free heights (default 0.917)")
     p.add_argument("--delta0", type=FINITE, default=None,
                    help="stress-free twist in degrees, in [0, 180 - 360/n) (default 55)")
+    radius_option(p)
     p.add_argument("--rk", type=POSITIVE, default=None, help="stiffness ratio (default 1)")
     p.add_argument("--modules", type=count(1), default=None,
                    help="modules of the chain (default 1)")
@@ -130,6 +138,7 @@ def register(sub) -> None:
     p.add_argument("--force", action="store_true", help="overwrite files in --out")
     p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.add_argument("--progress", action="store_true", help="progress line on stderr")
+    add_units_option(p)
     p.set_defaults(func=_run)
 
 
@@ -138,7 +147,8 @@ def _design(args):
 
     from ..scenes import get_scene
 
-    given = [f"--{k}" for k in _DESIGN if getattr(args, k) is not None]
+    given = [f"--{k}" for k in _DESIGN if getattr(args, k) is not None] + (
+        ["--radius-mm"] if args.radius_mm is not None else [])
     if args.scene is not None:
         if given:
             raise ValueError(f"give a scene or the design options, not both: {given} with "
@@ -147,7 +157,8 @@ def _design(args):
     n = 8 if args.n is None else args.n
     delta0 = 55.0 if args.delta0 is None else args.delta0
     check_delta0("--delta0", delta0, n, degrees=True, n_name="--n")
-    mod = kj.module(n=n, R0=0.917 if args.R0 is None else args.R0,
+    R0 = design_radius(args, units_of(args))
+    mod = kj.module(n=n, R0=0.917 if R0 is None else R0,
                     delta0=math.radians(delta0), r_k=1.0 if args.rk is None else args.rk)
     return mod, (1 if args.modules is None else args.modules)
 
@@ -260,6 +271,7 @@ def _run(args) -> int:
     from ..reliability import deployment_probability
     from .basin import _use_cores
 
+    units_of(args)  # a bad --units is an error before anything is computed
     _use_cores(argparse.Namespace(devices=args.devices, coordinator=None))
     if args.param is not None:
         return _run_map(args)
@@ -284,8 +296,11 @@ def _run(args) -> int:
                    num_undecided=res.num_undecided, per_module=np.asarray(res.per_module),
                    model=res.model, seconds=res.seconds, seed=args.seed,
                    out=None if out is None else str(out))
+    if compression is not None:
+        summary["compression"] = compression
     if res.gradient is not None:
         summary["grad"], summary["grad_stderr"] = res.gradient.as_dict(degrees=True)
+    summary = _in_units(summary, units_of(args))
     if out is not None:
         _save(out, res, summary, args)
     if args.json:
@@ -293,6 +308,25 @@ def _run(args) -> int:
     else:
         _print(summary)
     return 0
+
+
+# Per unit of each gradient parameter at the command line (delta0 in degrees; R0 and the
+# release height in h0, or mm with --units).
+_PER = {"delta0": "per deg", "R0": "per h0", "compression": "per h0"}
+
+
+def _in_units(summary: dict, u) -> dict:
+    """The point-mode summary with ``units`` and ``field_units``: the release height in mm and
+    the gradients per mm of ``R0`` and of the release height with `u`, else as computed."""
+    out = convert_output(summary, {"compression": "length"}, u)
+    if "grad" in out:
+        for key in ("grad", "grad_stderr"):
+            out[key] = {k: v if v is None or u is None or k == "delta0" else v / u.length_mm
+                        for k, v in out[key].items()}
+            for k in _PER:
+                out["field_units"][f"{key}.{k}"] = (
+                    _PER[k] if u is None or k == "delta0" else _PER[k].replace("h0", "mm"))
+    return out
 
 
 def _save(out: Path, res, summary: dict, args) -> None:
@@ -320,8 +354,10 @@ def _save(out: Path, res, summary: dict, args) -> None:
                                                         if k != "per_module"} | dict(
                                per_module=list(map(float, summary["per_module"]))),
                            command={k: v for k, v in vars(args).items()
-                                    if k not in ("func", "created_out")})
-    _io.save_figure(out / "reliability.png", plot_reliability(res), dpi=120)
+                                    if k not in ("func", "created_out")},
+                           **units_metadata(units_of(args)))
+    _io.save_figure(out / "reliability.png", plot_reliability(res, units=units_of(args)),
+                    dpi=120)
 
 
 def _print(s: dict) -> None:
@@ -334,9 +370,9 @@ def _print(s: dict) -> None:
     if "grad" in s:
         for k in ("delta0", "R0", "compression"):
             v, e = s["grad"][k], s["grad_stderr"][k]
-            unit = " per degree" if k == "delta0" else ""
+            unit = s["field_units"][f"grad.{k}"]
             print(f"dP/d{k} = " + ("not estimable (not scattered)" if v is None
-                                    else f"{v:.4g} ± {e:.2g}{unit}"))
+                                    else f"{v:.4g} ± {e:.2g} {unit}"))
     if s["out"]:
         print(f"wrote {s['out']}/reliability.npz and reliability.png")
 
@@ -394,8 +430,13 @@ def _run_map(args) -> int:
                        basin_labels="deterministic map's labels (modules deployed; -1 "
                        "undecided)"),
             description="deployment probability map under scatter",
-            command={k: v for k, v in vars(args).items() if k not in ("func", "created_out")})
-        _io.save_figure(out / "reliability_map.png", plot_probability_map(pm, bm), dpi=120)
+            command={k: v for k, v in vars(args).items() if k not in ("func", "created_out")},
+            **units_metadata(units_of(args)))
+        _io.save_figure(out / "reliability_map.png",
+                        plot_probability_map(pm, bm, units=units_of(args)), dpi=120)
+    summary = convert_output(summary, {
+        "values": {"delta0": "deg", "R0": "length"}.get(args.param, "dimensionless"),
+        "compressions": "length"}, units_of(args))
     if args.json:
         print_json(summary)
     else:

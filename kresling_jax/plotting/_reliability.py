@@ -9,6 +9,8 @@ from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 
 from .._format import axis_label
+from ._units import label as unit_label
+from ._units import scale
 
 _DEPLOYED, _FAILED, _UNDECIDED = "#f4a300", "#1f4e79", "#9e9e9e"
 CONTOURS = (0.5, 0.9, 0.99)
@@ -17,20 +19,24 @@ CONTOURS = (0.5, 0.9, 0.99)
 _QUANTITIES = ("delta0", "compression", "R0", "r_k", "weakest_truss", "kick_v3")
 
 
-def _quantity(res, name: str | None):
+def _quantity(res, name: str | None, units=None):
     """A sampled quantity ``(values, axis label)``: `name` (one of `_QUANTITIES`), or the
     scattered one that best tells the deployed samples from the others (largest difference of
-    the two groups' means over its standard deviation)."""
+    the two groups' means over its standard deviation). Lengths and velocities in the units
+    of `units` (a `kresling_jax.units.Units`) where given."""
     s = res.samples
+    mm, speed = scale("length", units), scale("velocity", units)
     candidates = dict(
         delta0=(np.degrees(s.delta0[:, 0]), axis_label("$\\delta_0$ of the bottom module",
                                                         "degrees")),
-        compression=(s.compression, axis_label("initial height $p_3(0)$", "length")),
-        R0=(s.R0, axis_label("$R_0$", "length")),
+        compression=(s.compression * mm,
+                     unit_label("initial height $p_3(0)$", "length", units)),
+        R0=(s.R0 * mm, unit_label("$R_0$", "length", units)),
         r_k=(s.r_k[:, 0], axis_label("$r_k$ of the bottom module", "dimensionless")),
         weakest_truss=(s.factors[:, :2].min(axis=(1, 2, 3)),
                        axis_label("weakest truss stiffness factor", "dimensionless")),
-        kick_v3=(s.velocity[:, 2], axis_label("top-panel kick $v_3(0)$", "velocity")))
+        kick_v3=(s.velocity[:, 2] * speed,
+                 unit_label("top-panel kick $v_3(0)$", "velocity", units)))
     if name is not None:
         if name not in candidates:
             raise ValueError(f"quantity must be one of {_QUANTITIES}, got {name!r}")
@@ -38,9 +44,9 @@ def _quantity(res, name: str | None):
     dep = np.asarray(res.deployed)
 
     def score(v):
-        sd = np.std(v)
-        if sd == 0:
+        if np.ptp(v) == 0:  # not scattered (its std is round-off of the mean, not zero)
             return -1.0
+        sd = np.std(v)
         if dep.all() or not dep.any():
             return sd / max(abs(np.mean(v)), 1e-12)
         return abs(v[dep].mean() - v[~dep].mean()) / sd
@@ -49,7 +55,8 @@ def _quantity(res, name: str | None):
     return candidates[best]
 
 
-def plot_reliability(res, *, quantity: str | None = None, title: str | None = None) -> Figure:
+def plot_reliability(res, *, quantity: str | None = None, title: str | None = None,
+                     units=None) -> Figure:
     """The samples of a `kresling_jax.reliability.Reliability` by outcome: a stacked histogram
     over one sampled quantity (deployed amber, not deployed blue, undecided grey), with the
     probability and its 95 % interval in the title.
@@ -57,10 +64,11 @@ def plot_reliability(res, *, quantity: str | None = None, title: str | None = No
     **Arguments:** `res`; `quantity`: ``"delta0"`` (degrees), ``"compression"``, ``"R0"``,
     ``"r_k"``, ``"weakest_truss"`` or ``"kick_v3"`` (default: the scattered one that best
     separates the deployed samples from the others); `title` (default: the probability and
-    interval).
+    interval); `units`, a `kresling_jax.units.Units` for heights, ``R0`` and the kick in mm
+    and mm/s (default None: nondimensional).
     **Returns:** the Figure.
     """
-    values, xlabel = _quantity(res, quantity)
+    values, xlabel = _quantity(res, quantity, units)
     undecided = np.asarray(res.outcomes)[:, 0] == 3
     deployed = np.asarray(res.deployed) & ~undecided
     failed = ~deployed & ~undecided
@@ -79,20 +87,23 @@ def plot_reliability(res, *, quantity: str | None = None, title: str | None = No
     return fig
 
 
-def plot_probability_map(pm, basin=None, *, title: str | None = None) -> Figure:
+def plot_probability_map(pm, basin=None, *, title: str | None = None, units=None) -> Figure:
     """A probability map (`kresling_jax.reliability.probability_map`): P(deploy) over the
     design parameter × initial compression, with contour lines at 0.5, 0.9 and 0.99, beside
     the deterministic basin map `basin` (a `kresling_jax.basins.BasinMap`) where given.
 
-    **Arguments:** `pm`; `basin` (optional); `title`.
+    **Arguments:** `pm`; `basin` (optional); `title`; `units`, a `kresling_jax.units.Units`
+    for the heights and ``R0`` in mm (default None: nondimensional).
     **Returns:** the Figure.
     """
-    x = np.asarray(pm.values, float)
-    xlabel = axis_label("$\\delta_0$", "degrees") if pm.param == "delta0" else axis_label(
-        pm.param, "length" if pm.param == "R0" else "dimensionless")
-    if pm.param == "delta0":
-        x = np.degrees(x)
-    y = np.asarray(pm.compressions, float)
+    mm = scale("length", units)
+    xscale = {"delta0": 180.0 / np.pi, "R0": mm}.get(pm.param, 1.0)
+    x = np.asarray(pm.values, float) * xscale
+    xlabel = {"delta0": axis_label("$\\delta_0$", "degrees"),
+              "R0": unit_label("$R_0$", "length", units)}.get(
+        pm.param, axis_label(pm.param, "dimensionless"))
+    ylabel = unit_label("initial height $p_3(0)$", "length", units)
+    y = np.asarray(pm.compressions, float) * mm
     P = np.asarray(pm.probability, float)  # (K, M)
     fig = Figure(figsize=(12 if basin is not None else 7, 4.5), layout="constrained")
     axes = fig.subplots(1, 2 if basin is not None else 1, squeeze=False)[0]
@@ -103,19 +114,18 @@ def plot_probability_map(pm, basin=None, *, title: str | None = None) -> Figure:
                         linewidths=1.2)
         ax.clabel(cs, fmt="%.2f", fontsize="small")
     ax.set_xlabel(xlabel)
-    ax.set_ylabel(axis_label("initial height $p_3(0)$", "length"))
+    ax.set_ylabel(ylabel)
     fig.colorbar(mesh, ax=ax, label=axis_label("P(deploy)", "dimensionless"))
     ax.set_title(title or f"P(deploy), {pm.num_samples} samples per cell")
     if basin is not None:
         lab = np.asarray(basin.labels)[:, 0, :]
         shown = np.where(lab < 0, np.nan, ((lab == basin.num_modules)
                                            & ~np.asarray(basin.inverted)[:, 0, :]).astype(float))
-        bx = np.asarray(basin.values, float)
-        bx = np.degrees(bx) if basin.param == "delta0" else bx
-        axes[0].pcolormesh(bx, np.asarray(basin.compressions, float), shown.T,
+        bx = np.asarray(basin.values, float) * xscale
+        axes[0].pcolormesh(bx, np.asarray(basin.compressions, float) * mm, shown.T,
                            cmap=ListedColormap([_FAILED, _DEPLOYED]), vmin=0, vmax=1,
                            shading="nearest")
         axes[0].set_xlabel(xlabel)
-        axes[0].set_ylabel(axis_label("initial height $p_3(0)$", "length"))
+        axes[0].set_ylabel(ylabel)
         axes[0].set_title("deterministic map (amber: deployed, blue: not; no scatter)")
     return fig

@@ -127,3 +127,15 @@ def test_scene_and_problem_files_take_a_units_table(tmp_path):
     prob.write_text('problem = "frequency_ratio"\n[units]\nlength_mm = 50\nfoo = 1\n')
     with pytest.raises(ValueError, match="unknown key"):
         load_problem(prob)
+
+
+def test_every_computing_command_takes_units():
+    from kresling_jax.cli import build_parser
+
+    # scenes lists presets; optimize reads a [units] table from its problem file; calibrate
+    # works in mm and N already; view draws a run as it was written.
+    without = {"scenes", "optimize", "calibrate", "view"}
+    subs = build_parser()._subparsers._group_actions[0].choices
+    for name, sub in subs.items():
+        options = {o for a in sub._actions for o in a.option_strings}
+        assert ("--units" in options) == (name not in without), name

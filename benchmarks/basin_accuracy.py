@@ -89,7 +89,8 @@ def main():
           "`kresling_jax.basins.basin_map`. Reference: Dopri8 rtol 1e-10 float64 "
           f"({ref_wall:.1f} s solve, {ref.num_cells / ref_wall:.0f} cells/s, "
           f"{ref_dec.mean() * 100:.1f} % decided). atol = rtol/100. Shared 2-core CPU; "
-          "one call per setting, solve time (compilation excluded); mean steps per cell is the noise-free cost.\n"]
+          "one call per setting, solve time (compilation excluded); mean steps per cell is the "
+          "noise-free cost.\n"]
     md.append(C.md_table(
         ["solver", "precision", "rtol", "misclassified", "undecided",
          "undecided but decided in reference", "cells/s", "mean steps", "compile s"],

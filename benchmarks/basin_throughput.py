@@ -40,7 +40,6 @@ if "XLA_FLAGS" not in os.environ:  # before JAX starts: one host device per core
     os.environ["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={os.cpu_count() or 1}"
 
 import argparse  # noqa: E402
-import math  # noqa: E402
 import time  # noqa: E402
 
 import _common as C  # noqa: E402,I001  (sets jax_enable_x64)
@@ -216,7 +215,6 @@ def main():
 
     # 6. Plain vmap of the diffrax solve over the subset (one device).
     Ks = len(sub_k)
-    ys, chs, hs, es = [], [], [], []
     phis = jax.vmap(lambda d, c: kj.min_energy_twist(kj.module(delta0=d), c)[0])(
         jnp.repeat(jnp.asarray(sub_values), M), jnp.tile(jnp.asarray(comps), Ks))
     y0s = jnp.stack([jnp.tile(jnp.asarray(comps), Ks), phis, 0 * phis, 0 * phis], -1)[:, None]

@@ -1,8 +1,8 @@
 """Classical baseline: `scipy.integrate.solve_ivp` (RK45, DOP853) on an independent NumPy
 right-hand side (`numpy_reference.py`) against `kresling_jax.simulate`, same scenes, same run.
 
-For fig10a and fig12a (``--scenes`` adds others, e.g. single55; full 6-DOF model on both sides; for the axisymmetric scenes the
-JAX axial model, which `run_scene` picks, is shown too):
+For fig10a and fig12a (``--scenes`` adds others, e.g. single55; full 6-DOF model on both sides;
+for the axisymmetric scenes the JAX axial model, which `run_scene` picks, is shown too):
 
 1. **Agreement.** The NumPy right-hand side against `full_vector_field` at the initial state, and
    the tightest scipy DOP853 trajectory against the JAX Dopri8 rtol 1e-12 reference (both
@@ -28,16 +28,16 @@ import argparse
 import statistics
 import time
 
-import _common as C  # noqa: I001  (sets jax_enable_x64 first)
+import _common as C  # sets jax_enable_x64 before jax is used (sorted first)
 import jax
 import jax.numpy as jnp
 import numpy as np
+import numpy_reference as NR
 from scipy.integrate import solve_ivp
+from work_precision import barrier_height, run_core
 
 import kresling_jax as kj
-import numpy_reference as NR
 from kresling_jax import dynamics, scenes
-from work_precision import barrier_height, run_core
 
 TARGET_SCENE, TARGET_RTOL, TARGET_SPEEDUP = "fig10a", 1e-8, 50.0
 
@@ -200,7 +200,8 @@ def main():
     md.append("\n## Speed-ups of JAX over scipy (scipy seconds / JAX seconds)\n")
     md.append("`×dopri5 same rtol`: same Dormand-Prince 5(4) pair as RK45 at the same tolerance; "
               "`×tsit5 same rtol`: the package default solver; `×same error`: the fastest JAX "
-              "float64 run (Tsit5/Dopri5/Dopri8 over rtol) at least as accurate as the scipy run.\n")
+              "float64 run (Tsit5/Dopri5/Dopri8 over rtol) at least as accurate as the scipy "
+              "run.\n")
     md.append(C.md_table(["scene", "scipy run", "scipy ms", "scipy err", "JAX model",
                           "×dopri5 same rtol", "dopri5 err", "×tsit5 same rtol",
                           "fastest JAX at ≤ same error", "×same error"], ratio_rows))

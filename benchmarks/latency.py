@@ -1,6 +1,6 @@
 """Latency of the command line and of the import, cold (empty compilation cache) and warm.
 
-    python benchmarks/latency.py              # every row, 3 repeats (every row and the test suite's)
+    python benchmarks/latency.py              # every row and the test suite's, 3 repeats
     python benchmarks/latency.py --quick      # a 5,000-cell basin map instead of 50,000
     python benchmarks/latency.py --repeat 1   # one cold and one warm call per row
     python benchmarks/latency.py --no-suite   # without the test suite's row

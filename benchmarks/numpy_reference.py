@@ -1,6 +1,6 @@
-"""An independent NumPy right-hand side of the full 6-DOF truss model (docs/model.md), for the classical
-baseline (`classical_baseline.py`) and as a physics cross-check of `kresling_jax` (the smoke
-test `tests/test_benchmarks_smoke.py`).
+"""An independent NumPy right-hand side of the full 6-DOF truss model (docs/model.md), for the
+classical baseline (`classical_baseline.py`) and as a physics cross-check of `kresling_jax`
+(the smoke test `tests/test_benchmarks_smoke.py`).
 
 Written from docs/model.md with explicit truss forces and torques; it does not call the package's
 physics (only plain parameters are read from a `Chain`, by `params_from_chain`). Same state layout

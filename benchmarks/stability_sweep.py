@@ -1,4 +1,5 @@
-"""Time a δ0 sweep of stable states and regions (docs/model.md, "The paper's scenes", scene 2) as one batched computation.
+"""Time a δ0 sweep of stable states and regions (docs/model.md, "The paper's scenes", scene 2) as
+one batched computation.
 
     python benchmarks/stability_sweep.py [NUM_DESIGNS]
 

@@ -385,8 +385,8 @@ def main():
     refs_out = {f"{k[0]}/{k[1]}": {kk: v for kk, v in d.items() if kk != "obs"}
                 for k, d in refs.items()}
     C.write_results("work_precision", "\n".join(md),
-                    dict(t1=t1, num_saves=len(ts), quick=args.quick, f32_min_rtol=F32_MIN_RTOL, rows=rows, groups=groups,
-                         references=refs_out, default=DEFAULT),
+                    dict(t1=t1, num_saves=len(ts), quick=args.quick, f32_min_rtol=F32_MIN_RTOL,
+                         rows=rows, groups=groups, references=refs_out, default=DEFAULT),
                     fig)
 
 

@@ -4,10 +4,10 @@
     python docs/make_figures.py landscape modes   # only those
 
 Figures: ``landscape.png`` (scene 1), ``stability_delta0.png`` (scene 2), ``fig10a_snapshots.png``
-and ``fig10a.gif`` (scene 4), ``basin_delta0.png`` and ``basin_R0.png`` (scene 5), ``fig12c_tilt.png`` (scene 6),
-``modes.png`` and ``modes_vs_delta0.png`` (scene 7); scenes as in docs/model.md, "The paper's
-scenes". The basin maps come from ``docs/basin_maps.py`` (full resolution: 0.02° in δ0, 0.01
-in R0, adaptive horizon).
+and ``fig10a.gif`` (scene 4), ``basin_delta0.png`` and ``basin_R0.png`` (scene 5),
+``fig12c_tilt.png`` (scene 6), ``modes.png`` and ``modes_vs_delta0.png`` (scene 7); scenes as
+in docs/model.md, "The paper's scenes". The basin maps come from ``docs/basin_maps.py`` (full
+resolution: 0.02° in δ0, 0.01 in R0, adaptive horizon).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 import kresling_jax as kj  # noqa: E402
-from kresling_jax import _io, basins, modes, plotting, statics  # noqa: E402
+from kresling_jax import _io, modes, plotting, statics  # noqa: E402
 from kresling_jax.scenes import get_scene, run_scene  # noqa: E402
 
 DOCS = Path(__file__).resolve().parent

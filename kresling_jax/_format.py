@@ -6,6 +6,7 @@ dtype, and a repr never raises."""
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 
@@ -171,7 +172,7 @@ def pretty_repr(obj, fields: Sequence[tuple], *, title: str | None = None,
     for item in fields:
         if len(item) == 2:
             label, unit = item
-            getter = (lambda name=label: getattr(obj, name))
+            getter = functools.partial(getattr, obj, label)
         else:
             label, unit, value = item
             getter = value if callable(value) else (lambda v=value: v)

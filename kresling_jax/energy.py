@@ -1,4 +1,5 @@
-"""Strain energy, panel contact and Rayleigh dissipation of a chain (docs/model.md, "Energy and forces").
+"""Strain energy, panel contact and Rayleigh dissipation of a chain (docs/model.md, "Energy and
+forces").
 
 All forces and torques of the simulator are gradients of the two scalar functions here
 (`potential_energy` and `dissipation`); none is written by hand.

@@ -1,4 +1,5 @@
-"""Geometry of Kresling modules and chains (docs/model.md, "Geometry of one module", "Chains of modules").
+"""Geometry of Kresling modules and chains (docs/model.md, "Geometry of one module", "Chains of
+modules").
 
 Everything is nondimensional: the stress-free module height is ``h0 = 1``, the vertical truss
 stiffness ``k_a = 1`` and, by default, the panel mass ``m = 1``. **Angles are in radians** in the
@@ -8,9 +9,9 @@ Conventions (each one is a parameter; the default is stated):
 
 - Node ``i`` (``i = 0 .. n-1``) of every panel sits, in that panel's body frame, at
   ``R0 (cos 2πi/n, sin 2πi/n, 0)``. A panel's pose is its centre ``p`` and rotation ``R``.
-  (docs/model.md writes the upper panel's nodes with the twist ``δ0`` built in and ``R = I`` at rest;
-  here the twist lives in the pose instead, so that one body frame serves both modules a panel
-  belongs to. docs/model.md's twist ``γ`` of one module is our ``twist - δ0``.)
+  (docs/model.md writes the upper panel's nodes with the twist ``δ0`` built in and ``R = I`` at
+  rest; here the twist lives in the pose instead, so that one body frame serves both modules a
+  panel belongs to. docs/model.md's twist ``γ`` of one module is our ``twist - δ0``.)
 - **Chirality** ``χ = +1`` (default): the upper panel of a module is twisted by ``+δ0`` at rest and
   the diagonal truss joins lower node ``i`` to upper node ``i + 1``. ``χ = -1`` is the mirror image
   (twist ``-δ0``, diagonal to node ``i - 1``). A chain may alternate chiralities.
@@ -206,8 +207,9 @@ class Chain(eqx.Module):
     - `delta0`: ``(N,)`` stress-free twists, **radians** (magnitudes; the sign is `chirality`).
     - `r_k`, `r_c`: ``(N,)`` stiffness and damping ratios of the diagonals.
     - `chirality`: static tuple of ``N`` values ``±1``.
-    - `k_vertical`, `k_diagonal`: ``(N, n)`` per-truss stiffness factors (1 = intact). Truss ``i`` of
-      module ``j`` joins lower node ``i`` to upper node ``i`` (vertical) or ``i + χ`` (diagonal).
+    - `k_vertical`, `k_diagonal`: ``(N, n)`` per-truss stiffness factors (1 = intact). Truss
+      ``i`` of module ``j`` joins lower node ``i`` to upper node ``i`` (vertical) or ``i + χ``
+      (diagonal).
     - `c_vertical`, `c_diagonal`: ``(N, n)`` per-truss damping factors (1 = intact).
     - `damping_scale`: ``(N,)``, see `damping_rule`.
     - `damping_rule`: static, one of `DAMPING_RULES` (module docstring): ``"critical"``

@@ -244,7 +244,8 @@ def modal_sweep(
     param: str, values: Float[Array, " B"], base: KreslingModule, states: StableStates
 ) -> ModalSweep:
     """Lowest axial and off-axis frequencies over a sweep of `param` (``"delta0"`` radians, or
-    ``"R0"``) on both stable branches (docs/model.md, "The paper's scenes", scene 7), one vmapped computation.
+    ``"R0"``) on both stable branches (docs/model.md, "The paper's scenes", scene 7), one
+    vmapped computation.
 
     `states` is `kresling_jax.statics.stability_sweep(param, values, base)` (passed in so that a
     caller computing both pays for the stable states once).

@@ -1,4 +1,5 @@
-"""Rotations: 3-2-1 Euler angles, unit quaternions, the Euler-rate matrix (docs/model.md, "Rigid-panel dynamics").
+"""Rotations: 3-2-1 Euler angles, unit quaternions, the Euler-rate matrix (docs/model.md,
+"Rigid-panel dynamics").
 
 Euler angles are ``Θ = (γ, β, α)`` in **radians** with ``R = Rz(γ) Ry(β) Rx(α)``: ``γ`` is the
 twist about E3, ``β`` and ``α`` the off-axis tilts. The simulator integrates unit quaternions
@@ -60,8 +61,8 @@ def matrix_to_euler(R: Float[Array, "... 3 3"]) -> Float[Array, "... 3"]:
 def euler_rate_matrix(euler: Float[Array, "... 3"]) -> Float[Array, "... 3 3"]:
     """``R_ω`` with ``ω = R_ω Θ̇`` (space-frame angular velocity), ``Θ̇ = (γ̇, β̇, α̇)``.
 
-    From ``ω = γ̇ E3 + β̇ Rz(γ) E2 + α̇ Rz(γ) Ry(β) E1``. Entry (3, 3) is ``-sin β`` (docs/model.md notes
-    the paper's ``+sin β`` is a misprint). Singular at ``β = ±π/2``.
+    From ``ω = γ̇ E3 + β̇ Rz(γ) E2 + α̇ Rz(γ) Ry(β) E1``. Entry (3, 3) is ``-sin β``
+    (docs/model.md notes the paper's ``+sin β`` is a misprint). Singular at ``β = ±π/2``.
     """
     g, b = euler[..., 0], euler[..., 1]
     cg, sg, cb, sb = jnp.cos(g), jnp.sin(g), jnp.cos(b), jnp.sin(b)

@@ -75,9 +75,9 @@ def pytest_configure(config):
 # together so that a worker's notebooks share its kernel; measured on 2 cores: 18 s for the
 # tour, 23 s for 11_isolation down to 6 s for 03): the two workers then finish within a few
 # seconds of each other rather than one waiting for the other's last long notebook.
-LATE = ("test_readme.py::", "12_calibration", "11_isolation", "07_design", "05_off_axis", "10_compression",
-        "02_stability", "09_conventions", "01_geometry", "06_modes", "08_speed", "04_basins",
-        "03_deployment")
+LATE = ("test_readme.py::", "12_calibration", "11_isolation", "07_design", "05_off_axis",
+        "10_compression", "02_stability", "09_conventions", "01_geometry", "06_modes", "08_speed",
+        "04_basins", "03_deployment")
 
 
 def pytest_collection_modifyitems(config, items):

@@ -1,6 +1,6 @@
 """Physics cross-check of independent code: the NumPy right-hand side of the classical baseline
-(`benchmarks/numpy_reference.py`, explicit truss forces and torques written from docs/model.md) against
-`kresling_jax.dynamics.full_vector_field` at random states, with damping, a defect and panel
+(`benchmarks/numpy_reference.py`, explicit truss forces and torques written from docs/model.md)
+against `kresling_jax.dynamics.full_vector_field` at random states, with damping, a defect and panel
 contact active."""
 
 import sys

@@ -883,14 +883,14 @@ def sweeps():
 
 
 def test_stable_states_at_the_extremes_are_checked_or_flagged(sweeps):
-    for (param, rk), (values, st) in sweeps.items():
-        ok = np.asarray(st.ok)
+    for (param, rk), (values, states) in sweeps.items():
+        ok = np.asarray(states.ok)
         for i, v in enumerate(values):
             if not ok[i]:
                 continue
             R0 = v if param == "R0" else 0.917
             d0 = v if param == "delta0" else math.radians(55.0)
-            one = jax.tree_util.tree_map(lambda x: x[i], st)
+            one = jax.tree_util.tree_map(lambda x: x[i], states)
             assert _leaves_finite(one), (param, rk, v)
             assert int(one.region) in (1, 2, 3, 4)
             np.testing.assert_allclose(one.extended_height, 1.0, atol=1e-9)
@@ -905,8 +905,8 @@ def test_stable_states_at_the_extremes_are_checked_or_flagged(sweeps):
             if int(one.region) == 3:
                 assert 0.0 < float(one.other_height) < 1.0
     # The overflowing radius is flagged, not returned as valid.
-    values, st = sweeps["R0", 1.0]
-    assert not bool(st.ok[-1])
+    values, states = sweeps["R0", 1.0]
+    assert not bool(states.ok[-1])
 
 
 def test_a_failed_design_does_not_poison_the_sweep(sweeps):

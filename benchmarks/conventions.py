@@ -874,20 +874,15 @@ def write(records, combos, scene_names, levels, out_dir: Path, timing: dict):
     return js
 
 
-OLD_TARGETED = "targeted design of the later readings: each later level one at a time"
-
-
 def rewrite(path: Path, out_dir: Path) -> dict:
     """The results written again from a conventions.json: its runs, design and timing as
-    stored (designs once stored as one string joined by "; and " are split back, in the
-    present wording)."""
+    stored."""
     js = json.loads(path.read_text())
-    timing = js["timing"]
-    timing["design"] = {
-        s: [t.strip().replace(OLD_TARGETED, "the later readings, each level one at a time")
-            for t in (d.split("; and ") if isinstance(d, str) else d)]
-        for s, d in timing.get("design", {}).items()}
-    records = js["runs"]
+    return write_runs(js["runs"], js["timing"], out_dir)
+
+
+def write_runs(records, timing: dict, out_dir: Path) -> dict:
+    """`write` of runs measured before (their scenes and levels read from the runs)."""
     scene_names = [s for s in PAPER if any(r["scene"] == s for r in records)]
     levels = {k: [v for v in FACTORS[k] if any(r["conventions"].get(k) == v for r in records)]
               for k in FACTORS}
@@ -929,14 +924,16 @@ def main(argv=None):
     if args.rewrite:
         return rewrite(args.rewrite, args.out)
     if args.merge:
-        records, timing = [], dict(total_s=0.0, design={})
+        records, timing, stored_reruns = [], dict(total_s=0.0, design={}), []
         for f in args.merge:
             part = json.loads(f.read_text())
             records += part["runs"]
             timing["total_s"] += part["timing"]["total_s"]
-            timing.setdefault("parts", []).append(dict(
+            # A file merged before (docs/conventions.json) keeps its parts and reruns.
+            timing.setdefault("parts", []).extend(part["timing"].get("parts") or [dict(
                 runs=len(part["runs"]), total_s=part["timing"]["total_s"],
-                device=part["timing"]["device"]))
+                device=part["timing"]["device"])])
+            stored_reruns += part["timing"].get("reruns", [])
             timing["device"] = part["timing"]["device"]
             for sc_name, text in part["timing"].get("design", {}).items():
                 texts = timing["design"].setdefault(sc_name, [])
@@ -957,15 +954,8 @@ def main(argv=None):
             else:
                 unique[key] = r
         records = list(unique.values())
-        timing["reruns"] = reruns
-        scene_names = [s for s in PAPER if any(r["scene"] == s for r in records)]
-        levels = {k: [v for v in FACTORS[k] if any(r["conventions"].get(k) == v for r in records)]
-                  for k in FACTORS}
-        combos = combine(records, scene_names, levels)
-        js = write(records, combos, scene_names, levels, args.out, timing)
-        print(f"best {js['closest']['matches']} of {len(scene_names)}; "
-              f"{len(combos)} complete combinations")
-        return js
+        timing["reruns"] = stored_reruns + reruns
+        return write_runs(records, timing, args.out)
     # The plain designs run the first study's levels; the targeted one adds the later ones.
     levels = {k: list(FACTORS[k] if args.targeted else FIRST_LEVELS[k]) for k in FACTORS}
     for item in args.only:

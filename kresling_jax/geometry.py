@@ -50,6 +50,7 @@ import math
 from collections.abc import Sequence
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -505,3 +506,13 @@ def stress_free_pose(ch: Chain) -> tuple[Float[Array, " N+1"], Float[Array, " N+
     heights = jnp.arange(ch.num_modules + 1, dtype=ch.delta0.dtype)
     twists = jnp.concatenate([zero, jnp.cumsum(ch.signed_delta0)])
     return heights, twists
+
+
+def strongly_typed(ch: Chain) -> Chain:
+    """`ch` with every floating-point leaf a strongly typed array in the dtype of its panel
+    radius (`chain` keeps a Python float it was given weakly typed, which would compile a
+    program once more, or promote float32)."""
+    dtype = jnp.result_type(ch.R0)
+    return jax.tree_util.tree_map(
+        lambda a: jnp.asarray(a, dtype=dtype if jnp.issubdtype(a.dtype, jnp.floating) else a.dtype),
+        ch)

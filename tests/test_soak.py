@@ -1,5 +1,5 @@
-"""Soak checks: the commands and programs with large batches of LAPACK work return, run two at
-a time and call after call.
+"""Soak check: the programs with large batches of LAPACK work return, call after call, in one
+process.
 
 jaxlib 0.10 splits a large batch of LAPACK work (a batched eigenproblem or LU factorisation)
 over XLA's CPU threads and blocks the calling thread until the parts are done; two such calls

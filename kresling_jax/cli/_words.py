@@ -33,8 +33,9 @@ CHOICES = {
                  "solver": "--solver"},
     "compress": {"twist": "--twist"},
 }
-# Not part of a name on either side: a letter, digit, underscore, hyphen, dot or quote.
-_BEFORE, _AFTER = r"(?<![\w\-.'])", r"(?![\w'])"
+# Not part of a name on either side: a letter, digit, underscore, hyphen, dot, quote or slash
+# (a name inside a file path stays as it is).
+_BEFORE, _AFTER = r"(?<![\w\-.'/])", r"(?![\w'/])"
 
 
 def in_option_words(command: str, message: str) -> str:

@@ -230,27 +230,31 @@ def scatter_from_table(table, where: str):
         raise ValueError(msg) from None
 
 
-# The scatter's fields and the options that set them (for its errors in the CLI's words).
-_SCATTER_OPTIONS = {"delta0": "--delta0-sd", "R0": "--R0-sd", "r_k": "--rk-cv",
-                    "compression": "--compression-sd", "k_vertical": "--truss-cv",
-                    "k_diagonal": "--truss-cv", "c_vertical": "--damping-cv",
-                    "c_diagonal": "--damping-cv"}
+# The scatter's fields, and the command-line option and problem-file [scatter] key that set
+# each (for its errors in the user's words).
+_SCATTER_WORDS = {"delta0": ("--delta0-sd", "delta0_sd_deg"), "R0": ("--R0-sd", "R0_sd"),
+                  "r_k": ("--rk-cv", "rk_cv"),
+                  "compression": ("--compression-sd", "compression_sd"),
+                  "k_vertical": ("--truss-cv", "truss_cv"),
+                  "k_diagonal": ("--truss-cv", "truss_cv"),
+                  "c_vertical": ("--damping-cv", "damping_cv"),
+                  "c_diagonal": ("--damping-cv", "damping_cv")}
+_TRUNCATE = ("pass --truncate (or --distribution lognormal for a factor)",
+             "set truncate = true in [scatter] (or distribution = \"lognormal\" for a factor)")
 
 
-# The same fields as a problem file's [scatter] keys.
-_SCATTER_KEYS = {"delta0": "delta0_sd_deg", "R0": "R0_sd", "r_k": "rk_cv",
-                 "compression": "compression_sd", "k_vertical": "truss_cv",
-                 "k_diagonal": "truss_cv", "c_vertical": "damping_cv",
-                 "c_diagonal": "damping_cv"}
+def _in_words(text: str, table: bool) -> str:
+    """A scatter's error in the words of the command line, or of a problem file's [scatter]
+    table (`table`)."""
+    text = re.sub(r"Scatter\.(\w+)", lambda m: (
+        ("[scatter] " if table else "") + _SCATTER_WORDS[m[1]][table]
+        if m[1] in _SCATTER_WORDS else m[0]), text)
+    return re.sub(r"pass Spread\([^)]*\)", _TRUNCATE[table], text)
 
 
 def in_table_words(text: str) -> str:
     """A scatter's error in the words of a problem file's [scatter] table."""
-    text = re.sub(r"Scatter\.(\w+)",
-                  lambda m: f"[scatter] {_SCATTER_KEYS[m[1]]}" if m[1] in _SCATTER_KEYS
-                  else m[0], text)
-    return re.sub(r"pass Spread\([^)]*\)", "set truncate = true in [scatter] (or "
-                  "distribution = \"lognormal\" for a factor)", text)
+    return _in_words(text, table=True)
 
 
 def _checked_sample(*a, **kw) -> None:
@@ -261,10 +265,7 @@ def _checked_sample(*a, **kw) -> None:
     try:
         sample(*a, **kw)
     except ValueError as err:
-        text = re.sub(r"Scatter\.(\w+)", lambda m: _SCATTER_OPTIONS.get(m[1], m[0]), str(err))
-        text = re.sub(r"pass Spread\([^)]*\)", "pass --truncate (or --distribution "
-                      "lognormal for a factor)", text)
-        raise ValueError(text) from None
+        raise ValueError(_in_words(str(err), table=False)) from None
 
 
 def _run(args) -> int:

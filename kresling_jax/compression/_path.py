@@ -13,7 +13,7 @@ import jax.numpy as jnp
 
 from .._types import Array, Bool, Float, Int
 from ..energy import module_energy
-from ..geometry import Chain
+from ..geometry import Chain, strongly_typed
 from ._checks import check_chain, check_heights, check_twist
 from ._results import CompressionPath, PathEvent
 from ._system import (
@@ -293,10 +293,7 @@ def trace_path(ch: Chain, locked, heights) -> CompressionPath:
     """`compression_path` after its checks (`locked` a bool array)."""
     # Strong dtypes throughout, the panel radius's (`chain` leaves a Python float it was given
     # weakly typed, which would compile the same program twice, or promote float32).
-    dtype = jnp.result_type(ch.R0)
-    ch = jax.tree_util.tree_map(
-        lambda a: jnp.asarray(a, dtype=dtype if jnp.issubdtype(a.dtype, jnp.floating) else a.dtype),
-        ch)
+    ch = strongly_typed(ch)
     # Two compiled programs: the continuation sees no derivative (its inputs are constants to
     # autodiff, so `jax.grad` reuses its executable) and `_finish` carries every derivative.
     traced = _trace(jax.lax.stop_gradient(ch), locked, jax.lax.stop_gradient(heights))

@@ -15,7 +15,7 @@ import numpy as np
 from .._checks import check_int, check_real
 from ..compression import MAX_HEIGHT_PER_MODULE, compression_path, default_stop
 from ..compression._checks import check_chain, check_height, check_twist
-from ..geometry import Chain, stress_free_pose
+from ..geometry import Chain, stress_free_pose, strongly_typed
 from ._results import CONTROLS, Branch, EquilibriumDiagram, SpecialPoint
 from ._space import Space
 from ._switch import analyse, kink_candidates, smooth_candidates
@@ -39,6 +39,9 @@ START_STEP = 1e-3  # arc length from a branch point to the first point of a bran
 _SINGULAR = 1e-7  # a singular value this small relative to the largest is a null direction
 _MIN_CAP = 1.0 / 600  # the smallest step cap of a continuation, relative to ds_max
 _CONTINUED = -1  # status of a piece cut and continued by another
+# A piece's fields with one entry per point.
+_POINT_FIELDS = ("y", "counts_before", "counts_after", "tests_before", "tests_after", "tangent",
+                 "force", "energy", "flags")
 _REASONS = {BOUNDARY: "boundary", BRANCH: "branch point", KINK: "branch point",
             CLOSED: "closed", FULL: "point limit", FAILED: "step below minimum"}
 
@@ -202,8 +205,7 @@ class _Diagram:
                 m = int(np.sum(S < _SINGULAR * S[0]))
                 if m == 0 or float(an.refined) > 1e-8:
                     cap = min(pc["start"].ds_max, float(self.s.ds_max)) / 8.0
-                    for name in ("y", "counts_before", "counts_after", "tests_before",
-                                 "tests_after", "tangent", "force", "energy", "flags"):
+                    for name in _POINT_FIELDS:
                         pc[name] = pc[name][:-1]
                     pc["status"] = _CONTINUED
                     if cap >= _MIN_CAP * float(self.s.ds_max) and len(pc["y"]):
@@ -341,9 +343,7 @@ def equilibrium_diagram(
     if dtype != jnp.float64:
         raise ValueError(f"ch must be in float64 (jax_enable_x64), got {dtype}: in float32 the "
                          "branch points and the unstable directions drown in round-off")
-    ch = jax.tree_util.tree_map(
-        lambda a: jnp.asarray(a, dtype=dtype if jnp.issubdtype(a.dtype, jnp.floating) else a.dtype),
-        ch)
+    ch = strongly_typed(ch)
     locked = twist == "locked"
     y_own = _start_state(ch, start, stop, locked, model, dtype)
     # Padded with inert modules to a few sizes: chains of up to four modules share one program.
@@ -382,8 +382,6 @@ def _merged(dg: _Diagram) -> tuple[list[dict], dict[int, int]]:
     the parent's last, left out); **returns** them and the map from a raw piece to its merged
     one."""
     child = {pc["start"].parent: k for k, pc in enumerate(dg.pieces) if pc["start"].parent >= 0}
-    fields = ("y", "counts_before", "counts_after", "tests_before", "tests_after", "tangent",
-              "force", "energy", "flags")
     out, where = [], {}
     for k, pc in enumerate(dg.pieces):
         if pc["start"].parent >= 0 or pc["dropped"]:
@@ -395,7 +393,7 @@ def _merged(dg: _Diagram) -> tuple[list[dict], dict[int, int]]:
         if last["dropped"] or (last["status"] == FAILED and len(run) == 1 and len(pc["y"]) <= 1):
             continue
         merged = dict(pc)
-        for f in fields:
+        for f in _POINT_FIELDS:
             merged[f] = np.concatenate([pc[f]] + [dg.pieces[j][f][1:] for j in run[1:]])
         merged.update(status=last["status"], end=last["end"])
         for j in run:

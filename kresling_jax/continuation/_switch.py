@@ -35,9 +35,7 @@ class Analysis(eqx.Module):
       algebraic bifurcation equation on those bases;
     - `patterns` ``(2^KINK_MAX, D + 1)``: the tangent (unit, arc-length metric) of the curve
       of each contact pattern of the modules on a kink (bit ``j`` of the row number: the
-      ``j``-th module on the kink in contact), `pattern_gap` ``(2^KINK_MAX,)`` the smallest
-      singular value of that pattern's Jacobian over the largest (not small: its tangent is
-      well defined);
+      ``j``-th module on the kink in contact);
     - `switching_gradient` ``(N, D + 1)``: the gradients of the switching functions.
     """
 
@@ -50,7 +48,6 @@ class Analysis(eqx.Module):
     left: Float[Array, "M D"]
     tensor: Float[Array, "M M+1 M+1"]
     patterns: Float[Array, "Q D+1"]
-    pattern_gap: Float[Array, " Q"]
     switching_gradient: Float[Array, "N D+1"]
 
 
@@ -106,14 +103,13 @@ def _analyse_one(p: Problem, y, on_kink, projector, M: int) -> Analysis:
         bits = (q >> jnp.clip(rank, 0, KINK_MAX - 1)) & 1
         pattern = jnp.where(on_kink, jnp.where(bits == 1, ON, OFF), AUTO).astype(jnp.int32)
         Jq = local(p, y, pattern).jacobian / w[None, :]
-        _, Sq, Vq = jnp.linalg.svd(Jq, full_matrices=True)
-        return Vq[-1] / w, Sq[-1] / jnp.maximum(Sq[0], jnp.finfo(y.dtype).tiny)
+        return jnp.linalg.svd(Jq, full_matrices=True)[2][-1] / w
 
-    patterns, gap = jax.vmap(pattern_tangent)(jnp.arange(2**KINK_MAX))
+    patterns = jax.vmap(pattern_tangent)(jnp.arange(2**KINK_MAX))
     Sg = jax.jacfwd(lambda v: switching(p, v))(y)
     return Analysis(y=y, refined=jnp.where(jnp.any(on_kink), 0.0, res), force=force(p, y),
                     energy=energy(p, y, auto), singular_values=S,
-                    right=right, left=left, tensor=tensor, patterns=patterns, pattern_gap=gap,
+                    right=right, left=left, tensor=tensor, patterns=patterns,
                     switching_gradient=jnp.where(jnp.isfinite(Sg), Sg, 0.0))
 
 

@@ -9,6 +9,7 @@ from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 
 from .._format import axis_label
+from ..scenes import OUTCOMES
 from ._units import label as unit_label
 from ._units import scale
 
@@ -69,7 +70,7 @@ def plot_reliability(res, *, quantity: str | None = None, title: str | None = No
     **Returns:** the Figure.
     """
     values, xlabel = _quantity(res, quantity, units)
-    undecided = np.asarray(res.outcomes)[:, 0] == 3
+    undecided = np.asarray(res.outcomes)[:, 0] == OUTCOMES.index("undecided")
     deployed = np.asarray(res.deployed) & ~undecided
     failed = ~deployed & ~undecided
     fig = Figure(figsize=(7, 4), layout="constrained")

@@ -96,8 +96,15 @@ def probability_map(param: str, values, compressions, scatter: Scatter, num_samp
             models.add(m)
             cell = cells_of(draw(scatter, nom, S, key), nom, m)
             rows_v.append(cell)
-        # One statics call per design value: its samples span a narrow lattice.
-        st, _ = sample_statics(np.concatenate([a["designs"] for a in rows_v]), nom.n)
+        # One statics call per design value: its samples span a narrow lattice. Drawn from the
+        # same key, the cells of one value share their design rows (only the release heights
+        # differ), whose statics are then computed once.
+        first = rows_v[0]["designs"]
+        if all(np.array_equal(a["designs"], first) for a in rows_v[1:]):
+            st, _ = sample_statics(first, nom.n)
+            st = {k: np.concatenate([np.asarray(x)] * len(rows_v)) for k, x in st.items()}
+        else:
+            st, _ = sample_statics(np.concatenate([a["designs"] for a in rows_v]), nom.n)
         statics.append(st)
         args.extend(rows_v)
         sizes.append(len(rows_v))

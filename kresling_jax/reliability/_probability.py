@@ -307,9 +307,10 @@ def _key(key):
 def sample(design, scatter: Scatter, num_samples: int, key, *, compression: float | None = None,
            num_modules: int | None = None, kick: Kick | None = None) -> Samples:
     """The samples `deployment_probability` would draw (same arguments, same key): sample ``i``
-    comes from ``jax.random.fold_in(key, i)`` alone, so a longer run starts with a shorter
-    one's samples. Raises `ValueError` for a scatter that can leave a quantity's allowed range
-    without ``truncate=True`` (docs/model.md, "Deployment probability")."""
+    is row ``i`` of one array of uniform numbers drawn from `key`, which with JAX's
+    partitionable Threefry (its default) depends on ``i`` alone, so a longer run starts with a
+    shorter one's samples. Raises `ValueError` for a scatter that can leave a quantity's
+    allowed range without ``truncate=True`` (docs/model.md, "Deployment probability")."""
     S = check_int("num_samples", num_samples, low=1)
     if not isinstance(scatter, Scatter):
         raise TypeError(f"scatter must be a Scatter, got {type(scatter).__name__}")

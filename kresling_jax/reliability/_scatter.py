@@ -414,9 +414,3 @@ def scores(scatter: Scatter, nom: Nominal, samples: Samples) -> tuple[np.ndarray
         jnp.asarray(samples.compression))
     return np.where(ok, np.asarray(g), np.nan), ok
 
-
-def unscattered(scatter: Scatter) -> bool:
-    """Whether `scatter` scatters nothing."""
-    return not any(getattr(scatter, k).sd > 0 for k in ("delta0", "R0", "compression",
-                                                        *RELATIVE)) and not any(
-        scatter.kick_velocity) and not any(scatter.kick_omega)

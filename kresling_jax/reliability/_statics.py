@@ -172,8 +172,3 @@ def sample_statics(designs: np.ndarray, n: int) -> tuple[dict, dict]:
     return st, dict(lattice=lat.nodes.shape[0], exact=int(exact.size))
 
 
-def lattice_size(num_scattered: int) -> int:
-    """Designs of the lattice of `sample_statics` for that many scattered parameters."""
-    return _NODES.get(num_scattered, 2) ** num_scattered if num_scattered else 1
-
-
